@@ -1,0 +1,1 @@
+"""epw_trajectory package."""
