@@ -1,0 +1,186 @@
+"""Sliding-mode position control of both wheels through the q-axis voltage (paper section 3).
+
+Per wheel, e = S - S_ref (m). Relative degree 3 from v_q to S, so the surface is
+``σ = k² e + 2 k e' + e''`` (m/s²) and σ' contains e''' (NOTES.md: eq. 20-24/30 write second
+derivatives where third ones belong). With Je S''' + Ce S'' = (R P φ_f / L_q)(v_q - R_s i_q -
+P Ω (φ_f + L_d i_d)) (non-salient reading of eq. 20, slope torque unmodelled), the corrected
+eq. (24)/(30) per wheel pair is::
+
+    v_q = L_q/(R P φ_f) (Je (j_ff - k² e' - 2k e'') + c S'') + R_s i_q
+          + (P φ_f + P L_d i_d) S'/(σ R) + U_c(σ)
+
+and eq. (31) v_d = -P Ω L_q i_q. ``U_c`` is ``-U sgn(σ)`` (``smc``, eq. 25/26) or the Table 2
+fuzzy map (``fsmc``). The controller sees only what a drive measures: wheel angles and speeds
+(encoders) and the d-q currents. It does not see the slope, the plant's inertia, nor its
+acceleration: S'' and e'' are obtained by differentiating the measured speed over one sample,
+e''_k = (e'_k - e'_{k-1}) / Ts (optionally low-passed with ``accel_filter_tau``). That estimate
+contains the slope's effect, so the steady grade is rejected without a model of it; only its
+rate of change and model errors are left to U_c. The reference jerk j_ff is the mean over the
+coming hold interval, (a_ref(k+1) - a_ref(k)) / Ts.
+
+Gains (defaults): k = 20 1/s puts the error dynamics e'' + 2k e' + k² e = σ at a double pole of
+-20 rad/s, ten times slower than the surface loop. The surface loop is σ' ≈ -G·K·σ with
+G = R P φ_f / (L_q a) ≈ 62 (m/s³)/V and K the fuzzy map's gain at zero, 1.5 u_max/σ_max;
+fuzzy universes σ ∈ ±2 m/s², U_c ∈ ±6 V give K = 4.5 V/(m/s²), G·K·Ts ≈ 0.28 at 1 ms:
+stable with margin even when the plant's inertia is halved (G doubles). The map saturates at
+5/6 u_max = 5 V, far above what the grade's rate of change needs (≈ 0.02 V). SMC uses U = 3 V,
+the same order, so the chattering comparison is like for like.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from epw_controller.fuzzy import FuzzyMap, FuzzyParams
+from epw_plant.params import EPWParams
+
+KINDS = ("fsmc", "smc")
+
+
+class ControllerError(ValueError):
+    """A bad controller parameter."""
+
+
+@dataclass(frozen=True)
+class ControllerParams:
+    """Tunables of the SMC/FSMC."""
+
+    kind: str = "fsmc"
+    k_right: float = 20.0  # 1/s, surface gain k1
+    k_left: float = 20.0  # 1/s, surface gain k2
+    smc_gain: float = 3.0  # V, U1 = U2 of eq. (25)
+    fuzzy_sigma_max: float = 2.0  # m/s², input universe half-width
+    fuzzy_u_max: float = 6.0  # V, output universe half-width
+    accel_filter_tau: float = 0.0  # s, low-pass on the differentiated speed error (0: none)
+
+    def __post_init__(self) -> None:
+        if self.kind not in KINDS:
+            raise ControllerError(f"controller kind={self.kind!r}: must be one of {KINDS}")
+        for name in ("k_right", "k_left", "smc_gain", "fuzzy_sigma_max", "fuzzy_u_max"):
+            val = getattr(self, name)
+            if not (isinstance(val, (int, float)) and math.isfinite(val) and val > 0):
+                raise ControllerError(f"controller {name}={val!r}: must be a finite number > 0")
+        tau = self.accel_filter_tau
+        if not (isinstance(tau, (int, float)) and math.isfinite(tau) and tau >= 0):
+            raise ControllerError(f"controller accel_filter_tau={tau!r} s: must be >= 0")
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """What the drive measures at one sample: wheel angle (rad), wheel speed (rad/s), currents."""
+
+    alpha: tuple[float, float]
+    omega: tuple[float, float]
+    i_d: tuple[float, float]
+    i_q: tuple[float, float]
+
+
+@dataclass(frozen=True)
+class Command:
+    """Controller output: d-q voltages (V) and the sliding surfaces (m/s²), (right, left)."""
+
+    v_d: tuple[float, float]
+    v_q: tuple[float, float]
+    sigma: tuple[float, float]
+
+
+class SlidingModeController:
+    """Discrete-time SMC / FSMC of both wheels at sample period ``ts``.
+
+    ``update(meas, ref0, ref1)`` takes the measurement at t_k and the reference at t_k and
+    t_k + ts, each ``(positions, velocities, accelerations)`` of (right, left) in rad, rad/s,
+    rad/s², and returns the command held over [t_k, t_k + ts].
+    """
+
+    def __init__(self, model: EPWParams, params: ControllerParams, ts: float) -> None:
+        if not (isinstance(ts, (int, float)) and math.isfinite(ts) and ts > 0):
+            raise ControllerError(f"controller ts={ts!r} s: must be a finite number > 0")
+        self.model = model
+        self.params = params
+        self.ts = float(ts)
+        self.fuzzy = (
+            FuzzyMap(FuzzyParams(sigma_max=params.fuzzy_sigma_max, u_max=params.fuzzy_u_max))
+            if params.kind == "fsmc"
+            else None
+        )
+        p = model
+        self._gain = p.L_q / (p.R * p.P * p.phi_f)
+        self._a, self._b, self._c = p.a, p.b, p.c
+        self._pw = p.P / (p.gear_ratio * p.R)  # P Ω per wheel speed (m/s)
+        self._prev: tuple[float, float, float, float] | None = None
+        self._e_acc = [0.0, 0.0]
+
+    def reset(self) -> None:
+        """Forget the differentiator history (start of a run)."""
+        self._prev = None
+        self._e_acc = [0.0, 0.0]
+
+    def robust(self, sigma: float) -> float:
+        """Robust voltage term U_c(σ) (V)."""
+        if self.fuzzy is not None:
+            return self.fuzzy(sigma)
+        u = self.params.smc_gain
+        return -u if sigma > 0 else u  # -U sgn(σ) with sgn(0) = -1, eq. (26)
+
+    def update(
+        self,
+        meas: Measurement,
+        ref0: tuple[tuple[float, float], tuple[float, float], tuple[float, float]],
+        ref1: tuple[tuple[float, float], tuple[float, float], tuple[float, float]],
+    ) -> Command:
+        """One control step."""
+        p = self.model
+        cp = self.params
+        R = p.R
+        ts = self.ts
+        s = (meas.alpha[0] * R, meas.alpha[1] * R)
+        ds = (meas.omega[0] * R, meas.omega[1] * R)
+        (pr0, pl0), (vr0, vl0), (ar0, al0) = ref0
+        ar1, al1 = ref1[2]
+        e = (s[0] - pr0 * R, s[1] - pl0 * R)
+        de = (ds[0] - vr0 * R, ds[1] - vl0 * R)
+        jff = ((ar1 - ar0) * R / ts, (al1 - al0) * R / ts)
+        prev = self._prev
+        if prev is None:
+            dde_raw = (0.0, 0.0)
+            acc_raw = (ar0 * R, al0 * R)
+        else:
+            dde_raw = ((de[0] - prev[0]) / ts, (de[1] - prev[1]) / ts)
+            acc_raw = ((ds[0] - prev[2]) / ts, (ds[1] - prev[3]) / ts)
+        self._prev = (de[0], de[1], ds[0], ds[1])
+        tau = cp.accel_filter_tau
+        if tau > 0 and prev is not None:
+            beta = tau / (tau + ts)
+            dde = (
+                beta * self._e_acc[0] + (1 - beta) * dde_raw[0],
+                beta * self._e_acc[1] + (1 - beta) * dde_raw[1],
+            )
+        else:
+            dde = dde_raw
+        self._e_acc = [dde[0], dde[1]]
+        # S'' estimate consistent with e'': reference acceleration over the same interval
+        acc = (acc_raw[0] - dde_raw[0] + dde[0], acc_raw[1] - dde_raw[1] + dde[1])
+        kr, kl = cp.k_right, cp.k_left
+        sig_r = kr * kr * e[0] + 2.0 * kr * de[0] + dde[0]
+        sig_l = kl * kl * e[1] + 2.0 * kl * de[1] + dde[1]
+        jdes_r = jff[0] - kr * kr * de[0] - 2.0 * kr * dde[0]
+        jdes_l = jff[1] - kl * kl * de[1] - 2.0 * kl * dde[1]
+        a, b, c, g, pw = self._a, self._b, self._c, self._gain, self._pw
+        R_s, L_d, L_q, phi_f = p.R_s, p.L_d, p.L_q, p.phi_f
+        (i_dr, i_dl), (i_qr, i_ql) = meas.i_d, meas.i_q
+        v_qr = (
+            g * (a * jdes_r + b * jdes_l + c * acc[0])
+            + R_s * i_qr
+            + pw * ds[0] * (phi_f + L_d * i_dr)
+            + self.robust(sig_r)
+        )
+        v_ql = (
+            g * (a * jdes_l + b * jdes_r + c * acc[1])
+            + R_s * i_ql
+            + pw * ds[1] * (phi_f + L_d * i_dl)
+            + self.robust(sig_l)
+        )
+        v_dr = -pw * ds[0] * L_q * i_qr
+        v_dl = -pw * ds[1] * L_q * i_ql
+        return Command((v_dr, v_dl), (v_qr, v_ql), (sig_r, sig_l))

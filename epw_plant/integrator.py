@@ -1,0 +1,158 @@
+"""Fixed-step integration of the plant under zero-order-hold voltages.
+
+Integrator: classical 4th-order Runge-Kutta with ``substeps`` equal sub-steps per sample period
+``ts``. It is explicit, fixed-step and deterministic (the same inputs give bit-identical
+states), which lockstep SIL and golden runs need. Accuracy: with the default 4 sub-steps at
+``ts`` = 1 ms the wheel positions of the paper scenario stay within 1e-6 m of scipy's DOP853 at
+rtol 1e-10 on the same held voltages (``tests/test_plant_accuracy.py``); the d-q coupling
+oscillates at P Ω ≈ 1800 rad/s at cruise, hence the sub-steps.
+
+The energy audit integrals are quadrature states of the same RK4 (Simpson weights on the stage
+powers), so the audit closes to the integrator's accuracy.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from epw_plant.model import N_POSE, N_STATE, PlantModel, kinetic_energy, magnetic_energy, rates
+
+
+class IntegratorError(ValueError):
+    """A bad time step, sub-step count or voltage limit."""
+
+
+@dataclass
+class EnergyAudit:
+    """Energy integrals (J) since the start and the residual of the balance."""
+
+    e_in: float
+    e_copper: float
+    e_friction: float
+    w_gravity: float
+    d_kinetic: float
+    d_magnetic: float
+
+    @property
+    def residual(self) -> float:
+        """Input minus (losses + stored + work), J."""
+        return self.e_in - (
+            self.e_copper + self.e_friction + self.w_gravity + self.d_kinetic + self.d_magnetic
+        )
+
+    @property
+    def relative_residual(self) -> float:
+        """Residual over the electrical input energy (dimensionless)."""
+        return abs(self.residual) / max(abs(self.e_in), 1e-12)
+
+
+def limit_voltage(
+    v_d: float, v_q: float, v_max: float | None
+) -> tuple[float, float, float, bool]:
+    """Inverter limit: scale (v_d, v_q) so |V| ≤ v_max. Returns (v_d, v_q, |V|, saturated)."""
+    mag = math.hypot(v_d, v_q)
+    if v_max is None or mag <= v_max:
+        return v_d, v_q, mag, False
+    k = v_max / mag
+    return v_d * k, v_q * k, v_max, True
+
+
+class PlantStepper:
+    """Advances the plant by one sample period under held voltages.
+
+    ``step(u_cmd)`` applies the inverter limit to the commanded ``[v_d_r, v_d_l, v_q_r, v_q_l]``,
+    integrates over ``[t_k, t_k + ts]`` and returns the applied voltages.
+    """
+
+    def __init__(
+        self,
+        model: PlantModel,
+        ts: float,
+        substeps: int = 4,
+        v_bus_limit: float | None = None,
+        x0: Sequence[float] | None = None,
+    ) -> None:
+        if not (isinstance(ts, (int, float)) and math.isfinite(ts) and ts > 0):
+            raise IntegratorError(f"time step ts={ts!r} s: must be a finite number > 0")
+        if not (isinstance(substeps, int) and substeps >= 1):
+            raise IntegratorError(f"substeps={substeps!r}: must be an integer >= 1")
+        if v_bus_limit is not None and not (math.isfinite(v_bus_limit) and v_bus_limit > 0):
+            raise IntegratorError(f"v_bus_limit={v_bus_limit!r} V: must be > 0 or None (off)")
+        self.model = model
+        self.ts = float(ts)
+        self.substeps = substeps
+        self.v_bus_limit = v_bus_limit
+        x0 = [0.0] * N_STATE if x0 is None else [float(v) for v in x0]
+        if len(x0) != N_STATE:
+            raise IntegratorError(f"x0 has {len(x0)} entries, the model has {N_STATE} states")
+        self.y: list[float] = x0 + [0.0] * N_POSE
+        self.k = 0
+        self._energy = [0.0, 0.0, 0.0, 0.0]
+        self._k0 = kinetic_energy(model, x0)
+        self._w0 = magnetic_energy(model.params, x0)
+
+    @property
+    def t(self) -> float:
+        """Simulated time of the current state (s)."""
+        return self.k * self.ts
+
+    @property
+    def x(self) -> list[float]:
+        """The 8 model states at ``t``."""
+        return self.y[:N_STATE]
+
+    @property
+    def pose(self) -> tuple[float, float, float]:
+        """Planar pose (x m, y m, heading rad) at ``t``."""
+        return self.y[N_STATE], self.y[N_STATE + 1], self.y[N_STATE + 2]
+
+    def audit(self) -> EnergyAudit:
+        """The energy balance since the start."""
+        x = self.x
+        e_in, e_cu, e_fr, w_g = self._energy
+        return EnergyAudit(
+            e_in,
+            e_cu,
+            e_fr,
+            w_g,
+            kinetic_energy(self.model, x) - self._k0,
+            magnetic_energy(self.model.params, x) - self._w0,
+        )
+
+    def apply_limit(self, u_cmd: Sequence[float]) -> tuple[list[float], tuple[float, float], bool]:
+        """Applied voltages, their magnitudes (right, left) and whether either saturated."""
+        vdr, vqr, mag_r, sat_r = limit_voltage(u_cmd[0], u_cmd[2], self.v_bus_limit)
+        vdl, vql, mag_l, sat_l = limit_voltage(u_cmd[1], u_cmd[3], self.v_bus_limit)
+        return [vdr, vdl, vqr, vql], (mag_r, mag_l), sat_r or sat_l
+
+    def step(self, u_cmd: Sequence[float]) -> tuple[list[float], tuple[float, float], bool]:
+        """Integrate one sample period under ``u_cmd``; returns ``apply_limit(u_cmd)``."""
+        applied = self.apply_limit(u_cmd)
+        u = applied[0]
+        m = self.model
+        n = self.substeps
+        h = self.ts / n
+        h2 = 0.5 * h
+        h6 = h / 6.0
+        t0 = self.t
+        y = self.y
+        e = self._energy
+        ny = N_STATE + N_POSE
+        for j in range(n):
+            t = t0 + j * h
+            k1 = rates(t, y, u, m)
+            k2 = rates(t + h2, [yi + h2 * di for yi, di in zip(y, k1)], u, m)
+            k3 = rates(t + h2, [yi + h2 * di for yi, di in zip(y, k2)], u, m)
+            k4 = rates(t + h, [yi + h * di for yi, di in zip(y, k3)], u, m)
+            # y has ny entries, so zip stops there; the audit powers follow in k[ny:]
+            y = [yi + h6 * (a + 2.0 * (b + c) + d) for yi, a, b, c, d in zip(y, k1, k2, k3, k4)]
+            e = [
+                ei + h6 * (a + 2.0 * (b + c) + d)
+                for ei, a, b, c, d in zip(e, k1[ny:], k2[ny:], k3[ny:], k4[ny:])
+            ]
+        self.y = y
+        self._energy = e
+        self.k += 1
+        return applied

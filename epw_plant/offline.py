@@ -1,0 +1,94 @@
+"""In-process run of a scenario with the same core code as the nodes (no middleware).
+
+Per sample k: the plant's output at t_k, the steering command of t_k, the references at t_k and
+t_k + ts, the controller's command, the applied (limited) voltage; then the plant advances.
+The last sample (t = duration) is measured and controlled but not integrated further.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from epw_controller.smc import Command, Measurement, SlidingModeController
+from epw_plant.integrator import EnergyAudit
+from epw_plant.model import PlantModel
+from epw_plant.plant import AppliedVoltage, Plant, PlantOutput
+from epw_plant.scenario import Scenario
+from epw_trajectory.differential import ReferenceGenerator, WheelReference
+
+Ref = tuple[tuple[float, float], tuple[float, float], tuple[float, float]]
+
+
+@dataclass(frozen=True)
+class StepRecord:
+    """Everything that happened at sample k (the content of the bag at t_k)."""
+
+    k: int
+    t_ns: int
+    out: PlantOutput
+    delta_cmd: float  # steering command (rad)
+    delta: float  # shaped steering angle applied by the differential (rad)
+    ref0: Ref  # reference at t_k in wheel angles (rad, rad/s, rad/s²)
+    ref1: Ref  # reference at t_k + ts
+    cmd: Command
+    applied: AppliedVoltage
+
+
+def reference_angles(ref: WheelReference, wheel_radius: float) -> Ref:
+    """A metric wheel reference as wheel angles (rad, rad/s, rad/s²), as on the wire."""
+    R = wheel_radius
+    return (
+        (ref.position[0] / R, ref.position[1] / R),
+        (ref.velocity[0] / R, ref.velocity[1] / R),
+        (ref.acceleration[0] / R, ref.acceleration[1] / R),
+    )
+
+
+def measurement(out: PlantOutput) -> Measurement:
+    """What the controller sees of a plant output."""
+    return Measurement(out.wheel_angle, out.wheel_speed, out.i_d, out.i_q)
+
+
+@dataclass
+class RunResult:
+    """End state of a run."""
+
+    scenario: Scenario
+    last: StepRecord
+    audit: EnergyAudit
+    saturation_count: int
+
+
+def make_parts(scn: Scenario) -> tuple[Plant, ReferenceGenerator, SlidingModeController]:
+    """Plant, reference generator and controller of a scenario."""
+    p = scn.params
+    plant = Plant(
+        PlantModel(p, scn.inertia_scale, scn.grade), scn.ts, scn.substeps, scn.v_bus_limit
+    )
+    gen = ReferenceGenerator(scn.trajectory, scn.steering_shaper, p.L, p.l, scn.ts)
+    ctl = SlidingModeController(p, scn.controller, scn.ts)
+    return plant, gen, ctl
+
+
+def run(scn: Scenario, on_step: Callable[[StepRecord], None] | None = None) -> RunResult:
+    """Simulate ``scn``; ``on_step`` receives every sample's record."""
+    plant, gen, ctl = make_parts(scn)
+    R = scn.params.R
+    ts_ns = scn.ts_ns
+    n = scn.n_steps
+    rec = None
+    for k in range(n + 1):
+        out = plant.output()
+        delta_cmd = scn.steering(out.t)
+        delta = gen.delta
+        r0, r1 = gen.step(delta_cmd)
+        ref0 = reference_angles(r0, R)
+        ref1 = reference_angles(r1, R)
+        cmd = ctl.update(measurement(out), ref0, ref1)
+        applied = plant.step(cmd.v_d, cmd.v_q) if k < n else plant.preview(cmd.v_d, cmd.v_q)
+        rec = StepRecord(k, k * ts_ns, out, delta_cmd, delta, ref0, ref1, cmd, applied)
+        if on_step is not None:
+            on_step(rec)
+    assert rec is not None
+    return RunResult(scn, rec, plant.audit(), plant.saturation_count)

@@ -1,0 +1,29 @@
+# The paper's section-4 scenario (Mecifi et al. 2021), as corrected in ../shared/paper/NOTES.md.
+# Units: SI unless the key says otherwise (steering_deg points are in degrees).
+ts: 0.001                 # s, controller sample period = plant hold interval
+duration: 11.5            # s, simulated time (default: the trajectory's duration)
+trajectory:
+  distance: 17.8          # m
+  duration: 11.5          # s
+  cruise_speed: 2.3       # m/s
+steering:
+  points_deg: [[6.0, 0.0], [7.5, -0.1]]   # REP-103: negative = right turn (left wheel outer)
+  rate_max: 0.5           # rad/s, steering rate limit
+  delta_max: 0.6          # rad
+  omega_n: 20.0           # rad/s, smoother bandwidth
+grade:
+  points: [[4.5, 0.0], [5.5, 0.10]]        # tan(psi): 0 % to 10 % grade
+plant:
+  inertia_scale: 1.0      # scales Je (a and b) in the plant only
+  v_bus_limit: null       # V, inverter |V| limit; null = off
+  substeps: 2             # RK4 sub-steps per ts
+  params: {}              # Table 1 overrides, e.g. {R_s: 2.7}
+  params_file: null       # YAML file of Table 1 overrides (applied before params)
+controller:
+  kind: fsmc              # fsmc | smc
+  k_right: 20.0           # 1/s
+  k_left: 20.0            # 1/s
+  smc_gain: 3.0           # V
+  fuzzy_sigma_max: 2.0    # m/s^2
+  fuzzy_u_max: 6.0        # V
+  accel_filter_tau: 0.0   # s

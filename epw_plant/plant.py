@@ -1,0 +1,108 @@
+"""The plant as a drive sees it: measured outputs at t_k and a step under held voltages.
+
+Used unchanged by the plant node and the offline simulation, so both give the same numbers.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from epw_plant.integrator import EnergyAudit, PlantStepper
+from epw_plant.model import PlantModel, electromagnetic_torque, wheel_torques
+
+
+@dataclass(frozen=True)
+class PlantOutput:
+    """Everything the plant publishes at one sample; pairs are (right, left)."""
+
+    t: float  # s
+    wheel_angle: tuple[float, float]  # α = S / R (rad)
+    wheel_speed: tuple[float, float]  # rad/s
+    wheel_torque: tuple[float, float]  # C_F on the wheel (N*m)
+    rotor_angle: tuple[float, float]  # α / σ (rad)
+    rotor_speed: tuple[float, float]  # Ω (rad/s)
+    cem: tuple[float, float]  # N*m
+    i_d: tuple[float, float]  # A
+    i_q: tuple[float, float]  # A
+    pose: tuple[float, float, float]  # x (m), y (m), heading (rad)
+    speed: float  # v (m/s)
+    yaw_rate: float  # rad/s
+    grade: float  # tan(ψ)
+
+
+@dataclass(frozen=True)
+class AppliedVoltage:
+    """Voltages the inverter applies over the coming period, (right, left)."""
+
+    v_d: tuple[float, float]
+    v_q: tuple[float, float]
+    magnitude: tuple[float, float]
+    saturated: bool
+
+
+class Plant:
+    """Wheelchair plant at sample period ``ts`` (see ``PlantStepper`` for the integrator)."""
+
+    def __init__(
+        self,
+        model: PlantModel,
+        ts: float,
+        substeps: int = 4,
+        v_bus_limit: float | None = None,
+        x0: Sequence[float] | None = None,
+    ) -> None:
+        self.model = model
+        self.stepper = PlantStepper(model, ts, substeps, v_bus_limit, x0)
+        self.saturation_count = 0
+
+    @property
+    def k(self) -> int:
+        """Index of the current sample."""
+        return self.stepper.k
+
+    def output(self) -> PlantOutput:
+        """The measured state at the current sample."""
+        st = self.stepper
+        p = self.model.params
+        x = st.x
+        t = st.t
+        R = p.R
+        sr = p.gear_ratio * R
+        tq = wheel_torques(t, x, self.model)
+        px, py, th = st.pose
+        return PlantOutput(
+            t=t,
+            wheel_angle=(x[0] / R, x[2] / R),
+            wheel_speed=(x[1] / R, x[3] / R),
+            wheel_torque=tq,
+            rotor_angle=(x[0] / sr, x[2] / sr),
+            rotor_speed=(x[1] / sr, x[3] / sr),
+            cem=(
+                electromagnetic_torque(p, x[4], x[6]),
+                electromagnetic_torque(p, x[5], x[7]),
+            ),
+            i_d=(x[4], x[5]),
+            i_q=(x[6], x[7]),
+            pose=(px, py, math.atan2(math.sin(th), math.cos(th))),
+            speed=0.5 * (x[1] + x[3]),
+            yaw_rate=(x[1] - x[3]) / p.L,
+            grade=self.model.grade(t),
+        )
+
+    def step(self, v_d: Sequence[float], v_q: Sequence[float]) -> AppliedVoltage:
+        """Apply the commanded (right, left) voltages over one period and advance."""
+        u, mags, sat = self.stepper.step((v_d[0], v_d[1], v_q[0], v_q[1]))
+        if sat:
+            self.saturation_count += 1
+        return AppliedVoltage((u[0], u[1]), (u[2], u[3]), mags, sat)
+
+    def preview(self, v_d: Sequence[float], v_q: Sequence[float]) -> AppliedVoltage:
+        """The voltages ``step`` would apply, without advancing."""
+        u, mags, sat = self.stepper.apply_limit((v_d[0], v_d[1], v_q[0], v_q[1]))
+        return AppliedVoltage((u[0], u[1]), (u[2], u[3]), mags, sat)
+
+    def audit(self) -> EnergyAudit:
+        """Energy balance since the start."""
+        return self.stepper.audit()
