@@ -137,22 +137,17 @@ class PlantStepper:
         h2 = 0.5 * h
         h6 = h / 6.0
         t0 = self.t
-        y = self.y
-        e = self._energy
-        ny = N_STATE + N_POSE
+        # state + pose + the four audit integrals: one vector, so RK4 treats them alike
+        y = self.y + self._energy
         for j in range(n):
             t = t0 + j * h
             k1 = rates(t, y, u, m)
             k2 = rates(t + h2, [yi + h2 * di for yi, di in zip(y, k1)], u, m)
             k3 = rates(t + h2, [yi + h2 * di for yi, di in zip(y, k2)], u, m)
             k4 = rates(t + h, [yi + h * di for yi, di in zip(y, k3)], u, m)
-            # y has ny entries, so zip stops there; the audit powers follow in k[ny:]
             y = [yi + h6 * (a + 2.0 * (b + c) + d) for yi, a, b, c, d in zip(y, k1, k2, k3, k4)]
-            e = [
-                ei + h6 * (a + 2.0 * (b + c) + d)
-                for ei, a, b, c, d in zip(e, k1[ny:], k2[ny:], k3[ny:], k4[ny:])
-            ]
-        self.y = y
-        self._energy = e
+        ny = N_STATE + N_POSE
+        self.y = y[:ny]
+        self._energy = y[ny:]
         self.k += 1
         return applied

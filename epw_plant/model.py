@@ -25,6 +25,7 @@ from epw_plant.signals import PiecewiseLinear
 N_STATE = 8
 N_POSE = 3  # x (m), y (m), heading θ (rad)
 STATE_NAMES = ("S_r", "dS_r", "S_l", "dS_l", "i_d_r", "i_d_l", "i_q_r", "i_q_l")
+_ZERO_U = (0.0, 0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -72,12 +73,12 @@ class PlantModel:
 def rates(t: float, y: Sequence[float], u: Sequence[float], m: PlantModel) -> tuple[float, ...]:
     """Right-hand side of state + pose, and the powers of the energy audit.
 
-    ``y`` = 8 states + pose (x, y, θ). Returns 11 derivatives then
+    ``y`` = 8 states + pose (x, y, θ) (further entries are ignored). Returns 11 derivatives then
     ``(p_in, p_copper, p_friction, p_gravity)`` in W (gravity: power raised against the slope).
     """
     (R, ia, ib, c, p_sal, p_phi, p_om, R_s, L_d, L_q, iL_d, iL_q, phi_f, t_sin, k_fr, f_g,
      i_track) = m.consts
-    _, v_r, _, v_l, i_dr, i_dl, i_qr, i_ql, _, _, th = y
+    v_r, v_l, i_dr, i_dl, i_qr, i_ql, th = y[1], y[3], y[4], y[5], y[6], y[7], y[10]
     v_dr, v_dl, v_qr, v_ql = u
     grade = m.grade(t)
     sin_psi = grade / math.sqrt(1.0 + grade * grade)
@@ -136,7 +137,7 @@ def magnetic_energy(p: EPWParams, x: Sequence[float]) -> float:
 def wheel_torques(t: float, x: Sequence[float], m: PlantModel) -> tuple[float, float]:
     """Torque the gearbox applies on each wheel, C_F = (Cem - J_a Ω' - f_v Ω)/σ (N*m)."""
     p = m.params
-    d = dynamics(t, x, (0.0, 0.0, 0.0, 0.0), m)  # accelerations do not depend on voltages
+    d = rates(t, (*x[:N_STATE], 0.0, 0.0, 0.0), _ZERO_U, m)  # S'' does not depend on u
     sr = p.gear_ratio * p.R
     out = []
     for speed, accel, i_d, i_q in ((x[1], d[1], x[4], x[6]), (x[3], d[3], x[5], x[7])):

@@ -29,6 +29,7 @@ class StepRecord:
     out: PlantOutput
     delta_cmd: float  # steering command (rad)
     delta: float  # shaped steering angle applied by the differential (rad)
+    delta_rate: float  # its rate (rad/s)
     ref0: Ref  # reference at t_k in wheel angles (rad, rad/s, rad/s²)
     ref1: Ref  # reference at t_k + ts
     cmd: Command
@@ -81,13 +82,15 @@ def run(scn: Scenario, on_step: Callable[[StepRecord], None] | None = None) -> R
     for k in range(n + 1):
         out = plant.output()
         delta_cmd = scn.steering(out.t)
-        delta = gen.delta
+        delta, delta_rate = gen.delta, gen.delta_rate
         r0, r1 = gen.step(delta_cmd)
         ref0 = reference_angles(r0, R)
         ref1 = reference_angles(r1, R)
         cmd = ctl.update(measurement(out), ref0, ref1)
         applied = plant.step(cmd.v_d, cmd.v_q) if k < n else plant.preview(cmd.v_d, cmd.v_q)
-        rec = StepRecord(k, k * ts_ns, out, delta_cmd, delta, ref0, ref1, cmd, applied)
+        rec = StepRecord(
+            k, k * ts_ns, out, delta_cmd, delta, delta_rate, ref0, ref1, cmd, applied
+        )
         if on_step is not None:
             on_step(rec)
     assert rec is not None

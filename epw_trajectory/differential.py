@@ -79,6 +79,11 @@ class ReferenceGenerator:
         """Applied (shaped) steering angle at sample k (rad)."""
         return self.shaper.delta
 
+    @property
+    def delta_rate(self) -> float:
+        """Rate of the applied steering angle at sample k (rad/s)."""
+        return self.shaper.rate
+
     def step(self, delta_cmd: float) -> tuple[WheelReference, WheelReference]:
         """Take the steering command of sample k; return the references at k and k+1."""
         sh = self.shaper

@@ -1,0 +1,292 @@
+"""The topic contract: the single source of truth for every topic of the EPW SIL suite.
+
+Each topic has one frozen :class:`TopicSpec` (name, ROS type, message class, QoS, meaning).
+Nodes, the offline simulation, the bag writer and the recorder all take names, types and QoS
+from here.  Units are SI; angles in rad; REP-103 axes (x forward, y left, z up, positive yaw
+turns left); REP-105 frames ``odom`` -> ``base_link``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from geometry_msgs.msg import TwistStamped, Vector3Stamped
+from nav_msgs.msg import Odometry
+from rclpy.duration import Duration
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    LivelinessPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+)
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+from trajectory_msgs.msg import JointTrajectory
+
+from . import msgdefs
+from .errors import ContractError
+
+# --- joint names and frames -------------------------------------------------------------
+RIGHT_WHEEL = "right_wheel"
+LEFT_WHEEL = "left_wheel"
+RIGHT_MOTOR = "right_motor"
+LEFT_MOTOR = "left_motor"
+WHEEL_JOINTS: tuple[str, str] = (RIGHT_WHEEL, LEFT_WHEEL)
+MOTOR_JOINTS: tuple[str, str] = (RIGHT_MOTOR, LEFT_MOTOR)
+ODOM_FRAME = "odom"
+BASE_FRAME = "base_link"
+
+# --- topic names ------------------------------------------------------------------------
+CLOCK = "/clock"
+WHEEL_STATES = "/epw/wheel_states"
+MOTOR_STATES = "/epw/motor_states"
+RIGHT_MOTOR_CURRENT = "/epw/right_motor/current"
+LEFT_MOTOR_CURRENT = "/epw/left_motor/current"
+RIGHT_MOTOR_VOLTAGE = "/epw/right_motor/voltage"
+LEFT_MOTOR_VOLTAGE = "/epw/left_motor/voltage"
+RIGHT_MOTOR_CMD_VOLTAGE = "/epw/right_motor/cmd_voltage"
+LEFT_MOTOR_CMD_VOLTAGE = "/epw/left_motor/cmd_voltage"
+WHEEL_REFERENCE = "/epw/wheel_reference"
+STEERING_ANGLE = "/epw/steering_angle"
+ODOM = "/epw/odom"
+CMD_VEL = "/epw/cmd_vel"
+SLIDING_SURFACE = "/epw/sliding_surface"
+GRADE = "/epw/grade"
+
+DATA_DEPTH = 1000
+"""KEEP_LAST depth of every topic: 1 s of samples at 1 kHz, so a recorder loses nothing."""
+
+# rmw's RMW_DURATION_INFINITE as rosbag2 stores it ({sec, nsec} of INT64_MAX ns).
+INFINITE_NS = 2**63 - 1
+_INFINITE = {"sec": INFINITE_NS // 10**9, "nsec": INFINITE_NS % 10**9}
+
+
+@dataclass(frozen=True)
+class TopicSpec:
+    """One topic of the contract.
+
+    ``qos`` builds a fresh :class:`rclpy.qos.QoSProfile` on every access (profiles are
+    mutable, the spec is not).
+    """
+
+    name: str
+    type_name: str
+    msg_class: type
+    meaning: str
+    depth: int = DATA_DEPTH
+    reliability: str = "reliable"
+    durability: str = "volatile"
+
+    @property
+    def qos(self) -> QoSProfile:
+        """The publishers' and subscribers' QoS profile."""
+        return QoSProfile(
+            history=HistoryPolicy.KEEP_LAST,
+            depth=self.depth,
+            reliability=ReliabilityPolicy[self.reliability.upper()],
+            durability=DurabilityPolicy[self.durability.upper()],
+        )
+
+    @property
+    def offered_qos_profiles(self) -> list[dict[str, Any]]:
+        """The QoS in rosbag2's ``offered_qos_profiles`` form (see :func:`offered_qos_profiles`)."""
+        return offered_qos_profiles(self.qos)
+
+    @property
+    def type_hash(self) -> str:
+        """RIHS01 hash of the message type from the installed type description."""
+        return msgdefs.type_hash(self.type_name)
+
+
+def _spec(name: str, type_name: str, msg_class: type, meaning: str) -> TopicSpec:
+    return TopicSpec(name=name, type_name=type_name, msg_class=msg_class, meaning=meaning)
+
+
+_V3S = "geometry_msgs/msg/Vector3Stamped"
+TOPICS: dict[str, TopicSpec] = {
+    s.name: s
+    for s in (
+        _spec(CLOCK, "rosgraph_msgs/msg/Clock", Clock, "simulation time, published by the plant"),
+        _spec(
+            WHEEL_STATES, "sensor_msgs/msg/JointState", JointState,
+            "names right_wheel, left_wheel; position = wheel angle alpha (rad), "
+            "velocity (rad/s), effort = torque on the wheel (N*m)",
+        ),
+        _spec(
+            MOTOR_STATES, "sensor_msgs/msg/JointState", JointState,
+            "names right_motor, left_motor; position = rotor angle (rad), "
+            "velocity = Omega (rad/s), effort = Cem (N*m)",
+        ),
+        _spec(RIGHT_MOTOR_CURRENT, _V3S, Vector3Stamped, "right motor x = Id, y = Iq (A)"),
+        _spec(LEFT_MOTOR_CURRENT, _V3S, Vector3Stamped, "left motor x = Id, y = Iq (A)"),
+        _spec(
+            RIGHT_MOTOR_VOLTAGE, _V3S, Vector3Stamped,
+            "right motor applied x = Vd, y = Vq, z = |V| (V)",
+        ),
+        _spec(
+            LEFT_MOTOR_VOLTAGE, _V3S, Vector3Stamped,
+            "left motor applied x = Vd, y = Vq, z = |V| (V)",
+        ),
+        _spec(
+            RIGHT_MOTOR_CMD_VOLTAGE, _V3S, Vector3Stamped,
+            "right motor commanded x = Vd, y = Vq (V)",
+        ),
+        _spec(
+            LEFT_MOTOR_CMD_VOLTAGE, _V3S, Vector3Stamped,
+            "left motor commanded x = Vd, y = Vq (V)",
+        ),
+        _spec(
+            WHEEL_REFERENCE, "trajectory_msgs/msg/JointTrajectory", JointTrajectory,
+            "joints right_wheel, left_wheel; point 0 (time_from_start 0): positions (rad), "
+            "velocities (rad/s), accelerations (rad/s^2) of the reference at the header stamp; "
+            "point 1 (time_from_start = Ts): the same one sample period ahead",
+        ),
+        _spec(
+            STEERING_ANGLE, "std_msgs/msg/Float64", Float64,
+            "steering angle delta (rad), positive turns left (REP-103)",
+        ),
+        _spec(
+            ODOM, "nav_msgs/msg/Odometry", Odometry,
+            "odom -> base_link; pose x, y (m), yaw (quaternion); twist linear.x = v (m/s), "
+            "angular.z = yaw rate (rad/s)",
+        ),
+        _spec(
+            CMD_VEL, "geometry_msgs/msg/TwistStamped", TwistStamped,
+            "free-driving command: linear.x (m/s), angular.z (rad/s)",
+        ),
+        _spec(
+            SLIDING_SURFACE, _V3S, Vector3Stamped,
+            "x = sigma right, y = sigma left (m/s^2), z = unused 0",
+        ),
+        _spec(
+            GRADE, "std_msgs/msg/Float64", Float64,
+            "road grade tan(psi) (dimensionless, 0.1 = 10 %), published by the plant",
+        ),
+    )
+}
+
+
+def topic(name: str) -> TopicSpec:
+    """The spec of topic ``name``; ContractError if it is not part of the contract."""
+    try:
+        return TOPICS[name]
+    except KeyError:
+        known = sorted(TOPICS)
+        raise ContractError("topic", name, f"not a contract topic (known: {known})") from None
+
+
+# --- QoS in rosbag2's representation ----------------------------------------------------
+def _duration(d: Duration | int, infinite_if_zero: bool) -> dict[str, int]:
+    ns = d if isinstance(d, int) else d.nanoseconds
+    if ns == 0 and infinite_if_zero or ns >= INFINITE_NS:
+        return dict(_INFINITE)
+    return {"sec": ns // 10**9, "nsec": ns % 10**9}
+
+
+def _policy_name(policy: object, default: str) -> str:
+    name = getattr(policy, "name", None) or str(policy)
+    name = name.lower()
+    return default if name == "system_default" else name
+
+
+def offered_qos_profiles(
+    qos: QoSProfile | Iterable[QoSProfile] | Sequence[Mapping[str, Any]],
+) -> list[dict[str, Any]]:
+    """``offered_qos_profiles`` as rosbag2 Jazzy writes it (metadata v9): a list of maps with
+    ``history, depth, reliability, durability, deadline{sec,nsec}, lifespan,
+    liveliness, liveliness_lease_duration, avoid_ros_namespace_conventions``; policies as
+    lower-case names (``keep_last``, ``reliable``, ``volatile``, ``automatic``).
+
+    Policies and durations left at their defaults are written the way rmw reports an offered
+    profile to the recorder: durations 0 ("default") as infinite ({9223372036, 854775807}),
+    liveliness ``automatic``.  Maps (already in bag form) are validated and passed through.
+    """
+    if isinstance(qos, QoSProfile):
+        items: list[Any] = [qos]
+    else:
+        items = list(qos)
+    out: list[dict[str, Any]] = []
+    for q in items:
+        if isinstance(q, Mapping):
+            out.append(_validated_profile(q))
+            continue
+        if not isinstance(q, QoSProfile):
+            raise ContractError("qos_profiles", q, "must be QoSProfile or rosbag2 profile maps")
+        out.append({
+            "history": _policy_name(q.history, "keep_last"),
+            "depth": int(q.depth),
+            "reliability": _policy_name(q.reliability, "reliable"),
+            "durability": _policy_name(q.durability, "volatile"),
+            "deadline": _duration(q.deadline, True),
+            "lifespan": _duration(q.lifespan, True),
+            "liveliness": _policy_name(q.liveliness, "automatic"),
+            "liveliness_lease_duration": _duration(q.liveliness_lease_duration, True),
+            "avoid_ros_namespace_conventions": bool(q.avoid_ros_namespace_conventions),
+        })
+    return out
+
+
+_PROFILE_KEYS = (
+    "history", "depth", "reliability", "durability", "deadline", "lifespan", "liveliness",
+    "liveliness_lease_duration", "avoid_ros_namespace_conventions",
+)
+# Integer policy values of metadata versions < 9 (rmw enum order).
+_OLD_ENUMS = {
+    "history": ("system_default", "keep_last", "keep_all", "unknown"),
+    "reliability": ("system_default", "reliable", "best_effort", "unknown", "best_available"),
+    "durability": ("system_default", "transient_local", "volatile", "unknown", "best_available"),
+    "liveliness": (
+        "system_default", "automatic", "manual_by_node", "manual_by_topic", "unknown",
+        "best_available",
+    ),
+}
+
+
+def _validated_profile(q: Mapping[str, Any]) -> dict[str, Any]:
+    missing = [k for k in _PROFILE_KEYS if k not in q]
+    if missing:
+        raise ContractError("qos_profiles", dict(q), f"profile map lacks keys {missing}")
+    return normalize_profile(q)
+
+
+def normalize_profile(q: Mapping[str, Any]) -> dict[str, Any]:
+    """A profile map from any metadata version with policies as v9 names (ints of v4..v8
+    mapped by rmw's enum order); unknown keys are kept."""
+    out = dict(q)
+    for key, names in _OLD_ENUMS.items():
+        v = out.get(key)
+        if isinstance(v, int) and not isinstance(v, bool):
+            out[key] = names[v] if 0 <= v < len(names) else "unknown"
+    return out
+
+
+def qos_from_profile(q: Mapping[str, Any]) -> QoSProfile:
+    """An rclpy QoSProfile from one rosbag2 profile map (e.g. to replay a recorded topic)."""
+    p = normalize_profile(q)
+
+    def dur(key: str) -> Duration:
+        d = p.get(key) or {}
+        ns = int(d.get("sec", 0)) * 10**9 + int(d.get("nsec", 0))
+        return Duration(nanoseconds=0 if ns >= INFINITE_NS else ns)
+
+    def pol(enum: Any, key: str, default: str) -> Any:
+        name = str(p.get(key, default)).upper()
+        return enum[name] if name in enum.__members__ and name != "UNKNOWN" else enum[default]
+
+    history = pol(HistoryPolicy, "history", "KEEP_LAST")
+    depth = int(p.get("depth", 0)) or DATA_DEPTH
+    return QoSProfile(
+        history=history,
+        depth=depth,
+        reliability=pol(ReliabilityPolicy, "reliability", "RELIABLE"),
+        durability=pol(DurabilityPolicy, "durability", "VOLATILE"),
+        deadline=dur("deadline"),
+        lifespan=dur("lifespan"),
+        liveliness=pol(LivelinessPolicy, "liveliness", "AUTOMATIC"),
+        liveliness_lease_duration=dur("liveliness_lease_duration"),
+        avoid_ros_namespace_conventions=bool(p.get("avoid_ros_namespace_conventions", False)),
+    )

@@ -1,0 +1,622 @@
+"""Plain values <-> contract messages, validated at the edge.
+
+Encoders take floats (SI units, see :mod:`epw_msgs_py.contract`) and a simulation time
+``stamp_ns`` in integer nanoseconds (``sec = stamp_ns // 10**9``, ``nanosec = stamp_ns %
+10**9``) and return a message; decoders return plain tuples, right before left, ordered by
+joint *name*.  A value that breaks the contract raises :class:`ContractError` naming the field,
+the value and the rule.
+
+Messages are built by filling the generated classes' slots directly (the generated
+``__init__`` builds and discards default sub-messages, which costs more than serializing);
+``_FAST`` is False, and the ordinary constructors are used, if a class's slots are not the ones
+expected here.
+"""
+
+from __future__ import annotations
+
+import array
+import importlib
+import math
+from collections.abc import Sequence
+from functools import cache
+from typing import Any
+
+import numpy as np
+from builtin_interfaces.msg import Duration, Time
+from geometry_msgs.msg import (
+    Point,
+    Pose,
+    PoseWithCovariance,
+    Quaternion,
+    Twist,
+    TwistStamped,
+    TwistWithCovariance,
+    Vector3,
+    Vector3Stamped,
+)
+from nav_msgs.msg import Odometry
+from rclpy.serialization import deserialize_message, serialize_message
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, Header
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from .contract import BASE_FRAME, MOTOR_JOINTS, ODOM_FRAME, WHEEL_JOINTS
+from .errors import ContractError, DefinitionError
+from .msgdefs import split_type_name
+
+__all__ = [
+    "clock", "joint_state", "wheel_states", "motor_states", "vector3_stamped",
+    "wheel_reference", "float64", "odometry", "twist_stamped",
+    "from_clock", "from_joint_state", "from_wheel_states", "from_motor_states",
+    "from_vector3_stamped", "from_wheel_reference", "from_float64", "from_float64_steering",
+    "from_odometry", "from_twist_stamped", "stamp_ns_of",
+    "serialize", "deserialize", "message_class",
+]
+
+NS_PER_S = 1_000_000_000
+MAX_STAMP_NS = (2**31 - 1) * NS_PER_S + NS_PER_S - 1
+"""Largest stamp a builtin_interfaces/Time (int32 sec) holds."""
+
+Pair = tuple[float, float]
+
+# --- message construction ---------------------------------------------------------------
+_EXPECTED_SLOTS: dict[type, tuple[str, ...]] = {
+    Time: ("sec", "nanosec"),
+    Duration: ("sec", "nanosec"),
+    Header: ("stamp", "frame_id"),
+    Clock: ("clock",),
+    JointState: ("header", "name", "position", "velocity", "effort"),
+    Vector3: ("x", "y", "z"),
+    Vector3Stamped: ("header", "vector"),
+    JointTrajectoryPoint: (
+        "positions", "velocities", "accelerations", "effort", "time_from_start",
+    ),
+    JointTrajectory: ("header", "joint_names", "points"),
+    Float64: ("data",),
+    Point: ("x", "y", "z"),
+    Quaternion: ("x", "y", "z", "w"),
+    Pose: ("position", "orientation"),
+    PoseWithCovariance: ("pose", "covariance"),
+    Twist: ("linear", "angular"),
+    TwistWithCovariance: ("twist", "covariance"),
+    Odometry: ("header", "child_frame_id", "pose", "twist"),
+    TwistStamped: ("header", "twist"),
+}
+
+
+def _slots_match(cls: type, fields: tuple[str, ...]) -> bool:
+    return (
+        tuple(cls.__slots__) == tuple("_" + f for f in fields) + ("_check_fields",)
+        and tuple(cls.get_fields_and_field_types()) == fields
+    )
+
+
+_FAST = all(_slots_match(c, f) for c, f in _EXPECTED_SLOTS.items())
+_new = object.__new__
+
+
+def _d(values: Sequence[float]) -> array.array:
+    return array.array("d", values)
+
+
+class _Fast:
+    """Builders that fill slots directly (no default sub-messages, no field checks)."""
+
+    @staticmethod
+    def time(sec: int, nanosec: int) -> Time:
+        t = _new(Time)
+        t._sec = sec
+        t._nanosec = nanosec
+        t._check_fields = False
+        return t
+
+    @staticmethod
+    def duration(sec: int, nanosec: int) -> Duration:
+        t = _new(Duration)
+        t._sec = sec
+        t._nanosec = nanosec
+        t._check_fields = False
+        return t
+
+    @staticmethod
+    def header(sec: int, nanosec: int, frame_id: str) -> Header:
+        h = _new(Header)
+        h._stamp = _Fast.time(sec, nanosec)
+        h._frame_id = frame_id
+        h._check_fields = False
+        return h
+
+    @staticmethod
+    def clock(sec: int, nanosec: int) -> Clock:
+        m = _new(Clock)
+        m._clock = _Fast.time(sec, nanosec)
+        m._check_fields = False
+        return m
+
+    @staticmethod
+    def joint_state(header: Header, names: list[str], p: Sequence[float],
+                    v: Sequence[float], e: Sequence[float]) -> JointState:
+        m = _new(JointState)
+        m._header = header
+        m._name = names
+        m._position = _d(p)
+        m._velocity = _d(v)
+        m._effort = _d(e)
+        m._check_fields = False
+        return m
+
+    @staticmethod
+    def vector3(x: float, y: float, z: float) -> Vector3:
+        m = _new(Vector3)
+        m._x = x
+        m._y = y
+        m._z = z
+        m._check_fields = False
+        return m
+
+    @staticmethod
+    def vector3_stamped(header: Header, vector: Vector3) -> Vector3Stamped:
+        m = _new(Vector3Stamped)
+        m._header = header
+        m._vector = vector
+        m._check_fields = False
+        return m
+
+    @staticmethod
+    def trajectory_point(p: Sequence[float], v: Sequence[float], a: Sequence[float],
+                         t: Duration) -> JointTrajectoryPoint:
+        m = _new(JointTrajectoryPoint)
+        m._positions = _d(p)
+        m._velocities = _d(v)
+        m._accelerations = _d(a)
+        m._effort = _d(())
+        m._time_from_start = t
+        m._check_fields = False
+        return m
+
+    @staticmethod
+    def joint_trajectory(header: Header, names: list[str],
+                         points: list[JointTrajectoryPoint]) -> JointTrajectory:
+        m = _new(JointTrajectory)
+        m._header = header
+        m._joint_names = names
+        m._points = points
+        m._check_fields = False
+        return m
+
+    @staticmethod
+    def float64(value: float) -> Float64:
+        m = _new(Float64)
+        m._data = value
+        m._check_fields = False
+        return m
+
+    @staticmethod
+    def odometry(header: Header, child: str, x: float, y: float, qz: float, qw: float,
+                 v: float, yaw_rate: float) -> Odometry:
+        pt = _new(Point)
+        pt._x, pt._y, pt._z, pt._check_fields = x, y, 0.0, False
+        q = _new(Quaternion)
+        q._x, q._y, q._z, q._w, q._check_fields = 0.0, 0.0, qz, qw, False
+        pose = _new(Pose)
+        pose._position, pose._orientation, pose._check_fields = pt, q, False
+        pwc = _new(PoseWithCovariance)
+        pwc._pose, pwc._covariance, pwc._check_fields = pose, np.zeros(36), False
+        tw = _Fast.twist(v, yaw_rate)
+        twc = _new(TwistWithCovariance)
+        twc._twist, twc._covariance, twc._check_fields = tw, np.zeros(36), False
+        m = _new(Odometry)
+        m._header, m._child_frame_id, m._pose, m._twist = header, child, pwc, twc
+        m._check_fields = False
+        return m
+
+    @staticmethod
+    def twist(v: float, yaw_rate: float) -> Twist:
+        tw = _new(Twist)
+        tw._linear = _Fast.vector3(v, 0.0, 0.0)
+        tw._angular = _Fast.vector3(0.0, 0.0, yaw_rate)
+        tw._check_fields = False
+        return tw
+
+    @staticmethod
+    def twist_stamped(header: Header, twist: Twist) -> TwistStamped:
+        m = _new(TwistStamped)
+        m._header = header
+        m._twist = twist
+        m._check_fields = False
+        return m
+
+
+class _Plain:
+    """The same builders through the generated constructors (reference and fallback)."""
+
+    @staticmethod
+    def time(sec: int, nanosec: int) -> Time:
+        return Time(sec=sec, nanosec=nanosec)
+
+    @staticmethod
+    def duration(sec: int, nanosec: int) -> Duration:
+        return Duration(sec=sec, nanosec=nanosec)
+
+    @staticmethod
+    def header(sec: int, nanosec: int, frame_id: str) -> Header:
+        return Header(stamp=Time(sec=sec, nanosec=nanosec), frame_id=frame_id)
+
+    @staticmethod
+    def clock(sec: int, nanosec: int) -> Clock:
+        return Clock(clock=Time(sec=sec, nanosec=nanosec))
+
+    @staticmethod
+    def joint_state(header: Header, names: list[str], p: Sequence[float],
+                    v: Sequence[float], e: Sequence[float]) -> JointState:
+        return JointState(header=header, name=names, position=p, velocity=v, effort=e)
+
+    @staticmethod
+    def vector3(x: float, y: float, z: float) -> Vector3:
+        return Vector3(x=x, y=y, z=z)
+
+    @staticmethod
+    def vector3_stamped(header: Header, vector: Vector3) -> Vector3Stamped:
+        return Vector3Stamped(header=header, vector=vector)
+
+    @staticmethod
+    def trajectory_point(p: Sequence[float], v: Sequence[float], a: Sequence[float],
+                         t: Duration) -> JointTrajectoryPoint:
+        return JointTrajectoryPoint(
+            positions=p, velocities=v, accelerations=a, time_from_start=t
+        )
+
+    @staticmethod
+    def joint_trajectory(header: Header, names: list[str],
+                         points: list[JointTrajectoryPoint]) -> JointTrajectory:
+        return JointTrajectory(header=header, joint_names=names, points=points)
+
+    @staticmethod
+    def float64(value: float) -> Float64:
+        return Float64(data=value)
+
+    @staticmethod
+    def odometry(header: Header, child: str, x: float, y: float, qz: float, qw: float,
+                 v: float, yaw_rate: float) -> Odometry:
+        pose = Pose(position=Point(x=x, y=y, z=0.0), orientation=Quaternion(z=qz, w=qw))
+        return Odometry(
+            header=header, child_frame_id=child,
+            pose=PoseWithCovariance(pose=pose),
+            twist=TwistWithCovariance(twist=_Plain.twist(v, yaw_rate)),
+        )
+
+    @staticmethod
+    def twist(v: float, yaw_rate: float) -> Twist:
+        return Twist(linear=Vector3(x=v), angular=Vector3(z=yaw_rate))
+
+    @staticmethod
+    def twist_stamped(header: Header, twist: Twist) -> TwistStamped:
+        return TwistStamped(header=header, twist=twist)
+
+
+_B: Any = _Fast if _FAST else _Plain
+
+# --- validation -------------------------------------------------------------------------
+
+
+_INT_TYPES = (int, np.integer)
+
+
+def _stamp(stamp_ns: int, field: str = "stamp_ns") -> tuple[int, int]:
+    if type(stamp_ns) is int and 0 <= stamp_ns <= MAX_STAMP_NS:
+        return divmod(stamp_ns, NS_PER_S)
+    if isinstance(stamp_ns, bool) or not isinstance(stamp_ns, _INT_TYPES):
+        raise ContractError(field, stamp_ns, "must be an integer number of nanoseconds")
+    ns = int(stamp_ns)
+    if not 0 <= ns <= MAX_STAMP_NS:
+        raise ContractError(field, stamp_ns, f"must be in [0, {MAX_STAMP_NS}] ns")
+    return divmod(ns, NS_PER_S)
+
+
+def _float(value: float, field: str) -> float:
+    if type(value) is float and value - value == 0.0:
+        return value
+    try:
+        f = float(value)
+    except (TypeError, ValueError) as err:
+        raise ContractError(field, value, "must be a real number") from err
+    if f - f != 0.0:
+        raise ContractError(field, value, "must be finite (no NaN or inf)")
+    return f
+
+
+def _pair_in(values: Pair, field: str) -> list[float]:
+    try:
+        a, b = values
+    except (TypeError, ValueError) as err:
+        raise ContractError(field, values, "must be a (right, left) pair of 2 floats") from err
+    if type(a) is not float or type(b) is not float or a - a + (b - b) != 0.0:
+        a, b = _float(a, f"{field}[0]"), _float(b, f"{field}[1]")
+    return [a, b]
+
+
+def _floats(values: Sequence[float], n: int, field: str) -> list[float]:
+    try:
+        k = len(values)
+    except TypeError as err:
+        raise ContractError(field, values, f"must be a sequence of {n} floats") from err
+    if k != n:
+        raise ContractError(field, values, f"must have exactly {n} values, has {k}")
+    try:
+        out = [float(v) for v in values]
+    except (TypeError, ValueError) as err:
+        raise ContractError(field, values, "must contain real numbers") from err
+    s = sum(out)
+    if s - s != 0.0:  # some value is NaN or inf (or the sum overflowed)
+        for i, v in enumerate(out):
+            if v - v != 0.0:
+                raise ContractError(f"{field}[{i}]", v, "must be finite (no NaN or inf)")
+    return out
+
+
+def _names(names: Sequence[str], field: str) -> list[str]:
+    if isinstance(names, str) or not all(isinstance(n, str) for n in names):
+        raise ContractError(field, names, "must be a sequence of joint-name strings")
+    out = list(names)
+    if len(set(out)) != len(out):
+        raise ContractError(field, names, "joint names must be unique")
+    return out
+
+
+# --- encoders ---------------------------------------------------------------------------
+
+
+def clock(stamp_ns: int) -> Clock:
+    """rosgraph_msgs/Clock at simulation time ``stamp_ns`` (ns)."""
+    return _B.clock(*_stamp(stamp_ns))
+
+
+def joint_state(
+    stamp_ns: int,
+    names: Sequence[str],
+    position: Sequence[float],
+    velocity: Sequence[float],
+    effort: Sequence[float],
+) -> JointState:
+    """sensor_msgs/JointState; every array has one value per name (rad, rad/s, N*m)."""
+    sec, nsec = _stamp(stamp_ns)
+    nm = _names(names, "name")
+    n = len(nm)
+    return _B.joint_state(
+        _B.header(sec, nsec, ""), nm,
+        _floats(position, n, "position"),
+        _floats(velocity, n, "velocity"),
+        _floats(effort, n, "effort"),
+    )
+
+
+def _pair_state(
+    stamp_ns: int, joints: tuple[str, str], position: Pair, velocity: Pair, effort: Pair
+) -> JointState:
+    sec, nsec = _stamp(stamp_ns)
+    return _B.joint_state(
+        _B.header(sec, nsec, ""), list(joints),
+        _pair_in(position, "position"), _pair_in(velocity, "velocity"),
+        _pair_in(effort, "effort"),
+    )
+
+
+def wheel_states(stamp_ns: int, position: Pair, velocity: Pair, effort: Pair) -> JointState:
+    """``/epw/wheel_states``: (right, left) wheel angle (rad), rate (rad/s), torque (N*m)."""
+    return _pair_state(stamp_ns, WHEEL_JOINTS, position, velocity, effort)
+
+
+def motor_states(stamp_ns: int, position: Pair, velocity: Pair, effort: Pair) -> JointState:
+    """``/epw/motor_states``: (right, left) rotor angle (rad), Omega (rad/s), Cem (N*m)."""
+    return _pair_state(stamp_ns, MOTOR_JOINTS, position, velocity, effort)
+
+
+def vector3_stamped(
+    stamp_ns: int, x: float, y: float, z: float = 0.0, frame_id: str = ""
+) -> Vector3Stamped:
+    """geometry_msgs/Vector3Stamped (currents in A, voltages in V, sigma in m/s^2)."""
+    sec, nsec = _stamp(stamp_ns)
+    return _B.vector3_stamped(
+        _B.header(sec, nsec, str(frame_id)),
+        _B.vector3(_float(x, "x"), _float(y, "y"), _float(z, "z")),
+    )
+
+
+def wheel_reference(
+    stamp_ns: int, dt_ns: int, p0: Pair, v0: Pair, a0: Pair, p1: Pair, v1: Pair, a1: Pair
+) -> JointTrajectory:
+    """``/epw/wheel_reference``: the (right, left) reference at ``stamp_ns`` (point 0,
+    time_from_start 0) and one sample period ``dt_ns`` later (point 1); positions (rad),
+    velocities (rad/s), accelerations (rad/s^2)."""
+    sec, nsec = _stamp(stamp_ns)
+    dsec, dnsec = _stamp(dt_ns, "dt_ns")
+    if dsec == 0 and dnsec == 0:
+        raise ContractError("dt_ns", dt_ns, "must be a positive number of nanoseconds")
+    return _B.joint_trajectory(
+        _B.header(sec, nsec, ""),
+        list(WHEEL_JOINTS),
+        [
+            _B.trajectory_point(
+                _pair_in(p0, "p0"), _pair_in(v0, "v0"), _pair_in(a0, "a0"),
+                _B.duration(0, 0),
+            ),
+            _B.trajectory_point(
+                _pair_in(p1, "p1"), _pair_in(v1, "v1"), _pair_in(a1, "a1"),
+                _B.duration(dsec, dnsec),
+            ),
+        ],
+    )
+
+
+def float64(value: float) -> Float64:
+    """std_msgs/Float64 (steering angle delta in rad, grade tan(psi))."""
+    return _B.float64(_float(value, "data"))
+
+
+def odometry(
+    stamp_ns: int, x: float, y: float, yaw: float, v: float, yaw_rate: float
+) -> Odometry:
+    """nav_msgs/Odometry odom -> base_link: position x, y (m), yaw (rad) as a quaternion
+    about z, twist linear.x = v (m/s), angular.z = yaw rate (rad/s); covariances zero."""
+    sec, nsec = _stamp(stamp_ns)
+    half = 0.5 * _float(yaw, "yaw")
+    return _B.odometry(
+        _B.header(sec, nsec, ODOM_FRAME), BASE_FRAME,
+        _float(x, "x"), _float(y, "y"), math.sin(half), math.cos(half),
+        _float(v, "v"), _float(yaw_rate, "yaw_rate"),
+    )
+
+
+def twist_stamped(stamp_ns: int, v: float, yaw_rate: float) -> TwistStamped:
+    """geometry_msgs/TwistStamped in base_link: linear.x = v (m/s), angular.z (rad/s)."""
+    sec, nsec = _stamp(stamp_ns)
+    return _B.twist_stamped(
+        _B.header(sec, nsec, BASE_FRAME),
+        _B.twist(_float(v, "linear.x"), _float(yaw_rate, "angular.z")),
+    )
+
+
+# --- decoders ---------------------------------------------------------------------------
+
+
+def _time_ns(t: Any) -> int:
+    return t.sec * NS_PER_S + t.nanosec
+
+
+def stamp_ns_of(msg: Any) -> int:
+    """Stamp (ns) of a message with a ``header``, or the time of a rosgraph_msgs/Clock."""
+    if isinstance(msg, Clock):
+        return _time_ns(msg.clock)
+    try:
+        return _time_ns(msg.header.stamp)
+    except AttributeError:
+        raise ContractError("header", type(msg).__name__, "message has no header stamp") from None
+
+
+def from_clock(msg: Clock) -> int:
+    """Simulation time (ns) of a /clock message."""
+    return _time_ns(msg.clock)
+
+
+def _order(names: Sequence[str], expected: tuple[str, str], field: str) -> tuple[int, int]:
+    if len(names) == 2:
+        if names[0] == expected[0] and names[1] == expected[1]:
+            return 0, 1
+        if names[0] == expected[1] and names[1] == expected[0]:
+            return 1, 0
+    raise ContractError(field, list(names), f"joint names must be {list(expected)} (any order)")
+
+
+def _pair(values: Sequence[float], order: tuple[int, int], field: str) -> Pair:
+    if len(values) != 2:
+        raise ContractError(field, list(values), f"must have 2 values, has {len(values)}")
+    a, b = float(values[order[0]]), float(values[order[1]])
+    if a - a != 0.0 or b - b != 0.0:
+        raise ContractError(field, [a, b], "must be finite (no NaN or inf)")
+    return a, b
+
+
+def from_joint_state(
+    msg: JointState, joints: tuple[str, str] = WHEEL_JOINTS
+) -> tuple[int, Pair, Pair, Pair]:
+    """``(stamp_ns, position, velocity, effort)``, each ``(right, left)`` by joint name."""
+    order = _order(msg.name, joints, "name")
+    return (
+        stamp_ns_of(msg),
+        _pair(msg.position, order, "position"),
+        _pair(msg.velocity, order, "velocity"),
+        _pair(msg.effort, order, "effort"),
+    )
+
+
+def from_wheel_states(msg: JointState) -> tuple[int, Pair, Pair, Pair]:
+    """``/epw/wheel_states`` -> ``(stamp_ns, (alpha_r, alpha_l), (w_r, w_l), (T_r, T_l))``."""
+    return from_joint_state(msg, WHEEL_JOINTS)
+
+
+def from_motor_states(msg: JointState) -> tuple[int, Pair, Pair, Pair]:
+    """``/epw/motor_states`` -> ``(stamp_ns, rotor angles, Omegas, Cems)`` (right, left)."""
+    return from_joint_state(msg, MOTOR_JOINTS)
+
+
+def from_vector3_stamped(msg: Vector3Stamped) -> tuple[int, float, float, float]:
+    """``(stamp_ns, x, y, z)``."""
+    v = msg.vector
+    return stamp_ns_of(msg), _float(v.x, "vector.x"), _float(v.y, "vector.y"), _float(
+        v.z, "vector.z"
+    )
+
+
+def from_wheel_reference(
+    msg: JointTrajectory,
+) -> tuple[int, int, Pair, Pair, Pair, Pair, Pair, Pair]:
+    """``/epw/wheel_reference`` -> ``(stamp_ns, dt_ns, p0, v0, a0, p1, v1, a1)``, pairs
+    (right, left); ``dt_ns`` = time_from_start of point 1 minus that of point 0."""
+    order = _order(msg.joint_names, WHEEL_JOINTS, "joint_names")
+    pts = msg.points
+    if len(pts) != 2:
+        raise ContractError("points", len(pts), "must hold exactly 2 points (now, now + Ts)")
+    t0, t1 = _time_ns(pts[0].time_from_start), _time_ns(pts[1].time_from_start)
+    if t1 <= t0:
+        raise ContractError(
+            "points[1].time_from_start", t1, f"must be later than point 0 ({t0} ns)"
+        )
+    out: list[Pair] = []
+    for i, pt in enumerate(pts):
+        out.append(_pair(pt.positions, order, f"points[{i}].positions"))
+        out.append(_pair(pt.velocities, order, f"points[{i}].velocities"))
+        out.append(_pair(pt.accelerations, order, f"points[{i}].accelerations"))
+    return (stamp_ns_of(msg), t1 - t0, *out)  # type: ignore[return-value]
+
+
+def from_float64(msg: Float64, field: str = "data") -> float:
+    """The finite value of a std_msgs/Float64."""
+    return _float(msg.data, field)
+
+
+def from_float64_steering(msg: Float64) -> float:
+    """``/epw/steering_angle`` -> delta (rad), positive left."""
+    return from_float64(msg, "steering_angle")
+
+
+def from_twist_stamped(msg: TwistStamped) -> tuple[int, float, float]:
+    """``/epw/cmd_vel`` -> ``(stamp_ns, v (m/s), yaw_rate (rad/s))``."""
+    tw = msg.twist
+    return (
+        stamp_ns_of(msg),
+        _float(tw.linear.x, "twist.linear.x"),
+        _float(tw.angular.z, "twist.angular.z"),
+    )
+
+
+def from_odometry(msg: Odometry) -> tuple[int, float, float, float, float, float]:
+    """``/epw/odom`` -> ``(stamp_ns, x, y, yaw, v, yaw_rate)`` (m, m, rad, m/s, rad/s)."""
+    p = msg.pose.pose
+    q = p.orientation
+    yaw = math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+    tw = msg.twist.twist
+    return stamp_ns_of(msg), p.position.x, p.position.y, yaw, tw.linear.x, tw.angular.z
+
+
+# --- serialization ----------------------------------------------------------------------
+
+
+def serialize(msg: Any) -> bytes:
+    """CDR bytes of ``msg`` (rclpy's serializer; no rclpy.init needed)."""
+    return serialize_message(msg)
+
+
+def deserialize(data: bytes, type_name: str) -> Any:
+    """The message of ROS type ``type_name`` (``"pkg/msg/Type"``) encoded in ``data``."""
+    return deserialize_message(data, message_class(type_name))
+
+
+@cache
+def message_class(type_name: str) -> type:
+    """The Python class of ``"pkg/msg/Type"`` (imports ``pkg.msg``)."""
+    pkg, ns, name = split_type_name(type_name)
+    try:
+        return getattr(importlib.import_module(f"{pkg}.{ns}"), name)
+    except (ImportError, AttributeError) as err:
+        raise DefinitionError(f"no Python message class for {type_name!r} ({err})") from err
