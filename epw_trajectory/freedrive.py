@@ -116,7 +116,10 @@ def _transition(omega_n: float, ts: float) -> tuple[tuple[float, ...], tuple[flo
     A[2, 3] = w * w
     E = expm(A * ts)
     phi = tuple(float(E[i, j]) for i in range(3) for j in range(3))
-    gamma = tuple(float(E[i, 3]) for i in range(3))
+    # structural identities, exact rather than to rounding: s does not feed back (column
+    # (1, 0, 0)), and the rest state v = u, a = 0 advances s by exactly u·Ts
+    phi = (1.0, phi[1], phi[2], 0.0, phi[4], phi[5], 0.0, phi[7], phi[8])
+    gamma = (ts - phi[1], 1.0 - phi[4], -phi[7])
     return phi, gamma
 
 
@@ -247,9 +250,9 @@ class FreeDriveGenerator:
         g = self._gamma
         s, v, a = x
         return (
-            f[0] * s + f[1] * v + f[2] * a + g[0] * u,
-            f[3] * s + f[4] * v + f[5] * a + g[1] * u,
-            f[6] * s + f[7] * v + f[8] * a + g[2] * u,
+            s + f[1] * v + f[2] * a + g[0] * u,
+            f[4] * v + f[5] * a + g[1] * u,
+            f[7] * v + f[8] * a + g[2] * u,
         )
 
     # --- stale-command watchdog ------------------------------------------------------------
