@@ -107,7 +107,7 @@ class McapWriter:
         self._channels: list[bytes] = []  # channel record bodies (summary)
         self._chunk_indexes: list[bytes] = []
         self._metadata_indexes: list[bytes] = []
-        self._channel_counts: dict[int, int] = {}
+        self.channel_counts: dict[int, int] = {}
         self._buf = bytearray()
         self._index: list[list[int]] = [[]]  # per channel id: flat [log_time, offset, ...]
         self._chunk_has_messages = False
@@ -125,6 +125,11 @@ class McapWriter:
         self._f.write(data)
         self._pos += len(data)
         self._crc = zlib.crc32(data, self._crc)
+
+    @property
+    def total_messages(self) -> int:
+        """Messages written, including those still in the open chunk."""
+        return self.message_count + sum(len(i) for i in self._index) // 2
 
     def add_schema(self, name: str, encoding: str, data: bytes) -> int:
         """Register a schema; returns its id (1, 2, ...)."""
@@ -145,7 +150,7 @@ class McapWriter:
         )
         self._channels.append(body)
         self._index.append([])
-        self._channel_counts[cid] = 0
+        self.channel_counts[cid] = 0
         self._put(_record(OP_CHANNEL, body))
         return cid
 
@@ -168,12 +173,13 @@ class McapWriter:
         self, channel_id: int, sequence: int, log_time: int, publish_time: int, data: bytes
     ) -> None:
         """Append one message (times in ns) to the open chunk."""
-        buf = self._buf
+        head = _MSG_HEAD.pack(OP_MESSAGE, 22 + len(data), channel_id, sequence, log_time,
+                              publish_time)
         idx = self._index[channel_id]
+        buf = self._buf
         idx.append(log_time)
         idx.append(len(buf))
-        buf += _MSG_HEAD.pack(OP_MESSAGE, 22 + len(data), channel_id, sequence, log_time,
-                              publish_time)
+        buf += head
         buf += data
         self._chunk_has_messages = True
         if log_time >= self._cend:
@@ -202,7 +208,7 @@ class McapWriter:
             end = max(end, idx[-2])
             k = len(times)
             n += k
-            self._channel_counts[cid] += k
+            self.channel_counts[cid] += k
         data = self._cctx.compress(raw) if self._cctx is not None else raw
         chunk_start = self._pos
         body_head = _CHUNK_HEAD.pack(start, end, len(raw), zlib.crc32(raw))
@@ -255,7 +261,7 @@ class McapWriter:
 
         group(OP_SCHEMA, self._schemas)
         group(OP_CHANNEL, self._channels)
-        counts = b"".join(_U16.pack(c) + _U64.pack(k) for c, k in self._channel_counts.items())
+        counts = b"".join(_U16.pack(c) + _U64.pack(k) for c, k in self.channel_counts.items())
         stats = (
             _U64.pack(self.message_count)
             + _U16.pack(len(self._schemas))
@@ -320,6 +326,7 @@ class _Block:
     offset: int  # of the chunk record, or of the first loose message
     length: int  # bytes of the record(s) present in the file
     chunk: bool
+    index: dict[int, int] | None = None  # channel id -> offset of its message index record
 
 
 @dataclass
@@ -540,7 +547,12 @@ class McapFile:
                     info.channel_counts[cid] = k
             elif op == OP_CHUNK_INDEX:
                 t0, t1, off, length = struct.unpack_from("<QQQQ", body, 0)
-                chunks.append(_Block(t0, t1, off, length, True))
+                (map_len,) = _U32.unpack_from(body, 32)
+                index = {
+                    cid: ioff
+                    for cid, ioff in struct.iter_unpack("<HQ", body[36:36 + map_len])
+                }
+                chunks.append(_Block(t0, t1, off, length, True, index or None))
             elif op == OP_METADATA_INDEX:
                 off, length = struct.unpack_from("<QQ", body, 0)
                 self._f.seek(off)
@@ -680,13 +692,14 @@ class McapFile:
     def iter_messages(
         self, channel_ids: set[int] | None = None, start: int | None = None,
         end: int | None = None,
-    ) -> Iterator[tuple[int, int, int, bytes]]:
-        """``(log_time, order, channel_id, data)`` in log-time order (file order on ties);
+    ) -> Iterator[tuple[int, int, int, int, bytes]]:
+        """``(log_time, order, channel_id, publish_time, data)`` in log-time order (file
+        order on ties);
         ``start``/``end`` bound log time (inclusive, ns)."""
         blocks = self.info.blocks
         lo = -1 if start is None else start
         hi = _MAX_U64 if end is None else end
-        heap: list[tuple[int, int, int, bytes]] = []
+        heap: list[tuple[int, int, int, int, bytes]] = []
         order = 0
         for i, blk in enumerate(blocks):
             if blk.end < lo or blk.start > hi:
@@ -712,38 +725,104 @@ class McapFile:
 
     def _load_block(
         self, blk: _Block, channel_ids: set[int] | None, order: int
-    ) -> list[tuple[int, int, int, bytes]]:
-        self._f.seek(blk.offset)
-        raw = self._f.read(blk.length)
-        out: list[tuple[int, int, int, bytes]] = []
-        unpack = _MSG_FIELDS.unpack_from
+    ) -> list[tuple[int, int, int, int, bytes]]:
+        """Messages of one block (only ``channel_ids`` if given) sorted by log time, ties in
+        file order, each ``(log_time, order, channel_id, publish_time, data)``."""
+        f = self._f
+        f.seek(blk.offset)
+        raw = f.read(blk.length)
         if blk.chunk:
             if len(raw) < 9 or raw[0] != OP_CHUNK:
                 if self.tolerant:
-                    return out
+                    return []
                 raise BagError(f"{self.path}: no chunk at byte {blk.offset}")
             (ln,) = _U64.unpack_from(raw, 1)
-            truncated = len(raw) < 9 + ln
             try:
-                records, partial = self._chunk_records(raw[9:], truncated)
+                records, partial = self._chunk_records(raw[9:], len(raw) < 9 + ln)
             except (ValueError, struct.error, zstandard.ZstdError) as err:
                 if self.tolerant:
-                    return out
+                    return []
                 raise BagError(f"{self.path}: chunk at byte {blk.offset}: {err}") from err
         else:
             records, partial = raw, False
-        for op, rec in _iter_records(records, partial):
-            if op == OP_MESSAGE:
-                cid, _seq, lt, _pt = unpack(rec, 0)
-                if channel_ids is None or cid in channel_ids:
-                    order += 1
-                    out.append((lt, order, cid, bytes(rec[22:])))
+        offsets = None
+        if channel_ids is not None and blk.index is not None and not partial:
+            offsets = self._indexed_offsets(blk.index, channel_ids)
+        try:
+            out = _messages(records, channel_ids, offsets, partial, order)
+        except (ValueError, struct.error) as err:
+            if self.tolerant:
+                return []
+            raise BagError(f"{self.path}: block at byte {blk.offset}: {err}") from err
         if not _is_sorted(out):
             out.sort()
         return out
 
+    def _indexed_offsets(self, index: dict[int, int], channel_ids: set[int]) -> list[int] | None:
+        """Offsets in the chunk of the wanted channels' messages, from the message indexes
+        (None if an index record is unreadable: then the chunk is walked)."""
+        f = self._f
+        found: list[int] = []
+        for cid in channel_ids:
+            ioff = index.get(cid)
+            if ioff is None:
+                continue
+            f.seek(ioff)
+            head = f.read(9 + 6)
+            if len(head) < 15 or head[0] != OP_MESSAGE_INDEX:
+                return None
+            (nbytes,) = _U32.unpack_from(head, 11)
+            body = f.read(nbytes)
+            if len(body) < nbytes or nbytes % 16:
+                return None
+            found.extend(struct.unpack(f"<{nbytes // 8}Q", body)[1::2])
+        found.sort()
+        return found
 
-def _is_sorted(msgs: list[tuple[int, int, int, bytes]]) -> bool:
+
+def _messages(
+    records: bytes, channel_ids: set[int] | None, offsets: list[int] | None, partial: bool,
+    order: int,
+) -> list[tuple[int, int, int, int, bytes]]:
+    """Message records of a chunk's bytes (at ``offsets`` if given, else all of them)."""
+    out: list[tuple[int, int, int, int, bytes]] = []
+    append = out.append
+    head = _MSG_HEAD.unpack_from
+    n = len(records)
+    if offsets is not None:
+        for pos in offsets:
+            op, ln, cid, _seq, lt, pt = head(records, pos)
+            end = pos + 9 + ln
+            if op != OP_MESSAGE or end > n:
+                raise ValueError(f"message index points at no message (byte {pos})")
+            order += 1
+            append((lt, order, cid, pt, records[pos + 31:end]))
+        return out
+    rec = _REC.unpack_from
+    pos = 0
+    last = n - 31  # from here on a record may be shorter than a message header
+    while pos < n:
+        if pos <= last:
+            op, ln, cid, _seq, lt, pt = head(records, pos)  # fields valid if op is a message
+        elif pos + 9 <= n:
+            op, ln = rec(records, pos)
+        elif partial:
+            break
+        else:
+            raise ValueError(f"record header cut off at byte {pos}")
+        end = pos + 9 + ln
+        if end > n:
+            if partial:
+                break
+            raise ValueError(f"record at byte {pos} runs past the chunk")
+        if op == OP_MESSAGE and pos <= last and (channel_ids is None or cid in channel_ids):
+            order += 1
+            append((lt, order, cid, pt, records[pos + 31:end]))
+        pos = end
+    return out
+
+
+def _is_sorted(msgs: list[tuple[int, int, int, int, bytes]]) -> bool:
     prev = -1
     for m in msgs:
         if m[0] < prev:

@@ -52,6 +52,7 @@ RIGHT_MOTOR_CMD_VOLTAGE = "/epw/right_motor/cmd_voltage"
 LEFT_MOTOR_CMD_VOLTAGE = "/epw/left_motor/cmd_voltage"
 WHEEL_REFERENCE = "/epw/wheel_reference"
 STEERING_ANGLE = "/epw/steering_angle"
+STEERING_STATE = "/epw/steering_state"
 ODOM = "/epw/odom"
 CMD_VEL = "/epw/cmd_vel"
 SLIDING_SURFACE = "/epw/sliding_surface"
@@ -150,6 +151,11 @@ TOPICS: dict[str, TopicSpec] = {
             "steering angle delta (rad), positive turns left (REP-103)",
         ),
         _spec(
+            STEERING_STATE, _V3S, Vector3Stamped,
+            "trajectory node's steering state: x = delta command taken (rad), y = shaped "
+            "delta applied (rad), z = delta rate (rad/s)",
+        ),
+        _spec(
             ODOM, "nav_msgs/msg/Odometry", Odometry,
             "odom -> base_link; pose x, y (m), yaw (quaternion); twist linear.x = v (m/s), "
             "angular.z = yaw rate (rad/s)",
@@ -163,8 +169,9 @@ TOPICS: dict[str, TopicSpec] = {
             "x = sigma right, y = sigma left (m/s^2), z = unused 0",
         ),
         _spec(
-            GRADE, "std_msgs/msg/Float64", Float64,
-            "road grade tan(psi) (dimensionless, 0.1 = 10 %), published by the plant",
+            GRADE, _V3S, Vector3Stamped,
+            "road grade published by the plant: x = tan(psi) (dimensionless, 0.1 = 10 %), "
+            "y = psi (rad), z = unused 0; stamped so a recorder logs it at its sample",
         ),
     )
 }

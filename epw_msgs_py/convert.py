@@ -41,6 +41,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Header
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from ._cdr import exact_length
 from .contract import BASE_FRAME, MOTOR_JOINTS, ODOM_FRAME, WHEEL_JOINTS
 from .errors import ContractError, DefinitionError
 from .msgdefs import split_type_name
@@ -603,8 +604,11 @@ def from_odometry(msg: Odometry) -> tuple[int, float, float, float, float, float
 
 
 def serialize(msg: Any) -> bytes:
-    """CDR bytes of ``msg`` (rclpy's serializer; no rclpy.init needed)."""
-    return serialize_message(msg)
+    """CDR bytes of ``msg`` (rclpy's serializer; no rclpy.init needed), cut to the message's
+    exact length where rclpy returns trailing estimate bytes (see :mod:`epw_msgs_py._cdr`)."""
+    data = serialize_message(msg)
+    n = exact_length(msg, data)
+    return data if n is None else data[:n]
 
 
 def deserialize(data: bytes, type_name: str) -> Any:

@@ -45,7 +45,7 @@ def test_differential_ratio_and_sign():
     p = EPWParams()
     delta = 0.2
     gen = ReferenceGenerator(CentreProfile(), SteeringParams(), p.L, p.l, 1e-3)
-    for k in range(6000):
+    for _ in range(6000):
         r0, _ = gen.step(delta)
     vr, vl = r0.velocity
     w_v = 0.5 * (vr + vl)

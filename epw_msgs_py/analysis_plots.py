@@ -1,0 +1,235 @@
+"""Figures of one or several analysed runs: the paper's Figures 5 to 15 and the path.
+
+Matplotlib's object API on the Agg canvas (no pyplot, no global backend switch).  Each time
+figure has one panel per wheel (right above left), the series drawn from the runs' min/max
+envelopes, the first run's slope and steering intervals shaded (light: grade or steering
+angle non-zero; darker: changing).  With one run the wheels are told apart by colour (right
+blue, left red); with several, colours are runs and the panels tell the wheels.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.patches import Patch
+
+from .analysis import SERIES_INDEX, RunAnalysis
+
+__all__ = ["run_figures", "FIGURES"]
+
+DPI = 110
+WHEEL_COLOURS = {"r": "tab:blue", "l": "tab:red"}
+RUN_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:brown", "tab:pink",
+               "tab:olive", "tab:cyan")
+SLOPE_COLOUR = "tab:orange"
+STEER_COLOUR = "tab:green"
+
+# file stem, paper figure title, series stem, y label, reference series stem (or None)
+FIGURES: tuple[tuple[str, str, str, str, str | None], ...] = (
+    ("fig06_displacement", "Fig. 6 - Displacement of the right/left wheel", "S",
+     "displacement S (m)", "Sref"),
+    ("fig07_velocity", "Fig. 7 - Velocity of the right/left wheel", "v",
+     "velocity dS/dt (m/s)", "vref"),
+    ("fig08_displacement_error", "Fig. 8 - Displacement error of the right/left wheel",
+     "e", "S - S_ref (mm)", None),
+    ("fig09_velocity_error", "Fig. 9 - Velocity error of the right/left wheel", "ev",
+     "dS/dt - dS_ref/dt (mm/s)", None),
+    ("fig10_cem", "Fig. 10 - Electromagnetic torque of the right/left motor", "cem",
+     "Cem (N·m)", None),
+    ("fig11_iq", "Fig. 11 - q-axis stator current of the right/left motor", "iq",
+     "Iq (A)", None),
+    ("fig12_id", "Fig. 12 - d-axis stator current of the right/left motor", "id",
+     "Id (A)", None),
+    ("fig13_vd", "Fig. 13 - d-axis stator voltage of the right/left motor", "vd",
+     "Vd (V)", None),
+    ("fig14_vq", "Fig. 14 - q-axis stator voltage of the right/left motor", "vq",
+     "Vq (V)", None),
+    ("fig15_vmag", "Fig. 15 - Voltage feeding |V| of the right/left motor", "vm",
+     "|V| = sqrt(Vd² + Vq²) (V)", None),
+)
+
+# series stem -> the topics it comes from (a figure is skipped when one is missing)
+_SOURCES = {
+    "S": ("/epw/wheel_states",), "v": ("/epw/wheel_states",),
+    "Sref": ("/epw/wheel_reference",), "vref": ("/epw/wheel_reference",),
+    "aref": ("/epw/wheel_reference",),
+    "e": ("/epw/wheel_states", "/epw/wheel_reference"),
+    "ev": ("/epw/wheel_states", "/epw/wheel_reference"),
+    "cem": ("/epw/motor_states",),
+    "iq": ("/epw/right_motor/current", "/epw/left_motor/current"),
+    "id": ("/epw/right_motor/current", "/epw/left_motor/current"),
+    "vd": ("/epw/right_motor/voltage", "/epw/left_motor/voltage"),
+    "vq": ("/epw/right_motor/voltage", "/epw/left_motor/voltage"),
+    "vm": ("/epw/right_motor/voltage", "/epw/left_motor/voltage"),
+}
+
+
+def _has(run: RunAnalysis, stem: str) -> bool:
+    return all(t in run.has for t in _SOURCES.get(stem, ()))
+
+
+def _new_figure(rows: int, height: float) -> tuple[Figure, list]:
+    fig = Figure(figsize=(10.5, height), dpi=DPI, layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(rows, 1, sharex=True, squeeze=False)[:, 0]
+    return fig, list(axes)
+
+
+def _shade(ax, run: RunAnalysis) -> list[Patch]:
+    """Shade the slope and steering intervals of ``run``; returns legend handles."""
+    handles = []
+    for iv, alpha in ((run.slope_intervals, 0.08), (run.slope_change_intervals, 0.22)):
+        for a, b in iv:
+            ax.axvspan(a, b, color=SLOPE_COLOUR, alpha=alpha, lw=0, zorder=0)
+    for iv, alpha in ((run.steering_intervals, 0.08), (run.steering_change_intervals, 0.22)):
+        for a, b in iv:
+            ax.axvspan(a, b, color=STEER_COLOUR, alpha=alpha, lw=0, zorder=0)
+    if run.slope_change_intervals or run.slope_intervals:
+        g = f" (to {run.final_grade * 100:.3g} %)" if run.final_grade is not None else ""
+        handles.append(Patch(color=SLOPE_COLOUR, alpha=0.3, label=f"grade changing{g}"))
+        if run.slope_intervals:
+            handles.append(Patch(color=SLOPE_COLOUR, alpha=0.1, label="on a grade"))
+    if run.steering_change_intervals or run.steering_intervals:
+        d = (f" (to {math.degrees(run.final_delta):.3g}°)"
+             if run.final_delta is not None else "")
+        handles.append(Patch(color=STEER_COLOUR, alpha=0.3, label=f"steering changing{d}"))
+        if run.steering_intervals:
+            handles.append(Patch(color=STEER_COLOUR, alpha=0.1, label="steering angle ≠ 0"))
+    return handles
+
+
+def _line(ax, run: RunAnalysis, name: str, **kw) -> None:
+    assert run.envelope is not None
+    t, y = run.envelope.points(SERIES_INDEX[name])
+    ax.plot(t, y, **kw)
+
+
+def _subtitle(runs: Sequence[RunAnalysis]) -> str:
+    if len(runs) == 1:
+        r = runs[0]
+        return f"{r.label} ({r.path})"
+    return "overlay: " + ", ".join(r.label for r in runs)
+
+
+def _finish(fig: Figure, axes: list, runs: Sequence[RunAnalysis], title: str,
+            extra: list, path: Path) -> Path:
+    axes[-1].set_xlabel("time t (s)")
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+        ax.margins(x=0)
+    fig.suptitle(f"{title}\n{_subtitle(runs)}", fontsize=11)
+    handles, labels = axes[0].get_legend_handles_labels()
+    handles += extra
+    labels += [h.get_label() for h in extra]
+    if handles:
+        fig.legend(handles, labels, loc="outside lower center", ncol=min(len(handles), 4),
+                   fontsize=8, frameon=False)
+    fig.savefig(path)
+    return path
+
+
+def _wheel_figure(runs: Sequence[RunAnalysis], out: Path, stem: str, title: str,
+                  series: str, ylabel: str, ref: str | None) -> Path:
+    fig, axes = _new_figure(2, 6.2)
+    extra = _shade(axes[0], runs[0])
+    _shade(axes[1], runs[0])
+    single = len(runs) == 1
+    for ax, side, wheel in ((axes[0], "r", "right"), (axes[1], "l", "left")):
+        for i, run in enumerate(runs):
+            colour = WHEEL_COLOURS[side] if single else RUN_COLOURS[i % len(RUN_COLOURS)]
+            label = f"{wheel} wheel, measured" if single else run.label
+            _line(ax, run, f"{series}_{side}", color=colour, lw=1.0,
+                  label=label if (single or side == "r") else None)
+        if ref is not None and _has(runs[0], ref):
+            _line(ax, runs[0], f"{ref}_{side}", color="black", lw=0.9, ls="--",
+                  label="reference" if side == "r" else None)
+        ax.set_ylabel(ylabel)
+        ax.set_title(f"{wheel} {'wheel' if series in ('S', 'v', 'e', 'ev') else 'motor'}",
+                     fontsize=9, loc="left")
+    if single:  # the left panel's own legend entry
+        extra = [*axes[1].get_legend_handles_labels()[0], *extra]
+    return _finish(fig, axes, runs, title, extra, out / f"{stem}.png")
+
+
+def _reference_figure(runs: Sequence[RunAnalysis], out: Path) -> Path:
+    fig, axes = _new_figure(4, 8.5)
+    extra = _shade(axes[0], runs[0])
+    for ax in axes[1:]:
+        _shade(ax, runs[0])
+    single = len(runs) == 1
+    panels = (("Sref", "S_ref (m)", "(a) displacement"), ("vref", "dS_ref/dt (m/s)",
+              "(b) velocity"), ("aref", "d²S_ref/dt² (m/s²)", "(c) acceleration"))
+    for ax, (name, ylabel, sub) in zip(axes, panels):
+        for i, run in enumerate(runs):
+            for side, wheel, ls in (("r", "right", "-"), ("l", "left", "--")):
+                colour = WHEEL_COLOURS[side] if single else RUN_COLOURS[i % len(RUN_COLOURS)]
+                label = (f"{wheel} wheel" if single else f"{run.label}, {wheel}")
+                _line(ax, run, f"{name}_{side}", color=colour, lw=1.0, ls=ls,
+                      label=label if ax is axes[0] else None)
+        ax.set_ylabel(ylabel)
+        ax.set_title(sub, fontsize=9, loc="left")
+    for i, run in enumerate(runs):
+        _line(axes[3], run, "dSref", color="black" if single else RUN_COLOURS[i % 8], lw=1.0)
+    axes[3].set_ylabel("S_ref,l - S_ref,r (mm)")
+    axes[3].set_title("(d) left minus right reference (the turn)", fontsize=9, loc="left")
+    return _finish(fig, axes, runs, "Fig. 5 - Reference trajectories of the right/left wheel",
+                   extra, out / "fig05_reference.png")
+
+
+def _path_figure(runs: Sequence[RunAnalysis], out: Path) -> Path | None:
+    paths = [(r, r.path_xy) for r in runs if r.path_xy is not None and len(r.path_xy)]
+    if not paths:
+        return None
+    fig = Figure(figsize=(10.5, 5.0), dpi=DPI, layout="constrained")
+    FigureCanvasAgg(fig)
+    ax = fig.subplots()
+    lateral = max(float(np.ptp(p[:, 2])) for _r, p in paths)
+    mm = lateral < 0.5
+    scale = 1e3 if mm else 1.0
+    for i, (run, p) in enumerate(paths):
+        colour = "black" if len(paths) == 1 else RUN_COLOURS[i % len(RUN_COLOURS)]
+        ax.plot(p[:, 1], p[:, 2] * scale, color=colour, lw=1.2, label=run.label)
+        ax.plot(p[0, 1], p[0, 2] * scale, "o", color=colour, ms=5)
+        ax.plot(p[-1, 1], p[-1, 2] * scale, "s", color=colour, ms=5)
+        for iv, col, name in ((run.steering_change_intervals, STEER_COLOUR, "steering changing"),
+                              (run.slope_change_intervals, SLOPE_COLOUR, "grade changing")):
+            for k, (a, b) in enumerate(iv):
+                sel = (p[:, 0] >= a) & (p[:, 0] <= b)
+                if np.any(sel):
+                    ax.plot(p[sel, 1], p[sel, 2] * scale, color=col, lw=4, alpha=0.5,
+                            label=name if (i == 0 and k == 0) else None, zorder=0)
+    ax.set_xlabel("x (m, odom frame, forward)")
+    ax.set_ylabel("y (mm, left)" if mm else "y (m, left)")
+    if not mm:
+        ax.set_aspect("equal", adjustable="datalim")
+    ax.grid(True, alpha=0.3)
+    note = " (y exaggerated: not to scale)" if mm else ""
+    fig.suptitle(f"Path of the chair in the plane, /epw/odom{note}\n{_subtitle(runs)}"
+                 "\n(circle: start, square: end)", fontsize=11)
+    ax.legend(fontsize=8, loc="best")
+    path = out / "path.png"
+    fig.savefig(path)
+    return path
+
+
+def run_figures(runs: Sequence[RunAnalysis], out: Path) -> list[Path]:
+    """Write every figure the runs have data for into ``out``; returns the files."""
+    runs = [r for r in runs if r.envelope is not None]
+    if not runs:
+        return []
+    written: list[Path] = []
+    if all(_has(r, "Sref") for r in runs):
+        written.append(_reference_figure(runs, out))
+    for stem, title, series, ylabel, ref in FIGURES:
+        usable = [r for r in runs if _has(r, series)]
+        if usable:
+            written.append(_wheel_figure(usable, out, stem, title, series, ylabel, ref))
+    p = _path_figure(runs, out)
+    if p is not None:
+        written.append(p)
+    return written

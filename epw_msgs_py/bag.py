@@ -1,0 +1,414 @@
+"""rosbag2 (Jazzy) bag writer: a folder with ``<name>_0.mcap`` and ``metadata.yaml`` (v9).
+
+The MCAP file is what rosbag2's mcap storage plugin writes: profile ``ros2``, one ``ros2msg``
+schema per type holding the complete concatenated definition, ``cdr`` channels whose metadata
+carries ``offered_qos_profiles`` (YAML) and ``topic_type_hash`` (RIHS01), a ``rosbag2``
+metadata record with the bag metadata as ``serialized_metadata`` (written when the file is
+opened and again before it is closed; readers take the last), zstd-compressed chunks with
+message indexes and a full summary.  ``metadata.yaml`` is written on :meth:`close`.
+
+Example::
+
+    with Rosbag2Writer("bags/run1", discard_on_error=True) as bag:
+        bag.add_contract_topics()
+        bag.write(WHEEL_STATES, serialize(wheel_states(t, p, v, e)), t)
+"""
+
+from __future__ import annotations
+
+import os
+import struct
+import weakref
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+from types import TracebackType
+from typing import Any
+
+from rclpy.qos import QoSProfile
+
+from . import _yaml, msgdefs
+from ._cdr import fixed_length
+from ._mcap import McapWriter
+from .contract import TOPICS, offered_qos_profiles
+from .convert import message_class, serialize
+from .errors import BagError, ContractError, DefinitionError
+
+__all__ = ["Rosbag2Writer", "bag_metadata", "metadata_yaml", "METADATA_FILE", "ROS_DISTRO"]
+
+METADATA_FILE = "metadata.yaml"
+METADATA_VERSION = 9
+ROS_DISTRO = "jazzy"
+NO_MESSAGES_START = 2**63 - 1
+"""``starting_time`` rosbag2 writes for a bag (or file) without messages."""
+
+try:
+    from importlib.metadata import version as _pkg_version
+
+    _LIBRARY = f"epw_msgs_py {_pkg_version('epw-sil')} (rosbag2 {ROS_DISTRO} layout)"
+except Exception:  # pragma: no cover - running from a tree that is not installed
+    _LIBRARY = f"epw_msgs_py (rosbag2 {ROS_DISTRO} layout)"
+
+QosArg = QoSProfile | Iterable[QoSProfile] | Sequence[Mapping[str, Any]] | None
+
+
+def _time_span(start: int | None, end: int | None) -> tuple[dict[str, int], dict[str, int]]:
+    if start is None or end is None:
+        return {"nanoseconds_since_epoch": NO_MESSAGES_START}, {"nanoseconds": 0}
+    return {"nanoseconds_since_epoch": start}, {"nanoseconds": end - start}
+
+
+def bag_metadata(
+    *,
+    files: Sequence[Mapping[str, Any]],
+    topics: Sequence[Mapping[str, Any]],
+    custom_data: Mapping[str, str] | None = None,
+    ros_distro: str = ROS_DISTRO,
+) -> dict[str, Any]:
+    """The ``rosbag2_bagfile_information`` mapping (metadata v9) in rosbag2's key order.
+
+    ``files``: per MCAP file ``path`` (relative to the bag folder), ``message_count``,
+    ``start``/``end`` (first/last log time in ns, None if empty).  ``topics``: per topic
+    ``name, type, serialization_format, offered_qos_profiles`` (list of profile maps),
+    ``type_description_hash, message_count``.
+    """
+    starts = [f["start"] for f in files if f.get("start") is not None]
+    ends = [f["end"] for f in files if f.get("end") is not None]
+    start, duration = _time_span(min(starts) if starts else None, max(ends) if ends else None)
+    return {
+        "version": METADATA_VERSION,
+        "storage_identifier": "mcap",
+        "duration": duration,
+        "starting_time": start,
+        "message_count": sum(int(f["message_count"]) for f in files),
+        "topics_with_message_count": [
+            {
+                "topic_metadata": {
+                    "name": t["name"],
+                    "type": t["type"],
+                    "serialization_format": t.get("serialization_format", "cdr"),
+                    "offered_qos_profiles": list(t.get("offered_qos_profiles") or []),
+                    "type_description_hash": t.get("type_description_hash", ""),
+                },
+                "message_count": int(t["message_count"]),
+            }
+            for t in topics
+        ],
+        "compression_format": "",
+        "compression_mode": "",
+        "relative_file_paths": [str(f["path"]) for f in files],
+        "files": [
+            {
+                "path": str(f["path"]),
+                "starting_time": _time_span(f.get("start"), f.get("end"))[0],
+                "duration": _time_span(f.get("start"), f.get("end"))[1],
+                "message_count": int(f["message_count"]),
+            }
+            for f in files
+        ],
+        "custom_data": dict(custom_data) if custom_data else None,
+        "ros_distro": ros_distro,
+    }
+
+
+def metadata_yaml(info: Mapping[str, Any]) -> str:
+    """The text of ``metadata.yaml`` for a ``rosbag2_bagfile_information`` mapping."""
+    return _yaml.dump({"rosbag2_bagfile_information": dict(info)}) + "\n"
+
+
+def write_metadata_file(bag_dir: Path, info: Mapping[str, Any]) -> Path:
+    """Write ``bag_dir/metadata.yaml`` atomically (temp file + rename)."""
+    target = Path(bag_dir) / METADATA_FILE
+    tmp = target.with_name(METADATA_FILE + ".tmp")
+    tmp.write_text(metadata_yaml(info), encoding="utf-8")
+    os.replace(tmp, target)
+    return target
+
+
+class _Topic:
+    __slots__ = ("name", "type", "channel", "seq", "qos", "hash", "fmt", "size", "cls")
+
+    def __init__(self, name: str, type_name: str, channel: int, qos: list[dict[str, Any]],
+                 type_hash: str, fmt: str) -> None:
+        self.name, self.type, self.channel, self.seq = name, type_name, channel, 0
+        self.qos, self.hash, self.fmt = qos, type_hash, fmt
+        self.size = _fixed_size(type_name) if fmt == "cdr" else None
+        self.cls: type | None = None
+
+
+def _fixed_size(type_name: str) -> int | None:
+    """CDR size of a type without strings or sequences (e.g. Float64: 12 bytes), to catch
+    bytes of another type written to its topic; None if unknown or variable."""
+    try:
+        return fixed_length(message_class(type_name))
+    except DefinitionError:
+        return None
+
+
+class Rosbag2Writer:
+    """Writes one rosbag2 bag folder ``bag_dir`` (must not exist, or be empty).
+
+    ``compression``: ``"zstd"`` (chunk compression inside the MCAP file, the default) or
+    ``"none"``; ``chunk_size``: uncompressed bytes per chunk.  ``discard_on_error``: a
+    ``with`` block left by an exception calls :meth:`abort` instead of :meth:`close`.
+    ``custom_data`` goes to metadata ``custom_data`` (str -> str).  Not thread-safe.
+    """
+
+    def __init__(
+        self,
+        bag_dir: str | os.PathLike[str],
+        *,
+        compression: str = "zstd",
+        chunk_size: int = 768 * 1024,
+        discard_on_error: bool = False,
+        custom_data: Mapping[str, str] | None = None,
+    ) -> None:
+        if compression not in ("zstd", "none"):
+            raise BagError(f"compression={compression!r}: must be 'zstd' or 'none'")
+        if custom_data and not all(
+            isinstance(k, str) and isinstance(v, str) for k, v in custom_data.items()
+        ):
+            raise BagError(f"custom_data={dict(custom_data)!r}: keys and values must be str")
+        self.path = Path(bag_dir)
+        self.discard_on_error = discard_on_error
+        self.custom_data = dict(custom_data or {})
+        if self.path.exists():
+            if not self.path.is_dir() or any(self.path.iterdir()):
+                raise BagError(f"{self.path}: already exists and is not an empty folder")
+            self._created_dir = False
+        else:
+            try:
+                self.path.mkdir(parents=True)
+            except OSError as err:
+                raise BagError(f"{self.path}: cannot create bag folder ({err})") from err
+            self._created_dir = True
+        self.mcap_path = self.path / f"{self.path.name}_0.mcap"
+        self._topics: dict[str, _Topic] = {}
+        self._schemas: dict[str, int] = {}
+        self._finished = False
+        try:
+            self._w = McapWriter(
+                self.mcap_path, library=_LIBRARY, compression="" if compression == "none"
+                else "zstd", chunk_size=chunk_size,
+            )
+            self._put = self._w.write_message
+            self._w.add_metadata("rosbag2", {"serialized_metadata": self._serialized()})
+        except BaseException:
+            self._remove_files()
+            raise
+        # A writer dropped without close() or abort() (e.g. an exception outside a with block):
+        # with discard_on_error its files are removed at garbage collection or interpreter
+        # exit; otherwise the unfinished file is left for `bag_tool.py recover`.
+        self._finalizer = weakref.finalize(
+            self, _drop_unfinished, self._w, self.discard_on_error, self._remove_files_args()
+        )
+
+    # -- topics
+    def add_topic(
+        self,
+        name: str,
+        type_name: str,
+        qos_profiles: QosArg = None,
+        *,
+        serialization_format: str = "cdr",
+        definition: tuple[str, str] | None = None,
+        type_hash: str | None = None,
+    ) -> None:
+        """Declare topic ``name`` of ROS type ``type_name`` (``"pkg/msg/Type"``).
+
+        ``qos_profiles``: QoSProfile(s) or rosbag2 profile maps; default: the contract's QoS
+        for contract topics, else rclpy's default profile.  ``definition`` = ``(encoding,
+        text)`` and ``type_hash`` override what is looked up in the installed packages (used
+        when copying topics from another bag).  Re-adding an identical topic is a no-op.
+        """
+        self._check_open()
+        if not isinstance(name, str) or not name:
+            raise BagError(f"topic name {name!r}: must be a non-empty string")
+        old = self._topics.get(name)
+        if old is not None:
+            if old.type != type_name:
+                raise BagError(f"topic {name!r} already added with type {old.type!r}")
+            return
+        try:
+            msgdefs.split_type_name(type_name)
+            if qos_profiles is None:
+                spec = TOPICS.get(name)
+                qos_profiles = spec.qos if spec is not None else QoSProfile(depth=10)
+            qos = offered_qos_profiles(qos_profiles)
+            if type_hash is None:
+                type_hash = msgdefs.type_hash(type_name)
+            sid = self._schemas.get(type_name)
+            if sid is None:
+                encoding, text = definition or msgdefs.full_definition(type_name)
+                sid = self._w.add_schema(type_name, encoding, text.encode("utf-8"))
+                self._schemas[type_name] = sid
+        except (DefinitionError, ContractError) as err:
+            raise BagError(f"topic {name!r}: {err}") from err
+        meta = {"offered_qos_profiles": _yaml.dump(qos), "topic_type_hash": type_hash}
+        cid = self._w.add_channel(name, serialization_format, sid, meta)
+        self._topics[name] = _Topic(name, type_name, cid, qos, type_hash, serialization_format)
+
+    def add_contract_topics(self, names: Iterable[str] | None = None) -> None:
+        """Declare contract topics (all of them by default) with their types and QoS."""
+        for name in TOPICS if names is None else names:
+            spec = TOPICS.get(name)
+            if spec is None:
+                raise BagError(f"{name!r} is not a contract topic")
+            self.add_topic(spec.name, spec.type_name, spec.qos)
+
+    @property
+    def topics(self) -> dict[str, str]:
+        """Declared topics: name -> type."""
+        return {t.name: t.type for t in self._topics.values()}
+
+    # -- messages
+    def write(
+        self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int | None = None
+    ) -> None:
+        """Append serialized (CDR) ``data`` on ``topic`` received at ``log_time_ns`` (ns);
+        ``publish_time_ns`` defaults to the log time.  Log times should not decrease."""
+        try:
+            t = self._topics[topic]
+        except KeyError:
+            raise BagError(f"topic {topic!r} was not added to the bag") from None
+        if self._finished:
+            self._check_open()
+        if type(data) is not bytes:
+            data = _as_bytes(topic, data)
+        if t.size is not None and not t.size <= len(data) <= t.size + 3:
+            raise BagError(
+                f"topic {topic!r} is {t.type} ({t.size} CDR bytes) but got {len(data)} bytes: "
+                "a message of another type?"
+            )
+        t.seq += 1
+        try:
+            self._put(t.channel, t.seq, log_time_ns,
+                      log_time_ns if publish_time_ns is None else publish_time_ns, data)
+        except (struct.error, TypeError) as err:
+            t.seq -= 1
+            raise BagError(
+                f"topic {topic!r}: log_time_ns={log_time_ns!r}, publish_time_ns="
+                f"{publish_time_ns!r}: times must be integers in [0, 2**64) ns ({err})"
+            ) from err
+        except OSError as err:
+            raise BagError(f"{self.mcap_path}: write failed ({err})") from err
+
+    def write_msg(self, topic: str, msg: Any, log_time_ns: int) -> None:
+        """Check that ``msg`` is of the topic's type, serialize it and :meth:`write` it."""
+        t = self._topics.get(topic)
+        if t is not None:
+            if t.cls is None:
+                try:
+                    t.cls = message_class(t.type)
+                except DefinitionError as err:
+                    raise BagError(f"topic {topic!r}: {err}") from err
+            if type(msg) is not t.cls:
+                raise BagError(
+                    f"topic {topic!r} is {t.type}, got a {type(msg).__module__}."
+                    f"{type(msg).__name__}"
+                )
+        self.write(topic, serialize(msg), log_time_ns)
+
+    @property
+    def message_count(self) -> int:
+        """Messages written so far."""
+        return self._w.total_messages
+
+    # -- finishing
+    def _check_open(self) -> None:
+        if self._finished:
+            raise BagError(f"{self.path}: the bag writer is already closed")
+
+    def _files_and_topics(self) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+        w = self._w
+        files = [{
+            "path": self.mcap_path.name, "message_count": w.message_count,
+            "start": w.start_time, "end": w.end_time,
+        }]
+        counts = w.channel_counts
+        topics = [{
+            "name": t.name, "type": t.type, "serialization_format": t.fmt,
+            "offered_qos_profiles": t.qos, "type_description_hash": t.hash,
+            "message_count": counts.get(t.channel, 0),
+        } for t in self._topics.values()]
+        return files, topics
+
+    def _serialized(self) -> str:
+        files, topics = self._files_and_topics()
+        return _yaml.dump(bag_metadata(files=files, topics=topics, custom_data=self.custom_data))
+
+    def close(self) -> Path:
+        """Finish the MCAP file, write ``metadata.yaml``; returns the bag folder."""
+        if self._finished:
+            return self.path
+        try:
+            self._w.flush_chunk()
+            self._w.add_metadata("rosbag2", {"serialized_metadata": self._serialized()})
+            self._w.close()
+            files, topics = self._files_and_topics()
+            write_metadata_file(
+                self.path, bag_metadata(files=files, topics=topics, custom_data=self.custom_data)
+            )
+        except OSError as err:
+            raise BagError(f"{self.path}: cannot finish the bag ({err})") from err
+        finally:
+            self._finished = True
+            self._finalizer.detach()
+        return self.path
+
+    def abort(self) -> None:
+        """Discard the bag: close the file unfinished and delete everything this writer made."""
+        self._finished = True
+        self._finalizer.detach()
+        self._w.discard()
+        self._remove_files()
+
+    def _remove_files_args(self) -> tuple[list[Path], Path | None]:
+        files = [self.mcap_path, self.path / METADATA_FILE, self.path / (METADATA_FILE + ".tmp")]
+        return files, self.path if self._created_dir else None
+
+    def _remove_files(self) -> None:
+        _remove(*self._remove_files_args())
+
+    def __enter__(self) -> Rosbag2Writer:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        if exc_type is not None and self.discard_on_error:
+            self.abort()
+        else:
+            self.close()
+
+
+def _remove(files: list[Path], folder: Path | None) -> None:
+    for p in files:
+        try:
+            p.unlink()
+        except FileNotFoundError:
+            pass
+    if folder is not None:
+        try:
+            folder.rmdir()
+        except OSError:
+            pass  # something else was put into the folder: leave it
+
+
+def _drop_unfinished(
+    w: McapWriter, discard: bool, remove: tuple[list[Path], Path | None]
+) -> None:
+    w.discard()
+    if discard:
+        _remove(*remove)
+
+
+def _as_bytes(topic: str, data: object) -> bytes:
+    if isinstance(data, bytearray | memoryview):
+        return bytes(data)
+    raise BagError(
+        f"topic {topic!r}: data must be serialized bytes, got {type(data).__name__} "
+        "(use write_msg for message objects)"
+    )

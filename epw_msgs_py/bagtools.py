@@ -1,0 +1,169 @@
+"""Bag maintenance: ``ros2 bag info``-style summary, reindex, and crash recovery."""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import yaml
+
+from ._mcap import McapFile
+from .bag import METADATA_FILE, Rosbag2Writer, bag_metadata, write_metadata_file
+from .bagread import Bag, natural_key, open_bag, ros_distro_of, topics_from_mcaps
+from .errors import BagError
+
+__all__ = ["format_info", "reindex", "recover", "RecoverResult"]
+
+
+def _size(n: int) -> str:
+    value = float(n)
+    for unit in ("B", "KiB", "MiB", "GiB"):
+        if value < 1024 or unit == "GiB":
+            return f"{int(value)} {unit}" if unit == "B" else f"{value:.1f} {unit}"
+        value /= 1024
+    return f"{n} B"  # pragma: no cover
+
+
+def _stamp(ns: int) -> str:
+    sec, nsec = divmod(ns, 1_000_000_000)
+    when = time.strftime("%b %e %Y %H:%M:%S", time.localtime(sec))
+    return f"{when}.{nsec:09d} ({sec}.{nsec:09d})"
+
+
+def format_info(bag: Bag) -> str:
+    """The bag summary in ``ros2 bag info``'s layout (files, size, duration, start, end,
+    message count, one line per topic), then any problems and notes."""
+    pad = " " * 19
+    files = [f.name if bag.path.is_dir() else str(f) for f in bag.files] or ["(none)"]
+    lines = [
+        "",
+        "Files:             " + ("\n" + pad).join(files),
+        f"Bag size:          {_size(bag.size)}",
+        f"Storage id:        {bag.storage_identifier}",
+        f"ROS Distro:        {bag.ros_distro or 'unknown'}",
+    ]
+    d_sec, d_nsec = divmod(bag.duration_ns, 1_000_000_000)
+    lines.append(f"Duration:          {d_sec}.{d_nsec:09d}s")
+    if bag.start_ns is not None and bag.end_ns is not None:
+        lines.append(f"Start:             {_stamp(bag.start_ns)}")
+        lines.append(f"End:               {_stamp(bag.end_ns)}")
+    lines.append(f"Messages:          {bag.message_count}")
+    topic_lines = [
+        f"Topic: {t.name} | Type: {t.type} | Count: {t.message_count} | "
+        f"Serialization Format: {t.serialization_format}"
+        for t in bag.topics.values()
+    ] or [""]
+    lines.append("Topic information: " + ("\n" + pad).join(topic_lines))
+    lines += [f"Warning: {p}" for p in bag.problems]
+    lines += [f"Note: {n}" for n in bag.notes]
+    return "\n".join(lines)
+
+
+def reindex(bag_dir: str | os.PathLike[str]) -> Path:
+    """Rebuild ``bag_dir/metadata.yaml`` (version 9) from the ``.mcap`` files in the folder;
+    keeps ``custom_data`` and ``ros_distro`` of an existing metadata file.  The files must be
+    complete (use :func:`recover` for a truncated one)."""
+    d = Path(bag_dir)
+    if not d.is_dir():
+        raise BagError(f"{d}: not a bag folder")
+    files = sorted(d.glob("*.mcap"), key=natural_key)
+    if not files:
+        raise BagError(f"{d}: no .mcap files to index")
+    old: dict[str, object] = {}
+    meta_path = d / METADATA_FILE
+    if meta_path.is_file():
+        try:
+            doc = yaml.safe_load(meta_path.read_text(encoding="utf-8"))
+            old = dict(doc.get("rosbag2_bagfile_information") or {})
+        except (OSError, UnicodeDecodeError, yaml.YAMLError, AttributeError, TypeError):
+            old = {}
+    mcaps: list[McapFile] = []
+    try:
+        for f in files:
+            try:
+                mcaps.append(McapFile(f))
+            except BagError as err:
+                raise BagError(f"{err} -- salvage it with 'bag_tool.py recover'") from err
+        topics = topics_from_mcaps(mcaps)
+        distro = str(old.get("ros_distro") or ros_distro_of(mcaps) or "")
+        custom = old.get("custom_data")
+        info = bag_metadata(
+            files=[{
+                "path": m.path.name, "message_count": m.info.message_count,
+                "start": m.info.start_time, "end": m.info.end_time,
+            } for m in mcaps],
+            topics=[{
+                "name": t.name, "type": t.type,
+                "serialization_format": t.serialization_format,
+                "offered_qos_profiles": [dict(q) for q in t.offered_qos_profiles],
+                "type_description_hash": t.type_description_hash,
+                "message_count": t.message_count,
+            } for t in topics.values()],
+            custom_data={str(k): str(v) for k, v in custom.items()}
+            if isinstance(custom, dict) else None,
+            ros_distro=distro,
+        )
+    finally:
+        for m in mcaps:
+            m.close()
+    try:
+        return write_metadata_file(d, info)
+    except OSError as err:
+        raise BagError(f"{d}: cannot write {METADATA_FILE} ({err})") from err
+
+
+@dataclass(frozen=True)
+class RecoverResult:
+    """Outcome of :func:`recover`."""
+
+    out: Path
+    messages: int
+    topics: int
+    problems: tuple[str, ...]
+
+
+def recover(
+    source: str | os.PathLike[str], out: str | os.PathLike[str], *, compression: str = "zstd"
+) -> RecoverResult:
+    """Copy every complete message of ``source`` (a bag folder or a lone ``.mcap``, possibly
+    cut off by a crash: no footer, no summary, a partial last chunk) into the new valid bag
+    ``out``, keeping topics, stored definitions, QoS, type hashes and both timestamps."""
+    src = Path(source)
+    dst = Path(out)
+    if dst.exists():
+        raise BagError(f"{dst}: already exists (choose a new --out folder)")
+    with open_bag(src, tolerant=True) as bag:
+        if not bag._mcaps:
+            raise BagError(
+                f"{src}: nothing readable to recover ({'; '.join(bag.problems) or 'no files'})"
+            )
+        definitions = bag.definitions()
+        n = 0
+        with Rosbag2Writer(dst, compression=compression, discard_on_error=True,
+                           custom_data=_custom_data(bag)) as w:
+            problems = list(bag.problems)
+            for t in bag.topics.values():
+                try:
+                    w.add_topic(
+                        t.name, t.type, [dict(q) for q in t.offered_qos_profiles],
+                        serialization_format=t.serialization_format,
+                        definition=definitions.get(t.type),
+                        type_hash=t.type_description_hash,
+                    )
+                except BagError as err:
+                    problems.append(f"skipped topic {t.name!r}: {err}")
+            kept = set(w.topics)
+            for topic, lt, pt, data in bag.records():
+                if topic in kept:
+                    w.write(topic, data, lt, pt)
+                    n += 1
+        return RecoverResult(dst, n, len(kept), tuple(problems))
+
+
+def _custom_data(bag: Bag) -> dict[str, str] | None:
+    custom = (bag.metadata or {}).get("custom_data")
+    if isinstance(custom, dict):
+        return {str(k): str(v) for k, v in custom.items()}
+    return None

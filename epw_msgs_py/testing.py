@@ -1,0 +1,79 @@
+"""Deterministic sample data on every contract topic, for tests of bag consumers."""
+
+from __future__ import annotations
+
+import math
+import os
+from typing import Any
+
+from . import contract, convert
+from .bag import Rosbag2Writer
+
+Sample = dict[str, tuple[Any, ...]]
+
+
+def sample_values(step: int, dt_ns: int = 1_000_000) -> Sample:
+    """Plain values of every contract topic at sample ``step`` (period ``dt_ns``); each value
+    is the argument tuple of the topic's encoder in :mod:`epw_msgs_py.convert`."""
+    t = step * dt_ns
+    s = step * dt_ns * 1e-9
+    w = 2.0 + math.sin(s)
+    return {
+        contract.CLOCK: (t,),
+        contract.WHEEL_STATES: (t, (w * s, 0.9 * w * s), (w, 0.9 * w), (1.5 + s, -1.25 - s)),
+        contract.MOTOR_STATES: (t, (10 * w * s, 9 * w * s), (10 * w, 9 * w), (0.15, -0.125)),
+        contract.RIGHT_MOTOR_CURRENT: (t, 0.01 * step, 3.0 + s, 0.0),
+        contract.LEFT_MOTOR_CURRENT: (t, -0.01 * step, 2.5 - s, 0.0),
+        contract.RIGHT_MOTOR_VOLTAGE: (t, 1.0 + s, 20.0 - s, math.hypot(1.0 + s, 20.0 - s)),
+        contract.LEFT_MOTOR_VOLTAGE: (t, 1.5 - s, 19.0 + s, math.hypot(1.5 - s, 19.0 + s)),
+        contract.RIGHT_MOTOR_CMD_VOLTAGE: (t, 1.0 + 2 * s, 20.5, 0.0),
+        contract.LEFT_MOTOR_CMD_VOLTAGE: (t, 1.5 - 2 * s, 19.5, 0.0),
+        contract.WHEEL_REFERENCE: (
+            t, dt_ns, (s, 0.8 * s), (1.0, 0.8), (0.1, 0.08),
+            (s + 1e-3, 0.8 * s + 8e-4), (1.0001, 0.8001), (0.1, 0.08),
+        ),
+        contract.STEERING_ANGLE: (0.05 * math.sin(s),),
+        contract.STEERING_STATE: (t, 0.05 * math.sin(s), 0.04 * math.sin(s), 0.05 * math.cos(s)),
+        contract.ODOM: (t, 1.2 * s, 0.1 * s * s, 0.2 * s, 1.2, 0.2),
+        contract.CMD_VEL: (t, 1.2, 0.2),
+        contract.SLIDING_SURFACE: (t, 0.5 - s, -0.25 + s, 0.0),
+        contract.GRADE: (t, 0.1 if step % 2 else 0.0, 0.0997 if step % 2 else 0.0, 0.0),
+    }
+
+
+ENCODERS = {
+    contract.CLOCK: convert.clock,
+    contract.WHEEL_STATES: convert.wheel_states,
+    contract.MOTOR_STATES: convert.motor_states,
+    contract.RIGHT_MOTOR_CURRENT: convert.vector3_stamped,
+    contract.LEFT_MOTOR_CURRENT: convert.vector3_stamped,
+    contract.RIGHT_MOTOR_VOLTAGE: convert.vector3_stamped,
+    contract.LEFT_MOTOR_VOLTAGE: convert.vector3_stamped,
+    contract.RIGHT_MOTOR_CMD_VOLTAGE: convert.vector3_stamped,
+    contract.LEFT_MOTOR_CMD_VOLTAGE: convert.vector3_stamped,
+    contract.WHEEL_REFERENCE: convert.wheel_reference,
+    contract.STEERING_ANGLE: convert.float64,
+    contract.STEERING_STATE: convert.vector3_stamped,
+    contract.ODOM: convert.odometry,
+    contract.CMD_VEL: convert.twist_stamped,
+    contract.SLIDING_SURFACE: convert.vector3_stamped,
+    contract.GRADE: convert.vector3_stamped,
+}
+"""Contract topic -> encoder taking the tuple of :func:`sample_values`."""
+
+
+def write_sample_bag(
+    bag_dir: str | os.PathLike[str], steps: int = 100, dt_ns: int = 1_000_000,
+    **writer_kwargs: Any,
+) -> list[tuple[str, int, tuple[Any, ...]]]:
+    """Write ``steps`` samples of every contract topic (log time = sample time) into a new
+    bag; returns ``[(topic, log_time_ns, values), ...]`` in write order."""
+    written: list[tuple[str, int, tuple[Any, ...]]] = []
+    with Rosbag2Writer(bag_dir, **writer_kwargs) as bag:
+        bag.add_contract_topics()
+        for step in range(steps):
+            t = step * dt_ns
+            for topic, values in sample_values(step, dt_ns).items():
+                bag.write(topic, convert.serialize(ENCODERS[topic](*values)), t)
+                written.append((topic, t, values))
+    return written
