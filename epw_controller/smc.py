@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from epw_controller.fuzzy import FuzzyMap, FuzzyParams
 from epw_plant.params import EPWParams
@@ -66,8 +67,7 @@ class ControllerParams:
             raise ControllerError(f"controller accel_filter_tau={tau!r} s: must be >= 0")
 
 
-@dataclass(frozen=True)
-class Measurement:
+class Measurement(NamedTuple):
     """What the drive measures at one sample: wheel angle (rad), wheel speed (rad/s), currents."""
 
     alpha: tuple[float, float]
@@ -76,8 +76,7 @@ class Measurement:
     i_q: tuple[float, float]
 
 
-@dataclass(frozen=True)
-class Command:
+class Command(NamedTuple):
     """Controller output: d-q voltages (V) and the sliding surfaces (m/s²), (right, left)."""
 
     v_d: tuple[float, float]

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from epw_controller.smc import Command, Measurement, SlidingModeController
 from epw_plant.integrator import EnergyAudit
@@ -20,8 +21,7 @@ from epw_trajectory.differential import ReferenceGenerator, WheelReference
 Ref = tuple[tuple[float, float], tuple[float, float], tuple[float, float]]
 
 
-@dataclass(frozen=True)
-class StepRecord:
+class StepRecord(NamedTuple):
     """Everything that happened at sample k (the content of the bag at t_k)."""
 
     k: int

@@ -7,14 +7,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from epw_plant.integrator import EnergyAudit, PlantStepper
 from epw_plant.model import PlantModel, electromagnetic_torque, wheel_torques
 
 
-@dataclass(frozen=True)
-class PlantOutput:
+class PlantOutput(NamedTuple):
     """Everything the plant publishes at one sample; pairs are (right, left)."""
 
     t: float  # s
@@ -32,8 +31,7 @@ class PlantOutput:
     grade: float  # tan(ψ)
 
 
-@dataclass(frozen=True)
-class AppliedVoltage:
+class AppliedVoltage(NamedTuple):
     """Voltages the inverter applies over the coming period, (right, left)."""
 
     v_d: tuple[float, float]

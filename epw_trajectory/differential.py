@@ -10,14 +10,13 @@ positions S = s ± (L/2) θ stay consistent with their velocities.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from epw_trajectory.quintic import CentreProfile
 from epw_trajectory.steering import SteeringParams, SteeringShaper
 
 
-@dataclass(frozen=True)
-class WheelReference:
+class WheelReference(NamedTuple):
     """Reference of both wheels at one instant: (right, left) pairs in m, m/s, m/s²."""
 
     t: float
