@@ -47,7 +47,7 @@ from .errors import BagError
 __all__ = [
     "AnalysisError", "RunAnalysis", "Envelope", "analyze_bag", "write_report",
     "write_comparison", "metrics_markdown", "comparison_markdown", "default_out_dir",
-    "PROJECT_TOPICS", "ENERGY_METHOD",
+    "PROJECT_TOPICS", "ENERGY_METHOD", "summary_lines", "comparison_json", "Progress",
 ]
 
 ENERGY_METHOD = (
@@ -89,6 +89,15 @@ PROJECT_TOPICS: dict[str, tuple[tuple[str, ...], str]] = {
  VD_R, VQ_R, VM_R, VD_L, VQ_L, VM_L, ID_R, IQ_R, ID_L, IQ_L,
  OM_R, OM_L, CEM_R, CEM_L, GRADE_C, DCMD, DELTA, DRATE, OX, OY, OYAW, STEER_IN) = range(32)
 NCOL = 32
+
+CORE_TOPICS = frozenset((
+    c.WHEEL_STATES, c.WHEEL_REFERENCE, c.RIGHT_MOTOR_VOLTAGE, c.LEFT_MOTOR_VOLTAGE,
+    c.RIGHT_MOTOR_CURRENT, c.LEFT_MOTOR_CURRENT, c.MOTOR_STATES,
+))
+"""Topics (those present) that must all carry a stamp for it to be a sample."""
+OPTIONAL_COLUMNS = {c.GRADE: (GRADE_C, GRADE_C + 1), STEERING_STATE: (DCMD, DRATE + 1),
+                    c.ODOM: (OX, OYAW + 1)}
+"""Stamped topics that fill a sample when they carry its stamp (else their last values)."""
 
 # metrics of MetricsAccumulator.summary() -> topics they need
 _NEEDS: dict[str, tuple[str, ...]] = {
@@ -314,6 +323,17 @@ class RunAnalysis:
         return bool(self.used_topics)
 
     @property
+    def no_topics_reason(self) -> str:
+        """Why nothing could be analysed ('' if something could)."""
+        if self.has_project_topics:
+            return ""
+        declared = [t for t in PROJECT_TOPICS if t in self.bag_topics]
+        if declared:
+            return ("the project's topics are declared in this bag but none can be read "
+                    f"(empty or of another type: {', '.join(declared)})")
+        return "none of the project's topics are in this bag"
+
+    @property
     def has(self) -> set[str]:
         return set(self.used_topics)
 
@@ -502,13 +522,17 @@ def _stats_topics(bag: Bag) -> list[str]:
 
 
 def _numeric_fields(msg: Any, prefix: str = "") -> Iterable[tuple[str, float]]:
-    """(dotted name, value) of every int/float field of a message, recursively; for a
-    diagnostic_msgs KeyValue list, the values that parse as numbers."""
+    """(dotted name, value) of every int/float field of a message, recursively.  Named
+    values are also found where a message pairs names with numbers: a string list with
+    numeric arrays of the same length (``name`` + ``position`` of a JointState gives
+    ``position.<name>``), or a list of key/value items (diagnostic_msgs KeyValue)."""
     fields = getattr(msg, "get_fields_and_field_types", None)
     if fields is None:
         return
-    for name in fields():
-        v = getattr(msg, name)
+    values = {name: getattr(msg, name) for name in fields()}
+    labels = next((v for v in values.values() if isinstance(v, list) and v
+                   and all(isinstance(x, str) for x in v)), None)
+    for name, v in values.items():
         full = f"{prefix}{name}"
         if isinstance(v, bool):
             continue
@@ -516,6 +540,12 @@ def _numeric_fields(msg: Any, prefix: str = "") -> Iterable[tuple[str, float]]:
             yield full, float(v)
         elif hasattr(v, "get_fields_and_field_types"):
             yield from _numeric_fields(v, full + ".")
+        elif isinstance(v, str):
+            continue
+        elif labels is not None and len(v) == len(labels) and all(
+                isinstance(x, (int, float)) and not isinstance(x, bool) for x in v):
+            for label, x in zip(labels, v):
+                yield f"{full}.{label}", float(x)
         elif isinstance(v, (list, tuple)):
             for k, item in enumerate(v):
                 if hasattr(item, "key") and hasattr(item, "value"):
@@ -555,7 +585,6 @@ class _Pass:
         self.energy = dict.fromkeys(
             ("input_J", "input_right_J", "input_left_J", "copper_J", "mechanical_J",
              "friction_J", "gravity_work_J"), 0.0)
-        self.intervals = 0
         self.ts_ns: int | None = None
 
     # -- per sample
@@ -565,6 +594,8 @@ class _Pass:
             return
         if self.ts_ns is None and self.last_stamp >= 0:
             self.ts_ns = stamp - self.last_stamp
+            for iv in (self.slope, self.slope_change, self.steer, self.steer_change):
+                iv.gap = 2.5e-9 * self.ts_ns  # bridge a sample or two
         self.last_stamp = stamp
         R = self.R
         args = (
@@ -634,7 +665,7 @@ class _Pass:
         self.slope_change.feed(t, np.abs(g - g_prev) > 1e-12)
         moving = np.abs(delta - d_prev) > 1e-12
         if STEERING_STATE in has:
-            moving |= np.abs(a[:, DRATE]) > 1e-9
+            moving |= np.abs(a[:, DRATE]) > 1e-6
         self.steer_change.feed(t, moving)
         # energy over intervals, including the one joining the previous block
         if prev is not None:
@@ -644,7 +675,6 @@ class _Pass:
             a2, t2 = a, t
         if len(a2) >= 2:
             dt = np.diff(t2)
-            self.intervals += len(dt)
             if self.ts_ns:
                 self.run.gaps += int(np.count_nonzero(dt > 1.5e-9 * self.ts_ns))
             k0, k1 = a2[:-1], a2[1:]
@@ -758,10 +788,12 @@ def _stream(
 ) -> None:
     st = _Pass(run, p, buckets)
     handlers = _handlers(types)
+    # core topics must all deliver a stamp for a sample to count; optional stamped ones
+    # (grade, steering state, odometry) fill it when they do, else their latest values do
     joined = [t for t, (h, _d) in handlers.items() if h is not None]
     bits = {t: 1 << i for i, t in enumerate(joined)}
-    full = (1 << len(joined)) - 1
-    # per topic: (bit, handler, or None with the column of a held value)
+    core = sum(bits[t] for t in joined if t in CORE_TOPICS)
+    optional = [(bits[t], OPTIONAL_COLUMNS[t]) for t in joined if t not in CORE_TOPICS]
     held_col = {c.GRADE: GRADE_C, c.STEERING_ANGLE: STEER_IN}
     table: dict[str, tuple[int, Any, int]] = {}
     for topic, (h, dec) in handlers.items():
@@ -784,6 +816,17 @@ def _stream(
         bar = Progress(total, run.label, None if progress is True else progress)
     n = 0
     emit = st.emit
+
+    def finish(stamp: int, slot: list[Any]) -> None:
+        mask = slot[NCOL]
+        for bit, (c0, c1) in optional:
+            if not mask & bit:
+                slot[c0:c1] = held[c0:c1]
+        for col in held_cols:
+            slot[col] = held[col]
+        del slot[NCOL:]
+        emit(stamp, slot)
+
     for topic, _lt, data in bag.messages(wanted):
         n += 1
         if bar is not None and not n & 4095:
@@ -802,34 +845,33 @@ def _stream(
             errors[topic] = errors.get(topic, 0) + 1
             first_error.setdefault(topic, str(err))
             continue
+        if not bit & core:
+            held[c0:c0 + len(vals)] = vals
         slot = pending.get(stamp)
         if slot is None:
             slot = pending[stamp] = template.copy()
             if len(pending) > _Pass.MAX_PENDING:
                 old = next(iter(pending))
                 s_old = pending.pop(old)
-                if s_old[NCOL] == full:
-                    _finish(s_old, held, held_cols)
-                    emit(old, s_old)
-                else:
+                if core and s_old[NCOL] & core == core:
+                    finish(old, s_old)
+                elif s_old[NCOL] & core:
                     run.incomplete_samples += 1
         slot[c0:c0 + len(vals)] = vals
         slot[NCOL] |= bit
-        if slot[NCOL] == full:
+        if slot[NCOL] & core == core and bit & core:
             # emit this and every following complete sample if it is the oldest pending
             while pending:
                 first = next(iter(pending))
                 s = pending[first]
-                if s[NCOL] != full:
+                if s[NCOL] & core != core:
                     break
                 del pending[first]
-                _finish(s, held, held_cols)
-                emit(first, s)
+                finish(first, s)
     for stamp, s in pending.items():
-        if s[NCOL] == full:
-            _finish(s, held, held_cols)
-            emit(stamp, s)
-        else:
+        if core and s[NCOL] & core == core:
+            finish(stamp, s)
+        elif s[NCOL] & core:
             run.incomplete_samples += 1
     if bar is not None:
         bar.update(n)
@@ -839,12 +881,6 @@ def _stream(
         st._make_acc()
     st.flush_block()
     _conclude(run, st, p, types, first_error, stats, stats_seen, stats_msgs)
-
-
-def _finish(slot: list[Any], held: list[float], held_cols: list[int]) -> None:
-    for col in held_cols:
-        slot[col] = held[col]
-    del slot[NCOL:]
 
 
 def _read_stats(
@@ -897,8 +933,11 @@ def _conclude(
                 for side in summary:
                     summary[side][key] = None  # type: ignore[assignment]
         run.wheels = summary  # type: ignore[assignment]
+    elif not has & CORE_TOPICS:
+        run.warnings.append("no samples: none of the drive topics ("
+                            + ", ".join(sorted(CORE_TOPICS)) + ") can be read")
     else:
-        run.warnings.append("no complete sample: the joined topics never shared a stamp")
+        run.warnings.append("no complete sample: the drive topics never shared a stamp")
     run.envelope = st.env if run.samples else None
     if c.ODOM in has and run.samples:
         run.path_xy = st.path.array()
@@ -998,7 +1037,7 @@ def summary_lines(run: RunAnalysis) -> list[str]:
     lines = [f"{run.path}: {len(run.bag_topics)} topic(s), {run.messages_read} message(s) "
              f"analysed in {run.elapsed_s:.2f} s"]
     if not run.has_project_topics:
-        lines.append("  none of the project's topics are in this bag; it has: "
+        lines.append(f"  {run.no_topics_reason}; it has: "
                      + _topic_list(run).replace("`", ""))
         return lines
     lines.append(f"  {run.samples} sample(s)"
@@ -1021,7 +1060,8 @@ def metrics_markdown(run: RunAnalysis, figures: Sequence[Path] = ()) -> str:
     out.append(f"- topics in the bag: {len(run.bag_topics)}; messages analysed: "
                f"{run.messages_read}; analysis time {run.elapsed_s:.2f} s")
     if not run.has_project_topics:
-        out += ["", "**None of the project's topics are in this bag** (expected e.g. "
+        out += ["", f"**{run.no_topics_reason[0].upper()}{run.no_topics_reason[1:]}** "
+                "(expected e.g. "
                 f"`{c.WHEEL_STATES}`, `{c.WHEEL_REFERENCE}`, `{c.RIGHT_MOTOR_VOLTAGE}`). "
                 "It has: " + _topic_list(run) + ".", ""]
         out += _problem_lines(run)

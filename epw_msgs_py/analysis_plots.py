@@ -24,8 +24,9 @@ __all__ = ["run_figures", "FIGURES"]
 
 DPI = 110
 WHEEL_COLOURS = {"r": "tab:blue", "l": "tab:red"}
-RUN_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:brown", "tab:pink",
-               "tab:olive", "tab:cyan")
+RUN_COLOURS = ("tab:blue", "tab:red", "tab:purple", "black", "tab:brown", "tab:pink",
+               "tab:olive", "tab:cyan")  # not orange or green: those shade slope and steering
+LINESTYLES = ("-", "--", "-.", ":")
 SLOPE_COLOUR = "tab:orange"
 STEER_COLOUR = "tab:green"
 
@@ -81,25 +82,30 @@ def _new_figure(rows: int, height: float) -> tuple[Figure, list]:
 
 
 def _shade(ax, run: RunAnalysis) -> list[Patch]:
-    """Shade the slope and steering intervals of ``run``; returns legend handles."""
+    """Shade where the grade and the steering angle change (full height) and mark where they
+    are non-zero (thin strips along the top); returns legend handles."""
     handles = []
-    for iv, alpha in ((run.slope_intervals, 0.08), (run.slope_change_intervals, 0.22)):
+    for iv, colour, y0, y1 in ((run.slope_intervals, SLOPE_COLOUR, 0.975, 1.0),
+                               (run.steering_intervals, STEER_COLOUR, 0.95, 0.975)):
         for a, b in iv:
-            ax.axvspan(a, b, color=SLOPE_COLOUR, alpha=alpha, lw=0, zorder=0)
-    for iv, alpha in ((run.steering_intervals, 0.08), (run.steering_change_intervals, 0.22)):
+            ax.axvspan(a, b, ymin=y0, ymax=y1, color=colour, alpha=0.6, lw=0, zorder=0)
+    for iv, colour in ((run.slope_change_intervals, SLOPE_COLOUR),
+                       (run.steering_change_intervals, STEER_COLOUR)):
         for a, b in iv:
-            ax.axvspan(a, b, color=STEER_COLOUR, alpha=alpha, lw=0, zorder=0)
+            ax.axvspan(a, b, color=colour, alpha=0.2, lw=0, zorder=0)
     if run.slope_change_intervals or run.slope_intervals:
         g = f" (to {run.final_grade * 100:.3g} %)" if run.final_grade is not None else ""
-        handles.append(Patch(color=SLOPE_COLOUR, alpha=0.3, label=f"grade changing{g}"))
+        handles.append(Patch(color=SLOPE_COLOUR, alpha=0.25, label=f"grade changing{g}"))
         if run.slope_intervals:
-            handles.append(Patch(color=SLOPE_COLOUR, alpha=0.1, label="on a grade"))
+            handles.append(Patch(color=SLOPE_COLOUR, alpha=0.6, label="top strip: on a grade"))
     if run.steering_change_intervals or run.steering_intervals:
         d = (f" (to {math.degrees(run.final_delta):.3g}°)"
              if run.final_delta is not None else "")
-        handles.append(Patch(color=STEER_COLOUR, alpha=0.3, label=f"steering changing{d}"))
+        handles.append(Patch(color=STEER_COLOUR, alpha=0.25,
+                             label=f"steering angle changing{d}"))
         if run.steering_intervals:
-            handles.append(Patch(color=STEER_COLOUR, alpha=0.1, label="steering angle ≠ 0"))
+            handles.append(Patch(color=STEER_COLOUR, alpha=0.6,
+                                 label="top strip: steering angle ≠ 0"))
     return handles
 
 
@@ -121,7 +127,7 @@ def _finish(fig: Figure, axes: list, runs: Sequence[RunAnalysis], title: str,
     axes[-1].set_xlabel("time t (s)")
     for ax in axes:
         ax.grid(True, alpha=0.3)
-        ax.margins(x=0)
+        ax.margins(x=0, y=0.1)  # headroom for the strips along the top
     fig.suptitle(f"{title}\n{_subtitle(runs)}", fontsize=11)
     handles, labels = axes[0].get_legend_handles_labels()
     handles += extra
@@ -139,18 +145,21 @@ def _wheel_figure(runs: Sequence[RunAnalysis], out: Path, stem: str, title: str,
     extra = _shade(axes[0], runs[0])
     _shade(axes[1], runs[0])
     single = len(runs) == 1
+    part = "wheel" if series in ("S", "v", "e", "ev") else "motor"
+    what = ", measured" if ref is not None else ""
     for ax, side, wheel in ((axes[0], "r", "right"), (axes[1], "l", "left")):
         for i, run in enumerate(runs):
             colour = WHEEL_COLOURS[side] if single else RUN_COLOURS[i % len(RUN_COLOURS)]
-            label = f"{wheel} wheel, measured" if single else run.label
-            _line(ax, run, f"{series}_{side}", color=colour, lw=1.0,
+            label = f"{wheel} {part}{what}" if single else run.label
+            # earlier runs on top, each with its own dash so coinciding runs stay visible
+            _line(ax, run, f"{series}_{side}", color=colour, lw=1.0 + 0.4 * (i == 0),
+                  ls=LINESTYLES[i % len(LINESTYLES)], zorder=10 - i,
                   label=label if (single or side == "r") else None)
         if ref is not None and _has(runs[0], ref):
             _line(ax, runs[0], f"{ref}_{side}", color="black", lw=0.9, ls="--",
                   label="reference" if side == "r" else None)
         ax.set_ylabel(ylabel)
-        ax.set_title(f"{wheel} {'wheel' if series in ('S', 'v', 'e', 'ev') else 'motor'}",
-                     fontsize=9, loc="left")
+        ax.set_title(f"{wheel} {part}", fontsize=9, loc="left")
     if single:  # the left panel's own legend entry
         extra = [*axes[1].get_legend_handles_labels()[0], *extra]
     return _finish(fig, axes, runs, title, extra, out / f"{stem}.png")

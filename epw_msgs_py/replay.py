@@ -1,0 +1,283 @@
+"""Republish a bag's messages at their recorded timing (like ``ros2 bag play``).
+
+:class:`Player` reads a bag through :mod:`epw_msgs_py.bagread` (tolerantly: a truncated
+file plays up to its cut) and publishes each message's recorded CDR bytes unchanged
+(``Publisher.publish(bytes)`` is rclpy's raw publish) on its topic, optionally renamed
+(``remap``), at ``t_wall = t_start + (log_time - first_log_time - start_offset) / rate``.
+QoS: the contract's for contract topics (by the recorded name), else the bag's first
+offered profile, else depth 10 reliable volatile.  With ``clock_hz`` it also publishes
+``/clock`` with the bag's time (log time) at that rate of bag time, and the bag's own
+``/clock`` is not replayed.
+
+The player never spins the node: it only publishes, so it can share a node whose executor
+runs elsewhere.  Isolate test runs with ``ROS_DOMAIN_ID`` and
+``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import threading
+import time
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from rclpy.qos import QoSProfile
+
+from . import contract as c
+from .bagread import Bag, open_bag
+from .convert import message_class
+from .errors import BagError, DefinitionError
+
+__all__ = ["ReplayError", "Player", "PlayStats", "parse_remap", "TopicPlan"]
+
+NS_PER_S = 1_000_000_000
+
+
+class ReplayError(ValueError):
+    """Replay options that cannot be used with this bag (names what to change)."""
+
+
+def parse_remap(items: Iterable[str]) -> dict[str, str]:
+    """``["OLD:=NEW", ...]`` -> ``{OLD: NEW}``; both must be absolute topic names."""
+    out: dict[str, str] = {}
+    for item in items:
+        old, sep, new = item.partition(":=")
+        old, new = old.strip(), new.strip()
+        if not sep or not old or not new:
+            raise ReplayError(f"remap {item!r}: write it as OLD:=NEW, e.g. "
+                              "/epw/wheel_reference:=/replay/wheel_reference")
+        for name in (old, new):
+            if not name.startswith("/") or " " in name:
+                raise ReplayError(f"remap {item!r}: {name!r} must be an absolute topic name "
+                                  "(starting with '/', no spaces)")
+        if old in out and out[old] != new:
+            raise ReplayError(f"remap {item!r}: {old} is already remapped to {out[old]}")
+        out[old] = new
+    return out
+
+
+@dataclass(frozen=True)
+class TopicPlan:
+    """How one recorded topic is replayed."""
+
+    recorded: str
+    published: str
+    type: str
+    qos: QoSProfile
+    qos_source: str
+    """'contract', 'bag' or 'default'."""
+    messages: int
+
+
+@dataclass
+class PlayStats:
+    """What one :meth:`Player.play` did."""
+
+    published: dict[str, int] = field(default_factory=dict)
+    """Messages published per *published* topic name."""
+    clock_messages: int = 0
+    loops: int = 0
+    wall_s: float = 0.0
+    bag_s: float = 0.0
+    max_lag_s: float = 0.0
+    """Largest delay behind the schedule at a publish (s): the player could not keep up."""
+    stopped: bool = False
+
+    @property
+    def total(self) -> int:
+        return sum(self.published.values())
+
+
+def _qos_for(name: str, info: Any) -> tuple[QoSProfile, str]:
+    spec = c.TOPICS.get(name)
+    if spec is not None:
+        return spec.qos, "contract"
+    profiles = getattr(info, "offered_qos_profiles", ()) or ()
+    if profiles:
+        try:
+            return c.qos_from_profile(profiles[0]), "bag"
+        except (ValueError, KeyError, TypeError):
+            pass
+    return QoSProfile(depth=10), "default"
+
+
+class Player:
+    """Replays the bag at ``path``; see the module doc.
+
+    ``rate`` (> 0) scales time (2.0 = twice as fast); ``topics``: recorded names to play
+    (default all); ``remap``: recorded name -> published name; ``loop``: start over at the
+    end until stopped; ``start_offset`` (s): skip that much of the bag's beginning;
+    ``clock_hz``: publish ``/clock`` at this rate of bag time (None: no clock).
+    """
+
+    def __init__(
+        self,
+        path: str | os.PathLike[str],
+        *,
+        rate: float = 1.0,
+        topics: Sequence[str] | None = None,
+        remap: Mapping[str, str] | None = None,
+        loop: bool = False,
+        start_offset: float = 0.0,
+        clock_hz: float | None = None,
+    ) -> None:
+        if not (isinstance(rate, (int, float)) and math.isfinite(rate) and rate > 0):
+            raise ReplayError(f"rate={rate!r}: must be a finite number > 0")
+        if not (math.isfinite(start_offset) and start_offset >= 0):
+            raise ReplayError(f"start_offset={start_offset!r} s: must be >= 0")
+        if clock_hz is not None and not (math.isfinite(clock_hz) and clock_hz > 0):
+            raise ReplayError(f"clock_hz={clock_hz!r}: must be > 0 (or None for no /clock)")
+        self.path = Path(path)
+        self.rate = float(rate)
+        self.loop = loop
+        self.start_offset = float(start_offset)
+        self.clock_hz = clock_hz
+        try:
+            self.bag: Bag = open_bag(self.path, tolerant=True)
+        except BagError as err:
+            raise ReplayError(f"cannot replay {self.path}: {err}") from err
+        try:
+            self.plans = self._plan(topics, dict(remap or {}))
+        except BaseException:
+            self.bag.close()
+            raise
+        self.problems = list(self.bag.problems)
+        self._pubs: dict[str, Any] = {}
+        self._clock_pub: Any = None
+
+    # -- planning
+    def _plan(self, topics: Sequence[str] | None, remap: dict[str, str]) -> list[TopicPlan]:
+        have = self.bag.topics
+        names = list(have) if topics is None else list(dict.fromkeys(topics))
+        unknown = [n for n in names if n not in have]
+        if unknown:
+            raise ReplayError(f"--topics {unknown}: not in {self.path} (it has "
+                              f"{sorted(have)})")
+        bad = [o for o in remap if o not in have]
+        if bad:
+            raise ReplayError(f"--remap of {bad}: no such topic in {self.path} "
+                              f"(it has {sorted(have)})")
+        if self.clock_hz is not None and c.CLOCK in names:
+            names.remove(c.CLOCK)  # the player's own /clock replaces the recorded one
+        plans: list[TopicPlan] = []
+        by_target: dict[str, str] = {}
+        for name in names:
+            info = have[name]
+            if info.serialization_format != "cdr":
+                raise ReplayError(f"topic {name}: serialization {info.serialization_format!r}"
+                                  " cannot be published by rclpy (only cdr)")
+            target = remap.get(name, name)
+            if target in by_target and have[by_target[target]].type != info.type:
+                raise ReplayError(f"--remap: {name} ({info.type}) and {by_target[target]} "
+                                  f"({have[by_target[target]].type}) would share {target}")
+            by_target[target] = name
+            qos, src = _qos_for(name, info)
+            plans.append(TopicPlan(name, target, info.type, qos, src, info.message_count))
+        if self.clock_hz is not None and c.CLOCK in by_target:
+            raise ReplayError(f"--clock: {by_target[c.CLOCK]} is remapped onto {c.CLOCK}; "
+                              "drop --clock or that remap")
+        return plans
+
+    # -- ROS
+    def attach(self, node: Any) -> None:
+        """Create the publishers on ``node`` (an rclpy Node)."""
+        for plan in self.plans:
+            try:
+                cls = message_class(plan.type)
+            except DefinitionError as err:
+                raise ReplayError(f"topic {plan.recorded}: cannot publish {plan.type} "
+                                  f"(its Python package is not installed: {err})") from err
+            if plan.published not in self._pubs:
+                self._pubs[plan.published] = node.create_publisher(cls, plan.published,
+                                                                   plan.qos)
+        if self.clock_hz is not None:
+            from rosgraph_msgs.msg import Clock
+
+            self._clock_pub = node.create_publisher(Clock, c.CLOCK, c.topic(c.CLOCK).qos)
+
+    def wait_for_subscribers(self, timeout: float, topics: Iterable[str] | None = None) -> bool:
+        """Wait up to ``timeout`` s until every publisher (or those of the published names
+        ``topics``) has at least one subscriber; returns whether they all do."""
+        pubs = [self._pubs[t] for t in (topics if topics is not None else self._pubs)]
+        deadline = time.monotonic() + timeout
+        while True:
+            if all(p.get_subscription_count() > 0 for p in pubs):
+                return True
+            if time.monotonic() >= deadline:
+                return False
+            time.sleep(0.01)
+
+    def _publish_clock(self, t_ns: int) -> None:
+        from builtin_interfaces.msg import Time
+        from rosgraph_msgs.msg import Clock
+
+        self._clock_pub.publish(Clock(clock=Time(sec=t_ns // NS_PER_S,
+                                                 nanosec=t_ns % NS_PER_S)))
+
+    def play(self, stop: threading.Event | None = None) -> PlayStats:
+        """Publish the planned topics at their recorded timing until the end (or forever
+        with ``loop``) or until ``stop`` is set; call :meth:`attach` first."""
+        if not self._pubs and self.plans:
+            raise ReplayError("attach(node) must be called before play()")
+        stop = stop or threading.Event()
+        stats = PlayStats(published={p.published: 0 for p in self.plans})
+        route = {p.recorded: (self._pubs[p.published], p.published) for p in self.plans}
+        start = self.bag.start_ns
+        t_wall0 = time.monotonic()
+        if start is None or not route and self.clock_hz is None:
+            stats.wall_s = time.monotonic() - t_wall0
+            return stats
+        first = start + round(self.start_offset * NS_PER_S)
+        clock_step = round(NS_PER_S / self.clock_hz) if self.clock_hz else 0
+        while not stop.is_set():
+            t0 = time.monotonic()
+            next_clock = first
+            last = first
+            for topic, lt, data in self.bag.messages(list(route), start_ns=first):
+                due = t0 + (lt - first) / NS_PER_S / self.rate
+                if clock_step:
+                    while next_clock <= lt:
+                        self._wait(stop, t0 + (next_clock - first) / NS_PER_S / self.rate)
+                        self._publish_clock(next_clock)
+                        stats.clock_messages += 1
+                        next_clock += clock_step
+                if not self._wait(stop, due):
+                    stats.stopped = True
+                    break
+                lag = time.monotonic() - due
+                if lag > stats.max_lag_s:
+                    stats.max_lag_s = lag
+                pub, name = route[topic]
+                pub.publish(data)
+                stats.published[name] += 1
+                last = lt
+            stats.loops += 1
+            stats.bag_s += (last - first) / NS_PER_S
+            if stats.stopped or not self.loop:
+                break
+        stats.wall_s = time.monotonic() - t_wall0
+        return stats
+
+    @staticmethod
+    def _wait(stop: threading.Event, until: float) -> bool:
+        """Sleep until the monotonic time ``until``; False if ``stop`` was set."""
+        while True:
+            if stop.is_set():
+                return False
+            left = until - time.monotonic()
+            if left <= 0:
+                return True
+            stop.wait(min(left, 0.05))
+
+    def close(self) -> None:
+        self.bag.close()
+
+    def __enter__(self) -> Player:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
