@@ -47,6 +47,19 @@ PLANT_STATS_SPEC = c.TopicSpec(
 )
 
 
+# Flow control between a recorder and a lockstep plant (not in the contract either): the
+# recorder's latest recorded /clock, every RECORDER_PROGRESS_EVERY samples.
+RECORDER_PROGRESS = "/epw/recorder/progress"
+RECORDER_PROGRESS_EVERY = 20
+RECORDER_PROGRESS_SPEC = c.TopicSpec(
+    name=RECORDER_PROGRESS,
+    type_name="rosgraph_msgs/msg/Clock",
+    msg_class=c.TOPICS[c.CLOCK].msg_class,
+    meaning="latest /clock a recorder has written; a lockstep plant stays within its "
+    "recorder_window of it so no queue overflows",
+)
+
+
 def stamp_ns_of(data: bytes) -> int:
     """Header stamp (ns) of CDR bytes of any stamped type or a rosgraph_msgs/Clock: the
     builtin_interfaces/Time is the first field after the 4-byte encapsulation header."""

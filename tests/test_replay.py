@@ -236,13 +236,15 @@ def _missing_nodes() -> list[str]:
 @pytest.mark.skipif(bool(_missing_nodes()),
                     reason=f"needs the SIL nodes {', '.join(_missing_nodes())} (not written yet)")
 def test_recorded_reference_drives_a_fresh_plant_and_controller(bag, ros, tmp_path):
-    """Replaying /epw/wheel_reference and /epw/steering_angle of a run into a fresh plant and
-    controller reproduces that run's wheel positions (needs the nodes; see issue 4)."""
+    """Replaying /epw/wheel_reference of a run into a fresh plant and controller (no
+    trajectory node) reproduces that run's wheel positions."""
     from sensor_msgs.msg import JointState
 
     env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    procs = [subprocess.Popen([sys.executable, "-m", m.rsplit(".", 1)[0]], env=env,
-                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    scn = bag.parent / "short.yaml"  # the recorded run's scenario: the plant ends with it
+    procs = [subprocess.Popen([sys.executable, "-m", m.rsplit(".", 1)[0], "--ros-args",
+                               "-p", f"scenario:={scn}"], env=env,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, text=True)
              for m in _NODES]
     got: list[tuple[int, tuple[float, ...]]] = []
     ros.create_subscription(
@@ -250,7 +252,8 @@ def test_recorded_reference_drives_a_fresh_plant_and_controller(bag, ros, tmp_pa
         lambda m: got.append((m.header.stamp.sec * 10**9 + m.header.stamp.nanosec,
                               tuple(m.position))), c.topic(c.WHEEL_STATES).qos)
     try:
-        with Player(bag, topics=[c.WHEEL_REFERENCE, c.STEERING_ANGLE]) as player:
+        # the reference already carries the steering: no trajectory node in this run
+        with Player(bag, topics=[c.WHEEL_REFERENCE]) as player:
             player.attach(ros)
             assert player.wait_for_subscribers(30.0), "the nodes did not subscribe"
             player.play()

@@ -1,0 +1,178 @@
+"""What every SIL node shares at run time: the entry point, the executor, throttled warnings,
+and the wait for subscribers before a node's first message.
+
+Executor: ``rclpy.experimental.events_executor.EventsExecutor`` driven by ``spin_once`` with a
+short timeout (its ``spin()`` busy-waits in rclpy 7.1 and burns a core); ``EPW_EXECUTOR=single``
+selects rclpy's SingleThreadedExecutor instead.  Signals: SIGINT and SIGTERM set a flag the
+loop checks (rclpy's own handlers would shut the context down before a node could finish its
+bag or wait for its last messages to be acknowledged).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import rclpy
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+
+from . import contract as c
+from .rosparams import StartupError
+
+SPIN_TIMEOUT = 0.05  # s: how often the loop looks at the stop flag when idle
+
+
+def make_executor() -> Any:
+    """The SIL's executor (see the module doc)."""
+    if os.environ.get("EPW_EXECUTOR", "events") == "single":
+        from rclpy.executors import SingleThreadedExecutor
+
+        return SingleThreadedExecutor()
+    from rclpy.experimental.events_executor import EventsExecutor
+
+    return EventsExecutor()
+
+
+class SilNode(Node):
+    """Base of the SIL nodes: ``finished``/``exit_code`` end the loop, ``finish()`` runs once
+    after it (on the end of the run or a signal), ``warn(key, text)`` throttles per problem."""
+
+    finished: bool = False
+    exit_code: int = 0
+
+    def __init__(self, name: str, **kwargs: Any) -> None:
+        super().__init__(name, **kwargs)
+        self.warn_period = 1.0
+        self._warned: dict[str, list[float]] = {}  # key -> [last wall time, suppressed]
+
+    def warn(self, key: str, text: str) -> None:
+        """Log ``text`` now if problem ``key`` was not logged within ``warn_period`` s."""
+        now = time.monotonic()
+        entry = self._warned.get(key)
+        if entry is not None and now - entry[0] < self.warn_period:
+            entry[1] += 1
+            return
+        suppressed = 0 if entry is None else int(entry[1])
+        self._warned[key] = [now, 0]
+        more = f" (+{suppressed} more since the last report)" if suppressed else ""
+        self.get_logger().warning(text + more)
+
+    def spin_timeout(self) -> float:
+        """How long the next ``spin_once`` may wait (s); override to pace a loop."""
+        return SPIN_TIMEOUT
+
+    def after_spin(self) -> None:
+        """Called after every ``spin_once`` (override to act on deadlines)."""
+
+    def start(self, stop: Callable[[], bool]) -> None:
+        """Called once before the loop spins (override); ``stop()`` tells of a signal."""
+
+    def finish(self, executor: Any) -> None:
+        """Called once when the loop ends (override)."""
+
+    # --- readiness -----------------------------------------------------------------------
+    def role_nodes(self, topic: str) -> set[tuple[str, str]]:
+        """(namespace, name) of the nodes publishing ``topic`` (from the ROS graph)."""
+        return {(i.node_namespace, i.node_name) for i in self.get_publishers_info_by_topic(topic)}
+
+    def subscribers_ready(
+        self,
+        pubs: Sequence[tuple[Any, str, str | None]],
+        others: int,
+    ) -> str | None:
+        """None when every ``(publisher, topic, peer_role_topic)`` can deliver: some node
+        publishes ``peer_role_topic`` (e.g. the controller: cmd_voltage), ``others`` nodes
+        besides the SIL's subscribe to ``topic``, and every subscription the graph shows for
+        it is matched.  Otherwise what is still missing."""
+        sil_roles = {c.WHEEL_STATES, c.RIGHT_MOTOR_CMD_VOLTAGE, c.WHEEL_REFERENCE}
+        sil_nodes: set[tuple[str, str]] = set()
+        for t in sil_roles:
+            sil_nodes |= self.role_nodes(t)
+        for pub, topic, role in pubs:
+            subs = self.get_subscriptions_info_by_topic(topic)
+            nodes = {(i.node_namespace, i.node_name) for i in subs}
+            if role is not None and not self.role_nodes(role):
+                # (a SIL node creates its subscriptions before its publishers: once it is
+                # seen publishing, its subscriptions are in the graph and counted below)
+                return f"no node publishes {role} yet"
+            if len(nodes - sil_nodes) < others:
+                return f"{topic}: {len(nodes - sil_nodes)} of {others} recorder(s) subscribed"
+            if pub.get_subscription_count() < len(subs):
+                return f"{topic}: {pub.get_subscription_count()} of {len(subs)} matched"
+        return None
+
+    def wait_subscribers(
+        self, pubs: Sequence[tuple[Any, str, str | None]], others: int,
+        stop: Callable[[], bool], report_every: float = 5.0,
+    ) -> bool:
+        """Block (polling every 5 ms) until :meth:`subscribers_ready`; log what is missing
+        every ``report_every`` s. False if ``stop()`` became true first."""
+        t_report = time.monotonic() + report_every
+        while not stop():
+            why = self.subscribers_ready(pubs, others)
+            if why is None:
+                return True
+            if time.monotonic() >= t_report:
+                self.get_logger().info(f"waiting before the first message: {why}")
+                t_report += report_every
+            time.sleep(0.005)
+        return False
+
+
+_stop = {"flag": False, "signal": 0}
+
+
+def stop_requested() -> bool:
+    """True once SIGINT or SIGTERM arrived."""
+    return _stop["flag"]
+
+
+def _on_signal(signum: int, _frame: Any) -> None:
+    _stop["flag"] = True
+    _stop["signal"] = signum
+
+
+def run_node(prog: str, factory: Callable[[], SilNode], argv: list[str] | None = None) -> int:
+    """Entry point: init rclpy with ``argv`` (``--ros-args`` ...), build the node, spin until
+    it is finished or a signal arrives, then ``finish`` it.  A StartupError (bad parameter)
+    prints one line and returns 2."""
+    args = sys.argv if argv is None else [prog, *argv]
+    signal.signal(signal.SIGINT, _on_signal)
+    signal.signal(signal.SIGTERM, _on_signal)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    node: SilNode | None = None
+    try:
+        try:
+            node = factory()
+        except StartupError as err:
+            print(f"{prog}: error: {err}", file=sys.stderr, flush=True)
+            return 2
+        executor = make_executor()
+        executor.add_node(node)
+        node.start(stop_requested)
+        spin = executor.spin_once
+        if type(node).after_spin is SilNode.after_spin:
+            while not node.finished and not _stop["flag"]:
+                spin(timeout_sec=SPIN_TIMEOUT)
+        else:
+            timeout, after = node.spin_timeout, node.after_spin
+            while not node.finished and not _stop["flag"]:
+                spin(timeout_sec=timeout())
+                after()
+        node.finish(executor)
+        executor.remove_node(node)
+        executor.shutdown()
+        if os.environ.get("EPW_CPU_REPORT"):
+            t = os.times()
+            node.get_logger().info(f"cpu time: user {t.user:.3f} s, system {t.system:.3f} s")
+        return node.exit_code
+    finally:
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()

@@ -1,0 +1,354 @@
+"""ROS parameters of the SIL nodes: declaration with descriptors, validation, scenario mapping.
+
+Names follow the scenario YAML: ``ts``, ``duration``, ``plant.inertia_scale``, ``params.R_s``
+(Table 1), ``trajectory.distance``, ``steering.rate_max``, ``controller.k_right`` ...; defaults
+are the values of the scenario file named by the ``scenario`` parameter (empty = the paper's),
+so a node started without parameters runs exactly ``epw_plant.offline.run`` of that file.
+
+Every parameter has a descriptor: a description with its unit and a FloatingPointRange /
+IntegerRange (or the allowed words).  Ranges of Table 1 values are ``[default/1000,
+default*1000]`` of the Table 1 value (``[0, 1000*default]`` for ``>= 0`` rules): wide enough for
+any physical variant, narrow enough to catch a unit slip or a sign error.  Parameters marked
+``dynamic`` may change while the node runs; the others are read-only (set them at start-up
+with ``-p`` or ``--params-file``).  An integer given for a double parameter is taken as the
+double.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from epw_controller.smc import KINDS, ControllerParams
+from epw_plant.params import EPWParams
+from epw_plant.scenario import Scenario, load_scenario
+
+
+class StartupError(ValueError):
+    """A parameter (or the scenario) a node cannot start with; the message names it."""
+
+
+@dataclass(frozen=True)
+class Spec:
+    """One ROS parameter: default, unit, meaning, allowed values, run-time changeable."""
+
+    name: str
+    default: Any
+    unit: str
+    meaning: str
+    lo: float | int | None = None
+    hi: float | int | None = None
+    choices: tuple[str, ...] = ()
+    dynamic: bool = False
+
+    @property
+    def kind(self) -> type:
+        return type(self.default)
+
+    def rule(self) -> str:
+        """What is allowed, in words (for messages)."""
+        unit = f" {self.unit}" if self.unit and self.unit != "1" else ""
+        if self.choices:
+            return f"one of {', '.join(self.choices)}"
+        if self.kind is bool:
+            return "true or false"
+        if self.kind is str:
+            return "a string"
+        what = "an integer" if self.kind is int else "a number"
+        if self.lo is not None and self.hi is not None:
+            return f"{what} in [{self.lo:g}, {self.hi:g}]{unit}"
+        return f"{what}{unit}"
+
+    def descriptor(self) -> ParameterDescriptor:
+        d = ParameterDescriptor(
+            name=self.name,
+            description=f"{self.meaning} ({self.unit})" if self.unit else self.meaning,
+            additional_constraints=f"{self.rule()}; "
+            + ("may change at run time" if self.dynamic else "read-only at run time"),
+            read_only=not self.dynamic,
+        )
+        if self.kind is float and self.lo is not None:
+            d.floating_point_range = [
+                FloatingPointRange(from_value=float(self.lo), to_value=float(self.hi), step=0.0)
+            ]
+        elif self.kind is int and self.lo is not None:
+            d.integer_range = [IntegerRange(from_value=int(self.lo), to_value=int(self.hi), step=1)]
+        return d
+
+    def check(self, value: Any) -> str | None:
+        """None if ``value`` is allowed, else the reason."""
+        kind = self.kind
+        bad = f"parameter {self.name}={value!r}: must be {self.rule()} ({self.meaning})"
+        if kind is float:
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                return bad
+            if not math.isfinite(value):
+                return bad
+        elif kind is int:
+            if isinstance(value, bool) or not isinstance(value, int):
+                return bad
+        elif not isinstance(value, kind):
+            return bad
+        if self.choices and value not in self.choices:
+            return bad
+        if self.lo is not None and not _within(value, self.lo, self.hi):
+            return bad
+        return None
+
+
+def _within(v: float, lo: float, hi: float) -> bool:
+    # rclpy accepts values within a relative 1e-6 of the ends; so do we
+    return lo <= v <= hi or math.isclose(v, lo, rel_tol=1e-6) or math.isclose(v, hi, rel_tol=1e-6)
+
+
+# --- the specs ---------------------------------------------------------------------------
+_TABLE1 = EPWParams()
+
+
+def table1_specs(params: EPWParams, names: Iterable[str] | None = None) -> list[Spec]:
+    """``params.<name>`` for Table 1 (all or ``names``), defaults from ``params``."""
+    wanted = None if names is None else set(names)
+    out = []
+    for name, unit, meaning, rule in EPWParams.describe():
+        if wanted is not None and name not in wanted:
+            continue
+        value = getattr(params, name)
+        ref = getattr(_TABLE1, name)
+        if rule == "integer >= 1":
+            out.append(Spec(f"params.{name}", int(value), unit, meaning, 1, max(64, value)))
+            continue
+        lo = 0.0 if rule == ">= 0" else ref / 1000.0
+        hi = ref * 1000.0 if ref > 0 else 1.0
+        out.append(Spec(f"params.{name}", float(value), unit, meaning,
+                        min(lo, value), max(hi, value)))
+    return out
+
+
+def common_specs(scn: Scenario) -> list[Spec]:
+    """``ts`` and ``duration``: every node needs the sample grid and the run length."""
+    return [
+        Spec("ts", float(scn.ts), "s", "sample period of plant, controller and reference",
+             1e-5, 0.1),
+        Spec("duration", float(scn.duration), "s", "simulated time of the run", 1e-3, 86400.0),
+    ]
+
+
+def plant_specs(scn: Scenario) -> list[Spec]:
+    """The scenario's plant section."""
+    return [
+        Spec("plant.inertia_scale", float(scn.inertia_scale), "1",
+             "scale of Je (a and b) in the plant only", 0.01, 100.0),
+        Spec("plant.v_bus_limit", float(scn.v_bus_limit or 0.0), "V",
+             "inverter |V| limit per motor, 0 = off", 0.0, 10000.0),
+        Spec("plant.substeps", int(scn.substeps), "1", "RK4 sub-steps per sample", 1, 1000),
+    ]
+
+
+def trajectory_specs(scn: Scenario) -> list[Spec]:
+    """The scenario's trajectory and steering sections."""
+    tr, st = scn.trajectory, scn.steering_shaper
+    return [
+        Spec("trajectory.distance", float(tr.distance), "m", "distance of the centre profile",
+             1e-3, 1e4),
+        Spec("trajectory.duration", float(tr.duration), "s", "duration of the centre profile",
+             1e-3, 86400.0),
+        Spec("trajectory.cruise_speed", float(tr.cruise_speed), "m/s", "cruise speed",
+             1e-3, 20.0),
+        Spec("steering.rate_max", float(st.rate_max), "rad/s", "steering rate limit",
+             1e-3, 100.0),
+        Spec("steering.delta_max", float(st.delta_max), "rad",
+             "steering angle limit (also the range accepted on /epw/steering_angle)",
+             1e-3, 1.5),
+        Spec("steering.omega_n", float(st.omega_n), "rad/s", "steering smoother bandwidth",
+             0.1, 1e4),
+    ]
+
+
+def controller_specs(scn: Scenario) -> list[Spec]:
+    """The scenario's controller section (all of it may change at run time)."""
+    cp = scn.controller
+    return [
+        Spec("controller.kind", cp.kind, "", "robust term: fsmc (fuzzy) or smc (sign)",
+             choices=KINDS, dynamic=True),
+        Spec("controller.k_right", float(cp.k_right), "1/s", "surface gain k1, right wheel",
+             1e-3, 1e4, dynamic=True),
+        Spec("controller.k_left", float(cp.k_left), "1/s", "surface gain k2, left wheel",
+             1e-3, 1e4, dynamic=True),
+        Spec("controller.smc_gain", float(cp.smc_gain), "V", "SMC switching gain U",
+             1e-3, 1000.0, dynamic=True),
+        Spec("controller.fuzzy_sigma_max", float(cp.fuzzy_sigma_max), "m/s^2",
+             "fuzzy input universe half-width", 1e-3, 1e4, dynamic=True),
+        Spec("controller.fuzzy_u_max", float(cp.fuzzy_u_max), "V",
+             "fuzzy output universe half-width", 1e-3, 1000.0, dynamic=True),
+        Spec("controller.accel_filter_tau", float(cp.accel_filter_tau), "s",
+             "low-pass on the differentiated speed error, 0 = none", 0.0, 10.0, dynamic=True),
+    ]
+
+
+def runtime_specs(*, warn_period: float = 1.0) -> list[Spec]:
+    """Parameters every SIL node has besides the scenario's."""
+    return [
+        Spec("wait_for_subscribers", 0, "1",
+             "before its first message, wait until this many nodes besides the SIL's own "
+             "(e.g. 1 for a recorder) subscribe to each of the node's topics", 0, 64),
+        Spec("warn_period", float(warn_period), "s",
+             "a repeated warning (same problem) is logged at most once per this wall time",
+             0.0, 3600.0, dynamic=True),
+    ]
+
+
+# --- declaring ---------------------------------------------------------------------------
+def declare_scenario(node: Node) -> Scenario:
+    """Declare ``scenario`` (path; empty = paper) and load it."""
+    spec = Spec("scenario", "", "", "scenario YAML merged over the paper's; empty = the paper's")
+    path = declare(node, [spec])["scenario"]
+    try:
+        return load_scenario(path or None)
+    except ValueError as err:
+        raise StartupError(f"parameter scenario={path!r}: {err}") from err
+
+
+def declare(node: Node, specs: Iterable[Spec]) -> dict[str, Any]:
+    """Declare ``specs`` on ``node`` (overrides from ``--ros-args`` apply) and validate them.
+
+    Returns name -> value. Raises StartupError naming the first bad parameter and its range.
+    """
+    values: dict[str, Any] = {}
+    for spec in specs:
+        try:
+            p = node.declare_parameter(spec.name, spec.default, spec.descriptor())
+            value = p.value
+        except InvalidParameterTypeException as err:
+            value = _coerced(node, spec, err)
+        except InvalidParameterValueException as err:
+            given = _override(node, spec.name)
+            raise StartupError(
+                f"parameter {spec.name}={given!r}: must be {spec.rule()} ({spec.meaning})"
+            ) from err
+        reason = spec.check(value)
+        if reason:
+            raise StartupError(reason)
+        values[spec.name] = value
+    return values
+
+
+def _override(node: Node, name: str) -> Any:
+    """The value given on the command line for ``name`` (rclpy keeps it privately)."""
+    p = getattr(node, "_parameter_overrides", {}).get(name)
+    return "?" if p is None else p.value
+
+
+def _coerced(node: Node, spec: Spec, err: Exception) -> Any:
+    given = _override(node, spec.name)
+    if spec.kind is float and isinstance(given, int) and not isinstance(given, bool):
+        try:
+            return node.declare_parameter(spec.name, float(given), spec.descriptor(),
+                                          ignore_override=True).value
+        except InvalidParameterValueException as err2:
+            raise StartupError(f"parameter {spec.name}={given!r}: must be {spec.rule()} "
+                               f"({spec.meaning})") from err2
+    raise StartupError(
+        f"parameter {spec.name}={given!r}: must be {spec.rule()} ({spec.meaning})"
+    ) from err
+
+
+def install_guard(
+    node: Node, specs: Iterable[Spec], apply: Callable[[dict[str, Any]], str | None]
+) -> None:
+    """Validate run-time changes: out-of-range or mistyped values are refused with the rule,
+    read-only ones by rclpy; ``apply(changes)`` gets the accepted ones and may refuse them
+    (return a reason) before they are stored.  Refused values leave the old ones in place."""
+    table = {s.name: s for s in specs}
+
+    def callback(params: list[Parameter]) -> SetParametersResult:
+        changes: dict[str, Any] = {}
+        for p in params:
+            spec = table.get(p.name)
+            if spec is None:
+                continue  # rclpy's own (use_sim_time, ...)
+            value = p.value
+            if spec.kind is float and p.type_ == Parameter.Type.INTEGER:
+                value = float(value)
+            reason = spec.check(value)
+            if reason:
+                return SetParametersResult(successful=False, reason=reason)
+            changes[p.name] = value
+        if changes:
+            reason = apply(changes)
+            if reason:
+                return SetParametersResult(successful=False, reason=reason)
+        return SetParametersResult(successful=True)
+
+    node.add_on_set_parameters_callback(callback)
+
+
+# --- values -> core objects --------------------------------------------------------------
+def _section(values: Mapping[str, Any], prefix: str) -> dict[str, Any]:
+    n = len(prefix) + 1
+    return {k[n:]: v for k, v in values.items() if k.startswith(prefix + ".")}
+
+
+def scenario_from(scn: Scenario, values: Mapping[str, Any]) -> Scenario:
+    """``scn`` with the declared parameter ``values`` applied (only those present).
+
+    Raises StartupError with the core's message (which names the field and its rule).
+    """
+    try:
+        changes: dict[str, Any] = {}
+        if "ts" in values:
+            changes["ts"] = values["ts"]
+        if "duration" in values:
+            changes["duration"] = values["duration"]
+            if values["duration"] < changes.get("ts", scn.ts):
+                raise StartupError(
+                    f"parameter duration={values['duration']!r} s: must be >= ts"
+                )
+        plant = _section(values, "plant")
+        if "inertia_scale" in plant:
+            changes["inertia_scale"] = plant["inertia_scale"]
+        if "v_bus_limit" in plant:
+            changes["v_bus_limit"] = plant["v_bus_limit"] or None
+        if "substeps" in plant:
+            changes["substeps"] = plant["substeps"]
+        table1 = _section(values, "params")
+        if table1 and any(getattr(scn.params, k) != v for k, v in table1.items()):
+            changes["params"] = scn.params.replace(**table1)
+        traj = _section(values, "trajectory")
+        if traj:
+            changes["trajectory"] = dataclasses.replace(scn.trajectory, **traj)
+        steer = _section(values, "steering")
+        if steer:
+            changes["steering_shaper"] = dataclasses.replace(scn.steering_shaper, **steer)
+        ctl = _section(values, "controller")
+        if ctl:
+            changes["controller"] = dataclasses.replace(scn.controller, **ctl)
+        return dataclasses.replace(scn, **changes) if changes else scn
+    except StartupError:
+        raise
+    except ValueError as err:
+        raise StartupError(f"parameters do not fit together: {err}") from err
+
+
+def controller_params(current: ControllerParams, changes: Mapping[str, Any]) -> ControllerParams:
+    """``current`` with ``controller.*`` changes (ControllerError if they do not fit)."""
+    return dataclasses.replace(current, **_section(changes, "controller"))
+
+
+__all__ = [
+    "Spec", "StartupError", "declare", "declare_scenario", "install_guard", "scenario_from",
+    "table1_specs", "common_specs", "plant_specs", "trajectory_specs", "controller_specs",
+    "runtime_specs", "controller_params",
+]

@@ -1,0 +1,332 @@
+"""Start the SIL as separate processes (plant, trajectory, controller, recorder), wait for the
+end, stop them cleanly; used by ``scripts/run_sil.sh``, ``scripts/bench_sil.py`` and the tests.
+
+    python -m epw_msgs_py.sil [--controller {fsmc,smc}] [--inertia-scale X] [--realtime
+                              [--rtf X]] [--out DIR] [--scenario FILE] [--teleop] [--no-record]
+
+Isolation: every run gets ``ROS_DOMAIN_ID`` (unless set: 10 + PID mod 200) and
+``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, so parallel runs and tests never see each other.
+Speed: ``RMW_FASTRTPS_PUBLICATION_MODE=SYNCHRONOUS`` (the publishing thread sends; about half
+the latency of the asynchronous mode here) and a Fast DDS profile with a 100 ms heartbeat (the
+plant's wait for the acknowledgement of its last messages is bounded by one heartbeat period,
+3 s by default); the recorder runs at SCHED_IDLE in lockstep (the plant then paces itself on
+the recorder's progress so nothing is lost).  Each setting is left alone if already set.
+
+End: the plant exits after its last sample once its messages are acknowledged; then the
+trajectory and controller get SIGINT, then the recorder, which finishes the bag.  The bag
+folder gets ``logs/`` (every node's stderr) and ``report/summary.txt`` (the table of
+``scripts/simulate.py``, computed from the bag by ``epw_msgs_py.analysis``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+NODES = ("recorder", "controller", "trajectory", "plant")
+MODULES = {"plant": "epw_plant", "trajectory": "epw_trajectory",
+           "controller": "epw_controller", "recorder": "epw_msgs_py.record"}
+
+FASTDDS_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <data_writer profile_name="epw_sil_writer" is_default_profile="true">
+    <times>
+      <heartbeatPeriod><sec>0</sec><nanosec>100000000</nanosec></heartbeatPeriod>
+    </times>
+  </data_writer>
+</profiles>
+"""
+
+
+class SilError(ValueError):
+    """A run that could not be started or did not end as it should."""
+
+
+def domain_id() -> int:
+    """``ROS_DOMAIN_ID`` for a run: the user's, else 10 + PID mod 200 (0..232 are valid)."""
+    env = os.environ.get("ROS_DOMAIN_ID")
+    return int(env) if env else 10 + os.getpid() % 200
+
+
+_runs = {"n": 0}
+
+
+def next_domain() -> int:
+    """A domain id for another run of this process (tests): the user's ROS_DOMAIN_ID if set,
+    else a different one per call (10 + (PID + 37 n) mod 200)."""
+    env = os.environ.get("ROS_DOMAIN_ID")
+    if env:
+        return int(env)
+    _runs["n"] += 1
+    return 10 + (os.getpid() + 37 * _runs["n"]) % 200
+
+
+def ros_context(domain: int) -> object:
+    """An initialised rclpy Context on ``domain``, localhost discovery (test nodes)."""
+    import rclpy
+
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    return ctx
+
+
+def sil_env(work_dir: Path, domain: int | None = None,
+            base: Mapping[str, str] | None = None) -> dict[str, str]:
+    """Environment of the SIL processes (see the module doc); ``work_dir`` gets the profile."""
+    env = dict(os.environ if base is None else base)
+    env["ROS_DOMAIN_ID"] = str(domain_id() if domain is None else domain)
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    env.setdefault("RMW_FASTRTPS_PUBLICATION_MODE", "SYNCHRONOUS")
+    if "FASTRTPS_DEFAULT_PROFILES_FILE" not in env:
+        Path(work_dir).mkdir(parents=True, exist_ok=True)
+        prof = Path(work_dir) / "fastdds_profile.xml"
+        prof.write_text(FASTDDS_PROFILE)
+        env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(prof)
+    env["PYTHONPATH"] = os.pathsep.join(
+        p for p in (str(ROOT), env.get("PYTHONPATH", "")) if p)
+    env.setdefault("PYTHONUNBUFFERED", "1")
+    return env
+
+
+@dataclass
+class SilConfig:
+    """What to run.  ``params``: extra ROS parameters per node name (``plant`` ...)."""
+
+    scenario: Path | None = None
+    controller: str | None = None
+    inertia_scale: float | None = None
+    realtime: bool = False
+    rtf: float = 1.0
+    record: bool = True
+    bag: Path | None = None
+    params: dict[str, dict[str, object]] = field(default_factory=dict)
+
+
+def _value(v: object) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    return str(v)
+
+
+def node_args(name: str, cfg: SilConfig, timing: Path | None) -> list[str]:
+    """``--ros-args`` of node ``name`` for ``cfg``."""
+    p: dict[str, object] = {}
+    if name != "recorder" and cfg.scenario is not None:
+        p["scenario"] = str(cfg.scenario)
+    if name != "plant":
+        p["use_sim_time"] = True
+    if name != "recorder" and cfg.record:
+        p["wait_for_subscribers"] = 1
+    if name == "controller" and cfg.controller:
+        p["controller.kind"] = cfg.controller
+    if name == "plant":
+        if cfg.inertia_scale is not None:
+            p["plant.inertia_scale"] = float(cfg.inertia_scale)
+        if cfg.realtime:
+            p["mode"] = "realtime"
+            p["rtf"] = float(cfg.rtf)
+        if timing is not None:
+            p["timing_file"] = str(timing)
+    if name == "recorder":
+        p["out"] = str(cfg.bag)
+        p["idle_priority"] = True
+    p.update(cfg.params.get(name, {}))
+    out = ["--ros-args"]
+    for k, v in p.items():
+        out += ["-p", f"{k}:={_value(v)}"]
+    return out
+
+
+class SilRun:
+    """The four processes of one run (a context manager: leaving it stops what still runs)."""
+
+    def __init__(self, cfg: SilConfig, log_dir: Path, env: Mapping[str, str] | None = None,
+                 python: str = sys.executable, start_plant: bool = True) -> None:
+        self.cfg = cfg
+        self.python = python
+        self.log_dir = Path(log_dir)
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        self.env = dict(env) if env is not None else sil_env(self.log_dir)
+        self.timing_file = self.log_dir / "plant_timing.json"
+        self.procs: dict[str, subprocess.Popen[bytes]] = {}
+        self.codes: dict[str, int | None] = {}
+        names = [n for n in NODES if (cfg.record or n != "recorder")
+                 and (start_plant or n != "plant")]
+        try:
+            for name in names:
+                self._start(name)
+        except BaseException:
+            self.stop()
+            raise
+
+    def _start(self, name: str) -> None:
+        cmd = [self.python, "-m", MODULES[name], *node_args(name, self.cfg, self.timing_file)]
+        with open(self.log_dir / f"{name}.log", "wb") as log:
+            self.procs[name] = subprocess.Popen(
+                cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                env=self.env, cwd=str(ROOT),
+            )
+
+    def start_plant(self) -> None:
+        """Start the plant of a run made with ``start_plant=False``."""
+        if "plant" not in self.procs:
+            self._start("plant")
+
+    def log(self, name: str) -> str:
+        """What node ``name`` wrote so far."""
+        try:
+            return (self.log_dir / f"{name}.log").read_text(errors="replace")
+        except FileNotFoundError:
+            return ""
+
+    def wait(self, timeout: float = 600.0) -> dict[str, int | None]:
+        """Wait for the plant to end (``timeout`` s), then stop the others in order."""
+        plant = self.procs["plant"]
+        deadline = time.monotonic() + timeout
+        while plant.poll() is None:
+            dead = [n for n, p in self.procs.items() if n != "plant" and p.poll() is not None]
+            if dead or time.monotonic() > deadline:
+                self.stop()
+                why = f"{dead[0]} exited early" if dead else f"no end within {timeout:g} s"
+                raise SilError(f"run failed: {why}; logs in {self.log_dir}")
+            time.sleep(0.02)
+        self.codes["plant"] = plant.returncode
+        self._stop(["trajectory", "controller"])
+        self._stop(["recorder"])
+        return self.codes
+
+    def _stop(self, names: Sequence[str], grace: float = 20.0) -> None:
+        live = [n for n in names if n in self.procs]
+        for n in live:
+            if self.procs[n].poll() is None:
+                self.procs[n].send_signal(signal.SIGINT)
+        for n in live:
+            p = self.procs[n]
+            try:
+                p.wait(timeout=grace)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+            self.codes[n] = p.returncode
+
+    def stop(self) -> None:
+        """SIGINT everything still running (plant first), SIGKILL what does not end."""
+        self._stop([n for n in ("plant", "trajectory", "controller", "recorder")
+                    if n in self.procs], grace=10.0)
+
+    def timing(self) -> dict[str, float]:
+        """The plant's timing file (steps, wall_s, steps_per_s, real_time_factor, ...)."""
+        return json.loads(self.timing_file.read_text())
+
+    def __enter__(self) -> SilRun:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+
+def summary(bag: Path, timing: Mapping[str, float] | None, controller: str) -> str:
+    """simulate.py's summary table, from the bag."""
+    from epw_msgs_py.analysis import analyze_bag
+    from epw_plant.metrics import format_table
+
+    run = analyze_bag(bag)
+    if not run.wheels or any(v is None for w in run.wheels.values() for v in w.values()):
+        return "\n".join(f"  {line}" for line in ["(no complete samples in the bag)",
+                                                  *run.warnings])
+    extra = [("controller", controller), ("samples", str(run.samples))]
+    if timing:
+        extra += [("wall time", f"{timing['wall_s']:.3f} s (x{timing['real_time_factor']:.2f}"
+                   " real time)"), ("step rate", f"{timing['steps_per_s']:.0f} steps/s")]
+        if timing.get("mode") == "realtime":
+            extra.append(("late / missed", f"{timing['late']:.0f} / {timing['missed']:.0f}"))
+    return format_table(run.wheels, extra)  # type: ignore[arg-type]
+
+
+def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(prog="run_sil.sh", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--controller", choices=("fsmc", "smc"))
+    ap.add_argument("--inertia-scale", type=float)
+    ap.add_argument("--realtime", action="store_true", help="pace the plant to the wall clock")
+    ap.add_argument("--rtf", type=float, default=1.0, help="real-time factor (with --realtime)")
+    ap.add_argument("--out", type=Path, help="bag folder to create (default bags/sil_<date>)")
+    ap.add_argument("--scenario", type=Path, help="scenario YAML merged over the paper's")
+    ap.add_argument("--teleop", action="store_true",
+                    help="also start scripts/teleop.py on this terminal (use with --realtime)")
+    ap.add_argument("--timeout", type=float, default=3600.0, help="wall-time limit (s)")
+    return ap.parse_args(argv)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = parse_args(argv)
+    if args.out is None:
+        args.out = ROOT / "bags" / f"sil_{args.controller or 'scenario'}_" \
+                                   f"{time.strftime('%Y_%m_%d-%H_%M_%S')}"
+    if args.out.exists():
+        print(f"run_sil: error: --out {args.out}: already exists; choose a new folder",
+              file=sys.stderr)
+        return 2
+    if args.scenario is not None and not args.scenario.is_file():
+        print(f"run_sil: error: --scenario {args.scenario}: no such file", file=sys.stderr)
+        return 2
+    cfg = SilConfig(scenario=args.scenario.resolve() if args.scenario else None,
+                    controller=args.controller, inertia_scale=args.inertia_scale,
+                    realtime=args.realtime, rtf=args.rtf, bag=args.out.resolve())
+    work = Path(tempfile.mkdtemp(prefix="epw_sil_"))
+    env = sil_env(work)
+    teleop = None
+    print(f"run_sil: ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}, "
+          f"{'real time x' + format(args.rtf, 'g') if args.realtime else 'lockstep'}; "
+          f"logs in {work}", file=sys.stderr)
+    try:
+        with SilRun(cfg, work, env) as run:
+            if args.teleop:
+                if not args.realtime:
+                    print("run_sil: note: --teleop without --realtime: the lockstep run may "
+                          "end before you steer", file=sys.stderr)
+                teleop = subprocess.Popen([sys.executable, str(ROOT / "scripts" / "teleop.py")],
+                                          env=env)
+            try:
+                codes = run.wait(args.timeout)
+            except KeyboardInterrupt:
+                run.stop()
+                print("run_sil: interrupted", file=sys.stderr)
+                return 130
+            timing = run.timing() if run.timing_file.exists() else None
+    except SilError as err:
+        print(f"run_sil: error: {err}", file=sys.stderr)
+        return 1
+    finally:
+        if teleop is not None and teleop.poll() is None:
+            teleop.send_signal(signal.SIGINT)
+            teleop.wait(timeout=5)
+    bad = {n: c for n, c in codes.items() if c != 0}
+    if cfg.bag.exists():
+        shutil.copytree(work, cfg.bag / "logs", dirs_exist_ok=True)
+    if bad:
+        print(f"run_sil: error: exit codes {bad}; logs in {work}", file=sys.stderr)
+        return 1
+    text = summary(cfg.bag, timing, args.controller or "scenario default")
+    rdir = cfg.bag / "report"
+    rdir.mkdir(exist_ok=True)
+    (rdir / "summary.txt").write_text(text + "\n")
+    print(text)
+    print(f"bag: {cfg.bag}")
+    shutil.rmtree(work, ignore_errors=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,114 @@
+"""Bad messages from a rogue node are refused with a warning; the SIL steps on unchanged."""
+
+from __future__ import annotations
+
+import math
+import re
+import time
+
+from rclpy.experimental.events_executor import EventsExecutor
+from rclpy.node import Node
+from std_msgs.msg import Float64
+from trajectory_msgs.msg import JointTrajectory
+
+from epw_msgs_py import contract as c
+from epw_msgs_py import convert as cv
+from epw_msgs_py import wire
+from epw_msgs_py.sil import SilConfig, SilRun, next_domain, ros_context, sil_env
+from epw_plant.offline import run
+from epw_plant.scenario import load_scenario
+
+TS = 1_000_000
+PLANT_TOPICS = (c.CLOCK, c.WHEEL_STATES, c.MOTOR_STATES, c.RIGHT_MOTOR_CURRENT,
+                c.LEFT_MOTOR_CURRENT, c.ODOM, c.GRADE, c.RIGHT_MOTOR_VOLTAGE,
+                c.LEFT_MOTOR_VOLTAGE)
+
+
+def test_bad_messages_are_refused_and_the_run_goes_on(tmp_path):
+    scenario = tmp_path / "scenario.yaml"
+    scenario.write_text("duration: 6.0\n")
+    domain = next_domain()
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    ctx = ros_context(domain)
+    node = Node("rogue", context=ctx)
+    ex = EventsExecutor(context=ctx)
+    ex.add_node(node)
+    last: dict[str, bytes] = {}
+
+    def keep(topic):
+        return lambda data: last.__setitem__(topic, data)
+
+    # the plant waits until this node subscribes to all its topics (discovery can take
+    # seconds when a first announcement is missed; the run itself takes about as long)
+    for spec in [*(c.TOPICS[t] for t in PLANT_TOPICS), wire.PLANT_STATS_SPEC]:
+        node.create_subscription(spec.msg_class, spec.name, keep(spec.name), spec.qos,
+                                 raw=True)
+    pubs: dict = {}
+    wrong_names = JointTrajectory()
+    wrong_names.joint_names = ["front_wheel", "back_wheel"]
+    sent = 0
+    # the trajectory logs every rejection (NaN and inf are the same problem, throttled as one
+    # by default); the plant keeps the default throttle (1 s per problem)
+    cfg = SilConfig(scenario=scenario, record=False,
+                    params={"trajectory": {"warn_period": 0.0},
+                            "plant": {"wait_for_subscribers": 1, "recorder_window": 0}})
+    try:
+        with SilRun(cfg, logs, sil_env(logs, domain)) as sil:
+            plant = sil.procs["plant"]
+            deadline = time.monotonic() + 90
+            next_burst = 0.0
+            while plant.poll() is None and time.monotonic() < deadline:
+                ex.spin_once(timeout_sec=0.002)
+                now = wire.stamp_ns_of(last[c.WHEEL_STATES]) if c.WHEEL_STATES in last else 0
+                if now and not pubs:
+                    # the rogue publishers come once the run is going: a node publishing
+                    # commands or references at start-up would be taken for a SIL peer
+                    pubs = {t: node.create_publisher(c.TOPICS[t].msg_class, t, c.TOPICS[t].qos)
+                            for t in (c.STEERING_ANGLE, c.RIGHT_MOTOR_CMD_VOLTAGE,
+                                      c.WHEEL_REFERENCE)}
+                if (not pubs or min(p.get_subscription_count() for p in pubs.values()) < 1
+                        or now > 4500 * TS or time.monotonic() < next_burst):
+                    continue
+                next_burst = time.monotonic() + 0.05
+                sent += 1
+                steer = pubs[c.STEERING_ANGLE]
+                for bad in (math.nan, math.inf, -math.inf, 9.0):
+                    steer.publish(Float64(data=bad))
+                cmd = pubs[c.RIGHT_MOTOR_CMD_VOLTAGE]
+                cmd.publish(wire.vector3_stamped(now - 200 * TS, 1.0, 2.0))  # stale
+                cmd.publish(wire.vector3_stamped(now + 10_000 * TS, 1.0, 2.0))  # future
+                cmd.publish(cv.serialize(cv.vector3_stamped(now, 0.0, 0.0)).replace(
+                    b"\x00" * 8, b"\x00\x00\x00\x00\x00\x00\xf8\x7f", 1))  # x = NaN
+                wrong_names.header.stamp.sec, wrong_names.header.stamp.nanosec = divmod(
+                    now + 20 * TS, 1_000_000_000)
+                pubs[c.WHEEL_REFERENCE].publish(wrong_names)
+            codes = sil.wait(timeout=30)
+            logs_text = {n: sil.log(n) for n in ("plant", "trajectory", "controller")}
+            t_end = time.monotonic() + 2.0
+            while time.monotonic() < t_end and (
+                    c.WHEEL_STATES not in last
+                    or wire.stamp_ns_of(last[c.WHEEL_STATES]) < 6000 * TS):
+                ex.spin_once(timeout_sec=0.01)
+    finally:
+        node.destroy_node()
+        ctx.try_shutdown()
+    assert sent >= 3, ({k: wire.stamp_ns_of(v) for k, v in last.items()}, codes)
+    assert codes == {"plant": 0, "trajectory": 0, "controller": 0}, logs_text
+    assert not any("Traceback" in t for t in logs_text.values()), logs_text
+    plant, traj, ctl = logs_text["plant"], logs_text["trajectory"], logs_text["controller"]
+    assert re.search(r"steering_angle=nan: must be finite", traj), traj
+    assert re.search(r"steering_angle=inf: must be finite", traj), traj
+    assert "steering_angle=9.0 rad is out of range [-0.6, 0.6] rad" in traj, traj
+    assert "keeping the scenario's steering profile" in traj
+    assert "cmd_voltage: message rejected: stale stamp" in plant, plant
+    assert "cmd_voltage: message rejected: future stamp" in plant, plant
+    assert re.search(r"cmd_voltage: message rejected \(\S*x=nan: must be finite", plant), plant
+    assert 1 <= plant.count("stale stamp") < sent  # throttled
+    assert "wheel_reference: message rejected (joint_names=['front_wheel', 'back_wheel']" in ctl
+    assert "done: 6001 samples" in plant
+    # nothing bad got through: the last state is the offline run's, bit for bit
+    recs = []
+    run(load_scenario(scenario), recs.append)
+    got = wire.decode_wheel_states(last[c.WHEEL_STATES])
+    assert got == (6000 * TS, recs[-1].out.wheel_angle, recs[-1].out.wheel_speed)

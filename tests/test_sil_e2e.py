@@ -1,0 +1,155 @@
+"""The four SIL processes end to end: bag = offline run, tracking bounds, counts, determinism."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from epw_msgs_py import contract as c
+from epw_msgs_py import step_msgs as sm
+from epw_msgs_py import wire
+from epw_msgs_py.bagread import open_bag
+from epw_msgs_py.sil import SilConfig, SilRun, next_domain, sil_env
+from epw_plant.offline import run
+from epw_plant.scenario import load_scenario
+
+# published once per sample by the SIL (steering_angle and cmd_vel only come from a teleop)
+PER_SAMPLE = sorted(set(c.TOPICS) - {c.STEERING_ANGLE, c.CMD_VEL})
+
+
+def run_sil(tmp: Path, scenario: Path, **cfg_kw) -> tuple[Path, SilRun]:
+    """One recorded lockstep run; returns the bag folder and the finished run."""
+    bag = tmp / "bag"
+    logs = tmp / "logs"
+    logs.mkdir(parents=True)
+    cfg = SilConfig(scenario=scenario, bag=bag, **cfg_kw)
+    with SilRun(cfg, logs, sil_env(logs, next_domain())) as sil:
+        codes = sil.wait(timeout=120)
+        assert codes == {"plant": 0, "trajectory": 0, "controller": 0, "recorder": 0}, (
+            {n: sil.log(n)[-2000:] for n in codes})
+    return bag, sil
+
+
+def _flat(msg, prefix: str = "") -> dict[str, object]:
+    """Dotted field name -> value (numbers, strings) of a message, recursively."""
+    out: dict[str, object] = {}
+    for name in msg.get_fields_and_field_types():
+        v = getattr(msg, name)
+        key = prefix + name
+        if hasattr(v, "get_fields_and_field_types"):
+            out.update(_flat(v, key + "."))
+        elif isinstance(v, (int, float, str)):
+            out[key] = v
+        else:
+            for i, item in enumerate(v):
+                if hasattr(item, "get_fields_and_field_types"):
+                    out.update(_flat(item, f"{key}[{i}]."))
+                else:
+                    out[f"{key}[{i}]"] = item
+    return out
+
+
+def offline_messages(scn) -> dict[str, list]:
+    """Topic -> the messages of every sample of the offline run (step_msgs)."""
+    out: dict[str, list] = {}
+
+    def on_step(rec) -> None:
+        t = rec.t_ns
+        msgs = sm.plant_messages(rec.out, t) + sm.voltage_messages(rec.applied, t)
+        msgs += sm.command_messages(rec.cmd, t)
+        msgs += sm.reference_messages(rec.ref0, rec.ref1, t, scn.ts_ns, rec.delta_cmd,
+                                      rec.delta, rec.delta_rate)
+        for topic, m in msgs:
+            out.setdefault(topic, []).append(m)
+
+    run(scn, on_step)
+    return out
+
+
+@pytest.fixture(scope="module")
+def paper_8s(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("e2e")
+    scenario = tmp / "scenario.yaml"
+    scenario.write_text("duration: 8.0\n")  # slope 4.5-5.5 s, steering 6-7.5 s
+    bag, sil = run_sil(tmp, scenario)
+    return load_scenario(scenario), bag, sil
+
+
+def test_bag_matches_the_offline_run(paper_8s):
+    scn, bag, _ = paper_8s
+    expected = offline_messages(scn)
+    n = scn.n_steps + 1
+    with open_bag(bag) as b:
+        got: dict[str, list] = {}
+        for topic, lt, msg in b.decoded():
+            got.setdefault(topic, []).append((lt, msg))
+    worst = 0.0
+    for topic in PER_SAMPLE:
+        assert len(got.get(topic, ())) == n, topic
+        assert [lt for lt, _ in got[topic]] == [k * scn.ts_ns for k in range(n)], topic
+        exp = [_flat(m) for m in expected[topic]]
+        ranges = {
+            key: max(abs(e[key] - exp[0][key]) for e in exp) or 1.0
+            for key, v in exp[0].items() if isinstance(v, float)
+        }
+        for (_, m), e in zip(got[topic], exp):
+            f = _flat(m)
+            assert f.keys() == e.keys(), topic
+            for key, v in e.items():
+                if isinstance(v, float):
+                    d = abs(f[key] - v) / ranges[key]
+                    worst = max(worst, d)
+                    assert d <= 1e-9, (topic, key, f[key], v)
+                else:
+                    assert f[key] == v, (topic, key)
+    assert worst == 0.0  # in fact bit for bit: the same core calls on the same floats
+
+
+def test_tracking_bounds_and_counts(paper_8s):
+    scn, bag, sil = paper_8s
+    R = scn.params.R
+    err = [0.0, 0.0]
+    v_max = i_d_max = 0.0
+    with open_bag(bag) as b:
+        counts = {t: i.message_count for t, i in b.topics.items()}
+        ref: dict[int, tuple[float, float]] = {}
+        pos: dict[int, tuple[float, float]] = {}
+        for topic, lt, msg in b.decoded([c.WHEEL_STATES, c.WHEEL_REFERENCE,
+                                         c.RIGHT_MOTOR_VOLTAGE, c.LEFT_MOTOR_VOLTAGE,
+                                         c.RIGHT_MOTOR_CURRENT, c.LEFT_MOTOR_CURRENT]):
+            if topic == c.WHEEL_STATES:
+                pos[lt] = tuple(msg.position)
+            elif topic == c.WHEEL_REFERENCE:
+                ref[lt] = tuple(msg.points[0].positions)
+            elif topic.endswith("voltage"):
+                v_max = max(v_max, abs(msg.vector.z))
+            else:
+                i_d_max = max(i_d_max, abs(msg.vector.x))
+    for t, p in pos.items():
+        for i in range(2):
+            err[i] = max(err[i], abs(p[i] - ref[t][i]) * R)
+    assert max(err) <= 3e-3, err
+    assert v_max <= 120.0
+    assert i_d_max <= 0.05
+    n = scn.n_steps + 1
+    assert all(counts[t] == n for t in PER_SAMPLE), counts
+    assert counts[c.STEERING_ANGLE] == 0 and counts[c.CMD_VEL] == 0
+    assert counts[wire.PLANT_STATS] >= 1
+    assert sil.timing()["steps"] == n
+    assert "Traceback" not in "".join(sil.log(x) for x in ("plant", "controller",
+                                                            "trajectory", "recorder"))
+
+
+def test_lockstep_is_deterministic(tmp_path):
+    scenario = tmp_path / "short.yaml"
+    scenario.write_text("duration: 0.6\ngrade:\n  points: [[0.2, 0.0], [0.4, 0.1]]\n"
+                        "steering:\n  points_deg: [[0.1, 0.0], [0.3, 5.0]]\n")
+    payloads = []
+    for i in range(2):
+        bag, _ = run_sil(tmp_path / f"run{i}", scenario)
+        with open_bag(bag) as b:
+            payloads.append(sorted(b.messages()))
+    n = round(0.6 / 0.001) + 1
+    assert len(payloads[0]) >= n * len(PER_SAMPLE)
+    assert payloads[0] == payloads[1]

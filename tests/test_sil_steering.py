@@ -1,0 +1,77 @@
+"""Teleop steering on /epw/steering_angle from a separate node: the sign reaches the wheels."""
+
+from __future__ import annotations
+
+import time
+
+import rclpy
+from rclpy.experimental.events_executor import EventsExecutor
+from rclpy.node import Node
+from std_msgs.msg import Float64
+
+from epw_msgs_py import contract as c
+from epw_msgs_py import wire
+from epw_msgs_py.sil import SilConfig, SilRun, next_domain, ros_context, sil_env
+
+
+def test_teleop_steering_turns_the_chair_the_right_way(tmp_path):
+    scenario = tmp_path / "straight.yaml"
+    scenario.write_text("duration: 4.0\nsteering:\n  points_deg: [[0.0, 0.0]]\n")
+    domain = next_domain()
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    ctx = ros_context(domain)
+    node = Node("steering_test", context=ctx)
+    ex = EventsExecutor(context=ctx)
+    ex.add_node(node)
+    seen: dict[str, dict[int, tuple]] = {"ref": {}, "ws": {}, "state": {}}
+
+    def keep(key, decode):
+        return lambda data: seen[key].__setitem__(decode(data)[0], decode(data))
+
+    for topic, key, dec in (
+        (c.WHEEL_REFERENCE, "ref", lambda d: wire.decode_wheel_reference(d, 1_000_000)),
+        (c.WHEEL_STATES, "ws", wire.decode_wheel_states),
+        (c.STEERING_STATE, "state", wire.decode_vector3_stamped),
+    ):
+        spec = c.TOPICS[topic]
+        node.create_subscription(spec.msg_class, topic, keep(key, dec), spec.qos, raw=True)
+    steer = node.create_publisher(Float64, c.STEERING_ANGLE, c.TOPICS[c.STEERING_ANGLE].qos)
+    cfg = SilConfig(scenario=scenario, record=False)
+    try:
+        with SilRun(cfg, logs, sil_env(logs, domain), start_plant=False) as sil:
+            # the teleop link first (the lockstep run is fast), then the run
+            deadline = time.monotonic() + 60
+            while "teleop steering takes over" not in sil.log("trajectory"):
+                assert time.monotonic() < deadline, sil.log("trajectory")
+                steer.publish(Float64(data=0.3))
+                ex.spin_once(timeout_sec=0.02)
+            sil.start_plant()
+            plant = sil.procs["plant"]
+            while plant.poll() is None and time.monotonic() < deadline:
+                ex.spin_once(timeout_sec=0.002)
+                if max(seen["ws"], default=0) >= 1_200_000_000:
+                    steer.publish(Float64(data=-0.3))  # now turn right
+            codes = sil.wait(timeout=30)
+            assert codes["plant"] == 0, sil.log("plant")
+            t_end = time.monotonic() + 2.0
+            while time.monotonic() < t_end and len(seen["ws"]) < 4001:
+                ex.spin_once(timeout_sec=0.01)
+            log = sil.log("trajectory")
+    finally:
+        node.destroy_node()
+        ctx.try_shutdown()
+    assert "teleop steering takes over: 0.3 rad" in log
+    left_turn = right_turn = 0
+    for stamp, (_, _, delta, _) in seen["state"].items():
+        if stamp not in seen["ref"] or stamp not in seen["ws"] or stamp < 500_000_000:
+            continue
+        (_, _, (_, (vr, vl), _), _), (_, _, (wr, wl)) = seen["ref"][stamp], seen["ws"][stamp]
+        if delta > 0.05:  # shaped δ > 0 (left turn): right wheel outer, faster
+            left_turn += 1
+            assert vr > vl and wr > wl, (stamp, delta, vr, vl, wr, wl)
+        elif delta < -0.05:
+            right_turn += 1
+            assert vr < vl and wr < wl, (stamp, delta, vr, vl, wr, wl)
+    assert left_turn > 200 and right_turn > 200, (left_turn, right_turn)
+    assert rclpy.ok(context=ctx) is False
