@@ -99,11 +99,9 @@ class ControllerNode(SilNode):
         if any(k.startswith("controller.") for k in changes):
             try:
                 new: ControllerParams = controller_params(self.ctl.params, changes)
-                fresh = SlidingModeController(self.scn.params, new, self.scn.ts)
+                self.ctl.retune(new)
             except ValueError as err:
                 return str(err)
-            self.ctl.params = new  # keep the differentiator history, swap gains and map
-            self.ctl.fuzzy = fresh.fuzzy
             self.get_logger().info(f"controller parameters now {new}")
         return None
 

@@ -96,19 +96,25 @@ class SlidingModeController:
         if not (isinstance(ts, (int, float)) and math.isfinite(ts) and ts > 0):
             raise ControllerError(f"controller ts={ts!r} s: must be a finite number > 0")
         self.model = model
-        self.params = params
         self.ts = float(ts)
-        self.fuzzy = (
-            FuzzyMap(FuzzyParams(sigma_max=params.fuzzy_sigma_max, u_max=params.fuzzy_u_max))
-            if params.kind == "fsmc"
-            else None
-        )
+        self.retune(params)
         p = model
         self._gain = p.L_q / (p.R * p.P * p.phi_f)
         self._a, self._b, self._c = p.a, p.b, p.c
         self._pw = p.P / (p.gear_ratio * p.R)  # P Ω per wheel speed (m/s)
         self._prev: tuple[float, float, float, float] | None = None
         self._e_acc = [0.0, 0.0]
+
+    def retune(self, params: ControllerParams) -> None:
+        """New gains / robust term from the next step on; the differentiator history stays,
+        so retuning mid-run does not kick the e'' estimate."""
+        fuzzy = (
+            FuzzyMap(FuzzyParams(sigma_max=params.fuzzy_sigma_max, u_max=params.fuzzy_u_max))
+            if params.kind == "fsmc"
+            else None
+        )
+        self.params = params
+        self.fuzzy = fuzzy
 
     def reset(self) -> None:
         """Forget the differentiator history (start of a run)."""

@@ -177,10 +177,31 @@ TOPICS: dict[str, TopicSpec] = {
 }
 
 
+PLANT_STATS = "/epw/plant/stats"
+PLANT_STATS_NAMES = ("late_commands", "missed_commands", "overrun_steps", "steps")
+RECORDER_PROGRESS = "/epw/recorder/progress"
+AUXILIARY_TOPICS: dict[str, TopicSpec] = {
+    s.name: s
+    for s in (
+        _spec(
+            PLANT_STATS, "sensor_msgs/msg/JointState", JointState,
+            "plant timing counters: names late_commands, missed_commands, overrun_steps, "
+            "steps; position = count since the start (real-time mode; zeros in lockstep)",
+        ),
+        _spec(
+            RECORDER_PROGRESS, "rosgraph_msgs/msg/Clock", Clock,
+            "latest /clock a recorder has written; a lockstep plant stays within its "
+            "recorder_window of it so no queue overflows",
+        ),
+    )
+}
+"""Topics beside the data contract: the plant's timing counters and recorder flow control."""
+
+
 def topic(name: str) -> TopicSpec:
     """The spec of topic ``name``; ContractError if it is not part of the contract."""
     try:
-        return TOPICS[name]
+        return TOPICS[name] if name in TOPICS else AUXILIARY_TOPICS[name]
     except KeyError:
         known = sorted(TOPICS)
         raise ContractError("topic", name, f"not a contract topic (known: {known})") from None

@@ -35,29 +35,13 @@ ENCAPSULATION = b"\x00\x01\x00\x00"  # CDR little endian, no options
 Pair = tuple[float, float]
 Ref = tuple[Pair, Pair, Pair]
 
-# /epw/plant/stats is not (yet) in the contract: the real-time counters of the plant.
-PLANT_STATS = "/epw/plant/stats"
-PLANT_STATS_NAMES = ("late_commands", "missed_commands", "overrun_steps", "steps")
-PLANT_STATS_SPEC = c.TopicSpec(
-    name=PLANT_STATS,
-    type_name="sensor_msgs/msg/JointState",
-    msg_class=c.TOPICS[c.WHEEL_STATES].msg_class,
-    meaning="plant timing counters: names late_commands, missed_commands, overrun_steps, "
-    "steps; position = count since the start (real-time mode; zeros in lockstep)",
-)
-
-
-# Flow control between a recorder and a lockstep plant (not in the contract either): the
-# recorder's latest recorded /clock, every RECORDER_PROGRESS_EVERY samples.
-RECORDER_PROGRESS = "/epw/recorder/progress"
-RECORDER_PROGRESS_EVERY = 20
-RECORDER_PROGRESS_SPEC = c.TopicSpec(
-    name=RECORDER_PROGRESS,
-    type_name="rosgraph_msgs/msg/Clock",
-    msg_class=c.TOPICS[c.CLOCK].msg_class,
-    meaning="latest /clock a recorder has written; a lockstep plant stays within its "
-    "recorder_window of it so no queue overflows",
-)
+# Auxiliary topics of the contract (timing counters, recorder flow control).
+PLANT_STATS = c.PLANT_STATS
+PLANT_STATS_NAMES = c.PLANT_STATS_NAMES
+PLANT_STATS_SPEC = c.AUXILIARY_TOPICS[c.PLANT_STATS]
+RECORDER_PROGRESS = c.RECORDER_PROGRESS
+RECORDER_PROGRESS_EVERY = 20  # samples between two progress messages of a recorder
+RECORDER_PROGRESS_SPEC = c.AUXILIARY_TOPICS[c.RECORDER_PROGRESS]
 
 
 def stamp_ns_of(data: bytes) -> int:
