@@ -215,6 +215,16 @@ def clock(stamp_ns: int) -> bytes:
     return _CLOCK.pack(sec, nsec)
 
 
+PLANT_PAYLOAD_TOPICS = (
+    c.CLOCK, c.WHEEL_STATES, c.MOTOR_STATES, c.RIGHT_MOTOR_CURRENT, c.LEFT_MOTOR_CURRENT,
+    c.ODOM, c.GRADE,
+)
+"""The topics of :func:`plant_payloads`, in its order."""
+VOLTAGE_PAYLOAD_TOPICS = (c.RIGHT_MOTOR_VOLTAGE, c.LEFT_MOTOR_VOLTAGE)
+COMMAND_PAYLOAD_TOPICS = (c.RIGHT_MOTOR_CMD_VOLTAGE, c.LEFT_MOTOR_CMD_VOLTAGE, c.SLIDING_SURFACE)
+REFERENCE_PAYLOAD_TOPICS = (c.WHEEL_REFERENCE, c.STEERING_STATE)
+
+
 def plant_payloads(out: Any, stamp_ns: int) -> tuple[bytes, ...]:
     """``step_msgs.plant_messages`` as bytes: (clock, wheel_states, motor_states,
     right current, left current, odom, grade)."""

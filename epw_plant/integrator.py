@@ -17,7 +17,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from epw_plant.model import N_POSE, N_STATE, PlantModel, kinetic_energy, magnetic_energy, rates
+from epw_plant.model import N_POSE, N_STATE, PlantModel, kinetic_energy, magnetic_energy, rhs
 
 
 class IntegratorError(ValueError):
@@ -141,10 +141,15 @@ class PlantStepper:
         y = self.y + self._energy
         for j in range(n):
             t = t0 + j * h
-            k1 = rates(t, y, u, m)
-            k2 = rates(t + h2, [yi + h2 * di for yi, di in zip(y, k1)], u, m)
-            k3 = rates(t + h2, [yi + h2 * di for yi, di in zip(y, k2)], u, m)
-            k4 = rates(t + h, [yi + h * di for yi, di in zip(y, k3)], u, m)
+            # stages need only the states the right-hand side reads (speeds, currents, θ)
+            _, vr, _, vl, idr, idl, iqr, iql, _, _, th = y[:11]
+            k1 = rhs(t, vr, vl, idr, idl, iqr, iql, th, u, m)
+            k2 = rhs(t + h2, vr + h2 * k1[1], vl + h2 * k1[3], idr + h2 * k1[4],
+                     idl + h2 * k1[5], iqr + h2 * k1[6], iql + h2 * k1[7], th + h2 * k1[10], u, m)
+            k3 = rhs(t + h2, vr + h2 * k2[1], vl + h2 * k2[3], idr + h2 * k2[4],
+                     idl + h2 * k2[5], iqr + h2 * k2[6], iql + h2 * k2[7], th + h2 * k2[10], u, m)
+            k4 = rhs(t + h, vr + h * k3[1], vl + h * k3[3], idr + h * k3[4],
+                     idl + h * k3[5], iqr + h * k3[6], iql + h * k3[7], th + h * k3[10], u, m)
             y = [yi + h6 * (a + 2.0 * (b + c) + d) for yi, a, b, c, d in zip(y, k1, k2, k3, k4)]
         ny = N_STATE + N_POSE
         self.y = y[:ny]

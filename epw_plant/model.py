@@ -76,9 +76,24 @@ def rates(t: float, y: Sequence[float], u: Sequence[float], m: PlantModel) -> tu
     ``y`` = 8 states + pose (x, y, θ) (further entries are ignored). Returns 11 derivatives then
     ``(p_in, p_copper, p_friction, p_gravity)`` in W (gravity: power raised against the slope).
     """
+    return rhs(t, y[1], y[3], y[4], y[5], y[6], y[7], y[10], u, m)
+
+
+def rhs(
+    t: float,
+    v_r: float,
+    v_l: float,
+    i_dr: float,
+    i_dl: float,
+    i_qr: float,
+    i_ql: float,
+    th: float,
+    u: Sequence[float],
+    m: PlantModel,
+) -> tuple[float, ...]:
+    """``rates`` from the only states it depends on: wheel speeds (m/s), currents (A), θ."""
     (R, ia, ib, c, p_sal, p_phi, p_om, R_s, L_d, L_q, iL_d, iL_q, phi_f, t_sin, k_fr, f_g,
      i_track) = m.consts
-    v_r, v_l, i_dr, i_dl, i_qr, i_ql, th = y[1], y[3], y[4], y[5], y[6], y[7], y[10]
     v_dr, v_dl, v_qr, v_ql = u
     grade = m.grade(t)
     sin_psi = grade / math.sqrt(1.0 + grade * grade)

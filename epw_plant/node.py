@@ -50,10 +50,7 @@ MODES = ("lockstep", "realtime")
 MAX_CATCHUP = 50  # steps one timer tick may take before the schedule is re-anchored
 
 # wire.plant_payloads order, and the publishing order of one sample (controller inputs first)
-_STATE_TOPICS = (
-    c.CLOCK, c.WHEEL_STATES, c.MOTOR_STATES, c.RIGHT_MOTOR_CURRENT, c.LEFT_MOTOR_CURRENT,
-    c.ODOM, c.GRADE,
-)
+_STATE_TOPICS = wire.PLANT_PAYLOAD_TOPICS
 _ORDER = (1, 3, 4, 0, 2, 5, 6)
 
 

@@ -57,40 +57,43 @@ def default_out(scn: Scenario) -> Path:
 
 
 class BagSink:
-    """Writes every sample's messages; created only once the input is known to be good."""
+    """Writes every sample's messages; created only once the input is known to be good.
+
+    Payloads come from ``epw_msgs_py.wire``, the encoders the nodes publish with (zeroed CDR
+    padding), so an offline bag and a lockstep SIL bag hold the same bytes.
+    """
 
     def __init__(self, out: Path, compression: str) -> None:
         from epw_msgs_py import contract as c
-        from epw_msgs_py import convert as cv
-        from epw_msgs_py import step_msgs as sm
+        from epw_msgs_py import wire
         from epw_msgs_py.bag import Rosbag2Writer
 
-        self.c, self.cv, self.sm = c, cv, sm
+        self.wire = wire
         self.writer = Rosbag2Writer(out, compression=compression, discard_on_error=True)
+        self.steering = c.STEERING_ANGLE
         self.topics = [
-            c.CLOCK, c.WHEEL_STATES, c.MOTOR_STATES, c.RIGHT_MOTOR_CURRENT, c.LEFT_MOTOR_CURRENT,
-            c.ODOM, c.GRADE, c.STEERING_ANGLE, c.WHEEL_REFERENCE, c.STEERING_STATE,
-            c.RIGHT_MOTOR_CMD_VOLTAGE, c.LEFT_MOTOR_CMD_VOLTAGE, c.SLIDING_SURFACE,
-            c.RIGHT_MOTOR_VOLTAGE, c.LEFT_MOTOR_VOLTAGE,
+            *wire.PLANT_PAYLOAD_TOPICS, c.STEERING_ANGLE, *wire.REFERENCE_PAYLOAD_TOPICS,
+            *wire.COMMAND_PAYLOAD_TOPICS, *wire.VOLTAGE_PAYLOAD_TOPICS,
         ]
         for name in self.topics:
             spec = c.topic(name)
             self.writer.add_topic(name, spec.type_name, spec.offered_qos_profiles)
-        self.counts = dict.fromkeys(self.topics, 0)
 
     def __call__(self, rec: StepRecord, ts_ns: int) -> None:
-        sm, cv, t = self.sm, self.cv, rec.t_ns
-        msgs = sm.plant_messages(rec.out, t)
-        msgs.append((self.c.STEERING_ANGLE, cv.float64(rec.delta_cmd)))
-        msgs += sm.reference_messages(
+        w, t = self.wire, rec.t_ns
+        write = self.writer.write
+        for topic, data in zip(w.PLANT_PAYLOAD_TOPICS, w.plant_payloads(rec.out, t)):
+            write(topic, data, t)
+        write(self.steering, w.float64(rec.delta_cmd), t)
+        refs = w.reference_payloads(
             rec.ref0, rec.ref1, t, ts_ns, rec.delta_cmd, rec.delta, rec.delta_rate
         )
-        msgs += sm.command_messages(rec.cmd, t)
-        msgs += sm.voltage_messages(rec.applied, t)
-        write = self.writer.write
-        for topic, msg in msgs:
-            write(topic, cv.serialize(msg), t)
-            self.counts[topic] += 1
+        for topic, data in zip(w.REFERENCE_PAYLOAD_TOPICS, refs):
+            write(topic, data, t)
+        for topic, data in zip(w.COMMAND_PAYLOAD_TOPICS, w.command_payloads(rec.cmd, t)):
+            write(topic, data, t)
+        for topic, data in zip(w.VOLTAGE_PAYLOAD_TOPICS, w.voltage_payloads(rec.applied, t)):
+            write(topic, data, t)
 
 
 def simulate(
