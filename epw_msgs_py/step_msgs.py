@@ -1,8 +1,10 @@
-"""Core objects of one sample ↔ the contract's messages.
+"""Core objects of one sample ↔ the contract's messages, as rclpy message objects.
 
-The one translation between the physics core (``PlantOutput``, ``AppliedVoltage``, ``Command``,
-wheel references in rad) and the topics: the nodes publish with these functions and
-``scripts/simulate.py`` writes its bag with them, so both carry the same numbers.
+The translation between the physics core (``PlantOutput``, ``AppliedVoltage``, ``Command``,
+wheel references in rad) and the topics, written with the validating converters of
+:mod:`epw_msgs_py.convert`. The nodes and ``scripts/simulate.py`` send the same content as
+zero-padded CDR bytes from :mod:`epw_msgs_py.wire` (fast, reproducible bytes);
+``tests/test_nodes_wire.py`` holds those encoders to these functions field by field.
 """
 
 from __future__ import annotations

@@ -1,0 +1,82 @@
+"""Free driving: /epw/cmd_vel (TwistStamped) from a separate node drives the lockstep SIL."""
+
+from __future__ import annotations
+
+import time
+
+from geometry_msgs.msg import TwistStamped
+from rclpy.experimental.events_executor import EventsExecutor
+from rclpy.node import Node
+
+from epw_msgs_py import contract as c
+from epw_msgs_py import wire
+from epw_msgs_py.sil import SilConfig, SilRun, next_domain, ros_context, sil_env
+from epw_plant.params import EPWParams
+
+
+def test_cmd_vel_drives_the_chair_on_a_smooth_limited_reference(tmp_path):
+    scenario = tmp_path / "free.yaml"
+    scenario.write_text("duration: 3.0\ngrade:\n  points: [[0.0, 0.0]]\n")
+    domain = next_domain()
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    ctx = ros_context(domain)
+    node = Node("cmd_vel_test", context=ctx)
+    ex = EventsExecutor(context=ctx)
+    ex.add_node(node)
+    refs: dict[int, tuple] = {}
+    states: dict[int, tuple] = {}
+
+    def on_ref(data: bytes) -> None:
+        msg = wire.decode_wheel_reference(data, 1_000_000)
+        refs[msg[0]] = msg
+
+    def on_ws(data: bytes) -> None:
+        msg = wire.decode_wheel_states(data)
+        states[msg[0]] = msg
+
+    for topic, cb in ((c.WHEEL_REFERENCE, on_ref), (c.WHEEL_STATES, on_ws)):
+        spec = c.topic(topic)
+        node.create_subscription(spec.msg_class, topic, cb, spec.qos, raw=True)
+    spec = c.topic(c.CMD_VEL)
+    pub = node.create_publisher(spec.msg_class, c.CMD_VEL, spec.qos)
+    cmd = TwistStamped()  # stamp 0: "now" for the trajectory node
+    cmd.twist.linear.x = 1.0
+    cmd.twist.angular.z = 0.5
+    cfg = SilConfig(scenario=scenario, record=False, params={"trajectory": {"mode": "cmd_vel"}})
+    try:
+        with SilRun(cfg, logs, sil_env(logs, domain), start_plant=False) as sil:
+            deadline = time.monotonic() + 60
+            while pub.get_subscription_count() < 1:
+                assert time.monotonic() < deadline, sil.log("trajectory")
+                ex.spin_once(timeout_sec=0.02)
+            for _ in range(20):
+                pub.publish(cmd)
+                ex.spin_once(timeout_sec=0.01)
+            sil.start_plant()
+            plant = sil.procs["plant"]
+            while plant.poll() is None and time.monotonic() < deadline:
+                pub.publish(cmd)  # keeps the watchdog (0.5 s of simulated time) fed
+                ex.spin_once(timeout_sec=0.002)
+            codes = sil.wait(timeout=30)
+            assert codes["plant"] == 0, sil.log("plant")
+            t_end = time.monotonic() + 2.0
+            while time.monotonic() < t_end and len(states) < 3001:
+                ex.spin_once(timeout_sec=0.01)
+    finally:
+        node.destroy_node()
+        ctx.try_shutdown()
+    p = EPWParams()
+    late = [s for s in refs if s >= 2_800_000_000 and s in states]
+    assert len(late) > 100
+    for s in late:
+        _, _, (_, (vr, vl), _), _ = refs[s]
+        v = 0.5 * (vr + vl) * p.R
+        w = (vr - vl) * p.R / p.L
+        assert abs(v - 1.0) < 0.05 and abs(w - 0.5) < 0.03, (s, v, w)
+        _, _, (wr, wl) = states[s]
+        assert wr > wl  # ω > 0 turns left: the right wheel runs faster
+        assert abs(wr - vr) < 0.01 * abs(vr)  # the controller tracks the free-drive reference
+    # smooth and limited: the reference acceleration stays within the free-drive bound
+    acc = [max(abs(a) for a in refs[s][2][2]) * p.R for s in sorted(refs)]
+    assert max(acc) < 1.6
