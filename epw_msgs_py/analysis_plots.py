@@ -18,6 +18,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 
+from . import contract as c
 from .analysis import SERIES_INDEX, RunAnalysis
 
 __all__ = ["run_figures", "FIGURES"]
@@ -55,18 +56,13 @@ FIGURES: tuple[tuple[str, str, str, str, str | None], ...] = (
 )
 
 # series stem -> the topics it comes from (a figure is skipped when one is missing)
+_WS, _REF, _MS = c.WHEEL_STATES, c.WHEEL_REFERENCE, c.MOTOR_STATES
+_CUR = (c.RIGHT_MOTOR_CURRENT, c.LEFT_MOTOR_CURRENT)
+_VOLT = (c.RIGHT_MOTOR_VOLTAGE, c.LEFT_MOTOR_VOLTAGE)
 _SOURCES = {
-    "S": ("/epw/wheel_states",), "v": ("/epw/wheel_states",),
-    "Sref": ("/epw/wheel_reference",), "vref": ("/epw/wheel_reference",),
-    "aref": ("/epw/wheel_reference",),
-    "e": ("/epw/wheel_states", "/epw/wheel_reference"),
-    "ev": ("/epw/wheel_states", "/epw/wheel_reference"),
-    "cem": ("/epw/motor_states",),
-    "iq": ("/epw/right_motor/current", "/epw/left_motor/current"),
-    "id": ("/epw/right_motor/current", "/epw/left_motor/current"),
-    "vd": ("/epw/right_motor/voltage", "/epw/left_motor/voltage"),
-    "vq": ("/epw/right_motor/voltage", "/epw/left_motor/voltage"),
-    "vm": ("/epw/right_motor/voltage", "/epw/left_motor/voltage"),
+    "S": (_WS,), "v": (_WS,), "Sref": (_REF,), "vref": (_REF,), "aref": (_REF,),
+    "e": (_WS, _REF), "ev": (_WS, _REF), "cem": (_MS,),
+    "iq": _CUR, "id": _CUR, "vd": _VOLT, "vq": _VOLT, "vm": _VOLT,
 }
 
 

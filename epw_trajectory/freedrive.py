@@ -142,12 +142,12 @@ class FreeDriveGenerator:
 
     def __init__(
         self,
-        params: FreeDriveParams | None = None,
-        track_width: float = 0.57,
-        ts: float = 0.001,
+        params: FreeDriveParams,
+        track_width: float,
+        ts: float,
         t0: float = 0.0,
     ) -> None:
-        self.p = params if params is not None else FreeDriveParams()
+        self.p = params
         for name, val, unit in (("track_width", track_width, "m"), ("ts", ts, "s")):
             if isinstance(val, bool) or not isinstance(val, (int, float)) or not (
                 math.isfinite(val) and val > 0

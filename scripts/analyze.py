@@ -47,7 +47,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--out", type=Path, help="report folder (required with several bags)")
     ap.add_argument("--labels", help="comma-separated names of the runs (default: folder names)")
     ap.add_argument("--wheel-radius", type=float, metavar="M",
-                    help="wheel radius R in m (default: Table 1, 0.17)")
+                    help=f"wheel radius R in m (default: Table 1, {EPWParams().R:g})")
     ap.add_argument("--params", type=Path, metavar="FILE",
                     help="YAML of Table 1 overrides (R, R_s, L_d, L_q, friction, masses)")
     ap.add_argument("--no-figures", action="store_true", help="metrics only")

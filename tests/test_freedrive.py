@@ -190,7 +190,7 @@ def test_generator_and_command_validation() -> None:
         FreeDriveGenerator(FreeDriveParams(), L, 0)
     with pytest.raises(FreeDriveError, match=r"track_width=nan"):
         FreeDriveGenerator(FreeDriveParams(), math.nan, TS)
-    gen = FreeDriveGenerator()
+    gen = FreeDriveGenerator(FreeDriveParams(), L, TS)
     before = (gen.lin, gen.yaw, gen.u, gen.k)
     with pytest.raises(FreeDriveError, match=r"command v=nan m/s: must be finite"):
         gen.step(math.nan, 0.0)
