@@ -16,7 +16,7 @@ from epw_plant.params import EPWParams
 
 def test_cmd_vel_drives_the_chair_on_a_smooth_limited_reference(tmp_path):
     scenario = tmp_path / "free.yaml"
-    scenario.write_text("duration: 3.0\ngrade:\n  points: [[0.0, 0.0]]\n")
+    scenario.write_text("duration: 6.0\ngrade:\n  points: [[0.0, 0.0]]\n")
     domain = next_domain()
     logs = tmp_path / "logs"
     logs.mkdir()
@@ -47,7 +47,7 @@ def test_cmd_vel_drives_the_chair_on_a_smooth_limited_reference(tmp_path):
     try:
         with SilRun(cfg, logs, sil_env(logs, domain), start_plant=False) as sil:
             deadline = time.monotonic() + 60
-            while pub.get_subscription_count() < 1:
+            while pub.get_subscription_count() < 1 or node.count_publishers(c.WHEEL_REFERENCE) < 1:
                 assert time.monotonic() < deadline, sil.log("trajectory")
                 ex.spin_once(timeout_sec=0.02)
             for _ in range(20):
@@ -55,20 +55,24 @@ def test_cmd_vel_drives_the_chair_on_a_smooth_limited_reference(tmp_path):
                 ex.spin_once(timeout_sec=0.01)
             sil.start_plant()
             plant = sil.procs["plant"]
+            next_cmd = 0.0
             while plant.poll() is None and time.monotonic() < deadline:
-                pub.publish(cmd)  # keeps the watchdog (0.5 s of simulated time) fed
+                if time.monotonic() >= next_cmd:  # keeps the 0.5 s (sim time) watchdog fed
+                    pub.publish(cmd)
+                    next_cmd = time.monotonic() + 0.005
                 ex.spin_once(timeout_sec=0.002)
             codes = sil.wait(timeout=30)
             assert codes["plant"] == 0, sil.log("plant")
             t_end = time.monotonic() + 2.0
-            while time.monotonic() < t_end and len(states) < 3001:
+            while time.monotonic() < t_end and len(states) < 6001:
                 ex.spin_once(timeout_sec=0.01)
     finally:
         node.destroy_node()
         ctx.try_shutdown()
     p = EPWParams()
-    late = [s for s in refs if s >= 2_800_000_000 and s in states]
-    assert len(late) > 100
+    late = [s for s in refs if s >= 5_000_000_000 and s in states]
+    assert len(late) > 100, (len(refs), len(states), min(refs, default=None),
+                             max(states, default=None), sil.log("trajectory")[-2000:])
     for s in late:
         _, _, (_, (vr, vl), _), _ = refs[s]
         v = 0.5 * (vr + vl) * p.R
