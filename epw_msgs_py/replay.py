@@ -259,8 +259,20 @@ class Player:
             stats.bag_s += (last - first) / NS_PER_S
             if stats.stopped or not self.loop:
                 break
+        self.drain()
         stats.wall_s = time.monotonic() - t_wall0
         return stats
+
+    def drain(self, timeout: float = 5.0) -> bool:
+        """Wait up to ``timeout`` s until every reliable subscriber acknowledged what was
+        published (so a replay that ends right away loses nothing); False on timeout."""
+        from rclpy.duration import Duration
+
+        pubs = [*self._pubs.values(), *([self._clock_pub] if self._clock_pub else [])]
+        ok = True
+        for pub in pubs:
+            ok = pub.wait_for_all_acked(Duration(nanoseconds=round(timeout * 1e9))) and ok
+        return ok
 
     @staticmethod
     def _wait(stop: threading.Event, until: float) -> bool:
