@@ -24,6 +24,9 @@ if str(ROOT) not in sys.path:
 from epw_plant.offline import run  # noqa: E402
 from epw_plant.scenario import load_scenario  # noqa: E402
 
+sys.path.insert(0, str(ROOT / "scripts"))
+import simulate  # noqa: E402
+
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -40,9 +43,6 @@ def main(argv: list[str] | None = None) -> int:
             run(scn)
             core.append(time.perf_counter() - t0)
             if args.with_bag:
-                sys.path.insert(0, str(ROOT / "scripts"))
-                import simulate
-
                 sink = simulate.BagSink(Path(tmp) / f"b{i}", "zstd")
                 t0 = time.perf_counter()
                 simulate.simulate(scn, sink)
