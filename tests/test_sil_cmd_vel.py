@@ -19,7 +19,7 @@ from epw_plant.params import EPWParams
 @pytest.mark.skipif(
     not os.environ.get("EPW_SIL_CMD_VEL"),
     reason="opt-in (EPW_SIL_CMD_VEL=1): passes alone and in the full suite of the working "
-    "tree, but stalled at sample 0 in 2 of 2 full-suite runs from fresh clones; start-up race "
+    "tree, but stalled at sample 0 in 2 of 3 full-suite runs from fresh clones; start-up race "
     "under investigation",
 )
 def test_cmd_vel_drives_the_chair_on_a_smooth_limited_reference(tmp_path):
