@@ -143,9 +143,9 @@ class ControllerNode(SilNode):
 
     def _compute(self, stamp: int, slot: list[Any]) -> None:
         if not self._ready:
-            pubs = [(self.pubs[0], c.RIGHT_MOTOR_CMD_VOLTAGE, c.WHEEL_STATES),
-                    (self.pubs[1], c.LEFT_MOTOR_CMD_VOLTAGE, c.WHEEL_STATES),
-                    (self.pubs[2], c.SLIDING_SURFACE, None)]
+            pubs = [(self.pubs[0], c.RIGHT_MOTOR_CMD_VOLTAGE, c.WHEEL_STATES, True),
+                    (self.pubs[1], c.LEFT_MOTOR_CMD_VOLTAGE, c.WHEEL_STATES, True),
+                    (self.pubs[2], c.SLIDING_SURFACE, None, False)]
             from epw_msgs_py.nodekit import stop_requested
 
             if not self.wait_subscribers(pubs, self.others, stop_requested):

@@ -103,15 +103,19 @@ class TopicSpec:
         return msgdefs.type_hash(self.type_name)
 
 
-def _spec(name: str, type_name: str, msg_class: type, meaning: str) -> TopicSpec:
-    return TopicSpec(name=name, type_name=type_name, msg_class=msg_class, meaning=meaning)
+def _spec(name: str, type_name: str, msg_class: type, meaning: str, **qos: Any) -> TopicSpec:
+    return TopicSpec(name=name, type_name=type_name, msg_class=msg_class, meaning=meaning,
+                     **qos)
 
 
 _V3S = "geometry_msgs/msg/Vector3Stamped"
 TOPICS: dict[str, TopicSpec] = {
     s.name: s
     for s in (
-        _spec(CLOCK, "rosgraph_msgs/msg/Clock", Clock, "simulation time, published by the plant"),
+        # latched: a node that comes up (or whose subscription is matched) after the plant's
+        # first clock still gets it, so no start-up race can lose sample 0 in lockstep
+        _spec(CLOCK, "rosgraph_msgs/msg/Clock", Clock, "simulation time, published by the plant",
+              durability="transient_local"),
         _spec(
             WHEEL_STATES, "sensor_msgs/msg/JointState", JointState,
             "names right_wheel, left_wheel; position = wheel angle alpha (rad), "

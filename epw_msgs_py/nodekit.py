@@ -82,24 +82,33 @@ class SilNode(Node):
 
     def subscribers_ready(
         self,
-        pubs: Sequence[tuple[Any, str, str | None]],
+        pubs: Sequence[tuple[Any, str, str | None, bool]],
         others: int,
     ) -> str | None:
-        """None when every ``(publisher, topic, peer_role_topic)`` can deliver: some node
-        publishes ``peer_role_topic`` (e.g. the controller: cmd_voltage), ``others`` nodes
-        besides the SIL's subscribe to ``topic``, and every subscription the graph shows for
-        it is matched.  Otherwise what is still missing."""
+        """None when every ``(publisher, topic, peer_role_topic, strict)`` can deliver: some
+        node publishes ``peer_role_topic`` (the peer, e.g. the controller: cmd_voltage) and,
+        if ``strict``, every such node subscribes to ``topic``; ``others`` nodes besides the
+        SIL's subscribe to ``topic``; and the publisher is matched with every subscription
+        the graph shows for it.  Otherwise what is still missing.
+
+        ``strict`` matters: DDS announces a node's publications and its subscriptions on two
+        separate discovery channels, so a peer seen publishing may not be seen (or matched)
+        as a subscriber yet, and a volatile message sent then is lost for it."""
         sil_roles = {c.WHEEL_STATES, c.RIGHT_MOTOR_CMD_VOLTAGE, c.WHEEL_REFERENCE}
         sil_nodes: set[tuple[str, str]] = set()
         for t in sil_roles:
             sil_nodes |= self.role_nodes(t)
-        for pub, topic, role in pubs:
+        for pub, topic, role, strict in pubs:
             subs = self.get_subscriptions_info_by_topic(topic)
             nodes = {(i.node_namespace, i.node_name) for i in subs}
-            if role is not None and not self.role_nodes(role):
-                # (a SIL node creates its subscriptions before its publishers: once it is
-                # seen publishing, its subscriptions are in the graph and counted below)
-                return f"no node publishes {role} yet"
+            if role is not None:
+                peers = self.role_nodes(role)
+                if not peers:
+                    return f"no node publishes {role} yet"
+                missing = peers - nodes if strict else set()
+                if missing:
+                    names = ", ".join(sorted(f"{ns.rstrip('/')}/{n}" for ns, n in missing))
+                    return f"{topic}: {names} (publishing {role}) not subscribed yet"
             if len(nodes - sil_nodes) < others:
                 return f"{topic}: {len(nodes - sil_nodes)} of {others} recorder(s) subscribed"
             if pub.get_subscription_count() < len(subs):
@@ -107,7 +116,7 @@ class SilNode(Node):
         return None
 
     def wait_subscribers(
-        self, pubs: Sequence[tuple[Any, str, str | None]], others: int,
+        self, pubs: Sequence[tuple[Any, str, str | None, bool]], others: int,
         stop: Callable[[], bool], report_every: float = 5.0,
     ) -> bool:
         """Block (polling every 5 ms) until :meth:`subscribers_ready`; log what is missing

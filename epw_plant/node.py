@@ -143,9 +143,11 @@ class PlantNode(SilNode):
     # --- start ---------------------------------------------------------------------------
     def start(self, stop: Any) -> None:
         cmd = c.RIGHT_MOTOR_CMD_VOLTAGE
-        needs = {c.CLOCK: c.WHEEL_REFERENCE, c.WHEEL_STATES: cmd,
-                 c.RIGHT_MOTOR_CURRENT: cmd, c.LEFT_MOTOR_CURRENT: cmd}
-        pubs = [(pub, t, needs.get(t)) for t, pub in self.pubs.items()]
+        # (topic -> (peer role, strict)): the controller must be subscribed to its inputs;
+        # the reference node only has to be up, /clock is latched (transient local)
+        needs = {c.CLOCK: (c.WHEEL_REFERENCE, False), c.WHEEL_STATES: (cmd, True),
+                 c.RIGHT_MOTOR_CURRENT: (cmd, True), c.LEFT_MOTOR_CURRENT: (cmd, True)}
+        pubs = [(pub, t, *needs.get(t, (None, False))) for t, pub in self.pubs.items()]
         if not self.wait_subscribers(pubs, self.others, stop):
             return
         self.get_logger().info("subscribers ready; step 0")

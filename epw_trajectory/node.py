@@ -187,8 +187,8 @@ class TrajectoryNode(SilNode):
             return
         self.now_ns = now
         if not self._ready:
-            pubs = [(self.pub_ref, c.WHEEL_REFERENCE, c.RIGHT_MOTOR_CMD_VOLTAGE),
-                    (self.pub_state, c.STEERING_STATE, None)]
+            pubs = [(self.pub_ref, c.WHEEL_REFERENCE, c.RIGHT_MOTOR_CMD_VOLTAGE, True),
+                    (self.pub_state, c.STEERING_STATE, None, False)]
             if not self.wait_subscribers(pubs, self.others, stop_requested):
                 return
             self._ready = True

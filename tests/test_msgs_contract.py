@@ -61,18 +61,19 @@ def test_contract_lists_exactly_the_table() -> None:
 
 
 @pytest.mark.parametrize("name", sorted(TABLE))
-def test_qos_is_reliable_volatile_keep_last_deep(name: str) -> None:
+def test_qos_is_reliable_keep_last_deep_and_only_the_clock_latched(name: str) -> None:
     spec = contract.topic(name)
     q = spec.qos
     assert q.reliability == ReliabilityPolicy.RELIABLE
-    assert q.durability == DurabilityPolicy.VOLATILE
+    want = DurabilityPolicy.TRANSIENT_LOCAL if name == "/clock" else DurabilityPolicy.VOLATILE
+    assert q.durability == want
     assert q.history == HistoryPolicy.KEEP_LAST
     assert q.depth >= 1000
     assert spec.qos is not q  # a fresh profile each time: callers may change theirs
 
 
 def test_offered_qos_profiles_in_rosbag2_v9_form() -> None:
-    (p,) = contract.topic(contract.CLOCK).offered_qos_profiles
+    (p,) = contract.topic(contract.WHEEL_STATES).offered_qos_profiles
     inf = {"sec": 9223372036, "nsec": 854775807}
     assert p == {
         "history": "keep_last", "depth": 1000, "reliability": "reliable",

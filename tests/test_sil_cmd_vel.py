@@ -2,10 +2,8 @@
 
 from __future__ import annotations
 
-import os
 import time
 
-import pytest
 from geometry_msgs.msg import TwistStamped
 from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.node import Node
@@ -16,12 +14,6 @@ from epw_msgs_py.sil import SilConfig, SilRun, next_domain, ros_context, sil_env
 from epw_plant.params import EPWParams
 
 
-@pytest.mark.skipif(
-    not os.environ.get("EPW_SIL_CMD_VEL"),
-    reason="opt-in (EPW_SIL_CMD_VEL=1): passes alone and in the full suite of the working "
-    "tree, but stalled at sample 0 in 2 of 3 full-suite runs from fresh clones; start-up race "
-    "under investigation",
-)
 def test_cmd_vel_drives_the_chair_on_a_smooth_limited_reference(tmp_path):
     scenario = tmp_path / "free.yaml"
     scenario.write_text("duration: 6.0\ngrade:\n  points: [[0.0, 0.0]]\n")
