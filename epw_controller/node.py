@@ -151,6 +151,7 @@ class ControllerNode(SilNode):
             if not self.wait_subscribers(pubs, self.others, stop_requested):
                 return
             self._ready = True
+        self.set_sim_time(stamp)
         ws, cr, cl, ref = slot
         meas = Measurement(ws[1], ws[2], (cr[1], cl[1]), (cr[2], cl[2]))
         cmd = self.ctl.update(meas, ref[2], ref[3])

@@ -20,6 +20,8 @@ from typing import Any
 import rclpy
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
+from rclpy.time import Time
 
 from . import contract as c
 from .rosparams import StartupError
@@ -49,6 +51,26 @@ class SilNode(Node):
         super().__init__(name, **kwargs)
         self.warn_period = 1.0
         self._warned: dict[str, list[float]] = {}  # key -> [last wall time, suppressed]
+        self._sim_clock: Any = None
+        self._adopt_sim_time()
+
+    # --- simulated time --------------------------------------------------------------------
+    def _adopt_sim_time(self) -> None:
+        """With ``use_sim_time``, replace rclpy's own ``/clock`` subscription (its
+        TimeSource) by :meth:`set_sim_time` from the stamps the node handles anyway: the
+        clock reads the same, and each sample costs one DDS delivery and one Python
+        deserialisation less."""
+        source = getattr(self, "_time_source", None)
+        sub = getattr(source, "_clock_sub", None)
+        if sub is not None and self.get_parameter("use_sim_time").value:
+            self.destroy_subscription(sub)
+            source._clock_sub = None
+            self._sim_clock = self.get_clock()
+
+    def set_sim_time(self, t_ns: int) -> None:
+        """Set the node's clock (``use_sim_time``) to simulated time ``t_ns``."""
+        if self._sim_clock is not None:
+            self._sim_clock.set_ros_time_override(Time(nanoseconds=t_ns))
 
     def warn(self, key: str, text: str) -> None:
         """Log ``text`` now if problem ``key`` was not logged within ``warn_period`` s."""
@@ -61,6 +83,20 @@ class SilNode(Node):
         self._warned[key] = [now, 0]
         more = f" (+{suppressed} more since the last report)" if suppressed else ""
         self.get_logger().warning(text + more)
+
+    _spin_future: Any = None
+
+    def end_run(self) -> None:
+        """Mark the node finished and return from the executor's loop at once."""
+        self.finished = True
+        if self._spin_future is not None and not self._spin_future.done():
+            self._spin_future.set_result(None)
+
+    def paced(self) -> bool:
+        """True: spin event by event (``spin_once``) with :meth:`spin_timeout` and
+        :meth:`after_spin` (a node acting on wall-clock deadlines); False (default): the
+        executor runs callbacks in its own loop, returning every ``SPIN_TIMEOUT``."""
+        return False
 
     def spin_timeout(self) -> float:
         """How long the next ``spin_once`` may wait (s); override to pace a loop."""
@@ -133,6 +169,21 @@ class SilNode(Node):
         return False
 
 
+def idle_priority(logger: Any) -> None:
+    """Put every thread of this process (the DDS receive and event threads too, not only
+    the caller) and those it starts later at SCHED_IDLE: it runs on what CPU the others
+    leave.  Logs a warning where the policy is not available."""
+    try:
+        tids = [int(t) for t in os.listdir("/proc/self/task")]
+    except OSError:
+        tids = [0]
+    try:
+        for tid in tids:
+            os.sched_setscheduler(tid, os.SCHED_IDLE, os.sched_param(0))
+    except (AttributeError, OSError) as err:
+        logger.warning(f"idle_priority: not available here ({err})")
+
+
 _stop = {"flag": False, "signal": 0}
 
 
@@ -164,11 +215,15 @@ def run_node(prog: str, factory: Callable[[], SilNode], argv: list[str] | None =
         executor = make_executor()
         executor.add_node(node)
         node.start(stop_requested)
-        spin = executor.spin_once
-        if type(node).after_spin is SilNode.after_spin:
+        if not node.paced():
+            # callbacks run in the executor's C++ loop (no return to Python per message);
+            # back every SPIN_TIMEOUT to look at the stop flag
+            spin_until = executor.spin_until_future_complete
             while not node.finished and not _stop["flag"]:
-                spin(timeout_sec=SPIN_TIMEOUT)
+                node._spin_future = Future()
+                spin_until(node._spin_future, timeout_sec=SPIN_TIMEOUT)
         else:
+            spin = executor.spin_once
             timeout, after = node.spin_timeout, node.after_spin
             while not node.finished and not _stop["flag"]:
                 spin(timeout_sec=timeout())

@@ -14,7 +14,6 @@ logs the message count per topic.  Exit code 0, or 2 for a bad parameter / exist
 
 from __future__ import annotations
 
-import os
 import time
 from pathlib import Path
 from typing import Any
@@ -23,7 +22,7 @@ from epw_msgs_py import contract as c
 from epw_msgs_py import wire
 from epw_msgs_py.bag import Rosbag2Writer
 from epw_msgs_py.errors import BagError
-from epw_msgs_py.nodekit import SilNode, run_node
+from epw_msgs_py.nodekit import SilNode, idle_priority, run_node
 from epw_msgs_py.rosparams import Spec, StartupError, declare
 
 HEADERLESS = {"std_msgs/msg/Float64"}
@@ -72,10 +71,7 @@ class RecorderNode(SilNode):
             raise StartupError(f"parameter out={out!r}: {err}") from err
         self.path = self.writer.path
         if values["idle_priority"]:
-            try:
-                os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
-            except (AttributeError, OSError) as err:
-                self.get_logger().warning(f"idle_priority: not available here ({err})")
+            idle_priority(self.get_logger())
         prog = wire.RECORDER_PROGRESS_SPEC
         self._progress = self.create_publisher(prog.msg_class, prog.name, prog.qos).publish
         self.counts = dict.fromkeys(names, 0)
@@ -95,12 +91,15 @@ class RecorderNode(SilNode):
             every = wire.RECORDER_PROGRESS_EVERY
             progress = self._progress
 
+            set_sim_time = self.set_sim_time
+
             def on_clock(data: bytes) -> None:
                 t = self.clock_ns = stamp(data)
                 write(name, data, t)
                 n = counts[name] = counts[name] + 1
                 if n % every == 0:
                     progress(data)
+                    set_sim_time(t)  # (the recorder's own clock needs no finer grain)
             return on_clock
         if spec.type_name in HEADERLESS:
             def on_plain(data: bytes) -> None:

@@ -43,6 +43,7 @@ FASTDDS_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
   <data_writer profile_name="epw_sil_writer" is_default_profile="true">
     <times>
       <heartbeatPeriod><sec>0</sec><nanosec>100000000</nanosec></heartbeatPeriod>
+      <nackSupressionDuration><sec>0</sec><nanosec>10000000</nanosec></nackSupressionDuration>
     </times>
   </data_writer>
 </profiles>
@@ -142,6 +143,8 @@ def node_args(name: str, cfg: SilConfig, timing: Path | None) -> list[str]:
     if name == "recorder":
         p["out"] = str(cfg.bag)
         p["idle_priority"] = True
+    if name == "trajectory" and not cfg.realtime:
+        p["idle_priority"] = True  # one sample ahead: it runs while the critical path waits
     p.update(cfg.params.get(name, {}))
     out = ["--ros-args"]
     for k, v in p.items():

@@ -164,6 +164,9 @@ class PlantNode(SilNode):
         self._t0 = time.monotonic() - self.k * period
         self._timer = True
 
+    def paced(self) -> bool:
+        return self.mode == "realtime"
+
     def spin_timeout(self) -> float:
         if self._timer is None:
             return 0.05
@@ -237,7 +240,7 @@ class PlantNode(SilNode):
             self._publish_stats(stamp, k + 1)
         if k == self.n:
             self._t_end = time.perf_counter()
-            self.finished = True
+            self.end_run()
 
     def _on_progress(self, data: bytes) -> None:
         try:

@@ -33,7 +33,7 @@ from typing import Any
 from epw_msgs_py import contract as c
 from epw_msgs_py import wire
 from epw_msgs_py.errors import ContractError
-from epw_msgs_py.nodekit import SilNode, run_node, stop_requested
+from epw_msgs_py.nodekit import SilNode, idle_priority, run_node, stop_requested
 from epw_msgs_py.rosparams import (
     Spec,
     StartupError,
@@ -61,6 +61,8 @@ def own_specs() -> list[Spec]:
     return [
         Spec("mode", "scenario", "", "scenario: the scenario's profile and steering (teleop "
              "steering overrides); cmd_vel: free driving from /epw/cmd_vel", choices=MODES),
+        Spec("idle_priority", False, "", "run at SCHED_IDLE CPU priority (lockstep runs: the "
+             "plant and controller, the critical path, get the CPU first)"),
     ] + [
         Spec(f"freedrive.{f.name}", float(getattr(fd, f.name)), _FD_UNITS[f.name],
              f"free-drive limit {f.name} (mode cmd_vel)",
@@ -113,6 +115,8 @@ class TrajectoryNode(SilNode):
         self.pub_state = mk(c.TOPICS[c.STEERING_STATE].msg_class, c.STEERING_STATE,
                             c.TOPICS[c.STEERING_STATE].qos)
         self.get_logger().info(f"mode {self.mode}: {self.n + 1} samples")
+        if values["idle_priority"]:
+            idle_priority(self.get_logger())
 
     def _apply(self, changes: dict[str, Any]) -> str | None:
         if "warn_period" in changes:
@@ -186,6 +190,7 @@ class TrajectoryNode(SilNode):
                       "new run)")
             return
         self.now_ns = now
+        self.set_sim_time(now)
         if not self._ready:
             pubs = [(self.pub_ref, c.WHEEL_REFERENCE, c.RIGHT_MOTOR_CMD_VOLTAGE, True),
                     (self.pub_state, c.STEERING_STATE, None, False)]
