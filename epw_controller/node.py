@@ -59,6 +59,7 @@ class ControllerNode(SilNode):
         specs = (common_specs(scn) + controller_specs(scn) + table1_specs(scn.params)
                  + own_specs() + runtime_specs())
         values = declare(self, specs)
+        self.pin_cpus(values["cpu_affinity"])
         self.scn = scn = scenario_from(scn, values)
         self.ctl: SlidingModeController = make_parts(scn)[2]
         self.ts_ns = scn.ts_ns

@@ -24,7 +24,7 @@ from rclpy.task import Future
 from rclpy.time import Time
 
 from . import contract as c
-from .rosparams import StartupError
+from .rosparams import StartupError, parse_cpus
 
 SPIN_TIMEOUT = 0.05  # s: how often the loop looks at the stop flag when idle
 
@@ -66,6 +66,12 @@ class SilNode(Node):
             self.destroy_subscription(sub)
             source._clock_sub = None
             self._sim_clock = self.get_clock()
+
+    def pin_cpus(self, text: str) -> None:
+        """Apply the ``cpu_affinity`` parameter (see :func:`pin_cpus`)."""
+        cpus = pin_cpus(text)
+        if cpus is not None:
+            self.get_logger().info(f"cpu_affinity: CPUs {sorted(cpus)}")
 
     def set_sim_time(self, t_ns: int) -> None:
         """Set the node's clock (``use_sim_time``) to simulated time ``t_ns``."""
@@ -169,16 +175,30 @@ class SilNode(Node):
         return False
 
 
+def _threads() -> list[int]:
+    try:
+        return [int(t) for t in os.listdir("/proc/self/task")]
+    except OSError:
+        return [0]
+
+
+def pin_cpus(text: str) -> set[int] | None:
+    """Apply a ``cpu_affinity`` value to every thread of this process (the DDS threads too;
+    threads started later inherit it).  None when ``text`` is empty (nothing changed)."""
+    if not text.strip():
+        return None
+    cpus = parse_cpus(text, os.sched_getaffinity(0))
+    for tid in _threads():
+        os.sched_setaffinity(tid, cpus)
+    return cpus
+
+
 def idle_priority(logger: Any) -> None:
     """Put every thread of this process (the DDS receive and event threads too, not only
     the caller) and those it starts later at SCHED_IDLE: it runs on what CPU the others
     leave.  Logs a warning where the policy is not available."""
     try:
-        tids = [int(t) for t in os.listdir("/proc/self/task")]
-    except OSError:
-        tids = [0]
-    try:
-        for tid in tids:
+        for tid in _threads():
             os.sched_setscheduler(tid, os.SCHED_IDLE, os.sched_param(0))
     except (AttributeError, OSError) as err:
         logger.warning(f"idle_priority: not available here ({err})")

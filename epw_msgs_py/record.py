@@ -23,7 +23,7 @@ from epw_msgs_py import wire
 from epw_msgs_py.bag import Rosbag2Writer
 from epw_msgs_py.errors import BagError
 from epw_msgs_py.nodekit import SilNode, idle_priority, run_node
-from epw_msgs_py.rosparams import Spec, StartupError, declare
+from epw_msgs_py.rosparams import Spec, StartupError, affinity_spec, declare
 
 HEADERLESS = {"std_msgs/msg/Float64"}
 
@@ -45,6 +45,7 @@ def own_specs() -> list[Spec]:
         Spec("idle_priority", False, "", "run at SCHED_IDLE CPU priority (lockstep runs: the "
              "plant and controller get the CPU first; the plant waits for this recorder's "
              "progress on /epw/recorder/progress so nothing is lost)"),
+        affinity_spec(),
     ]
 
 
@@ -54,6 +55,7 @@ class RecorderNode(SilNode):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("epw_recorder", **kwargs)
         values = declare(self, own_specs())
+        self.pin_cpus(values["cpu_affinity"])
         known = all_topics()
         names = [t.strip() for t in values["topics"].split(",") if t.strip()] or list(known)
         unknown = [t for t in names if t not in known]

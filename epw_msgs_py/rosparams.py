@@ -207,7 +207,29 @@ def runtime_specs(*, warn_period: float = 1.0) -> list[Spec]:
         Spec("warn_period", float(warn_period), "s",
              "a repeated warning (same problem) is logged at most once per this wall time",
              0.0, 3600.0, dynamic=True),
+        affinity_spec(),
     ]
+
+
+def affinity_spec() -> Spec:
+    """``cpu_affinity``: the CPUs every thread of the node's process may run on."""
+    return Spec("cpu_affinity", "", "", "comma-separated CPU numbers every thread of this "
+                "process runs on (e.g. 0); empty = all the CPUs it was started with")
+
+
+def parse_cpus(text: str, allowed: set[int]) -> set[int]:
+    """The CPU set of a ``cpu_affinity`` value; empty text = ``allowed``.  StartupError
+    naming the parameter, the value and the allowed CPUs if it is not a subset."""
+    if not text.strip():
+        return set(allowed)
+    try:
+        cpus = {int(x) for x in text.split(",") if x.strip()}
+    except ValueError:
+        cpus = set()
+    if not cpus or not cpus <= allowed:
+        raise StartupError(f"parameter cpu_affinity={text!r}: must be comma-separated CPU "
+                           f"numbers among {sorted(allowed)}")
+    return cpus
 
 
 # --- declaring ---------------------------------------------------------------------------
@@ -253,9 +275,11 @@ def _override(node: Node, name: str) -> Any:
 
 def _coerced(node: Node, spec: Spec, err: Exception) -> Any:
     given = _override(node, spec.name)
-    if spec.kind is float and isinstance(given, int) and not isinstance(given, bool):
+    as_number = isinstance(given, int) and not isinstance(given, bool)
+    # (a YAML integer where a float or a string is declared: -p rtf:=2, -p cpu_affinity:=0)
+    if (spec.kind is float or spec.kind is str) and as_number:
         try:
-            return node.declare_parameter(spec.name, float(given), spec.descriptor(),
+            return node.declare_parameter(spec.name, spec.kind(given), spec.descriptor(),
                                           ignore_override=True).value
         except InvalidParameterValueException as err2:
             raise StartupError(f"parameter {spec.name}={given!r}: must be {spec.rule()} "

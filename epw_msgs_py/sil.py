@@ -2,15 +2,19 @@
 end, stop them cleanly; used by ``scripts/run_sil.sh``, ``scripts/bench_sil.py`` and the tests.
 
     python -m epw_msgs_py.sil [--controller {fsmc,smc}] [--inertia-scale X] [--realtime
-                              [--rtf X]] [--out DIR] [--scenario FILE] [--teleop] [--no-record]
+                              [--rtf X]] [--out DIR] [--scenario FILE] [--teleop] [--no-pin]
 
 Isolation: every run gets ``ROS_DOMAIN_ID`` (unless set: 10 + PID mod 200) and
 ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, so parallel runs and tests never see each other.
 Speed: ``RMW_FASTRTPS_PUBLICATION_MODE=SYNCHRONOUS`` (the publishing thread sends; about half
 the latency of the asynchronous mode here) and a Fast DDS profile with a 100 ms heartbeat (the
 plant's wait for the acknowledgement of its last messages is bounded by one heartbeat period,
-3 s by default); the recorder runs at SCHED_IDLE in lockstep (the plant then paces itself on
-the recorder's progress so nothing is lost).  Each setting is left alone if already set.
+3 s by default) and a 10 ms NACK suppression (without it every sample sent to every reliable
+reader restarts a timer and wakes Fast DDS's event thread).  Scheduling: plant and controller
+share one CPU, trajectory and recorder the others (:func:`cpu_plan`, ``--no-pin`` to switch
+off); the recorder, and in lockstep the trajectory, run at SCHED_IDLE (the plant then paces
+itself on the recorder's progress so nothing is lost).  Each setting is left alone if already
+set.
 
 End: the plant exits after its last sample once its messages are acknowledged; then the
 trajectory and controller get SIGINT, then the recorder, which finishes the bag.  The bag
@@ -112,7 +116,20 @@ class SilConfig:
     rtf: float = 1.0
     record: bool = True
     bag: Path | None = None
+    pin: bool = True
     params: dict[str, dict[str, object]] = field(default_factory=dict)
+
+
+def cpu_plan(cpus: set[int] | None = None) -> dict[str, str]:
+    """``cpu_affinity`` per node: plant and controller, the critical path, share the first
+    CPU (a wake-up on the same CPU costs far less than one that crosses CPUs: a one-CPU
+    ping-pong runs twice as fast here), trajectory and recorder the others.  Empty with one
+    CPU."""
+    cpus = sorted(os.sched_getaffinity(0) if cpus is None else cpus)
+    if len(cpus) < 2:
+        return {}
+    first, rest = str(cpus[0]), ",".join(map(str, cpus[1:]))
+    return {"plant": first, "controller": first, "trajectory": rest, "recorder": rest}
 
 
 def _value(v: object) -> str:
@@ -144,7 +161,9 @@ def node_args(name: str, cfg: SilConfig, timing: Path | None) -> list[str]:
         p["out"] = str(cfg.bag)
         p["idle_priority"] = True
     if name == "trajectory" and not cfg.realtime:
-        p["idle_priority"] = True  # one sample ahead: it runs while the critical path waits
+        p["idle_priority"] = True  # `lead` samples ahead: it runs while the critical path waits
+    if cfg.pin and name in (plan := cpu_plan()):
+        p["cpu_affinity"] = plan[name]
     p.update(cfg.params.get(name, {}))
     out = ["--ros-args"]
     for k, v in p.items():
@@ -269,6 +288,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     ap.add_argument("--teleop", action="store_true",
                     help="also start scripts/teleop.py on this terminal (use with --realtime)")
     ap.add_argument("--timeout", type=float, default=3600.0, help="wall-time limit (s)")
+    ap.add_argument("--no-pin", action="store_true",
+                    help="do not pin the nodes to CPUs (see cpu_plan)")
     return ap.parse_args(argv)
 
 
@@ -286,7 +307,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     cfg = SilConfig(scenario=args.scenario.resolve() if args.scenario else None,
                     controller=args.controller, inertia_scale=args.inertia_scale,
-                    realtime=args.realtime, rtf=args.rtf, bag=args.out.resolve())
+                    realtime=args.realtime, rtf=args.rtf, bag=args.out.resolve(),
+                    pin=not args.no_pin)
     work = Path(tempfile.mkdtemp(prefix="epw_sil_"))
     env = sil_env(work)
     teleop = None

@@ -82,6 +82,7 @@ class PlantNode(SilNode):
         specs = (common_specs(scn) + plant_specs(scn) + table1_specs(scn.params)
                  + own_specs() + runtime_specs())
         values = declare(self, specs)
+        self.pin_cpus(values["cpu_affinity"])
         self.scn = scn = scenario_from(scn, values)
         self.mode = values["mode"]
         self.rtf = values["rtf"]

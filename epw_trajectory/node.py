@@ -1,12 +1,14 @@
-"""The reference node: per-wheel references for every sample, one sample ahead of the plant.
+"""The reference node: per-wheel references for every sample, ``lead`` samples ahead of the plant.
 
-On ``/clock`` t_k it publishes ``/epw/wheel_reference`` (and ``/epw/steering_state``) of sample
-k + 1 (on the first clock also sample 0), so the controller normally holds the reference of a
-sample before the plant's state of that sample arrives: the per-sample critical path is one
-plant <-> controller round trip.  References are computed sample by sample in order, exactly
-as ``epw_plant.offline.run`` does (``ReferenceGenerator.step(delta_cmd)``, wheel angles in rad);
-when the clock jumps ahead (real-time catch-up) the samples in between are computed but only
-those from t_k on are published.
+On ``/clock`` t_k it publishes ``/epw/wheel_reference`` (and ``/epw/steering_state``) of the
+samples up to k + ``lead`` not yet sent (on the first clock samples 0 .. lead), so the
+controller holds the reference of a sample well before the plant's state of that sample
+arrives: the per-sample critical path is one plant <-> controller round trip, and the
+reference node never has to be scheduled within a sample period.  References are computed
+sample by sample in order, exactly as ``epw_plant.offline.run`` does
+(``ReferenceGenerator.step(delta_cmd)``, wheel angles in rad); when the clock jumps ahead
+(real-time catch-up) the samples in between are computed but only those from t_k on are
+published.
 
 Modes (parameter ``mode``, fixed at start-up):
 
@@ -63,6 +65,9 @@ def own_specs() -> list[Spec]:
              "steering overrides); cmd_vel: free driving from /epw/cmd_vel", choices=MODES),
         Spec("idle_priority", False, "", "run at SCHED_IDLE CPU priority (lockstep runs: the "
              "plant and controller, the critical path, get the CPU first)"),
+        Spec("lead", 25, "1", "samples the reference is published ahead of /clock: the "
+             "controller never waits for it; a teleop steering command acts this many "
+             "samples later (keep it within the controller's stamp_window)", 1, 1000),
     ] + [
         Spec(f"freedrive.{f.name}", float(getattr(fd, f.name)), _FD_UNITS[f.name],
              f"free-drive limit {f.name} (mode cmd_vel)",
@@ -80,6 +85,7 @@ class TrajectoryNode(SilNode):
         specs = (common_specs(scn) + trajectory_specs(scn)
                  + table1_specs(scn.params, ("L", "l", "R")) + own_specs() + runtime_specs())
         values = declare(self, specs)
+        self.pin_cpus(values["cpu_affinity"])
         self.scn = scn = scenario_from(scn, values)
         self.mode = values["mode"]
         self.gen = make_parts(scn)[1]
@@ -94,6 +100,7 @@ class TrajectoryNode(SilNode):
         self.ts_ns = scn.ts_ns
         self.n = scn.n_steps
         self.delta_max = scn.steering_shaper.delta_max
+        self.lead = values["lead"]
         self.warn_period = values["warn_period"]
         self.others = values["wait_for_subscribers"]
         install_guard(self, specs, self._apply)
@@ -198,7 +205,7 @@ class TrajectoryNode(SilNode):
                 return
             self._ready = True
         k = now // self.ts_ns
-        last = min(k + 1, self.n)
+        last = min(k + self.lead, self.n)
         while self.next <= last:
             self._sample(self.next, publish=self.next >= k)
 
