@@ -34,6 +34,10 @@ from epw_trajectory.node import TrajectoryNode
          "trajectory cruise_speed=1.0 m/s: must lie in (1.548, 3.096) m/s"),
         ("epw_plant", ["-p", "scenario:=/no/such.yaml"],
          "parameter scenario='/no/such.yaml': scenario file /no/such.yaml: cannot read"),
+        ("epw_controller", ["-p", "cpu_affinity:=4096"],
+         "parameter cpu_affinity='4096': must be comma-separated CPU numbers among ["),
+        ("epw_msgs_py.record", ["-p", "cpu_affinity:=zero"],
+         "parameter cpu_affinity='zero': must be comma-separated CPU numbers among ["),
     ],
 )
 def test_bad_start_up_parameter_ends_the_node_with_one_message(tmp_path, module, args,

@@ -1,0 +1,99 @@
+"""The SIL's start-up handshake and scheduling plan, without processes."""
+
+from __future__ import annotations
+
+import os
+from types import SimpleNamespace
+
+import pytest
+
+from epw_msgs_py import contract as c
+from epw_msgs_py.nodekit import SilNode, pin_cpus
+from epw_msgs_py.rosparams import StartupError, parse_cpus
+from epw_msgs_py.sil import SilConfig, cpu_plan, node_args
+
+
+class FakeGraph:
+    """What ``subscribers_ready`` reads of the ROS graph: publishers and subscriptions per
+    topic as (namespace, node) pairs."""
+
+    def __init__(self, pubs: dict[str, set[str]], subs: dict[str, set[str]]) -> None:
+        self.pubs, self.subs = pubs, subs
+
+    def _info(self, names: set[str]) -> list[SimpleNamespace]:
+        return [SimpleNamespace(node_namespace="/", node_name=n) for n in sorted(names)]
+
+    def get_publishers_info_by_topic(self, topic: str) -> list[SimpleNamespace]:
+        return self._info(self.pubs.get(topic, set()))
+
+    def get_subscriptions_info_by_topic(self, topic: str) -> list[SimpleNamespace]:
+        return self._info(self.subs.get(topic, set()))
+
+    def role_nodes(self, topic: str) -> set[tuple[str, str]]:
+        return SilNode.role_nodes(self, topic)  # type: ignore[arg-type]
+
+    def ready(self, pubs, others=0):
+        return SilNode.subscribers_ready(self, pubs, others)  # type: ignore[arg-type]
+
+
+def matched(n: int) -> SimpleNamespace:
+    return SimpleNamespace(get_subscription_count=lambda: n)
+
+
+def test_a_peer_seen_publishing_but_not_yet_subscribed_is_waited_for():
+    # the controller's cmd_voltage writer is in the graph, its wheel_states reader is not:
+    # DDS announces the two on separate channels, so this happens at start-up
+    graph = FakeGraph(pubs={c.RIGHT_MOTOR_CMD_VOLTAGE: {"epw_controller"}},
+                      subs={c.WHEEL_STATES: set()})
+    pubs = [(matched(0), c.WHEEL_STATES, c.RIGHT_MOTOR_CMD_VOLTAGE, True)]
+    why = graph.ready(pubs)
+    assert why == f"{c.WHEEL_STATES}: /epw_controller (publishing " \
+                  f"{c.RIGHT_MOTOR_CMD_VOLTAGE}) not subscribed yet"
+    graph.subs[c.WHEEL_STATES] = {"epw_controller"}
+    assert graph.ready(pubs) == f"{c.WHEEL_STATES}: 0 of 1 matched"  # in the graph, not matched
+    pubs = [(matched(1), c.WHEEL_STATES, c.RIGHT_MOTOR_CMD_VOLTAGE, True)]
+    assert graph.ready(pubs) is None
+    # not strict (the latched /clock): the peer only has to be up
+    graph.pubs[c.WHEEL_REFERENCE] = {"epw_trajectory"}
+    assert graph.ready([(matched(0), c.CLOCK, c.WHEEL_REFERENCE, False)]) is None
+    assert graph.ready([(matched(0), c.CLOCK, c.STEERING_STATE, False)]) == \
+        f"no node publishes {c.STEERING_STATE} yet"
+
+
+def test_recorders_are_counted_apart_from_the_sil_nodes():
+    graph = FakeGraph(pubs={c.RIGHT_MOTOR_CMD_VOLTAGE: {"epw_controller"}},
+                      subs={c.WHEEL_STATES: {"epw_controller"}})
+    pubs = [(matched(2), c.WHEEL_STATES, c.RIGHT_MOTOR_CMD_VOLTAGE, True)]
+    assert graph.ready(pubs, others=1) == f"{c.WHEEL_STATES}: 0 of 1 recorder(s) subscribed"
+    graph.subs[c.WHEEL_STATES].add("epw_recorder")
+    assert graph.ready(pubs, others=1) is None
+
+
+def test_cpu_plan_puts_the_critical_pair_on_one_cpu():
+    assert cpu_plan({0}) == {}
+    assert cpu_plan({3, 1}) == {"plant": "1", "controller": "1", "trajectory": "3",
+                                "recorder": "3"}
+    assert cpu_plan({0, 1, 2, 3})["recorder"] == "1,2,3"
+    args = node_args("controller", SilConfig(), None)
+    plan = cpu_plan()
+    if plan:
+        assert f"cpu_affinity:={plan['controller']}" in args
+    assert not any(a.startswith("cpu_affinity") for a in node_args("controller",
+                                                                   SilConfig(pin=False), None))
+
+
+def test_cpu_affinity_values_are_checked_against_the_cpus_at_hand():
+    assert parse_cpus("", {0, 1}) == {0, 1}
+    assert parse_cpus("1", {0, 1}) == {1}
+    assert parse_cpus(" 0, 1 ", {0, 1}) == {0, 1}
+    for bad in ("2", "a", ",", "0,5"):
+        with pytest.raises(StartupError, match=r"cpu_affinity=.*among \[0, 1\]"):
+            parse_cpus(bad, {0, 1})
+    assert pin_cpus("") is None
+    mine = os.sched_getaffinity(0)
+    try:
+        assert pin_cpus(str(min(mine))) == {min(mine)}
+        assert os.sched_getaffinity(0) == {min(mine)}
+    finally:  # every thread, as pin_cpus did (rclpy's threads of other tests too)
+        for tid in os.listdir("/proc/self/task"):
+            os.sched_setaffinity(int(tid), mine)
