@@ -132,3 +132,26 @@ def test_set_parameters_over_ros_keeps_the_old_value(ctx):
     finally:
         plant.destroy_node()
         client_node.destroy_node()
+
+
+def test_use_sim_time_clock_follows_the_samples_without_a_second_clock_subscription(ctx):
+    from epw_msgs_py import wire
+
+    node = TrajectoryNode(context=ctx, cli_args=["--ros-args", "-p", "use_sim_time:=true"])
+    try:
+        clock_subs = [s for s in node.subscriptions if s.topic_name == "/clock"]
+        assert len(clock_subs) == 1 and clock_subs[0].raw  # ours; rclpy's TimeSource's is gone
+        assert node.get_clock().ros_time_is_active
+        node._ready = True  # (no peers in this test)
+        node._on_clock(wire.clock(1_234_000_000))
+        assert node.get_clock().now().nanoseconds == 1_234_000_000
+        assert node.next == 1234 + node.lead + 1  # references computed lead samples ahead
+    finally:
+        node.destroy_node()
+    plain = TrajectoryNode(context=ctx)  # without use_sim_time: the wall clock, untouched
+    try:
+        assert not plain.get_clock().ros_time_is_active
+        plain.set_sim_time(5)
+        assert plain.get_clock().now().nanoseconds > 10**18
+    finally:
+        plain.destroy_node()
