@@ -80,7 +80,13 @@ class TopicSpec:
     meaning: str
     depth: int = DATA_DEPTH
     reliability: str = "reliable"
-    durability: str = "volatile"
+    # Transient local: a reader matched only after a sample was written still gets it.  DDS
+    # matches a writer and a reader from each side separately; a volatile reader that learns
+    # of the writer after the first sample went out never gets that sample, and in lockstep
+    # one lost sample 0 stalls the run (or a recorder misses it).  Operator inputs
+    # (steering, cmd_vel) stay volatile: a node that comes up late must not act on old
+    # commands.
+    durability: str = "transient_local"
 
     @property
     def qos(self) -> QoSProfile:
@@ -112,10 +118,7 @@ _V3S = "geometry_msgs/msg/Vector3Stamped"
 TOPICS: dict[str, TopicSpec] = {
     s.name: s
     for s in (
-        # latched: a node that comes up (or whose subscription is matched) after the plant's
-        # first clock still gets it, so no start-up race can lose sample 0 in lockstep
-        _spec(CLOCK, "rosgraph_msgs/msg/Clock", Clock, "simulation time, published by the plant",
-              durability="transient_local"),
+        _spec(CLOCK, "rosgraph_msgs/msg/Clock", Clock, "simulation time, published by the plant"),
         _spec(
             WHEEL_STATES, "sensor_msgs/msg/JointState", JointState,
             "names right_wheel, left_wheel; position = wheel angle alpha (rad), "
@@ -153,6 +156,7 @@ TOPICS: dict[str, TopicSpec] = {
         _spec(
             STEERING_ANGLE, "std_msgs/msg/Float64", Float64,
             "steering angle delta (rad), positive turns left (REP-103)",
+            durability="volatile",
         ),
         _spec(
             STEERING_STATE, _V3S, Vector3Stamped,
@@ -167,6 +171,7 @@ TOPICS: dict[str, TopicSpec] = {
         _spec(
             CMD_VEL, "geometry_msgs/msg/TwistStamped", TwistStamped,
             "free-driving command: linear.x (m/s), angular.z (rad/s)",
+            durability="volatile",
         ),
         _spec(
             SLIDING_SURFACE, _V3S, Vector3Stamped,

@@ -61,11 +61,12 @@ def test_contract_lists_exactly_the_table() -> None:
 
 
 @pytest.mark.parametrize("name", sorted(TABLE))
-def test_qos_is_reliable_keep_last_deep_and_only_the_clock_latched(name: str) -> None:
+def test_qos_is_reliable_keep_last_deep_and_latched_but_for_operator_inputs(name: str) -> None:
     spec = contract.topic(name)
     q = spec.qos
     assert q.reliability == ReliabilityPolicy.RELIABLE
-    want = DurabilityPolicy.TRANSIENT_LOCAL if name == "/clock" else DurabilityPolicy.VOLATILE
+    inputs = (contract.STEERING_ANGLE, contract.CMD_VEL)
+    want = DurabilityPolicy.VOLATILE if name in inputs else DurabilityPolicy.TRANSIENT_LOCAL
     assert q.durability == want
     assert q.history == HistoryPolicy.KEEP_LAST
     assert q.depth >= 1000
@@ -77,7 +78,7 @@ def test_offered_qos_profiles_in_rosbag2_v9_form() -> None:
     inf = {"sec": 9223372036, "nsec": 854775807}
     assert p == {
         "history": "keep_last", "depth": 1000, "reliability": "reliable",
-        "durability": "volatile", "deadline": inf, "lifespan": inf,
+        "durability": "transient_local", "deadline": inf, "lifespan": inf,
         "liveliness": "automatic", "liveliness_lease_duration": inf,
         "avoid_ros_namespace_conventions": False,
     }

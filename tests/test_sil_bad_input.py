@@ -39,38 +39,40 @@ def test_bad_messages_are_refused_and_the_run_goes_on(tmp_path):
     def keep(topic):
         return lambda data: last.__setitem__(topic, data)
 
-    # the plant waits until this node subscribes to all its topics (discovery can take
-    # seconds when a first announcement is missed; the run itself takes about as long)
-    for spec in [*(c.TOPICS[t] for t in PLANT_TOPICS), wire.PLANT_STATS_SPEC]:
+    for spec in [*(c.TOPICS[t] for t in (*PLANT_TOPICS, c.WHEEL_REFERENCE)),
+                 wire.PLANT_STATS_SPEC]:
         node.create_subscription(spec.msg_class, spec.name, keep(spec.name), spec.qos,
                                  raw=True)
-    pubs: dict = {}
+    # publishing commands and references makes this node a peer of the SIL's start-up
+    # handshake: the plant waits until it subscribes to the plant's state (as a controller
+    # must), the reference node until it subscribes to the reference; so it sees the run
+    # from sample 0, and its bursts come while the run goes (however fast that is)
+    pubs = {t: node.create_publisher(c.TOPICS[t].msg_class, t, c.TOPICS[t].qos)
+            for t in (c.STEERING_ANGLE, c.RIGHT_MOTOR_CMD_VOLTAGE, c.WHEEL_REFERENCE)}
     wrong_names = JointTrajectory()
     wrong_names.joint_names = ["front_wheel", "back_wheel"]
     sent = 0
     # the trajectory logs every rejection (NaN and inf are the same problem, throttled as one
     # by default); the plant keeps the default throttle (1 s per problem)
     cfg = SilConfig(scenario=scenario, record=False,
-                    params={"trajectory": {"warn_period": 0.0},
-                            "plant": {"wait_for_subscribers": 1, "recorder_window": 0}})
+                    params={"trajectory": {"warn_period": 0.0}})
     try:
-        with SilRun(cfg, logs, sil_env(logs, domain)) as sil:
-            plant = sil.procs["plant"]
+        with SilRun(cfg, logs, sil_env(logs, domain), start_plant=False) as sil:
             deadline = time.monotonic() + 90
+            early = (pubs[c.STEERING_ANGLE], pubs[c.WHEEL_REFERENCE])  # (the plant: later)
+            while min(p.get_subscription_count() for p in early) < 1:
+                assert time.monotonic() < deadline, "the SIL nodes did not subscribe"
+                ex.spin_once(timeout_sec=0.02)
+            sil.start_plant()
+            plant = sil.procs["plant"]
             next_burst = 0.0
             while plant.poll() is None and time.monotonic() < deadline:
-                ex.spin_once(timeout_sec=0.002)
+                ex.spin_once(timeout_sec=0.001)
                 now = wire.stamp_ns_of(last[c.WHEEL_STATES]) if c.WHEEL_STATES in last else 0
-                if now and not pubs:
-                    # the rogue publishers come once the run is going: a node publishing
-                    # commands or references at start-up would be taken for a SIL peer
-                    pubs = {t: node.create_publisher(c.TOPICS[t].msg_class, t, c.TOPICS[t].qos)
-                            for t in (c.STEERING_ANGLE, c.RIGHT_MOTOR_CMD_VOLTAGE,
-                                      c.WHEEL_REFERENCE)}
-                if (not pubs or min(p.get_subscription_count() for p in pubs.values()) < 1
-                        or now > 4500 * TS or time.monotonic() < next_burst):
+                if (now < 300 * TS or now > 4500 * TS or time.monotonic() < next_burst
+                        or pubs[c.RIGHT_MOTOR_CMD_VOLTAGE].get_subscription_count() < 1):
                     continue
-                next_burst = time.monotonic() + 0.05
+                next_burst = time.monotonic() + 0.02
                 sent += 1
                 steer = pubs[c.STEERING_ANGLE]
                 for bad in (math.nan, math.inf, -math.inf, 9.0):
