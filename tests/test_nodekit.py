@@ -97,3 +97,41 @@ def test_cpu_affinity_values_are_checked_against_the_cpus_at_hand():
     finally:  # every thread, as pin_cpus did (rclpy's threads of other tests too)
         for tid in os.listdir("/proc/self/task"):
             os.sched_setaffinity(int(tid), mine)
+
+
+def test_a_reader_matched_after_the_first_sample_still_gets_it():
+    """The contract's latched data topics: the lockstep's sample 0 survives a late match;
+    the operator inputs are not replayed to a late node."""
+    import time
+
+    from rclpy.experimental.events_executor import EventsExecutor
+    from rclpy.node import Node
+
+    from epw_msgs_py import wire
+    from epw_msgs_py.sil import next_domain, ros_context
+
+    ctx = ros_context(next_domain())
+    try:
+        node = Node("latch_test", context=ctx)
+        ex = EventsExecutor(context=ctx)
+        ex.add_node(node)
+        current = c.RIGHT_MOTOR_CURRENT
+        got: dict[str, list[bytes]] = {current: [], c.STEERING_ANGLE: []}
+        data = {current: wire.vector3_stamped(0, 0.1, 2.2), c.STEERING_ANGLE: wire.float64(0.1)}
+        for topic in got:  # publish first, subscribe afterwards
+            spec = c.topic(topic)
+            node.create_publisher(spec.msg_class, topic, spec.qos).publish(data[topic])
+        for topic in got:
+            spec = c.topic(topic)
+            node.create_subscription(spec.msg_class, topic, got[topic].append, spec.qos,
+                                     raw=True)
+        deadline = time.monotonic() + 10.0
+        while not got[current] and time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.05)
+        for _ in range(10):
+            ex.spin_once(timeout_sec=0.02)
+        assert got[current] == [data[current]]
+        assert got[c.STEERING_ANGLE] == []
+        node.destroy_node()
+    finally:
+        ctx.try_shutdown()
