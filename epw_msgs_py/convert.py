@@ -6,15 +6,12 @@ Encoders take floats (SI units, see :mod:`epw_msgs_py.contract`) and a simulatio
 joint *name*.  A value that breaks the contract raises :class:`ContractError` naming the field,
 the value and the rule.
 
-Messages are built by filling the generated classes' slots directly (the generated
-``__init__`` builds and discards default sub-messages, which costs more than serializing);
-``_FAST`` is False, and the ordinary constructors are used, if a class's slots are not the ones
-expected here.
+Message objects are the reference form (tests, tools); the nodes' per-sample path encodes
+CDR bytes directly (:mod:`epw_msgs_py.wire`, checked against these).
 """
 
 from __future__ import annotations
 
-import array
 import importlib
 import math
 from collections.abc import Sequence
@@ -62,175 +59,8 @@ MAX_STAMP_NS = (2**31 - 1) * NS_PER_S + NS_PER_S - 1
 Pair = tuple[float, float]
 
 # --- message construction ---------------------------------------------------------------
-_EXPECTED_SLOTS: dict[type, tuple[str, ...]] = {
-    Time: ("sec", "nanosec"),
-    Duration: ("sec", "nanosec"),
-    Header: ("stamp", "frame_id"),
-    Clock: ("clock",),
-    JointState: ("header", "name", "position", "velocity", "effort"),
-    Vector3: ("x", "y", "z"),
-    Vector3Stamped: ("header", "vector"),
-    JointTrajectoryPoint: (
-        "positions", "velocities", "accelerations", "effort", "time_from_start",
-    ),
-    JointTrajectory: ("header", "joint_names", "points"),
-    Float64: ("data",),
-    Point: ("x", "y", "z"),
-    Quaternion: ("x", "y", "z", "w"),
-    Pose: ("position", "orientation"),
-    PoseWithCovariance: ("pose", "covariance"),
-    Twist: ("linear", "angular"),
-    TwistWithCovariance: ("twist", "covariance"),
-    Odometry: ("header", "child_frame_id", "pose", "twist"),
-    TwistStamped: ("header", "twist"),
-}
-
-
-def _slots_match(cls: type, fields: tuple[str, ...]) -> bool:
-    return (
-        tuple(cls.__slots__) == tuple("_" + f for f in fields) + ("_check_fields",)
-        and tuple(cls.get_fields_and_field_types()) == fields
-    )
-
-
-_FAST = all(_slots_match(c, f) for c, f in _EXPECTED_SLOTS.items())
-_new = object.__new__
-
-
-def _d(values: Sequence[float]) -> array.array:
-    return array.array("d", values)
-
-
-class _Fast:
-    """Builders that fill slots directly (no default sub-messages, no field checks)."""
-
-    @staticmethod
-    def time(sec: int, nanosec: int) -> Time:
-        t = _new(Time)
-        t._sec = sec
-        t._nanosec = nanosec
-        t._check_fields = False
-        return t
-
-    @staticmethod
-    def duration(sec: int, nanosec: int) -> Duration:
-        t = _new(Duration)
-        t._sec = sec
-        t._nanosec = nanosec
-        t._check_fields = False
-        return t
-
-    @staticmethod
-    def header(sec: int, nanosec: int, frame_id: str) -> Header:
-        h = _new(Header)
-        h._stamp = _Fast.time(sec, nanosec)
-        h._frame_id = frame_id
-        h._check_fields = False
-        return h
-
-    @staticmethod
-    def clock(sec: int, nanosec: int) -> Clock:
-        m = _new(Clock)
-        m._clock = _Fast.time(sec, nanosec)
-        m._check_fields = False
-        return m
-
-    @staticmethod
-    def joint_state(header: Header, names: list[str], p: Sequence[float],
-                    v: Sequence[float], e: Sequence[float]) -> JointState:
-        m = _new(JointState)
-        m._header = header
-        m._name = names
-        m._position = _d(p)
-        m._velocity = _d(v)
-        m._effort = _d(e)
-        m._check_fields = False
-        return m
-
-    @staticmethod
-    def vector3(x: float, y: float, z: float) -> Vector3:
-        m = _new(Vector3)
-        m._x = x
-        m._y = y
-        m._z = z
-        m._check_fields = False
-        return m
-
-    @staticmethod
-    def vector3_stamped(header: Header, vector: Vector3) -> Vector3Stamped:
-        m = _new(Vector3Stamped)
-        m._header = header
-        m._vector = vector
-        m._check_fields = False
-        return m
-
-    @staticmethod
-    def trajectory_point(p: Sequence[float], v: Sequence[float], a: Sequence[float],
-                         t: Duration) -> JointTrajectoryPoint:
-        m = _new(JointTrajectoryPoint)
-        m._positions = _d(p)
-        m._velocities = _d(v)
-        m._accelerations = _d(a)
-        m._effort = _d(())
-        m._time_from_start = t
-        m._check_fields = False
-        return m
-
-    @staticmethod
-    def joint_trajectory(header: Header, names: list[str],
-                         points: list[JointTrajectoryPoint]) -> JointTrajectory:
-        m = _new(JointTrajectory)
-        m._header = header
-        m._joint_names = names
-        m._points = points
-        m._check_fields = False
-        return m
-
-    @staticmethod
-    def float64(value: float) -> Float64:
-        m = _new(Float64)
-        m._data = value
-        m._check_fields = False
-        return m
-
-    @staticmethod
-    def odometry(header: Header, child: str, x: float, y: float, qz: float, qw: float,
-                 v: float, yaw_rate: float) -> Odometry:
-        pt = _new(Point)
-        pt._x, pt._y, pt._z, pt._check_fields = x, y, 0.0, False
-        q = _new(Quaternion)
-        q._x, q._y, q._z, q._w, q._check_fields = 0.0, 0.0, qz, qw, False
-        pose = _new(Pose)
-        pose._position, pose._orientation, pose._check_fields = pt, q, False
-        pwc = _new(PoseWithCovariance)
-        pwc._pose, pwc._covariance, pwc._check_fields = pose, np.zeros(36), False
-        tw = _Fast.twist(v, yaw_rate)
-        twc = _new(TwistWithCovariance)
-        twc._twist, twc._covariance, twc._check_fields = tw, np.zeros(36), False
-        m = _new(Odometry)
-        m._header, m._child_frame_id, m._pose, m._twist = header, child, pwc, twc
-        m._check_fields = False
-        return m
-
-    @staticmethod
-    def twist(v: float, yaw_rate: float) -> Twist:
-        tw = _new(Twist)
-        tw._linear = _Fast.vector3(v, 0.0, 0.0)
-        tw._angular = _Fast.vector3(0.0, 0.0, yaw_rate)
-        tw._check_fields = False
-        return tw
-
-    @staticmethod
-    def twist_stamped(header: Header, twist: Twist) -> TwistStamped:
-        m = _new(TwistStamped)
-        m._header = header
-        m._twist = twist
-        m._check_fields = False
-        return m
-
-
-class _Plain:
-    """The same builders through the generated constructors (reference and fallback)."""
+class _B:
+    """Builders of the contract's messages through the generated constructors."""
 
     @staticmethod
     def time(sec: int, nanosec: int) -> Time:
@@ -284,7 +114,7 @@ class _Plain:
         return Odometry(
             header=header, child_frame_id=child,
             pose=PoseWithCovariance(pose=pose),
-            twist=TwistWithCovariance(twist=_Plain.twist(v, yaw_rate)),
+            twist=TwistWithCovariance(twist=_B.twist(v, yaw_rate)),
         )
 
     @staticmethod
@@ -296,7 +126,6 @@ class _Plain:
         return TwistStamped(header=header, twist=twist)
 
 
-_B: Any = _Fast if _FAST else _Plain
 
 # --- validation -------------------------------------------------------------------------
 

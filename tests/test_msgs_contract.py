@@ -145,24 +145,6 @@ def test_every_converter_round_trips_through_cdr(topic: str) -> None:
             assert convert.stamp_ns_of(back) == values[0]
 
 
-@pytest.mark.parametrize("topic", sorted(TABLE))
-def test_fast_builders_equal_the_generated_constructors(
-    topic: str, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    # (compared as messages: rmw leaves CDR alignment padding uninitialized, so equal
-    # messages need not serialize to equal bytes)
-    assert convert._FAST
-    type_name = contract.topic(topic).type_name
-    values = sample_values(77)[topic]
-    fast = ENCODERS[topic](*values)
-    monkeypatch.setattr(convert, "_B", convert._Plain)
-    plain = ENCODERS[topic](*values)
-    assert plain == fast
-    assert convert.deserialize(convert.serialize(plain), type_name) == convert.deserialize(
-        convert.serialize(fast), type_name
-    )
-
-
 def test_header_stamps_and_frames() -> None:
     ns = 12 * 10**9 + 345
     m = convert.vector3_stamped(ns, 1.0, 2.0, frame_id="x")
