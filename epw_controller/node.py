@@ -23,7 +23,7 @@ from epw_controller.smc import ControllerParams, Measurement, SlidingModeControl
 from epw_msgs_py import contract as c
 from epw_msgs_py import wire
 from epw_msgs_py.errors import ContractError
-from epw_msgs_py.nodekit import SilNode, run_node
+from epw_msgs_py.nodekit import SilNode, run_node, stop_requested
 from epw_msgs_py.rosparams import (
     Spec,
     common_specs,
@@ -59,7 +59,7 @@ class ControllerNode(SilNode):
         specs = (common_specs(scn) + controller_specs(scn) + table1_specs(scn.params)
                  + own_specs() + runtime_specs())
         values = declare(self, specs)
-        self.pin_cpus(values["cpu_affinity"])
+        self.apply_scheduling(values)
         self.scn = scn = scenario_from(scn, values)
         self.ctl: SlidingModeController = make_parts(scn)[2]
         self.ts_ns = scn.ts_ns
@@ -147,8 +147,6 @@ class ControllerNode(SilNode):
             pubs = [(self.pubs[0], c.RIGHT_MOTOR_CMD_VOLTAGE, c.WHEEL_STATES, True),
                     (self.pubs[1], c.LEFT_MOTOR_CMD_VOLTAGE, c.WHEEL_STATES, True),
                     (self.pubs[2], c.SLIDING_SURFACE, None, False)]
-            from epw_msgs_py.nodekit import stop_requested
-
             if not self.wait_subscribers(pubs, self.others, stop_requested):
                 return
             self._ready = True

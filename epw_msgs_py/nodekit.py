@@ -46,6 +46,7 @@ class SilNode(Node):
 
     finished: bool = False
     exit_code: int = 0
+    _spin_future: Any = None  # what run_node's executor loop waits on (end_run completes it)
 
     def __init__(self, name: str, **kwargs: Any) -> None:
         super().__init__(name, **kwargs)
@@ -67,11 +68,14 @@ class SilNode(Node):
             source._clock_sub = None
             self._sim_clock = self.get_clock()
 
-    def pin_cpus(self, text: str) -> None:
-        """Apply the ``cpu_affinity`` parameter (see :func:`pin_cpus`)."""
-        cpus = pin_cpus(text)
+    def apply_scheduling(self, values: dict[str, Any]) -> None:
+        """Apply the ``cpu_affinity`` and (where declared) ``idle_priority`` parameters to
+        every thread of the process (:func:`pin_cpus`, :func:`idle_priority`)."""
+        cpus = pin_cpus(values["cpu_affinity"])
         if cpus is not None:
             self.get_logger().info(f"cpu_affinity: CPUs {sorted(cpus)}")
+        if values.get("idle_priority"):
+            idle_priority(self.get_logger())
 
     def set_sim_time(self, t_ns: int) -> None:
         """Set the node's clock (``use_sim_time``) to simulated time ``t_ns``."""
@@ -89,8 +93,6 @@ class SilNode(Node):
         self._warned[key] = [now, 0]
         more = f" (+{suppressed} more since the last report)" if suppressed else ""
         self.get_logger().warning(text + more)
-
-    _spin_future: Any = None
 
     def end_run(self) -> None:
         """Mark the node finished and return from the executor's loop at once."""

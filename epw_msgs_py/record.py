@@ -22,8 +22,8 @@ from epw_msgs_py import contract as c
 from epw_msgs_py import wire
 from epw_msgs_py.bag import Rosbag2Writer
 from epw_msgs_py.errors import BagError
-from epw_msgs_py.nodekit import SilNode, idle_priority, run_node
-from epw_msgs_py.rosparams import Spec, StartupError, affinity_spec, declare
+from epw_msgs_py.nodekit import SilNode, run_node
+from epw_msgs_py.rosparams import Spec, StartupError, affinity_spec, declare, idle_spec
 
 HEADERLESS = {"std_msgs/msg/Float64"}
 
@@ -42,9 +42,7 @@ def own_specs() -> list[Spec]:
         Spec("compression", "zstd", "", "MCAP chunk compression", choices=("zstd", "none")),
         Spec("drain_quiet", 0.3, "s", "on a signal, stop once no message came for this long",
              0.01, 60.0),
-        Spec("idle_priority", False, "", "run at SCHED_IDLE CPU priority (lockstep runs: the "
-             "plant and controller get the CPU first; the plant waits for this recorder's "
-             "progress on /epw/recorder/progress so nothing is lost)"),
+        idle_spec(),  # (a lockstep plant waits for its progress: nothing is lost)
         affinity_spec(),
     ]
 
@@ -55,7 +53,7 @@ class RecorderNode(SilNode):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("epw_recorder", **kwargs)
         values = declare(self, own_specs())
-        self.pin_cpus(values["cpu_affinity"])
+        self.apply_scheduling(values)
         known = all_topics()
         names = [t.strip() for t in values["topics"].split(",") if t.strip()] or list(known)
         unknown = [t for t in names if t not in known]
@@ -72,8 +70,6 @@ class RecorderNode(SilNode):
         except BagError as err:
             raise StartupError(f"parameter out={out!r}: {err}") from err
         self.path = self.writer.path
-        if values["idle_priority"]:
-            idle_priority(self.get_logger())
         prog = wire.RECORDER_PROGRESS_SPEC
         self._progress = self.create_publisher(prog.msg_class, prog.name, prog.qos).publish
         self.counts = dict.fromkeys(names, 0)

@@ -211,6 +211,13 @@ def runtime_specs(*, warn_period: float = 1.0) -> list[Spec]:
     ]
 
 
+def idle_spec() -> Spec:
+    """``idle_priority``: every thread of the node's process at SCHED_IDLE."""
+    return Spec("idle_priority", False, "", "run every thread at SCHED_IDLE CPU priority, on "
+                "what CPU the others leave (the SIL sets it for the recorder and, in "
+                "lockstep, the reference node: plant and controller are the critical path)")
+
+
 def affinity_spec() -> Spec:
     """``cpu_affinity``: the CPUs every thread of the node's process may run on."""
     return Spec("cpu_affinity", "", "", "comma-separated CPU numbers every thread of this "

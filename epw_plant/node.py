@@ -82,7 +82,7 @@ class PlantNode(SilNode):
         specs = (common_specs(scn) + plant_specs(scn) + table1_specs(scn.params)
                  + own_specs() + runtime_specs())
         values = declare(self, specs)
-        self.pin_cpus(values["cpu_affinity"])
+        self.apply_scheduling(values)
         self.scn = scn = scenario_from(scn, values)
         self.mode = values["mode"]
         self.rtf = values["rtf"]
@@ -145,7 +145,8 @@ class PlantNode(SilNode):
     def start(self, stop: Any) -> None:
         cmd = c.RIGHT_MOTOR_CMD_VOLTAGE
         # (topic -> (peer role, strict)): the controller must be subscribed to its inputs;
-        # the reference node only has to be up, /clock is latched (transient local)
+        # the node publishing references need only be up (a bag replayer publishes them
+        # without taking /clock; the latched /clock reaches a late reference node anyway)
         needs = {c.CLOCK: (c.WHEEL_REFERENCE, False), c.WHEEL_STATES: (cmd, True),
                  c.RIGHT_MOTOR_CURRENT: (cmd, True), c.LEFT_MOTOR_CURRENT: (cmd, True)}
         pubs = [(pub, t, *needs.get(t, (None, False))) for t, pub in self.pubs.items()]

@@ -35,13 +35,14 @@ from typing import Any
 from epw_msgs_py import contract as c
 from epw_msgs_py import wire
 from epw_msgs_py.errors import ContractError
-from epw_msgs_py.nodekit import SilNode, idle_priority, run_node, stop_requested
+from epw_msgs_py.nodekit import SilNode, run_node, stop_requested
 from epw_msgs_py.rosparams import (
     Spec,
     StartupError,
     common_specs,
     declare,
     declare_scenario,
+    idle_spec,
     install_guard,
     runtime_specs,
     scenario_from,
@@ -63,8 +64,7 @@ def own_specs() -> list[Spec]:
     return [
         Spec("mode", "scenario", "", "scenario: the scenario's profile and steering (teleop "
              "steering overrides); cmd_vel: free driving from /epw/cmd_vel", choices=MODES),
-        Spec("idle_priority", False, "", "run at SCHED_IDLE CPU priority (lockstep runs: the "
-             "plant and controller, the critical path, get the CPU first)"),
+        idle_spec(),
         Spec("lead", 25, "1", "samples the reference is published ahead of /clock: the "
              "controller never waits for it; a teleop steering command acts this many "
              "samples later (keep it within the controller's stamp_window)", 1, 1000),
@@ -85,7 +85,7 @@ class TrajectoryNode(SilNode):
         specs = (common_specs(scn) + trajectory_specs(scn)
                  + table1_specs(scn.params, ("L", "l", "R")) + own_specs() + runtime_specs())
         values = declare(self, specs)
-        self.pin_cpus(values["cpu_affinity"])
+        self.apply_scheduling(values)
         self.scn = scn = scenario_from(scn, values)
         self.mode = values["mode"]
         self.gen = make_parts(scn)[1]
@@ -122,8 +122,6 @@ class TrajectoryNode(SilNode):
         self.pub_state = mk(c.TOPICS[c.STEERING_STATE].msg_class, c.STEERING_STATE,
                             c.TOPICS[c.STEERING_STATE].qos)
         self.get_logger().info(f"mode {self.mode}: {self.n + 1} samples")
-        if values["idle_priority"]:
-            idle_priority(self.get_logger())
 
     def _apply(self, changes: dict[str, Any]) -> str | None:
         if "warn_period" in changes:
