@@ -216,6 +216,17 @@ class _Shape:
                 return None
         return vals
 
+    def hit(self, b: bytes) -> tuple[int, tuple[float | int, ...]] | None:
+        """``(stamp_ns, flat values)`` if ``b`` is of this shape, else None."""
+        try:
+            vals = self.match(b)
+        except struct.error:
+            return None
+        if vals is None:
+            return None
+        sec, nsec = (_LE_II if b[1] == 1 else _BE_II).unpack_from(b, 4)
+        return sec * NS_PER_S + nsec, vals
+
 
 def _seq_tokens(counts: list[int]) -> list[str]:
     return ["I"] + ([f"{counts[0]}d"] if counts[0] else [])
@@ -236,16 +247,11 @@ class JointStateDecoder:
         self, b: bytes,
     ) -> tuple[int, tuple[str, ...], tuple[float, ...], tuple[float, ...], tuple[float, ...]]:
         sh = self.shape
-        if sh is not None:
-            try:
-                vals = sh.match(b)
-            except struct.error:
-                vals = None
-            if vals is not None:
-                sec, nsec = (_LE_II if b[1] == 1 else _BE_II).unpack_from(b, 4)
-                (p0, p1), (v0, v1), (e0, e1) = sh.spans
-                return (sec * NS_PER_S + nsec, sh.names, vals[p0:p1], vals[v0:v1],
-                        vals[e0:e1])
+        hit = None if sh is None else sh.hit(b)
+        if hit is not None:
+            t, vals = hit
+            (p0, p1), (v0, v1), (e0, e1) = sh.spans
+            return t, sh.names, vals[p0:p1], vals[v0:v1], vals[e0:e1]
         try:
             f = _formats(b)
             t, names, ne = _names_end(b, f)
@@ -281,20 +287,15 @@ class JointTrajectoryDecoder:
 
     def __call__(self, b: bytes) -> tuple[int, tuple[str, ...], list[Point]]:
         sh = self.shape
-        if sh is not None:
-            try:
-                vals = sh.match(b)
-            except struct.error:
-                vals = None
-            if vals is not None:
-                sec, nsec = (_LE_II if b[1] == 1 else _BE_II).unpack_from(b, 4)
-                pts: list[Point] = []
-                for p in self.layout:
-                    arr = [vals[s:e] for s, e in zip(p[0:8:2], p[1:8:2])]
-                    s = p[8]
-                    pts.append((arr[0], arr[1], arr[2], arr[3],
-                                vals[s] * NS_PER_S + vals[s + 1]))
-                return sec * NS_PER_S + nsec, sh.names, pts
+        hit = None if sh is None else sh.hit(b)
+        if hit is not None:
+            t, vals = hit
+            pts: list[Point] = []
+            for p in self.layout:
+                arr = [vals[s:e] for s, e in zip(p[0:8:2], p[1:8:2])]
+                s = p[8]
+                pts.append((arr[0], arr[1], arr[2], arr[3], vals[s] * NS_PER_S + vals[s + 1]))
+            return t, sh.names, pts
         try:
             t, names, pts, ne = _joint_trajectory_slow(b)
         except struct.error as err:

@@ -19,6 +19,9 @@ from dataclasses import dataclass
 
 from epw_plant.model import N_POSE, N_STATE, PlantModel, kinetic_energy, magnetic_energy, rhs
 
+DEFAULT_SUBSTEPS = 4
+"""RK4 sub-steps per sample period when neither caller nor scenario says otherwise."""
+
 
 class IntegratorError(ValueError):
     """A bad time step, sub-step count or voltage limit."""
@@ -70,7 +73,7 @@ class PlantStepper:
         self,
         model: PlantModel,
         ts: float,
-        substeps: int = 4,
+        substeps: int = DEFAULT_SUBSTEPS,
         v_bus_limit: float | None = None,
         x0: Sequence[float] | None = None,
     ) -> None:

@@ -17,6 +17,7 @@ from typing import Any
 import yaml
 
 from epw_controller.smc import ControllerParams
+from epw_plant.integrator import DEFAULT_SUBSTEPS
 from epw_plant.params import EPWParams
 from epw_plant.signals import PiecewiseLinear
 from epw_trajectory.quintic import CentreProfile
@@ -41,7 +42,7 @@ class Scenario:
     grade: PiecewiseLinear = field(default_factory=PiecewiseLinear)
     inertia_scale: float = 1.0
     v_bus_limit: float | None = None
-    substeps: int = 4
+    substeps: int = DEFAULT_SUBSTEPS
     params: EPWParams = field(default_factory=EPWParams)
     controller: ControllerParams = field(default_factory=ControllerParams)
 
@@ -143,7 +144,7 @@ def _build(data: dict[str, Any], base_dir: Path | None = None) -> Scenario:
             params = EPWParams.from_yaml(pf)
         params = params.replace(**(pl.get("params") or {}))
         v_lim = pl.get("v_bus_limit")
-        substeps = pl.get("substeps", 4)
+        substeps = pl.get("substeps", DEFAULT_SUBSTEPS)
         if not isinstance(substeps, int) or isinstance(substeps, bool) or substeps < 1:
             raise ScenarioError(f"scenario plant.substeps={substeps!r}: must be an integer >= 1")
         return Scenario(
