@@ -4,12 +4,24 @@ from __future__ import annotations
 
 import math
 import os
+from pathlib import Path
 from typing import Any
 
 from . import contract, convert
 from .bag import Rosbag2Writer
 
 Sample = dict[str, tuple[Any, ...]]
+
+
+def rosbag2_fixtures() -> Path:
+    """The small bags rosbag2 itself wrote: ``$EPW_SHARED_DIR/fixtures/rosbag2``, by default
+    ``shared/`` beside the checkout (``../shared``)."""
+    shared = os.environ.get("EPW_SHARED_DIR")
+    base = Path(shared) if shared else Path(__file__).resolve().parents[2] / "shared"
+    return base / "fixtures" / "rosbag2"
+
+
+ROSBAG2_FIXTURES = rosbag2_fixtures()
 
 
 def sample_values(step: int, dt_ns: int = 1_000_000) -> Sample:

@@ -7,8 +7,20 @@ import functools
 import numpy as np
 import pytest
 
+from epw_msgs_py.testing import ROSBAG2_FIXTURES
 from epw_plant.offline import StepRecord, run
 from epw_plant.scenario import Scenario, load_scenario
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Skip the tests marked ``rosbag2_fixtures`` when those bags are not at hand."""
+    if ROSBAG2_FIXTURES.is_dir():
+        return
+    skip = pytest.mark.skip(reason=f"rosbag2 fixtures not found at {ROSBAG2_FIXTURES} (set "
+                            "EPW_SHARED_DIR to the folder holding fixtures/rosbag2)")
+    for item in items:
+        if item.get_closest_marker("rosbag2_fixtures"):
+            item.add_marker(skip)
 
 
 @functools.lru_cache(maxsize=8)

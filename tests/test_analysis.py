@@ -18,10 +18,10 @@ from epw_msgs_py import contract as c
 from epw_msgs_py.analysis import STEERING_STATE
 from epw_msgs_py.bag import Rosbag2Writer
 from epw_msgs_py.bagread import open_bag
+from epw_msgs_py.testing import ROSBAG2_FIXTURES as FIXTURES
 from epw_plant.metrics import MetricsAccumulator
 
 ROOT = Path(__file__).resolve().parent.parent
-FIXTURES = ROOT.parent / "shared" / "fixtures" / "rosbag2"
 sys.path.insert(0, str(ROOT / "scripts"))
 import analyze  # noqa: E402
 import simulate  # noqa: E402
@@ -159,11 +159,10 @@ def test_cli_usage_errors(fsmc, tmp_path, capsys):
     assert "no such bag" in capsys.readouterr().err
 
 
+@pytest.mark.rosbag2_fixtures
 @pytest.mark.parametrize("name", ["talker", "wbag"])
 def test_fixtures_from_rosbag2_say_there_are_no_project_topics(name, tmp_path, capsys):
     bag = FIXTURES / name
-    if not bag.exists():
-        pytest.skip(f"fixture {bag} is not present")
     run = an.analyze_bag(bag)
     assert not run.has_project_topics and run.samples == 0
     assert "std_msgs/msg/String" in {t for t, _n in run.bag_topics.values()}
@@ -373,10 +372,9 @@ def test_decimated_and_intervals():
     assert iv.result() == [(0.001, 0.002), (0.004, 0.004), (0.008, 0.010), (0.019, 0.019)]
 
 
+@pytest.mark.rosbag2_fixtures
 def test_script_runs_as_a_program(tmp_path):
     bag = FIXTURES / "talker"
-    if not bag.exists():
-        pytest.skip(f"fixture {bag} is not present")
     p = subprocess.run([sys.executable, str(ROOT / "scripts" / "analyze.py"), str(bag),
                         "--out", str(tmp_path / "r")], capture_output=True, text=True,
                        timeout=120)

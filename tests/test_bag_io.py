@@ -22,8 +22,10 @@ from epw_msgs_py.bag import Rosbag2Writer
 from epw_msgs_py.bagread import open_bag
 from epw_msgs_py.errors import BagError
 from epw_msgs_py.testing import ENCODERS, write_sample_bag
+from epw_msgs_py.testing import ROSBAG2_FIXTURES as FIXTURES
 
-FIXTURES = Path(__file__).resolve().parents[1].parent / "shared" / "fixtures" / "rosbag2"
+_FX = pytest.mark.rosbag2_fixtures
+
 SHARE = Path(sys.prefix) / "share"
 STEPS = 60
 
@@ -195,7 +197,8 @@ def test_own_reader(sample: Any) -> None:
         next(b.messages(["/nope"]))
 
 
-@pytest.mark.parametrize("which", ["sample", "wbag", "talker"])
+@pytest.mark.parametrize("which", ["sample", pytest.param("wbag", marks=_FX),
+                                   pytest.param("talker", marks=_FX)])
 def test_topic_filter_uses_message_indexes_consistently(sample: Any, which: str) -> None:
     path = {"sample": sample[0], "wbag": FIXTURES / "wbag", "talker": FIXTURES / "talker"}[which]
     with open_bag(path) as b:
@@ -300,6 +303,7 @@ def test_abort_and_discard_on_error_leave_nothing(tmp_path: Path) -> None:
 # --- other writers' bags ----------------------------------------------------------------
 
 
+@_FX
 def test_fixture_talker_v4_metadata_with_qos_string() -> None:
     with open_bag(FIXTURES / "talker") as b:
         assert b.version == 4 and b.message_count == 20 and len(b.files) == 1
@@ -317,6 +321,7 @@ def test_fixture_talker_v4_metadata_with_qos_string() -> None:
         assert not set(b.topics) & set(contract.TOPICS)  # none of the project's topics
 
 
+@_FX
 def test_fixture_wbag_five_split_files_merge_in_time_order() -> None:
     with open_bag(FIXTURES / "wbag") as b:
         assert len(b.files) == 5 and b.message_count == 6074

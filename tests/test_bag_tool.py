@@ -18,11 +18,13 @@ from rosbags.typesys import Stores, get_typestore
 
 from epw_msgs_py import contract
 from epw_msgs_py.bagread import open_bag
+from epw_msgs_py.testing import ROSBAG2_FIXTURES as FIXTURES
 from epw_msgs_py.testing import write_sample_bag
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = ROOT / "scripts" / "bag_tool.py"
-FIXTURES = ROOT.parent / "shared" / "fixtures" / "rosbag2"
+
+_FX = pytest.mark.rosbag2_fixtures
 
 _spec = importlib.util.spec_from_file_location("bag_tool", SCRIPT)
 assert _spec is not None and _spec.loader is not None
@@ -52,6 +54,7 @@ def _recovered_count(out: str) -> int:
 # --- info -------------------------------------------------------------------------------
 
 
+@pytest.mark.rosbag2_fixtures
 def test_info_talker_like_ros2_bag_info(capsys: pytest.CaptureFixture[str]) -> None:
     code, out, err = run(capsys, "info", FIXTURES / "talker")
     assert code == 0 and err == ""
@@ -71,6 +74,7 @@ def test_info_talker_like_ros2_bag_info(capsys: pytest.CaptureFixture[str]) -> N
     assert "Topic information: Topic: /topic" in out
 
 
+@pytest.mark.rosbag2_fixtures
 def test_info_wbag_lists_five_files(capsys: pytest.CaptureFixture[str]) -> None:
     code, out, _ = run(capsys, "info", FIXTURES / "wbag")
     assert code == 0
@@ -97,11 +101,11 @@ def test_info_own_bag(sample: Path, capsys: pytest.CaptureFixture[str]) -> None:
     ("argv", "needle"),
     [
         (["info", "/definitely/not/here"], "no such bag"),
-        (["info", FIXTURES / "README.md"], "not a bag"),
-        (["info", FIXTURES], "not a bag"),
-        (["reindex", FIXTURES / "README.md"], "not a bag folder"),
+        pytest.param(["info", FIXTURES / "README.md"], "not a bag", marks=_FX),
+        pytest.param(["info", FIXTURES], "not a bag", marks=_FX),
+        pytest.param(["reindex", FIXTURES / "README.md"], "not a bag folder", marks=_FX),
         (["recover", "/definitely/not/here", "--out", "OUT"], "no such"),
-        (["recover", FIXTURES / "README.md", "--out", "OUT"], "not a bag"),
+        pytest.param(["recover", FIXTURES / "README.md", "--out", "OUT"], "not a bag", marks=_FX),
     ],
 )
 def test_bad_input_exits_2_with_one_message(
@@ -145,6 +149,7 @@ def test_reindex_rebuilds_the_same_metadata(
     assert (bag / "metadata.yaml").read_text() == original
 
 
+@pytest.mark.rosbag2_fixtures
 def test_reindex_wbag_copy_fixes_its_times(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -237,6 +242,7 @@ def test_recover_after_a_real_crash(tmp_path: Path, capsys: pytest.CaptureFixtur
     assert times == sorted(times) and times[0] == 0
 
 
+@pytest.mark.rosbag2_fixtures
 def test_recover_complete_fixtures(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     for name, count in (("talker", 20), ("wbag", 6074)):
         rc, out, _ = run(capsys, "recover", FIXTURES / name, "--out", tmp_path / name)

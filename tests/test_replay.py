@@ -21,6 +21,7 @@ import pytest
 from epw_msgs_py import contract as c
 from epw_msgs_py.bagread import open_bag
 from epw_msgs_py.replay import Player, ReplayError, parse_remap
+from epw_msgs_py.testing import ROSBAG2_FIXTURES
 
 ROOT = Path(__file__).resolve().parent.parent
 DOMAIN = 100 + os.getpid() % 100
@@ -163,12 +164,11 @@ def test_clock_start_offset_and_loop(bag, ros):
     assert clocks[:6] == [50_000_000 + k * 10_000_000 for k in range(6)]
 
 
+@pytest.mark.rosbag2_fixtures
 def test_bag_from_rosbag2_replays_with_its_offered_qos(ros):
     """The talker fixture (written by rosbag2, QoS as metadata v4 YAML) replays its
     std_msgs/String and rcl_interfaces/Log messages byte for byte."""
-    talker = ROOT.parent / "shared" / "fixtures" / "rosbag2" / "talker"
-    if not talker.exists():
-        pytest.skip(f"fixture {talker} is not present")
+    talker = ROSBAG2_FIXTURES / "talker"
     topics = ["/topic", "/rosout"]
     remap = {t: PREFIX + "/talker" + t for t in topics}
     with Player(talker, rate=20.0, topics=topics, remap=remap) as player:
