@@ -37,6 +37,7 @@ from epw_msgs_py.rosparams import (
     table1_specs,
 )
 from epw_plant.offline import make_parts
+from epw_plant.scenario import Scenario
 
 _WS, _CR, _CL, _REF = range(4)
 _TOPICS = (c.WHEEL_STATES, c.RIGHT_MOTOR_CURRENT, c.LEFT_MOTOR_CURRENT, c.WHEEL_REFERENCE)
@@ -50,14 +51,19 @@ def own_specs() -> list[Spec]:
     ]
 
 
+def param_specs(scn: Scenario) -> list[Spec]:
+    """Every parameter of the controller node for scenario ``scn`` (besides ``scenario``)."""
+    return (common_specs(scn) + controller_specs(scn) + table1_specs(scn.params)
+            + own_specs() + runtime_specs())
+
+
 class ControllerNode(SilNode):
     """See the module doc."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("epw_controller", **kwargs)
         scn = declare_scenario(self)
-        specs = (common_specs(scn) + controller_specs(scn) + table1_specs(scn.params)
-                 + own_specs() + runtime_specs())
+        specs = param_specs(scn)
         values = declare(self, specs)
         self.apply_scheduling(values)
         self.scn = scn = scenario_from(scn, values)

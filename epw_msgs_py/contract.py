@@ -12,6 +12,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TwistStamped, Vector3Stamped
 from nav_msgs.msg import Odometry
 from rclpy.duration import Duration
@@ -189,6 +190,8 @@ TOPICS: dict[str, TopicSpec] = {
 PLANT_STATS = "/epw/plant/stats"
 PLANT_STATS_NAMES = ("late_commands", "missed_commands", "overrun_steps", "steps")
 RECORDER_PROGRESS = "/epw/recorder/progress"
+DIAGNOSTICS = "/diagnostics"
+DIAGNOSTICS_DEPTH = 100
 AUXILIARY_TOPICS: dict[str, TopicSpec] = {
     s.name: s
     for s in (
@@ -201,6 +204,12 @@ AUXILIARY_TOPICS: dict[str, TopicSpec] = {
             RECORDER_PROGRESS, "rosgraph_msgs/msg/Clock", Clock,
             "latest /clock a recorder has written; a lockstep plant stays within its "
             "recorder_window of it so no queue overflows",
+        ),
+        _spec(
+            DIAGNOSTICS, "diagnostic_msgs/msg/DiagnosticArray", DiagnosticArray,
+            "every node's health a few times a second (wall clock): one DiagnosticStatus per "
+            "node, level OK/WARN/ERROR, key/value counters (refused, late, missed, clamped "
+            "commands; drive state, brake)", depth=DIAGNOSTICS_DEPTH, durability="volatile",
         ),
     )
 }

@@ -18,6 +18,8 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
@@ -27,6 +29,11 @@ from . import contract as c
 from .rosparams import StartupError, parse_cpus
 
 SPIN_TIMEOUT = 0.05  # s: how often the loop looks at the stop flag when idle
+DIAGNOSTICS_PERIOD = 0.25  # s of wall time between /diagnostics messages (4 Hz)
+
+OK, WARN, ERROR = 0, 1, 2  # diagnostic_msgs/DiagnosticStatus levels
+Report = tuple[int, str, dict[str, Any]]
+"""(level, one-line message, key -> value) of a node's health, for /diagnostics."""
 
 
 def make_executor() -> Any:
@@ -81,6 +88,29 @@ class SilNode(Node):
         """Set the node's clock (``use_sim_time``) to simulated time ``t_ns``."""
         if self._sim_clock is not None:
             self._sim_clock.set_ros_time_override(Time(nanoseconds=t_ns))
+
+    # --- health --------------------------------------------------------------------------
+    def start_diagnostics(self, report: Callable[[], Report],
+                          period: float = DIAGNOSTICS_PERIOD) -> None:
+        """Publish ``report()`` on ``/diagnostics`` every ``period`` s of wall time (a
+        steady-clock timer: also while simulated time stands still) and once more from
+        :meth:`publish_diagnostics` at the end."""
+        spec = c.AUXILIARY_TOPICS[c.DIAGNOSTICS]
+        self._diag_pub = self.create_publisher(spec.msg_class, spec.name, spec.qos)
+        self._diag_report = report
+        self.create_timer(period, self.publish_diagnostics,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def publish_diagnostics(self) -> None:
+        """One DiagnosticArray with this node's status (name = the node's full name)."""
+        level, text, values = self._diag_report()
+        status = DiagnosticStatus(
+            level=bytes([level]), name=self.get_fully_qualified_name().lstrip("/"),
+            message=text, hardware_id="epw-sil",
+            values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self._diag_pub.publish(msg)
 
     def warn(self, key: str, text: str) -> None:
         """Log ``text`` now if problem ``key`` was not logged within ``warn_period`` s."""

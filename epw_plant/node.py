@@ -45,6 +45,7 @@ from epw_msgs_py.rosparams import (
     table1_specs,
 )
 from epw_plant.offline import make_parts
+from epw_plant.scenario import Scenario
 
 MODES = ("lockstep", "realtime")
 MAX_CATCHUP = 50  # steps one timer tick may take before the schedule is re-anchored
@@ -73,14 +74,19 @@ def own_specs() -> list[Spec]:
     ]
 
 
+def param_specs(scn: Scenario) -> list[Spec]:
+    """Every parameter of the plant node for scenario ``scn`` (besides ``scenario``)."""
+    return (common_specs(scn) + plant_specs(scn) + table1_specs(scn.params) + own_specs()
+            + runtime_specs())
+
+
 class PlantNode(SilNode):
     """See the module doc."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("epw_plant", **kwargs)
         scn = declare_scenario(self)
-        specs = (common_specs(scn) + plant_specs(scn) + table1_specs(scn.params)
-                 + own_specs() + runtime_specs())
+        specs = param_specs(scn)
         values = declare(self, specs)
         self.apply_scheduling(values)
         self.scn = scn = scenario_from(scn, values)

@@ -50,6 +50,7 @@ from epw_msgs_py.rosparams import (
     trajectory_specs,
 )
 from epw_plant.offline import make_parts, reference_angles
+from epw_plant.scenario import Scenario
 from epw_trajectory.freedrive import FreeDriveGenerator, FreeDriveParams
 
 MODES = ("scenario", "cmd_vel")
@@ -76,14 +77,19 @@ def own_specs() -> list[Spec]:
     ]
 
 
+def param_specs(scn: Scenario) -> list[Spec]:
+    """Every parameter of the reference node for scenario ``scn`` (besides ``scenario``)."""
+    return (common_specs(scn) + trajectory_specs(scn)
+            + table1_specs(scn.params, ("L", "l", "R")) + own_specs() + runtime_specs())
+
+
 class TrajectoryNode(SilNode):
     """See the module doc."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("epw_trajectory", **kwargs)
         scn = declare_scenario(self)
-        specs = (common_specs(scn) + trajectory_specs(scn)
-                 + table1_specs(scn.params, ("L", "l", "R")) + own_specs() + runtime_specs())
+        specs = param_specs(scn)
         values = declare(self, specs)
         self.apply_scheduling(values)
         self.scn = scn = scenario_from(scn, values)
