@@ -59,6 +59,17 @@ CMD_VEL = "/epw/cmd_vel"
 SLIDING_SURFACE = "/epw/sliding_surface"
 GRADE = "/epw/grade"
 
+COMMAND_TOPICS = frozenset({RIGHT_MOTOR_CMD_VOLTAGE, LEFT_MOTOR_CMD_VOLTAGE})
+COMMANDER = "epw_controller"
+"""Node name the plant obeys by default (its parameter ``commander``)."""
+
+# --- services of the plant (std_srvs/srv/Trigger) ---------------------------------------
+RELEASE_BRAKE = "/epw/plant/release_brake"
+"""Release the parking brake and resume after a safe stop (refused until the chair is held
+and its commander is back)."""
+SAFE_STOP = "/epw/plant/safe_stop"
+"""Stop the chair now: active short circuit, then the parking brake (an operator stop)."""
+
 DATA_DEPTH = 1000
 """KEEP_LAST depth of every topic: 1 s of samples at 1 kHz, so a recorder loses nothing."""
 
@@ -142,11 +153,13 @@ TOPICS: dict[str, TopicSpec] = {
         ),
         _spec(
             RIGHT_MOTOR_CMD_VOLTAGE, _V3S, Vector3Stamped,
-            "right motor commanded x = Vd, y = Vq (V)",
+            "right motor commanded x = Vd, y = Vq (V), z = the commander's tag "
+            "(epw_msgs_py.auth; 0 when commands are not authenticated)",
         ),
         _spec(
             LEFT_MOTOR_CMD_VOLTAGE, _V3S, Vector3Stamped,
-            "left motor commanded x = Vd, y = Vq (V)",
+            "left motor commanded x = Vd, y = Vq (V), z = the commander's tag "
+            "(epw_msgs_py.auth; 0 when commands are not authenticated)",
         ),
         _spec(
             WHEEL_REFERENCE, "trajectory_msgs/msg/JointTrajectory", JointTrajectory,

@@ -256,13 +256,15 @@ def voltage_payloads(applied: Any, stamp_ns: int) -> tuple[bytes, bytes]:
     )
 
 
-def command_payloads(cmd: Any, stamp_ns: int) -> tuple[bytes, bytes, bytes]:
-    """``step_msgs.command_messages`` as bytes: (right cmd, left cmd, sliding surface)."""
+def command_payloads(cmd: Any, stamp_ns: int, tags: tuple[float, float] = (0.0, 0.0)
+                     ) -> tuple[bytes, bytes, bytes]:
+    """``step_msgs.command_messages`` as bytes: (right cmd, left cmd, sliding surface); the
+    commands carry ``tags`` in ``vector.z`` (:mod:`epw_msgs_py.auth`)."""
     sec, nsec = divmod(stamp_ns, NS)
     vd, vq, sg = cmd.v_d, cmd.v_q, cmd.sigma
     return (
-        _V3_RIGHT.pack(sec, nsec, vd[0], vq[0], 0.0),
-        _V3_LEFT.pack(sec, nsec, vd[1], vq[1], 0.0),
+        _V3_RIGHT.pack(sec, nsec, vd[0], vq[0], tags[0]),
+        _V3_LEFT.pack(sec, nsec, vd[1], vq[1], tags[1]),
         _V3.pack(sec, nsec, sg[0], sg[1], 0.0),
     )
 
@@ -359,6 +361,21 @@ def decode_vector3_stamped(data: bytes) -> tuple[int, float, float, float]:
         _finite(v[2:], "vector")
         return stamp, x, y, z
     _finite(v[2:], "vector")
+    return _check_stamp(v[0], v[1]), v[2], v[3], v[4]
+
+
+def decode_command(data: bytes, side: int) -> tuple[int, float, float, float]:
+    """A cmd_voltage of motor ``side`` (0 right, 1 left) -> (stamp_ns, v_d, v_q, tag).  The
+    frame id must be that motor's; the values are *not* checked for finiteness (a NaN from the
+    commander is a controller fault for the drive to act on, not a message to drop)."""
+    frame = c.MOTOR_JOINTS[side]
+    v = (_V3_RIGHT if side == 0 else _V3_LEFT).unpack(data)
+    if v is None:
+        msg = _slow(data, c.TOPICS[c.RIGHT_MOTOR_CMD_VOLTAGE].msg_class)
+        if msg.header.frame_id != frame:
+            raise ContractError("header.frame_id", msg.header.frame_id, f"must be {frame!r}")
+        st, vec = msg.header.stamp, msg.vector
+        v = [st.sec, st.nanosec, vec.x, vec.y, vec.z]
     return _check_stamp(v[0], v[1]), v[2], v[3], v[4]
 
 

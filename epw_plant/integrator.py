@@ -14,10 +14,21 @@ powers), so the audit closes to the integrator's accuracy.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
-from epw_plant.model import N_POSE, N_STATE, PlantModel, kinetic_energy, magnetic_energy, rhs
+from epw_plant.model import (
+    N_POSE,
+    N_STATE,
+    PlantModel,
+    kinetic_energy,
+    magnetic_energy,
+    rates,
+    rhs,
+)
+
+BrakeForce = Callable[[float, float, float, float], tuple[float, float]]
+"""(S_r, S_r', S_l, S_l') -> brake forces (N) on the wheels (see drive.ParkingBrake.force)."""
 
 DEFAULT_SUBSTEPS = 4
 """RK4 sub-steps per sample period when neither caller nor scenario says otherwise."""
@@ -37,12 +48,14 @@ class EnergyAudit:
     w_gravity: float
     d_kinetic: float
     d_magnetic: float
+    e_brake: float = 0.0  # absorbed by the parking brakes (slip, damping, lock spring)
 
     @property
     def residual(self) -> float:
         """Input minus (losses + stored + work), J."""
         return self.e_in - (
             self.e_copper + self.e_friction + self.w_gravity + self.d_kinetic + self.d_magnetic
+            + self.e_brake
         )
 
     @property
@@ -92,7 +105,7 @@ class PlantStepper:
             raise IntegratorError(f"x0 has {len(x0)} entries, the model has {N_STATE} states")
         self.y: list[float] = x0 + [0.0] * N_POSE
         self.k = 0
-        self._energy = [0.0, 0.0, 0.0, 0.0]
+        self._energy = [0.0, 0.0, 0.0, 0.0, 0.0]
         self._k0 = kinetic_energy(model, x0)
         self._w0 = magnetic_energy(model.params, x0)
 
@@ -114,7 +127,7 @@ class PlantStepper:
     def audit(self) -> EnergyAudit:
         """The energy balance since the start."""
         x = self.x
-        e_in, e_cu, e_fr, w_g = self._energy
+        e_in, e_cu, e_fr, w_g, e_br = self._energy
         return EnergyAudit(
             e_in,
             e_cu,
@@ -122,6 +135,7 @@ class PlantStepper:
             w_g,
             kinetic_energy(self.model, x) - self._k0,
             magnetic_energy(self.model.params, x) - self._w0,
+            e_br,
         )
 
     def apply_limit(self, u_cmd: Sequence[float]) -> tuple[list[float], tuple[float, float], bool]:
@@ -130,9 +144,14 @@ class PlantStepper:
         vdl, vql, mag_l, sat_l = limit_voltage(u_cmd[1], u_cmd[3], self.v_bus_limit)
         return [vdr, vdl, vqr, vql], (mag_r, mag_l), sat_r or sat_l
 
-    def step(self, u_cmd: Sequence[float]) -> tuple[list[float], tuple[float, float], bool]:
-        """Integrate one sample period under ``u_cmd``; returns ``apply_limit(u_cmd)``."""
+    def step(self, u_cmd: Sequence[float], brake: BrakeForce | None = None
+             ) -> tuple[list[float], tuple[float, float], bool]:
+        """Integrate one sample period under ``u_cmd`` (and the parking brakes' ``brake``
+        forces, evaluated at every stage); returns ``apply_limit(u_cmd)``."""
         applied = self.apply_limit(u_cmd)
+        if brake is not None:
+            self._step_braked(applied[0], brake)
+            return applied
         u = applied[0]
         m = self.model
         n = self.substeps
@@ -159,3 +178,28 @@ class PlantStepper:
         self._energy = y[ny:]
         self.k += 1
         return applied
+
+    def _step_braked(self, u: Sequence[float], brake: BrakeForce) -> None:
+        """RK4 as in :meth:`step` on the whole vector, with the brake forces of each stage
+        (only while a brake holds: the unbraked path stays lean)."""
+        m = self.model
+        n = self.substeps
+        h = self.ts / n
+        t0 = self.t
+        y = self.y + self._energy
+
+        def f(t: float, z: list[float]) -> tuple[float, ...]:
+            return rates(t, z, u, m, brake(z[0], z[1], z[2], z[3]))
+
+        for j in range(n):
+            t = t0 + j * h
+            k1 = f(t, y)
+            k2 = f(t + 0.5 * h, [a + 0.5 * h * b for a, b in zip(y, k1)])
+            k3 = f(t + 0.5 * h, [a + 0.5 * h * b for a, b in zip(y, k2)])
+            k4 = f(t + h, [a + h * b for a, b in zip(y, k3)])
+            y = [yi + h / 6.0 * (a + 2.0 * (b + c) + d)
+                 for yi, a, b, c, d in zip(y, k1, k2, k3, k4)]
+        ny = N_STATE + N_POSE
+        self.y = y[:ny]
+        self._energy = y[ny:]
+        self.k += 1

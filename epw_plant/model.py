@@ -67,16 +67,20 @@ class PlantModel:
             p.c / (p.gear_ratio * p.R * p.R),  # friction loss per speed^2
             p.grade_force_mass * p.g,  # gravity force per wheel per sin(ψ)
             1.0 / p.L,
+            p.gear_ratio * p.R,  # motor-side torque per rim force (brake)
         )
 
 
-def rates(t: float, y: Sequence[float], u: Sequence[float], m: PlantModel) -> tuple[float, ...]:
+def rates(t: float, y: Sequence[float], u: Sequence[float], m: PlantModel,
+          f_brake: tuple[float, float] = (0.0, 0.0)) -> tuple[float, ...]:
     """Right-hand side of state + pose, and the powers of the energy audit.
 
-    ``y`` = 8 states + pose (x, y, θ) (further entries are ignored). Returns 11 derivatives then
-    ``(p_in, p_copper, p_friction, p_gravity)`` in W (gravity: power raised against the slope).
+    ``y`` = 8 states + pose (x, y, θ) (further entries are ignored); ``f_brake``: the parking
+    brakes' forces on the right and left wheel (N, along the travel). Returns 11 derivatives
+    then ``(p_in, p_copper, p_friction, p_gravity, p_brake)`` in W (gravity: power raised
+    against the slope; brake: power the brakes absorb).
     """
-    return rhs(t, y[1], y[3], y[4], y[5], y[6], y[7], y[10], u, m)
+    return rhs(t, y[1], y[3], y[4], y[5], y[6], y[7], y[10], u, m, *f_brake)
 
 
 def rhs(
@@ -90,18 +94,25 @@ def rhs(
     th: float,
     u: Sequence[float],
     m: PlantModel,
+    f_r: float = 0.0,
+    f_l: float = 0.0,
 ) -> tuple[float, ...]:
-    """``rates`` from the only states it depends on: wheel speeds (m/s), currents (A), θ."""
+    """``rates`` from the only states it depends on: wheel speeds (m/s), currents (A), θ, and
+    the brake forces ``f_r``, ``f_l`` (N)."""
     (R, ia, ib, c, p_sal, p_phi, p_om, R_s, L_d, L_q, iL_d, iL_q, phi_f, t_sin, k_fr, f_g,
-     i_track) = m.consts
+     i_track, g_rim) = m.consts
     v_dr, v_dl, v_qr, v_ql = u
     grade = m.grade(t)
     sin_psi = grade / math.sqrt(1.0 + grade * grade)
     torque_slope = t_sin * sin_psi
     cem_r = (p_sal * i_dr + p_phi) * i_qr
     cem_l = (p_sal * i_dl + p_phi) * i_ql
-    rhs_r = R * (cem_r + torque_slope) - c * v_r
-    rhs_l = R * (cem_l + torque_slope) - c * v_l
+    if f_r or f_l:  # (a branch, so an unbraked step is the same arithmetic as ever)
+        rhs_r = R * (cem_r + torque_slope + g_rim * f_r) - c * v_r
+        rhs_l = R * (cem_l + torque_slope + g_rim * f_l) - c * v_l
+    else:
+        rhs_r = R * (cem_r + torque_slope) - c * v_r
+        rhs_l = R * (cem_l + torque_slope) - c * v_l
     pw_r = p_om * v_r  # electrical speed P Ω (rad/s)
     pw_l = p_om * v_l
     v = 0.5 * (v_r + v_l)
@@ -121,6 +132,7 @@ def rhs(
         R_s * (i_dr * i_dr + i_qr * i_qr + i_dl * i_dl + i_ql * i_ql),
         k_fr * (v_r * v_r + v_l * v_l),
         f_g * sin_psi * (v_r + v_l),
+        -(f_r * v_r + f_l * v_l),
     )
 
 

@@ -1,7 +1,8 @@
 """In-process run of a scenario with the same core code as the nodes (no middleware).
 
 Per sample k: the plant's output at t_k, the steering command of t_k, the references at t_k and
-t_k + ts, the controller's command, the applied (limited) voltage; then the plant advances.
+t_k + ts, the controller's command, the drive supervisor's actuation (the command while it
+runs; the safe state after a fault), the applied (limited) voltage; then the plant advances.
 The last sample (t = duration) is measured and controlled but not integrated further.
 """
 
@@ -12,6 +13,7 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 from epw_controller.smc import Command, Measurement, SlidingModeController
+from epw_plant.drive import DriveParams, DriveSupervisor
 from epw_plant.integrator import EnergyAudit
 from epw_plant.model import PlantModel
 from epw_plant.plant import AppliedVoltage, Plant, PlantOutput
@@ -59,6 +61,7 @@ class RunResult:
     last: StepRecord
     audit: EnergyAudit
     saturation_count: int
+    drive: DriveSupervisor  # its state, fault, counters at the end
 
 
 def make_parts(scn: Scenario) -> tuple[Plant, ReferenceGenerator, SlidingModeController]:
@@ -72,9 +75,16 @@ def make_parts(scn: Scenario) -> tuple[Plant, ReferenceGenerator, SlidingModeCon
     return plant, gen, ctl
 
 
-def run(scn: Scenario, on_step: Callable[[StepRecord], None] | None = None) -> RunResult:
-    """Simulate ``scn``; ``on_step`` receives every sample's record."""
+def run(scn: Scenario, on_step: Callable[[StepRecord], None] | None = None,
+        controller_lost_at: float | None = None, drive: DriveParams | None = None) -> RunResult:
+    """Simulate ``scn``; ``on_step`` receives every sample's record.  The commands pass the
+    drive's supervisor as in the plant node (``drive``: its parameters, default
+    ``DriveParams`` with the scenario's inverter limit); from ``controller_lost_at`` (s) on,
+    no command reaches it (the controller is gone: the drive's watchdog acts)."""
     plant, gen, ctl = make_parts(scn)
+    dp = drive or DriveParams(v_limit=scn.v_bus_limit)
+    sup = DriveSupervisor(dp, scn.ts, scn.params.R)
+    k_lost = scn.n_steps + 1 if controller_lost_at is None else round(controller_lost_at / scn.ts)
     R = scn.params.R
     ts_ns = scn.ts_ns
     n = scn.n_steps
@@ -87,11 +97,19 @@ def run(scn: Scenario, on_step: Callable[[StepRecord], None] | None = None) -> R
         ref0 = reference_angles(r0, R)
         ref1 = reference_angles(r1, R)
         cmd = ctl.update(measurement(out), ref0, ref1)
-        applied = plant.step(cmd.v_d, cmd.v_q) if k < n else plant.preview(cmd.v_d, cmd.v_q)
+        if k < k_lost:
+            sup.command(k, 0, cmd.v_d[0], cmd.v_q[0])
+            sup.command(k, 1, cmd.v_d[1], cmd.v_q[1])
+        x = plant.stepper.x
+        act = sup.actuate(k, (x[0], x[2]), (x[1], x[3]))
+        if k < n:
+            applied = plant.step(act.v_d, act.v_q, sup.brake.force if act.braking else None)
+        else:
+            applied = plant.preview(act.v_d, act.v_q)
         rec = StepRecord(
             k, k * ts_ns, out, delta_cmd, delta, delta_rate, ref0, ref1, cmd, applied
         )
         if on_step is not None:
             on_step(rec)
     assert rec is not None
-    return RunResult(scn, rec, plant.audit(), plant.saturation_count)
+    return RunResult(scn, rec, plant.audit(), plant.saturation_count, sup)

@@ -15,7 +15,7 @@ grade:
   points: [[4.5, 0.0], [5.5, 0.10]]        # tan(psi): 0 % to 10 % grade
 plant:
   inertia_scale: 1.0      # scales Je (a and b) in the plant only
-  v_bus_limit: null       # V, inverter |V| limit; null = off
+  v_bus_limit: 150.0      # V, inverter |v_dq| limit (212 V DC link, SVPWM); null = off
   substeps: 2             # RK4 sub-steps per ts
   params: {}              # Table 1 overrides, e.g. {R_s: 2.7}
   params_file: null       # YAML file of Table 1 overrides (applied before params)

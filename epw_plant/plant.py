@@ -9,7 +9,7 @@ import math
 from collections.abc import Sequence
 from typing import NamedTuple
 
-from epw_plant.integrator import DEFAULT_SUBSTEPS, EnergyAudit, PlantStepper
+from epw_plant.integrator import DEFAULT_SUBSTEPS, BrakeForce, EnergyAudit, PlantStepper
 from epw_plant.model import PlantModel, electromagnetic_torque, wheel_torques
 
 
@@ -89,9 +89,11 @@ class Plant:
             grade=self.model.grade(t),
         )
 
-    def step(self, v_d: Sequence[float], v_q: Sequence[float]) -> AppliedVoltage:
-        """Apply the commanded (right, left) voltages over one period and advance."""
-        u, mags, sat = self.stepper.step((v_d[0], v_d[1], v_q[0], v_q[1]))
+    def step(self, v_d: Sequence[float], v_q: Sequence[float],
+             brake: BrakeForce | None = None) -> AppliedVoltage:
+        """Apply the commanded (right, left) voltages over one period and advance; ``brake``:
+        the parking brakes' forces while they hold (``drive.ParkingBrake.force``)."""
+        u, mags, sat = self.stepper.step((v_d[0], v_d[1], v_q[0], v_q[1]), brake)
         if sat:
             self.saturation_count += 1
         return AppliedVoltage((u[0], u[1]), (u[2], u[3]), mags, sat)

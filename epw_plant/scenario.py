@@ -17,6 +17,7 @@ from typing import Any
 import yaml
 
 from epw_controller.smc import ControllerParams
+from epw_plant.drive import DEFAULT_V_LIMIT
 from epw_plant.integrator import DEFAULT_SUBSTEPS
 from epw_plant.params import EPWParams
 from epw_plant.signals import PiecewiseLinear
@@ -41,7 +42,7 @@ class Scenario:
     steering_shaper: SteeringParams = field(default_factory=SteeringParams)
     grade: PiecewiseLinear = field(default_factory=PiecewiseLinear)
     inertia_scale: float = 1.0
-    v_bus_limit: float | None = None
+    v_bus_limit: float | None = DEFAULT_V_LIMIT  # V; None = off
     substeps: int = DEFAULT_SUBSTEPS
     params: EPWParams = field(default_factory=EPWParams)
     controller: ControllerParams = field(default_factory=ControllerParams)

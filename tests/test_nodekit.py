@@ -17,6 +17,8 @@ class FakeGraph:
     """What ``subscribers_ready`` reads of the ROS graph: publishers and subscriptions per
     topic as (namespace, node) pairs."""
 
+    commanders = frozenset({c.COMMANDER})
+
     def __init__(self, pubs: dict[str, set[str]], subs: dict[str, set[str]]) -> None:
         self.pubs, self.subs = pubs, subs
 
