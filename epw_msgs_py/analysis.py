@@ -13,6 +13,14 @@
   bucket width doubles as the run grows), the path as a stride-decimated polyline, and the
   slope and steering intervals as lists of (start, end) times.
 
+Samples are joined by header stamp, never by log time (a recorder logs the receive time,
+which in a lockstep SIL is around the ``/clock`` of the sample or the one before); the
+headerless ``/epw/steering_angle`` (and a Float64 grade) holds its value in log-time order.
+``/diagnostics`` (diagnostic_msgs/DiagnosticArray) is summarised per status name by
+:class:`DiagnosticsLog`: worst level, level transitions, final key/values, and the drive
+state / brake over log time; the recorder's ``epw_recorder`` metadata record (its anomaly
+counters) is reported too.
+
 Missing or mistyped topics, truncated files and undecodable messages are listed in
 :attr:`RunAnalysis.warnings`; a bag with none of the project's topics gives a
 :class:`RunAnalysis` whose ``has_project_topics`` is False.  Report writing (Markdown,
@@ -31,6 +39,7 @@ import sys
 import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
+from heapq import heappop, heappush
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -48,6 +57,7 @@ __all__ = [
     "AnalysisError", "RunAnalysis", "Envelope", "analyze_bag", "write_report",
     "write_comparison", "metrics_markdown", "comparison_markdown", "default_out_dir",
     "PROJECT_TOPICS", "ENERGY_METHOD", "summary_lines", "comparison_json", "Progress",
+    "DiagnosticsLog", "DIAGNOSTICS_TYPE",
 ]
 
 ENERGY_METHOD = (
@@ -122,6 +132,13 @@ SERIES = (
     "vd_r", "vd_l", "vq_r", "vq_l", "vm_r", "vm_l", "dSref", "grade", "delta",
 )
 SERIES_INDEX = {name: i for i, name in enumerate(SERIES)}
+
+DIAGNOSTICS_TYPE = "diagnostic_msgs/msg/DiagnosticArray"
+LEVEL_NAMES = {0: "OK", 1: "WARN", 2: "ERROR", 3: "STALE"}
+TRACKED_KEYS = ("drive_state", "brake")
+"""Diagnostic values kept over time (for the drive-state figure)."""
+RECORDER_METADATA = "epw_recorder"
+"""Name of the MCAP metadata record with a recorder's counters (see epw_msgs_py.record)."""
 
 REALTIME_KEYS = ("late", "missed", "miss", "overrun", "deadline", "dropped", "skipped")
 """Field names (substrings) counted as real-time timing counters in a stats topic."""
@@ -278,6 +295,74 @@ class Intervals:
         return out
 
 
+def level_name(level: int) -> str:
+    """OK / WARN / ERROR / STALE, or the number of another level."""
+    return LEVEL_NAMES.get(level, str(level))
+
+
+class DiagnosticsLog:
+    """Summary of diagnostic_msgs/DiagnosticArray messages per status name (node): message
+    count, worst level, level transitions (the first status, then every change of level;
+    at most ``max_transitions`` kept, the rest counted), the last message and key/values,
+    and the changes of the :data:`TRACKED_KEYS` values (drive state, brake) over time.
+    Times: log time and header stamp, s."""
+
+    def __init__(self, max_transitions: int = 200, max_changes: int = 10_000) -> None:
+        self.max_transitions = max_transitions
+        self.max_changes = max_changes
+        self.messages = 0
+        self.nodes: dict[str, dict[str, Any]] = {}
+
+    def feed(self, log_ns: int, msg: Any) -> None:
+        """Take one DiagnosticArray (an rclpy message) logged at ``log_ns``."""
+        self.messages += 1
+        st = msg.header.stamp
+        stamp_s = st.sec + st.nanosec * 1e-9
+        log_s = log_ns * 1e-9
+        for status in msg.status:
+            raw = status.level
+            level = raw[0] if isinstance(raw, (bytes, bytearray)) else int(raw)
+            name = status.name or "(unnamed)"
+            node = self.nodes.get(name)
+            if node is None:
+                node = self.nodes[name] = {
+                    "messages": 0, "worst_level": level, "worst_level_name": "",
+                    "level": None, "message": "", "transitions": [],
+                    "transitions_dropped": 0, "values": {}, "first_log_time_s": log_s,
+                    "last_log_time_s": log_s, "series": {}}
+            node["messages"] += 1
+            node["last_log_time_s"] = log_s
+            node["worst_level"] = max(node["worst_level"], level)
+            if level != node["level"]:
+                if len(node["transitions"]) < self.max_transitions:
+                    node["transitions"].append({
+                        "log_time_s": log_s, "stamp_s": stamp_s, "level": level,
+                        "level_name": level_name(level), "message": status.message})
+                else:
+                    node["transitions_dropped"] += 1
+            node["level"] = level
+            node["message"] = status.message
+            values = {kv.key: kv.value for kv in status.values}
+            node["values"] = values
+            for key in TRACKED_KEYS:
+                if key not in values:
+                    continue
+                series = node["series"].setdefault(key, [])
+                if (not series or series[-1][1] != values[key]) and \
+                        len(series) < self.max_changes:
+                    series.append((log_s, values[key]))
+
+    def result(self) -> dict[str, Any]:
+        """JSON-able: ``messages`` and per node ``messages, worst_level(_name), level(_name),
+        message, transitions, transitions_dropped, values, series`` (key -> [(t, value)])."""
+        nodes = {}
+        for name, n in self.nodes.items():
+            nodes[name] = {**n, "worst_level_name": level_name(n["worst_level"]),
+                           "level_name": level_name(n["level"]),
+                           "series": {k: [list(p) for p in v] for k, v in n["series"].items()}}
+        return {"messages": self.messages, "nodes": nodes}
+
+
 # --- the result ----------------------------------------------------------------------------
 @dataclass
 class RunAnalysis:
@@ -315,6 +400,10 @@ class RunAnalysis:
     steering_change_intervals: list[tuple[float, float]] = field(default_factory=list)
     final_grade: float | None = None
     final_delta: float | None = None
+    diagnostics: dict[str, Any] | None = None
+    """:meth:`DiagnosticsLog.result` of ``/diagnostics``; None without that topic."""
+    recorder: dict[str, Any] | None = None
+    """The recorder's ``epw_recorder`` metadata record (anomaly counters), if any."""
     elapsed_s: float = 0.0
 
     @property
@@ -369,6 +458,8 @@ class RunAnalysis:
             "steering_change_intervals_s": self.steering_change_intervals,
             "final_grade": self.final_grade,
             "final_steering_rad": self.final_delta,
+            "diagnostics": self.diagnostics,
+            "recorder": self.recorder,
             "analysis_time_s": self.elapsed_s,
         })
 
@@ -562,7 +653,9 @@ class _Pass:
     """State of one streaming pass over a bag."""
 
     BLOCK = 4096
-    MAX_PENDING = 256
+    MAX_PENDING = 4096
+    """Samples waiting for their last message: a recorder logs receive times, and one topic
+    can be received (so logged) hundreds of samples after another."""
 
     def __init__(self, run: RunAnalysis, params: EPWParams, buckets: int) -> None:
         self.run = run
@@ -769,12 +862,69 @@ def analyze_bag(
         types = _usable(bag, run)
         run.used_topics = sorted(types)
         stats = _stats_topics(bag)
+        run.recorder = _recorder_record(bag)
+        diag = _diagnostics_usable(bag, run)
         if not types:
+            if diag is not None:
+                _diagnostics_only(bag, run, diag)
             run.elapsed_s = time.perf_counter() - t_start
             return run
-        _stream(bag, run, types, stats, p, buckets, progress)
+        _stream(bag, run, types, stats, p, buckets, progress, diag)
     run.elapsed_s = time.perf_counter() - t_start
     return run
+
+
+def _recorder_record(bag: Bag) -> dict[str, Any] | None:
+    """The last ``epw_recorder`` MCAP metadata record of the bag's files (JSON values
+    decoded), or None."""
+    found: dict[str, Any] | None = None
+    for mf in getattr(bag, "_mcaps", ()):
+        for name, meta in mf.info.metadata:
+            if name == RECORDER_METADATA:
+                found = {}
+                for k, v in meta.items():
+                    try:
+                        found[k] = json.loads(v)
+                    except ValueError:
+                        found[k] = v
+    return found
+
+
+def _diagnostics_usable(bag: Bag, run: RunAnalysis) -> DiagnosticsLog | None:
+    info = bag.topics.get(c.DIAGNOSTICS)
+    if info is None or info.message_count == 0:
+        return None
+    if info.type != DIAGNOSTICS_TYPE or info.serialization_format != "cdr":
+        run.warnings.append(f"{c.DIAGNOSTICS}: has type {info.type} "
+                            f"({info.serialization_format}), expected {DIAGNOSTICS_TYPE}: "
+                            "not summarised")
+        return None
+    return DiagnosticsLog()
+
+
+def _read_diagnostics(data: bytes, lt: int, diag: DiagnosticsLog, errors: dict[str, int],
+                      first_error: dict[str, str]) -> None:
+    from .convert import deserialize
+
+    try:
+        msg = deserialize(data, DIAGNOSTICS_TYPE)
+    except Exception as err:  # undecodable bytes: counted, the rest goes on
+        errors[c.DIAGNOSTICS] = errors.get(c.DIAGNOSTICS, 0) + 1
+        first_error.setdefault(c.DIAGNOSTICS, f"cannot deserialize {DIAGNOSTICS_TYPE}: {err}")
+        return
+    diag.feed(lt, msg)
+
+
+def _diagnostics_only(bag: Bag, run: RunAnalysis, diag: DiagnosticsLog) -> None:
+    """A bag without drive topics: only its /diagnostics."""
+    first_error: dict[str, str] = {}
+    for _topic, lt, data in bag.messages([c.DIAGNOSTICS]):
+        run.messages_read += 1
+        _read_diagnostics(data, lt, diag, run.decode_errors, first_error)
+    for topic, n in run.decode_errors.items():
+        run.warnings.append(f"{topic}: {n} message(s) could not be decoded "
+                            f"(first: {first_error.get(topic, '?')})")
+    run.diagnostics = diag.result()
 
 
 def _default_label(p: Path) -> str:
@@ -784,15 +934,20 @@ def _default_label(p: Path) -> str:
 
 def _stream(
     bag: Bag, run: RunAnalysis, types: dict[str, str], stats: list[str], p: EPWParams,
-    buckets: int, progress: bool | TextIO,
+    buckets: int, progress: bool | TextIO, diag: DiagnosticsLog | None = None,
 ) -> None:
     st = _Pass(run, p, buckets)
     handlers = _handlers(types)
-    # core topics must all deliver a stamp for a sample to count; optional stamped ones
-    # (grade, steering state, odometry) fill it when they do, else their latest values do
+    # Samples are joined by header stamp, in stamp order whatever order the topics were
+    # logged in (a recorder logs receive times).  Core topics must all deliver a stamp for a
+    # sample to count; optional stamped ones (grade, steering state, odometry) fill it when
+    # they do, else the values of the latest earlier sample that had them.  A sample with
+    # its core complete waits for its optional topics until a later sample's core is
+    # complete too (a sparse optional topic then does not hold it up for long).
     joined = [t for t, (h, _d) in handlers.items() if h is not None]
     bits = {t: 1 << i for i, t in enumerate(joined)}
     core = sum(bits[t] for t in joined if t in CORE_TOPICS)
+    full = sum(bits.values())
     optional = [(bits[t], OPTIONAL_COLUMNS[t]) for t in joined if t not in CORE_TOPICS]
     held_col = {c.GRADE: GRADE_C, c.STEERING_ANGLE: STEER_IN}
     table: dict[str, tuple[int, Any, int]] = {}
@@ -804,12 +959,14 @@ def _stream(
     held = [0.0] * NCOL
     held_cols = [col for _t, (_b, _h, col) in table.items() if col >= 0]
     template = [0.0] * NCOL + [0]
-    pending: dict[int, list[Any]] = {}
+    pending: dict[int, list[Any]] = {}  # stamp -> the sample's row (+ topic mask)
+    order: list[int] = []  # heap of the pending stamps
+    newest = [-1]  # the newest stamp whose core is complete
     stats_seen: dict[str, dict[str, float]] = {}
     stats_msgs: dict[str, int] = {}
     errors = run.decode_errors
     first_error: dict[str, str] = {}
-    wanted = list(table) + stats
+    wanted = list(table) + stats + ([c.DIAGNOSTICS] if diag is not None else [])
     total = sum(bag.topics[t].message_count for t in wanted)
     bar = None
     if progress:
@@ -820,12 +977,32 @@ def _stream(
     def finish(stamp: int, slot: list[Any]) -> None:
         mask = slot[NCOL]
         for bit, (c0, c1) in optional:
-            if not mask & bit:
+            if mask & bit:
+                held[c0:c1] = slot[c0:c1]
+            else:
                 slot[c0:c1] = held[c0:c1]
         for col in held_cols:
             slot[col] = held[col]
         del slot[NCOL:]
         emit(stamp, slot)
+
+    def drain() -> None:
+        """Emit the pending samples that are ready, lowest stamp first."""
+        while order:
+            first = order[0]
+            s = pending[first]
+            mask = s[NCOL]
+            if first <= st.last_stamp:  # a message of a sample already emitted
+                heappop(order)
+                del pending[first]
+                if mask & core:
+                    run.out_of_order_samples += 1
+                continue
+            if mask & core != core or (mask != full and first >= newest[0]):
+                return
+            heappop(order)
+            del pending[first]
+            finish(first, s)
 
     for topic, _lt, data in bag.messages(wanted):
         n += 1
@@ -833,7 +1010,10 @@ def _stream(
             bar.update(n)
         ent = table.get(topic)
         if ent is None:
-            _read_stats(topic, data, bag, stats_seen, stats_msgs, errors, first_error)
+            if topic == c.DIAGNOSTICS and diag is not None:
+                _read_diagnostics(data, _lt, diag, errors, first_error)
+            else:
+                _read_stats(topic, data, bag, stats_seen, stats_msgs, errors, first_error)
             continue
         bit, h, col = ent
         try:
@@ -845,30 +1025,27 @@ def _stream(
             errors[topic] = errors.get(topic, 0) + 1
             first_error.setdefault(topic, str(err))
             continue
-        if not bit & core:
-            held[c0:c0 + len(vals)] = vals
         slot = pending.get(stamp)
         if slot is None:
+            if stamp <= st.last_stamp and not bit & core:
+                continue  # an optional topic's message after its sample went out
             slot = pending[stamp] = template.copy()
+            heappush(order, stamp)
             if len(pending) > _Pass.MAX_PENDING:
-                old = next(iter(pending))
+                old = heappop(order)
                 s_old = pending.pop(old)
                 if core and s_old[NCOL] & core == core:
                     finish(old, s_old)
                 elif s_old[NCOL] & core:
                     run.incomplete_samples += 1
         slot[c0:c0 + len(vals)] = vals
-        slot[NCOL] |= bit
-        if slot[NCOL] & core == core and bit & core:
-            # emit this and every following complete sample if it is the oldest pending
-            while pending:
-                first = next(iter(pending))
-                s = pending[first]
-                if s[NCOL] & core != core:
-                    break
-                del pending[first]
-                finish(first, s)
-    for stamp, s in pending.items():
+        mask = slot[NCOL] = slot[NCOL] | bit
+        if core and mask & core == core:
+            if bit & core and stamp > newest[0]:
+                newest[0] = stamp
+            drain()
+    for stamp in sorted(pending):
+        s = pending[stamp]
         if core and s[NCOL] & core == core:
             finish(stamp, s)
         elif s[NCOL] & core:
@@ -881,6 +1058,8 @@ def _stream(
         st._make_acc()
     st.flush_block()
     _conclude(run, st, p, types, first_error, stats, stats_seen, stats_msgs)
+    if diag is not None:
+        run.diagnostics = diag.result()
 
 
 def _read_stats(
@@ -1039,7 +1218,7 @@ def summary_lines(run: RunAnalysis) -> list[str]:
     if not run.has_project_topics:
         lines.append(f"  {run.no_topics_reason}; it has: "
                      + _topic_list(run).replace("`", ""))
-        return lines
+        return lines + _diagnostics_lines(run)
     lines.append(f"  {run.samples} sample(s)"
                  + (f", Ts = {run.ts_s * 1e3:.6g} ms" if run.ts_s else "")
                  + (f", t = {run.t_start_s:.6g} .. {run.t_end_s:.6g} s"
@@ -1050,6 +1229,19 @@ def summary_lines(run: RunAnalysis) -> list[str]:
         lines.append(f"  problem: {prob}")
     for w in run.warnings:
         lines.append(f"  warning: {w}")
+    return lines + _diagnostics_lines(run)
+
+
+def _diagnostics_lines(run: RunAnalysis) -> list[str]:
+    lines = []
+    for name, n in ((run.diagnostics or {}).get("nodes") or {}).items():
+        lines.append(f"  diagnostics {name}: worst {n['worst_level_name']}, final "
+                     f"{n['level_name']} ({n['message']})")
+    r = run.recorder
+    if r is not None and (str(r.get("anomalies", "0")) != "0"
+                          or str(r.get("callback_errors", "0")) != "0"):
+        lines.append(f"  recorder: {r.get('anomalies')} stamp anomalies, "
+                     f"{r.get('callback_errors')} callback errors")
     return lines
 
 
@@ -1111,11 +1303,59 @@ def metrics_markdown(run: RunAnalysis, figures: Sequence[Path] = ()) -> str:
             for name, value in info["counters"].items():
                 out.append(f"| `{topic}` | {name} | {value:g} |")
         out.append("")
+    out += diagnostics_markdown(run)
     if figures:
         out += ["## Figures", ""]
         out += [f"- [{f.name}]({f.name})" for f in figures]
         out.append("")
     return "\n".join(out) + "\n"
+
+
+def _cell(text: Any) -> str:
+    return str(text).replace("|", "&#124;").replace("\n", " ")
+
+
+def diagnostics_markdown(run: RunAnalysis) -> list[str]:
+    """Lines of the ``/diagnostics`` and recorder sections (none if the bag has neither)."""
+    out: list[str] = []
+    d = run.diagnostics
+    if d is not None:
+        out += [f"## Node diagnostics ({c.DIAGNOSTICS})", "",
+                f"{d['messages']} message(s). Times: log time (the recorder's receive time) "
+                "and the status's header stamp, s.", "",
+                "| node | messages | worst level | final level | final message |",
+                "|---|---:|---|---|---|"]
+        for name, n in d["nodes"].items():
+            out.append(f"| `{name}` | {n['messages']} | {n['worst_level_name']} | "
+                       f"{n['level_name']} | {_cell(n['message'])} |")
+        out.append("")
+        for name, n in d["nodes"].items():
+            out += [f"### `{name}`", "", "Level transitions:", "",
+                    "| log time (s) | stamp (s) | level | message |", "|---:|---:|---|---|"]
+            for tr in n["transitions"]:
+                out.append(f"| {tr['log_time_s']:.6g} | {tr['stamp_s']:.6f} | "
+                           f"{tr['level_name']} | {_cell(tr['message'])} |")
+            if n["transitions_dropped"]:
+                out.append(f"| | | | (+{n['transitions_dropped']} more transitions) |")
+            out.append("")
+            if n["values"]:
+                out += ["Final values:", "", "| key | value |", "|---|---|"]
+                out += [f"| {_cell(k)} | {_cell(v)} |" for k, v in n["values"].items()]
+                out.append("")
+    r = run.recorder
+    if r is not None:
+        out += ["## Recorder", ""]
+        out.append(f"- receive time: {r.get('receive_time', '?')}; messages "
+                   f"{r.get('messages', '?')}; stamp anomalies {r.get('anomalies', '?')}; "
+                   f"callback errors {r.get('callback_errors', '?')}")
+        by_topic = r.get("anomalies_by_topic")
+        if isinstance(by_topic, dict):
+            for topic, kinds in by_topic.items():
+                what = ", ".join(f"{k} {v}" for k, v in kinds.items()) \
+                    if isinstance(kinds, dict) else str(kinds)
+                out.append(f"- `{topic}`: {what}")
+        out.append("")
+    return out
 
 
 def _ivals(iv: list[tuple[float, float]]) -> str:
@@ -1153,10 +1393,13 @@ def write_report(run: RunAnalysis, out_dir: str | os.PathLike[str], *,
     out = _prepare_dir(Path(out_dir))
     written: list[Path] = []
     figs: list[Path] = []
-    if figures and run.samples:
+    if figures and (run.samples or run.diagnostics):
         from . import analysis_plots
 
-        figs = analysis_plots.run_figures([run], out)
+        figs = analysis_plots.run_figures([run], out) if run.samples else []
+        drive = analysis_plots.diagnostics_figure(run, out)
+        if drive is not None:
+            figs.append(drive)
         written += figs
     md = out / "metrics.md"
     js = out / "metrics.json"
@@ -1216,6 +1459,12 @@ def _comparison_rows(
             for name, value in info["counters"].items():
                 late.setdefault(f"{topic} {name}", [None] * len(runs))[i] = value
     rows += [(name, "count", vals) for name, vals in late.items()]
+    worst: dict[str, list[float | None]] = {}
+    for i, r in enumerate(runs):
+        for name, n in ((r.diagnostics or {}).get("nodes") or {}).items():
+            worst.setdefault(f"{name} worst diagnostic level", [None] * len(runs))[i] = \
+                float(n["worst_level"])
+    rows += [(name, "0 OK, 1 WARN, 2 ERROR", vals) for name, vals in worst.items()]
     return rows
 
 

@@ -19,9 +19,9 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 
 from . import contract as c
-from .analysis import SERIES_INDEX, RunAnalysis
+from .analysis import LEVEL_NAMES, SERIES_INDEX, TRACKED_KEYS, RunAnalysis
 
-__all__ = ["run_figures", "FIGURES"]
+__all__ = ["run_figures", "diagnostics_figure", "drive_node", "FIGURES"]
 
 DPI = 110
 WHEEL_COLOURS = {"r": "tab:blue", "l": "tab:red"}
@@ -238,3 +238,58 @@ def run_figures(runs: Sequence[RunAnalysis], out: Path) -> list[Path]:
     if p is not None:
         written.append(p)
     return written
+
+
+def drive_node(run: RunAnalysis) -> str | None:
+    """The status name whose drive state / brake is drawn: the first with those values,
+    a name with "plant" in it first; None if no node reports them."""
+    nodes = (run.diagnostics or {}).get("nodes") or {}
+    with_series = [n for n, d in nodes.items() if d.get("series")]
+    plant = [n for n in with_series if "plant" in n]
+    return (plant or with_series or [None])[0]
+
+
+def _steps(ax, points: list, t_end: float, colour: str) -> None:
+    """A categorical step line of (t, value) changes held to ``t_end``."""
+    cats: list[str] = []
+    for _t, v in points:
+        if v not in cats:
+            cats.append(v)
+    t = [float(p[0]) for p in points] + [t_end]
+    y = [cats.index(p[1]) for p in points]
+    ax.step(t, [*y, y[-1]], where="post", color=colour, lw=1.6)
+    ax.set_yticks(range(len(cats)), cats)
+    ax.set_ylim(-0.5, len(cats) - 0.5)
+
+
+def diagnostics_figure(run: RunAnalysis, out: Path) -> Path | None:
+    """``drive_state.png``: the plant's drive state, brake and diagnostic level over log
+    time, from ``/diagnostics``; None when no node reports a drive state or brake."""
+    name = drive_node(run)
+    if name is None:
+        return None
+    node = run.diagnostics["nodes"][name]  # type: ignore[index]
+    keys = [k for k in TRACKED_KEYS if node["series"].get(k)]
+    fig, axes = _new_figure(len(keys) + 1, 1.9 * (len(keys) + 1) + 1.2)
+    t_end = float(node["last_log_time_s"])
+    if run.t_end_s is not None:
+        t_end = max(t_end, run.t_end_s)
+    for ax, key, colour in zip(axes, keys, ("tab:blue", "tab:red")):
+        _steps(ax, node["series"][key], t_end, colour)
+        ax.set_ylabel(key)
+    ax = axes[-1]
+    tr = node["transitions"]
+    t = [x["log_time_s"] for x in tr] + [t_end]
+    lv = [x["level"] for x in tr]
+    ax.step(t, [*lv, lv[-1]], where="post", color="black", lw=1.4)
+    top = max(2, max(lv))
+    ax.set_yticks(range(top + 1), [LEVEL_NAMES.get(i, str(i)) for i in range(top + 1)])
+    ax.set_ylim(-0.3, top + 0.3)
+    ax.set_ylabel("level")
+    axes[-1].set_xlabel("log time (s)")
+    for a in axes:
+        a.grid(True, alpha=0.3)
+    fig.suptitle(f"Drive state of {name} ({c.DIAGNOSTICS})\n{_subtitle([run])}", fontsize=11)
+    path = out / "drive_state.png"
+    fig.savefig(path)
+    return path

@@ -262,10 +262,15 @@ class Rosbag2Writer:
 
     # -- messages
     def write(
-        self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int | None = None
+        self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int | None = None,
+        *, strict: bool = True,
     ) -> None:
         """Append serialized (CDR) ``data`` on ``topic`` received at ``log_time_ns`` (ns);
-        ``publish_time_ns`` defaults to the log time.  Log times should not decrease."""
+        ``publish_time_ns`` defaults to the log time.  Log times should not decrease.
+
+        ``strict``: refuse bytes of the wrong size for a fixed-size type (bytes of another
+        type, a bug of an offline writer); a recorder passes False to keep whatever it
+        received.  Times must be integers in [0, 2**64) either way."""
         try:
             t = self._topics[topic]
         except KeyError:
@@ -274,7 +279,7 @@ class Rosbag2Writer:
             self._check_open()
         if type(data) is not bytes:
             data = _as_bytes(topic, data)
-        if t.size is not None and not t.size <= len(data) <= t.size + 3:
+        if strict and t.size is not None and not t.size <= len(data) <= t.size + 3:
             raise BagError(
                 f"topic {topic!r} is {t.type} ({t.size} CDR bytes) but got {len(data)} bytes: "
                 "a message of another type?"
@@ -307,6 +312,22 @@ class Rosbag2Writer:
                     f"{type(msg).__name__}"
                 )
         self.write(topic, serialize(msg), log_time_ns)
+
+    def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
+        """Write an MCAP Metadata record ``name`` with ``data`` (str -> str), indexed in the
+        summary; e.g. a recorder's counters at the end of a run.  rosbag2 itself writes (and
+        reads) only the record named ``rosbag2``, which is reserved here; other readers
+        (``mcap``, Foxglove) list every record."""
+        self._check_open()
+        if not isinstance(name, str) or not name or name == "rosbag2":
+            raise BagError(f"metadata name {name!r}: must be a non-empty string other than "
+                           "'rosbag2' (the bag's own record)")
+        if not all(isinstance(k, str) and isinstance(v, str) for k, v in data.items()):
+            raise BagError(f"metadata {name!r}: {dict(data)!r}: keys and values must be str")
+        try:
+            self._w.add_metadata(name, dict(data))
+        except OSError as err:
+            raise BagError(f"{self.mcap_path}: write failed ({err})") from err
 
     @property
     def message_count(self) -> int:

@@ -8,7 +8,10 @@ One bag (a rosbag2 folder or a lone .mcap): writes metrics.md, metrics.json and 
 into DIR (default BAG/report/, or <stem>_report/ beside a lone .mcap).  Several bags: writes
 DIR/comparison.md, DIR/comparison.json and overlay figures, and each run's metrics into
 DIR/<label>/.  Bags are read tolerantly: a truncated file is analysed up to the cut and its
-problems are reported.
+problems are reported.  Samples are joined by header stamp (a recorder logs receive times).
+A bag with ``/diagnostics`` also gets, per node, the worst level, the level transitions and the
+final key/values (metrics.md/json, terminal summary) and ``drive_state.png`` (the plant's drive
+state, brake and level over time); the recorder's anomaly counters are shown when present.
 
 Exit status: 0 analysed; 2 bad arguments, or a path that is not a readable bag, or a report
 folder that cannot be written; 3 some bag holds none of the project's topics (the other bags

@@ -16,6 +16,10 @@ from epw_plant.scenario import load_scenario
 
 # published once per sample by the SIL (steering_angle and cmd_vel only come from a teleop)
 PER_SAMPLE = sorted(set(c.TOPICS) - {c.STEERING_ANGLE, c.CMD_VEL})
+LEAD = 25  # samples the trajectory publishes ahead (its parameter lead)
+WINDOW = 300  # samples the plant may run ahead of the recorder (its recorder_window)
+AHEAD = {c.WHEEL_REFERENCE, c.STEERING_STATE}  # published LEAD samples ahead
+TAGGED = {c.RIGHT_MOTOR_CMD_VOLTAGE, c.LEFT_MOTOR_CMD_VOLTAGE}  # vector.z: a tag
 
 
 def run_sil(tmp: Path, scenario: Path, **cfg_kw) -> tuple[Path, SilRun]:
@@ -82,12 +86,16 @@ def test_bag_matches_the_offline_run(paper_8s):
     n = scn.n_steps + 1
     with open_bag(bag) as b:
         got: dict[str, list] = {}
-        for topic, lt, msg in b.decoded():
+        raw: dict[str, list] = {}
+        for topic, lt, msg in b.decoded(PER_SAMPLE):
             got.setdefault(topic, []).append((lt, msg))
+        for topic, lt, data in b.messages(PER_SAMPLE):
+            raw.setdefault(topic, []).append((lt, data))
     worst = 0.0
     for topic in PER_SAMPLE:
         assert len(got.get(topic, ())) == n, topic
-        assert [lt for lt, _ in got[topic]] == [k * scn.ts_ns for k in range(n)], topic
+        stamps = [wire.stamp_ns_of(sm_bytes) for _, sm_bytes in raw[topic]]
+        assert stamps == [k * scn.ts_ns for k in range(n)], topic
         exp = [_flat(m) for m in expected[topic]]
         ranges = {
             key: max(abs(e[key] - exp[0][key]) for e in exp) or 1.0
@@ -97,6 +105,8 @@ def test_bag_matches_the_offline_run(paper_8s):
             f = _flat(m)
             assert f.keys() == e.keys(), topic
             for key, v in e.items():
+                if topic in TAGGED and key == "vector.z":
+                    continue  # the commander's tag (epw_msgs_py.auth), not in the offline run
                 if isinstance(v, float):
                     d = abs(f[key] - v) / ranges[key]
                     worst = max(worst, d)
@@ -104,6 +114,48 @@ def test_bag_matches_the_offline_run(paper_8s):
                 else:
                     assert f[key] == v, (topic, key)
     assert worst == 0.0  # in fact bit for bit: the same core calls on the same floats
+
+
+def test_log_time_is_the_receive_time(paper_8s):
+    """Log time = the recorder's sim clock when it received the message: never decreasing
+    in the file, and within a few samples of the stamp (the reference LEAD samples ahead);
+    at worst within what the recorder window and the topics' depth allow."""
+    from mcap.reader import make_reader
+
+    scn, bag, _ = paper_8s
+    ts = scn.ts_ns
+    (mcap,) = bag.glob("*.mcap")
+    with open(mcap, "rb") as f:
+        reader = make_reader(f)
+        lag: dict[str, list[int]] = {}
+        last = 0
+        for _s, ch, m in reader.iter_messages(log_time_order=False):  # the recorder's order
+            assert m.log_time >= last, (ch.topic, m.log_time, last)
+            last = m.log_time
+            if ch.topic in PER_SAMPLE:
+                lag.setdefault(ch.topic, []).append(m.log_time - wire.stamp_ns_of(m.data))
+        meta = {r.name: r.metadata for r in reader.iter_metadata()}
+    assert last == scn.n_steps * ts
+    for topic in PER_SAMPLE:
+        d = sorted(lag[topic])
+        median = d[len(d) // 2]
+        lo = -(LEAD + 2) * ts if topic in AHEAD else -2 * ts
+        hi = (2 - LEAD) * ts if topic in AHEAD else 2 * ts
+        assert lo <= median <= hi, (topic, median)
+        assert -(LEAD + WINDOW) * ts <= d[0] and d[-1] <= c.DATA_DEPTH * ts, (topic, d[0], d[-1])
+    rec = meta["epw_recorder"]
+    assert rec["anomalies"] == "0" and rec["callback_errors"] == "0", rec
+
+
+def test_the_recorder_reports_its_health(paper_8s):
+    _scn, bag, _ = paper_8s
+    with open_bag(bag) as b:
+        mine = [s for _t, _lt, msg in b.decoded([c.DIAGNOSTICS]) for s in msg.status
+                if s.name == "epw_recorder"]
+    assert mine, "no /diagnostics from the recorder"
+    assert all(s.level == b"\x00" for s in mine), [s.message for s in mine]
+    final = {kv.key: kv.value for kv in mine[-1].values}
+    assert final["anomalies"] == "0" and int(final["messages"]) > 0
 
 
 def test_tracking_bounds_and_counts(paper_8s):
@@ -115,17 +167,19 @@ def test_tracking_bounds_and_counts(paper_8s):
         counts = {t: i.message_count for t, i in b.topics.items()}
         ref: dict[int, tuple[float, float]] = {}
         pos: dict[int, tuple[float, float]] = {}
-        for topic, lt, msg in b.decoded([c.WHEEL_STATES, c.WHEEL_REFERENCE,
-                                         c.RIGHT_MOTOR_VOLTAGE, c.LEFT_MOTOR_VOLTAGE,
-                                         c.RIGHT_MOTOR_CURRENT, c.LEFT_MOTOR_CURRENT]):
+        for topic, _lt, msg in b.decoded([c.WHEEL_STATES, c.WHEEL_REFERENCE,
+                                          c.RIGHT_MOTOR_VOLTAGE, c.LEFT_MOTOR_VOLTAGE,
+                                          c.RIGHT_MOTOR_CURRENT, c.LEFT_MOTOR_CURRENT]):
+            t = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec  # (not the log time)
             if topic == c.WHEEL_STATES:
-                pos[lt] = tuple(msg.position)
+                pos[t] = tuple(msg.position)
             elif topic == c.WHEEL_REFERENCE:
-                ref[lt] = tuple(msg.points[0].positions)
+                ref[t] = tuple(msg.points[0].positions)
             elif topic.endswith("voltage"):
                 v_max = max(v_max, abs(msg.vector.z))
             else:
                 i_d_max = max(i_d_max, abs(msg.vector.x))
+    assert len(pos) == scn.n_steps + 1 and pos.keys() == ref.keys()
     for t, p in pos.items():
         for i in range(2):
             err[i] = max(err[i], abs(p[i] - ref[t][i]) * R)
@@ -149,7 +203,10 @@ def test_lockstep_is_deterministic(tmp_path):
     for i in range(2):
         bag, _ = run_sil(tmp_path / f"run{i}", scenario)
         with open_bag(bag) as b:
-            payloads.append(sorted(b.messages()))
+            # the payloads (log times are receive times; /diagnostics go by the wall clock;
+            # a command's last 8 bytes, vector.z, are the commander's tag of the run's key)
+            payloads.append(sorted((t, data[:-8] if t in TAGGED else data)
+                                   for t, _lt, data in b.messages() if t != c.DIAGNOSTICS))
     n = round(0.6 / 0.001) + 1
     assert len(payloads[0]) >= n * len(PER_SAMPLE)
     assert payloads[0] == payloads[1]
