@@ -172,5 +172,8 @@ class ControllerNode(SilNode):
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m epw_controller [--ros-args ...]``."""
-    return run_node("epw_controller", ControllerNode, argv)
+    """``python -m epw_controller [--ros-args ...]``; ``--help`` lists every parameter."""
+    from epw_msgs_py.rosparams import help_specs
+
+    return run_node("epw_controller", ControllerNode, argv, specs=lambda: help_specs(param_specs),
+                    about=__doc__ or "")

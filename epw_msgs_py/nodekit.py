@@ -3,8 +3,8 @@ and the wait for subscribers before a node's first message.
 
 Executor: ``rclpy.experimental.events_executor.EventsExecutor`` driven by ``spin_once`` with a
 short timeout (its ``spin()`` busy-waits in rclpy 7.1 and burns a core); ``EPW_EXECUTOR=single``
-selects rclpy's SingleThreadedExecutor instead.  Signals: SIGINT and SIGTERM set a flag the
-loop checks (rclpy's own handlers would shut the context down before a node could finish its
+selects rclpy's SingleThreadedExecutor instead.  Signals: SIGINT, SIGTERM and SIGHUP set a flag
+the loop checks (rclpy's own handlers would shut the context down before a node could finish its
 bag or wait for its last messages to be acknowledged).
 """
 
@@ -13,6 +13,7 @@ from __future__ import annotations
 import os
 import signal
 import sys
+import tempfile
 import time
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -26,7 +27,19 @@ from rclpy.task import Future
 from rclpy.time import Time
 
 from . import contract as c
-from .rosparams import StartupError, parse_cpus
+from .rosparams import (
+    ROS_OWN_PARAMETERS,
+    Spec,
+    StartupError,
+    check_overrides,
+    format_help,
+    non_ros_args,
+    params_file_problem,
+    params_files,
+    parse_cpus,
+    rcl_error_text,
+    wants_help,
+)
 
 SPIN_TIMEOUT = 0.05  # s: how often the loop looks at the stop flag when idle
 DIAGNOSTICS_PERIOD = 0.25  # s of wall time between /diagnostics messages (4 Hz)
@@ -237,10 +250,12 @@ def idle_priority(logger: Any) -> None:
 
 
 _stop = {"flag": False, "signal": 0}
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+"""The signals that end a node cleanly (SIGHUP too: a closed terminal finishes the bag)."""
 
 
 def stop_requested() -> bool:
-    """True once SIGINT or SIGTERM arrived."""
+    """True once SIGINT, SIGTERM or SIGHUP arrived."""
     return _stop["flag"]
 
 
@@ -249,18 +264,86 @@ def _on_signal(signum: int, _frame: Any) -> None:
     _stop["signal"] = signum
 
 
-def run_node(prog: str, factory: Callable[[], SilNode], argv: list[str] | None = None) -> int:
+def install_signal_handlers() -> None:
+    """Let :data:`STOP_SIGNALS` set the stop flag instead of ending the process."""
+    for sig in STOP_SIGNALS:
+        signal.signal(sig, _on_signal)
+
+
+def _init_rclpy(args: list[str]) -> str | None:
+    """``rclpy.init`` with ``args``; None, or rcl's reason in one line if it refuses them
+    (rcl's own ``[ERROR]`` log lines on stderr are dropped with it)."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    reason = None
+    with tempfile.TemporaryFile() as held:
+        os.dup2(held.fileno(), 2)
+        try:
+            rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        except Exception as err:  # RCLError: a malformed -p, --params-file, -r ...
+            reason = rcl_error_text(str(err))
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+        if reason is None:  # keep what rcl said on a successful start (warnings)
+            held.seek(0)
+            text = held.read()
+            if text:
+                os.write(2, text)
+    return reason
+
+
+def _check_names(name: str, specs: Sequence[Spec]) -> None:
+    """StartupError if the command line sets a parameter node ``name`` would not have
+    (``specs`` and rclpy's own): the overrides are read from a probe node of that name (rcl
+    picks a ``--params-file`` entry by node name), which is destroyed at once."""
+    probe = rclpy.create_node(name, start_parameter_services=False, enable_rosout=False)
+    try:
+        known = {*probe._parameters, *ROS_OWN_PARAMETERS, *(s.name for s in specs)}
+        check_overrides(probe._parameter_overrides, known)
+    finally:
+        probe.destroy_node()
+
+
+def run_node(prog: str, factory: Callable[[], SilNode], argv: list[str] | None = None, *,
+             specs: Callable[[], Sequence[Spec]] | None = None, about: str = "",
+             scenario: bool = True, command: str | None = None) -> int:
     """Entry point: init rclpy with ``argv`` (``--ros-args`` ...), build the node, spin until
-    it is finished or a signal arrives, then ``finish`` it.  A StartupError (bad parameter)
-    prints one line and returns 2."""
+    it is finished or a signal arrives, then ``finish`` it.  ``prog`` is the node's name.
+
+    ``-h``/``--help`` prints the usage of ``python -m command`` (default ``prog``),
+    ``about`` and every parameter of ``specs()`` and returns 0 without starting ROS.  A
+    StartupError (bad parameter), a parameter name the node does not have, a missing or
+    malformed ``--params-file``, a command line rcl refuses or an argument outside
+    ``--ros-args`` print one line and return 2."""
     args = sys.argv if argv is None else [prog, *argv]
-    signal.signal(signal.SIGINT, _on_signal)
-    signal.signal(signal.SIGTERM, _on_signal)
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    if wants_help(args[1:]):
+        print(format_help(command or prog, about, specs() if specs else [],
+                          scenario=scenario))
+        return 0
+    extra = non_ros_args(args[1:])
+    if extra:
+        print(f"{prog}: error: unrecognized arguments: {' '.join(extra)} (parameters go "
+              "after --ros-args; --help lists them)", file=sys.stderr, flush=True)
+        return 2
+    install_signal_handlers()
+    for path in params_files(args):
+        problem = params_file_problem(path)
+        if problem:
+            print(f"{prog}: error: {problem}", file=sys.stderr, flush=True)
+            return 2
+    reason = _init_rclpy(args)
+    if reason is not None:
+        print(f"{prog}: error: command line: {reason}", file=sys.stderr, flush=True)
+        return 2
     node: SilNode | None = None
     try:
         try:
+            if specs is not None:  # before the node exists: it logs, the recorder makes a bag
+                _check_names(prog, specs())
             node = factory()
+            check_overrides(getattr(node, "_parameter_overrides", {}),
+                            getattr(node, "_parameters", {}))
         except StartupError as err:
             print(f"{prog}: error: {err}", file=sys.stderr, flush=True)
             return 2

@@ -17,9 +17,13 @@ double.
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import math
-from collections.abc import Callable, Iterable, Mapping
+import re
+import textwrap
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 from rcl_interfaces.msg import (
@@ -240,10 +244,14 @@ def parse_cpus(text: str, allowed: set[int]) -> set[int]:
 
 
 # --- declaring ---------------------------------------------------------------------------
+def scenario_spec() -> Spec:
+    """``scenario``: the scenario file every node but the recorder reads its defaults from."""
+    return Spec("scenario", "", "", "scenario YAML merged over the paper's; empty = the paper's")
+
+
 def declare_scenario(node: Node) -> Scenario:
     """Declare ``scenario`` (path; empty = paper) and load it."""
-    spec = Spec("scenario", "", "", "scenario YAML merged over the paper's; empty = the paper's")
-    path = declare(node, [spec])["scenario"]
+    path = declare(node, [scenario_spec()])["scenario"]
     try:
         return load_scenario(path or None)
     except ValueError as err:
@@ -378,8 +386,161 @@ def controller_params(current: ControllerParams, changes: Mapping[str, Any]) -> 
     return dataclasses.replace(current, **_section(changes, "controller"))
 
 
+# --- the command line: unknown names, --help ------------------------------------------------
+ROS_OWN_PARAMETERS = ("use_sim_time", "start_type_description_service")
+"""Parameters rclpy declares on every node (allowed on any node's command line)."""
+
+
+def closest_name(name: str, known: Iterable[str]) -> str | None:
+    """The known name most like ``name`` (difflib), None if none is close."""
+    names = sorted(set(known))
+    hits = difflib.get_close_matches(name, names, n=1, cutoff=0.6)
+    if not hits:  # a name given without its section (-p R_s:=2.7) or with the wrong one
+        tail = name.rsplit(".", 1)[-1]
+        hits = [n for n in names if n.rsplit(".", 1)[-1] == tail][:1] or \
+            difflib.get_close_matches(tail, names, n=1, cutoff=0.6)
+    return hits[0] if hits else None
+
+
+def unknown_parameters(given: Iterable[str], known: Iterable[str]) -> list[str]:
+    """The names of ``given`` (command-line overrides) that are not in ``known``, in order."""
+    table = set(known)
+    return [n for n in given if n not in table]
+
+
+def check_overrides(given: Iterable[str], known: Iterable[str]) -> None:
+    """StartupError naming the first override in ``given`` that is not a parameter of the
+    node (``known``: every declared name, rclpy's own included) and the closest known name."""
+    table = sorted(set(known))
+    unknown = unknown_parameters(given, table)
+    if not unknown:
+        return
+    name = unknown[0]
+    close = closest_name(name, table)
+    hint = f"did you mean {close}?" if close else "--help lists them"
+    more = f" (and {len(unknown) - 1} more unknown)" if len(unknown) > 1 else ""
+    raise StartupError(f"parameter {name}: not a parameter of this node; {hint}{more}")
+
+
+def wants_help(args: Sequence[str]) -> bool:
+    """True if ``-h`` or ``--help`` is among ``args`` outside a ``--ros-args`` section."""
+    return "-h" in non_ros_args(args) or "--help" in non_ros_args(args)
+
+
+def non_ros_args(args: Sequence[str]) -> list[str]:
+    """``args`` without the ``--ros-args ... [--]`` sections (what rclpy does not parse)."""
+    out: list[str] = []
+    inside = False
+    for a in args:
+        if a == "--ros-args":
+            inside = True
+        elif inside and a == "--":
+            inside = False
+        elif not inside:
+            out.append(a)
+    return out
+
+
+def params_files(args: Sequence[str]) -> list[str]:
+    """The files named by ``--params-file FILE`` inside ``--ros-args`` sections of ``args``."""
+    out: list[str] = []
+    inside = False
+    for i, a in enumerate(args):
+        if a == "--ros-args":
+            inside = True
+        elif inside and a == "--":
+            inside = False
+        elif inside and a == "--params-file" and i + 1 < len(args):
+            out.append(args[i + 1])
+    return out
+
+
+def params_file_problem(path: str) -> str | None:
+    """None if ``path`` is a readable YAML file whose top level maps node names to
+    ``ros__parameters`` (rcl's layout), else one line saying what is wrong."""
+    import yaml
+
+    where = f"--params-file {path}"
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        return f"{where}: no such file"
+    except (OSError, UnicodeDecodeError) as err:
+        return f"{where}: cannot read ({getattr(err, 'strerror', None) or err})"
+    try:
+        doc = yaml.safe_load(text)
+    except yaml.YAMLError as err:
+        mark = getattr(err, "problem_mark", None)
+        at = f" at line {mark.line + 1}" if mark is not None else ""
+        why = getattr(err, "problem", None) or str(err).splitlines()[0]
+        return f"{where}: not valid YAML{at} ({why})"
+    if not isinstance(doc, dict) or not doc:
+        return (f"{where}: must map node names to {{ros__parameters: {{name: value}}}}, "
+                f"got {type(doc).__name__}")
+    for node, body in doc.items():
+        if not isinstance(body, dict) or not isinstance(body.get("ros__parameters"), dict):
+            return (f"{where}: entry {node!r} must be {{ros__parameters: {{name: value}}}}, "
+                    f"got {body!r}"[:200])
+    return None
+
+
+def rcl_error_text(message: str) -> str:
+    """rcl's init error in one line, without its prefix and source locations."""
+    text = " ".join(message.split())
+    text = re.sub(r"^failed to initialize rcl:\s*", "", text)
+    return re.sub(r",? at \S+\.c:\d+", "", text).strip()
+
+
+def help_specs(param_specs: Callable[[Scenario], list[Spec]]) -> list[Spec]:
+    """What ``--help`` lists for a node with a scenario: ``scenario`` and ``param_specs`` of
+    the paper scenario (the defaults a node started without parameters runs with)."""
+    return [scenario_spec(), *param_specs(load_scenario(None))]
+
+
+def _default_text(spec: Spec) -> str:
+    v = spec.default
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return repr(v)
+    return repr(v)  # (floats: the shortest text that reads back exactly)
+
+
+def spec_help(spec: Spec, width: int = 100) -> str:
+    """A parameter for ``--help``: ``name [unit]  default D; allowed; read-only`` and its
+    meaning below, wrapped to ``width``."""
+    unit = f" [{spec.unit}]" if spec.unit and spec.unit != "1" else ""
+    when = "may change at run time" if spec.dynamic else "read-only at run time"
+    head = f"  {spec.name}{unit}  default {_default_text(spec)}; {spec.rule()}; {when}"
+    body = textwrap.fill(spec.meaning, width, initial_indent=" " * 6,
+                         subsequent_indent=" " * 6)
+    return f"{head}\n{body}"
+
+
+def format_help(command: str, about: str, specs: Iterable[Spec], *,
+                scenario: bool = True) -> str:
+    """The ``--help`` text of ``python -m command``: usage, ``about`` (its first paragraph)
+    and every parameter of ``specs`` (:func:`spec_help`); ``scenario``: the defaults come
+    from the paper scenario (a node with a ``scenario`` parameter)."""
+    head = about.strip().split("\n\n")[0].strip() if about else ""
+    lines = [
+        f"usage: python -m {command} [-h] [--ros-args [-p NAME:=VALUE ...] "
+        "[--params-file FILE] [-r FROM:=TO ...]]",
+        "",
+        *([head, ""] if head else []),
+        "parameters (-p NAME:=VALUE or --params-file FILE; an unknown name is refused)"
+        + (";\ndefaults from the paper scenario (-p scenario:=FILE changes them):" if scenario
+           else ":"),
+    ]
+    lines += [spec_help(s) for s in specs]
+    lines += ["", "rclpy's own parameters (use_sim_time, ...) are accepted as well."]
+    return "\n".join(lines)
+
+
 __all__ = [
     "Spec", "StartupError", "declare", "declare_scenario", "install_guard", "scenario_from",
     "table1_specs", "common_specs", "plant_specs", "trajectory_specs", "controller_specs",
-    "runtime_specs", "controller_params",
+    "runtime_specs", "controller_params", "scenario_spec", "ROS_OWN_PARAMETERS", "closest_name",
+    "unknown_parameters", "check_overrides", "wants_help", "non_ros_args", "spec_help",
+    "format_help", "params_files", "params_file_problem", "rcl_error_text", "help_specs",
 ]

@@ -20,12 +20,24 @@ End: the plant exits after its last sample once its messages are acknowledged; t
 trajectory and controller get SIGINT, then the recorder, which finishes the bag.  The bag
 folder gets ``logs/`` (every node's stderr) and ``report/summary.txt`` (the table of
 ``scripts/simulate.py``, computed from the bag by ``epw_msgs_py.analysis``).
+
+Failures: SIGINT, SIGTERM or SIGHUP to the launcher is forwarded to every node (plant,
+trajectory and controller first, then the recorder, which finishes the bag); it exits 128 +
+the signal's number (130 for SIGINT) once all of them are gone.  A node that exits by itself
+with a nonzero code (a bad parameter: 2, a drive fault of the plant: 4), or any node but the
+plant before the plant, fails the run: the others are stopped within one poll (20 ms), each
+failed node is named with its code and the last error line of its log, the summary is still
+printed if the bag is complete, and the exit code is 1.  A failed run leaves no bag without
+a sample: the folder the recorder made is removed.  A summary with a non-finite metric is an
+error naming the metric and its topics.  Children get SIGTERM should the launcher itself die
+(``PR_SET_PDEATHSIG``).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import shutil
 import signal
@@ -33,7 +45,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -56,6 +68,95 @@ FASTDDS_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
 
 class SilError(ValueError):
     """A run that could not be started or did not end as it should."""
+
+
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+"""Signals the launcher forwards to every node (the nodes end cleanly on each of them)."""
+STOPPED_CODES: dict[str, tuple[int, ...]] = {"plant": (3,)}
+"""Exit codes besides 0 by which a node says it was stopped by a signal (the plant: 3)."""
+ERROR_MARKS = (": error: ", "[ERROR]", "[FATAL]", "Error:", "Exception:")
+
+
+def signal_exit_code(signum: int) -> int:
+    """The launcher's exit code after signal ``signum``: 128 + signum (SIGINT: 130)."""
+    return 128 + int(signum)
+
+
+def last_error_line(text: str) -> str | None:
+    """The last line of a node's log that reports an error (``prog: error: ...``, an rclpy
+    ``[ERROR]``/``[FATAL]`` line, the exception line closing a traceback), else None."""
+    lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
+    for ln in reversed(lines):
+        if any(m in ln for m in ERROR_MARKS):
+            return ln
+    if any(ln.startswith("Traceback") for ln in lines):
+        return lines[-1]
+    return None
+
+
+def failed_nodes(codes: Mapping[str, int | None], stopped: Mapping[str, int]) -> list[str]:
+    """Names (in ``codes`` order) of the nodes that failed: a nonzero exit code that is not
+    how the node answers the signal ``stopped[name]`` it got (0, :data:`STOPPED_CODES`, or
+    death by that signal before its handlers were in place).  None = still running."""
+    out = []
+    for name, code in codes.items():
+        if code is None or code == 0:
+            continue
+        sig = stopped.get(name)
+        if sig is not None and (code == -sig or code in STOPPED_CODES.get(name, ())):
+            continue
+        out.append(name)
+    return out
+
+
+def failure_text(name: str, code: int | None, line: str | None) -> str:
+    """One line on a failed node: its exit code (or the signal that killed it) and the last
+    error line of its log."""
+    if code is None:
+        how = "did not end"
+    elif code < 0:
+        try:
+            how = f"was killed by {signal.Signals(-code).name}"
+        except ValueError:
+            how = f"was killed by signal {-code}"
+    else:
+        how = f"exited with code {code}"
+    return f"{name} {how}: {line}" if line else f"{name} {how} (no error line in its log)"
+
+
+def nonfinite_metrics(wheels: Mapping[str, Mapping[str, float | None]]) -> list[str]:
+    """``metric (side)`` of every non-finite value of an analysis summary (None = not
+    computable, not listed)."""
+    return [f"{key} ({side})" for side, row in wheels.items() for key, v in row.items()
+            if v is not None and not math.isfinite(v)]
+
+
+def bag_samples(path: Path) -> int | None:
+    """Messages on the contract's data topics in the bag at ``path`` (not ``/diagnostics``,
+    which nodes publish before any sample); None if there is no such folder, -1 if it cannot
+    be read at all."""
+    if not path.exists():
+        return None
+    from epw_msgs_py import contract as c
+    from epw_msgs_py.bagread import open_bag
+    from epw_msgs_py.errors import BagError
+
+    try:
+        with open_bag(path, tolerant=True) as bag:
+            return sum(t.message_count for n, t in bag.topics.items() if n in c.TOPICS)
+    except BagError:
+        files = [f for f in path.rglob("*") if f.is_file()]
+        return 0 if all(f.stat().st_size == 0 for f in files) else -1
+
+
+def _die_with_parent() -> None:
+    """In a child before exec: get SIGTERM when the launcher dies (Linux; else nothing)."""
+    try:
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
 
 
 def domain_id() -> int:
@@ -172,7 +273,11 @@ def node_args(name: str, cfg: SilConfig, timing: Path | None) -> list[str]:
 
 
 class SilRun:
-    """The four processes of one run (a context manager: leaving it stops what still runs)."""
+    """The four processes of one run (a context manager: leaving it stops what still runs).
+
+    ``codes``: exit code per node, in the order the ends were seen; ``stopped``: the signal
+    each node got from the run while it ran; ``interrupted``: the signal that ended
+    :meth:`wait`, 0 if none."""
 
     def __init__(self, cfg: SilConfig, log_dir: Path, env: Mapping[str, str] | None = None,
                  python: str = sys.executable, start_plant: bool = True) -> None:
@@ -184,6 +289,8 @@ class SilRun:
         self.timing_file = self.log_dir / "plant_timing.json"
         self.procs: dict[str, subprocess.Popen[bytes]] = {}
         self.codes: dict[str, int | None] = {}
+        self.stopped: dict[str, int] = {}
+        self.interrupted = 0
         names = [n for n in NODES if (cfg.record or n != "recorder")
                  and (start_plant or n != "plant")]
         try:
@@ -198,7 +305,7 @@ class SilRun:
         with open(self.log_dir / f"{name}.log", "wb") as log:
             self.procs[name] = subprocess.Popen(
                 cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                env=self.env, cwd=str(ROOT),
+                env=self.env, cwd=str(ROOT), preexec_fn=_die_with_parent,
             )
 
     def start_plant(self) -> None:
@@ -213,27 +320,59 @@ class SilRun:
         except FileNotFoundError:
             return ""
 
-    def wait(self, timeout: float = 600.0) -> dict[str, int | None]:
-        """Wait for the plant to end (``timeout`` s), then stop the others in order."""
-        plant = self.procs["plant"]
+    def _poll(self) -> None:
+        for n, p in self.procs.items():
+            if n not in self.codes and p.poll() is not None:
+                self.codes[n] = p.returncode
+
+    def wait(self, timeout: float = 600.0,
+             interrupted: Callable[[], int] | None = None) -> dict[str, int | None]:
+        """Wait for the plant to end (``timeout`` s), then stop the others in order.
+
+        ``interrupted()`` (polled every 20 ms): a signal number to forward to every node
+        (then :attr:`interrupted` is set and the codes returned), 0 to go on.  SilError,
+        after stopping the others, if a node other than the plant ends first (its code and
+        error line in the message) or on the timeout."""
         deadline = time.monotonic() + timeout
-        while plant.poll() is None:
-            dead = [n for n, p in self.procs.items() if n != "plant" and p.poll() is not None]
+        while True:
+            sig = interrupted() if interrupted is not None else 0
+            if sig:
+                self.interrupted = sig
+                for n in self.procs:  # (a terminal's Ctrl-C may have reached them first)
+                    if n not in self.codes:
+                        self.stopped[n] = sig
+                self.stop(sig)
+                return self.codes
+            self._poll()
+            if "plant" in self.codes:
+                break
+            dead = [n for n in self.codes if n != "plant"]
             if dead or time.monotonic() > deadline:
                 self.stop()
-                why = f"{dead[0]} exited early" if dead else f"no end within {timeout:g} s"
+                if dead:
+                    n, code = dead[0], self.codes[dead[0]]
+                    why = f"{n} exited early with code 0" if code == 0 else \
+                        failure_text(n, code, last_error_line(self.log(n)))
+                else:
+                    why = f"no end within {timeout:g} s"
                 raise SilError(f"run failed: {why}; logs in {self.log_dir}")
             time.sleep(0.02)
-        self.codes["plant"] = plant.returncode
         self._stop(["trajectory", "controller"])
         self._stop(["recorder"])
         return self.codes
 
-    def _stop(self, names: Sequence[str], grace: float = 20.0) -> None:
+    def failures(self) -> list[tuple[str, int | None, str | None]]:
+        """(name, exit code, last error line) of every failed node (:func:`failed_nodes`)."""
+        return [(n, self.codes[n], last_error_line(self.log(n)))
+                for n in failed_nodes(self.codes, self.stopped)]
+
+    def _stop(self, names: Sequence[str], grace: float = 20.0,
+              sig: int = signal.SIGINT) -> None:
         live = [n for n in names if n in self.procs]
         for n in live:
             if self.procs[n].poll() is None:
-                self.procs[n].send_signal(signal.SIGINT)
+                self.stopped.setdefault(n, sig)
+                self.procs[n].send_signal(sig)
         for n in live:
             p = self.procs[n]
             try:
@@ -243,10 +382,13 @@ class SilRun:
                 p.wait()
             self.codes[n] = p.returncode
 
-    def stop(self) -> None:
-        """SIGINT everything still running (plant first), SIGKILL what does not end."""
-        self._stop([n for n in ("plant", "trajectory", "controller", "recorder")
-                    if n in self.procs], grace=10.0)
+    def stop(self, sig: int = signal.SIGINT) -> None:
+        """Send ``sig`` to everything still running (plant, trajectory and controller, then
+        the recorder, so it records their last messages), SIGKILL what does not end within
+        10 s, and reap every process."""
+        self._stop([n for n in ("plant", "trajectory", "controller") if n in self.procs],
+                   grace=10.0, sig=sig)
+        self._stop([n for n in ("recorder",) if n in self.procs], grace=10.0, sig=sig)
 
     def timing(self) -> dict[str, float]:
         """The plant's timing file (steps, wall_s, steps_per_s, real_time_factor, ...)."""
@@ -260,14 +402,25 @@ class SilRun:
 
 
 def summary(bag: Path, timing: Mapping[str, float] | None, controller: str) -> str:
-    """simulate.py's summary table, from the bag."""
+    """simulate.py's summary table, from the bag; SilError if it has no complete sample or
+    a metric is not finite (naming the metric, the wheel and the topics it comes from)."""
     from epw_msgs_py.analysis import analyze_bag
     from epw_plant.metrics import format_table
 
     run = analyze_bag(bag)
     if not run.wheels or any(v is None for w in run.wheels.values() for v in w.values()):
-        return "\n".join(f"  {line}" for line in ["(no complete samples in the bag)",
-                                                  *run.warnings])
+        raise SilError("\n  ".join(["summary: no complete samples in the bag", *run.warnings]))
+    bad = nonfinite_metrics(run.wheels)
+    if bad:
+        from epw_msgs_py import analysis
+
+        key, side = bad[0].split(" ", 1)
+        topics = getattr(analysis, "_NEEDS", {}).get(key, ())
+        value = run.wheels[side.strip("()")][key]
+        raise SilError(
+            f"summary: {key} {side} = {value}: the bag holds non-finite values"
+            + (f" on {' or '.join(topics)}" if topics else "")
+            + (f" ({len(bad) - 1} more non-finite metric(s))" if len(bad) > 1 else ""))
     extra = [("controller", controller), ("samples", str(run.samples))]
     if timing:
         extra += [("wall time", f"{timing['wall_s']:.3f} s (x{timing['real_time_factor']:.2f}"
@@ -294,6 +447,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """``run_sil.sh``: start the run, forward stop signals, report; the exit code (0, 1 for
+    a failed run, 2 for bad options, 128 + signal number when stopped by a signal)."""
     args = parse_args(argv)
     if args.out is None:
         args.out = ROOT / "bags" / f"sil_{args.controller or 'scenario'}_" \
@@ -305,50 +460,97 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.scenario is not None and not args.scenario.is_file():
         print(f"run_sil: error: --scenario {args.scenario}: no such file", file=sys.stderr)
         return 2
+    caught = {"sig": 0}
+
+    def on_signal(signum: int, _frame: object) -> None:
+        caught["sig"] = caught["sig"] or signum
+
+    previous = {sig: signal.signal(sig, on_signal) for sig in STOP_SIGNALS}
+    try:
+        return _run(args, lambda: caught["sig"])
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+def _say(text: str) -> None:
+    print(f"run_sil: {text}", file=sys.stderr, flush=True)
+
+
+def _run(args: argparse.Namespace, caught: Callable[[], int]) -> int:
     cfg = SilConfig(scenario=args.scenario.resolve() if args.scenario else None,
                     controller=args.controller, inertia_scale=args.inertia_scale,
                     realtime=args.realtime, rtf=args.rtf, bag=args.out.resolve(),
                     pin=not args.no_pin)
+    bag = cfg.bag
+    assert bag is not None
     work = Path(tempfile.mkdtemp(prefix="epw_sil_"))
     env = sil_env(work)
     teleop = None
-    print(f"run_sil: ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}, "
-          f"{'real time x' + format(args.rtf, 'g') if args.realtime else 'lockstep'}; "
-          f"logs in {work}", file=sys.stderr)
-    try:
-        with SilRun(cfg, work, env) as run:
+    error = ""
+    _say(f"ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}, "
+         f"{'real time x' + format(args.rtf, 'g') if args.realtime else 'lockstep'}; "
+         f"logs in {work}")
+    with SilRun(cfg, work, env) as run:
+        try:
+            _say("pids " + " ".join(f"{n}={p.pid}" for n, p in run.procs.items()))
             if args.teleop:
                 if not args.realtime:
-                    print("run_sil: note: --teleop without --realtime: the lockstep run may "
-                          "end before you steer", file=sys.stderr)
+                    _say("note: --teleop without --realtime: the lockstep run may end before "
+                         "you steer")
                 teleop = subprocess.Popen([sys.executable, str(ROOT / "scripts" / "teleop.py")],
-                                          env=env)
-            try:
-                codes = run.wait(args.timeout)
-            except KeyboardInterrupt:
-                run.stop()
-                print("run_sil: interrupted", file=sys.stderr)
-                return 130
-            timing = run.timing() if run.timing_file.exists() else None
-    except SilError as err:
-        print(f"run_sil: error: {err}", file=sys.stderr)
+                                          env=env, preexec_fn=_die_with_parent)
+            run.wait(args.timeout, interrupted=caught)
+        except SilError as err:
+            error = str(err)
+        finally:
+            if teleop is not None:
+                if teleop.poll() is None:
+                    teleop.send_signal(caught() or signal.SIGINT)
+                try:
+                    teleop.wait(timeout=5)
+                except subprocess.TimeoutExpired:
+                    teleop.kill()
+                    teleop.wait()
+        run.stop()  # (nothing left to stop: every node has been waited for)
+    sig = run.interrupted or caught()
+    failures = run.failures()
+    failed = bool(sig or failures or error)
+    samples = bag_samples(bag)
+    kept = samples is not None and not (failed and samples == 0)
+    if samples is not None and not kept:
+        shutil.rmtree(bag, ignore_errors=True)
+    if kept:
+        shutil.copytree(work, bag / "logs", dirs_exist_ok=True)
+    for name, code, line in failures:
+        _say(f"error: {failure_text(name, code, line)}")
+    if error and not failures:
+        _say(f"error: {error}")
+    if sig:
+        _say(f"stopped by {signal.Signals(sig).name}: every node was signalled and has ended")
+    complete = kept and run.codes.get("recorder") == 0 and (bag / "metadata.yaml").is_file()
+    if complete and not sig:
+        timing = run.timing() if run.timing_file.exists() else None
+        try:
+            text = summary(bag, timing, args.controller or "scenario default")
+        except SilError as err:
+            _say(f"error: {err}")
+            failed = True
+        else:
+            rdir = bag / "report"
+            rdir.mkdir(exist_ok=True)
+            (rdir / "summary.txt").write_text(text + "\n")
+            print(text)
+    if kept:
+        print(f"bag: {bag}" + ("" if complete else " (not finished: see scripts/bag_tool.py "
+                                                  "recover)"))
+    elif samples is not None:
+        _say(f"no bag: the run ended before its first sample; removed {bag}")
+    if sig:
+        return signal_exit_code(sig)
+    if failed:
+        _say(f"the run failed; logs in {work}")
         return 1
-    finally:
-        if teleop is not None and teleop.poll() is None:
-            teleop.send_signal(signal.SIGINT)
-            teleop.wait(timeout=5)
-    bad = {n: c for n, c in codes.items() if c != 0}
-    if cfg.bag.exists():
-        shutil.copytree(work, cfg.bag / "logs", dirs_exist_ok=True)
-    if bad:
-        print(f"run_sil: error: exit codes {bad}; logs in {work}", file=sys.stderr)
-        return 1
-    text = summary(cfg.bag, timing, args.controller or "scenario default")
-    rdir = cfg.bag / "report"
-    rdir.mkdir(exist_ok=True)
-    (rdir / "summary.txt").write_text(text + "\n")
-    print(text)
-    print(f"bag: {cfg.bag}")
     shutil.rmtree(work, ignore_errors=True)
     return 0
 

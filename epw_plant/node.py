@@ -310,5 +310,8 @@ class PlantNode(SilNode):
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m epw_plant [--ros-args ...]``."""
-    return run_node("epw_plant", PlantNode, argv)
+    """``python -m epw_plant [--ros-args ...]``; ``--help`` lists every parameter."""
+    from epw_msgs_py.rosparams import help_specs
+
+    return run_node("epw_plant", PlantNode, argv, specs=lambda: help_specs(param_specs),
+                    about=__doc__ or "")

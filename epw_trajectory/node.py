@@ -236,5 +236,8 @@ class TrajectoryNode(SilNode):
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m epw_trajectory [--ros-args ...]``."""
-    return run_node("epw_trajectory", TrajectoryNode, argv)
+    """``python -m epw_trajectory [--ros-args ...]``; ``--help`` lists every parameter."""
+    from epw_msgs_py.rosparams import help_specs
+
+    return run_node("epw_trajectory", TrajectoryNode, argv, specs=lambda: help_specs(param_specs),
+                    about=__doc__ or "")
