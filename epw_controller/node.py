@@ -12,6 +12,13 @@ they break the contract (NaN/inf, wrong joint names or point count), when their 
 than the sample awaited (stale), more than ``stamp_window`` samples ahead (future), off the
 sample grid, or a second message for the same stamp.
 
+Joining a running SIL (a restart): until its first complete sample the node takes inputs of
+any stamp (its inputs are transient local, so it gets the last samples the plant and the
+reference node sent), then computes them in order and catches up with the plant's current
+sample; the commands for samples already past are refused by the plant as stale.
+
+Commands carry the tag of ``EPW_COMMAND_KEY`` (``epw_msgs_py.auth``) when it is set.
+
 ``controller.*`` parameters may change while running (the differentiator history is kept).
 """
 
@@ -22,16 +29,19 @@ from typing import Any
 from epw_controller.smc import ControllerParams, Measurement, SlidingModeController
 from epw_msgs_py import contract as c
 from epw_msgs_py import wire
+from epw_msgs_py.auth import CommandAuth
 from epw_msgs_py.errors import ContractError
 from epw_msgs_py.nodekit import SilNode, run_node, stop_requested
 from epw_msgs_py.rosparams import (
     Spec,
+    StartupError,
     common_specs,
     controller_params,
     controller_specs,
     declare,
     declare_scenario,
     install_guard,
+    name_list,
     runtime_specs,
     scenario_from,
     table1_specs,
@@ -66,7 +76,13 @@ class ControllerNode(SilNode):
         specs = param_specs(scn)
         values = declare(self, specs)
         self.apply_scheduling(values)
+        self.commanders = name_list(values["commander"])
         self.scn = scn = scenario_from(scn, values)
+        try:
+            self.auth = CommandAuth.from_env()
+        except ContractError as err:
+            raise StartupError(f"environment {err}") from err
+        self.startup_timeout = values["startup_timeout"]
         self.ctl: SlidingModeController = make_parts(scn)[2]
         self.ts_ns = scn.ts_ns
         self.n = scn.n_steps
@@ -129,7 +145,9 @@ class ControllerNode(SilNode):
                       f"is not on the {self.ts_ns} ns sample grid")
             return
         expected = self.k * self.ts_ns
-        if stamp < expected:
+        if not self._ready:
+            pass  # joining: any stamp (see the module doc)
+        elif stamp < expected:
             self.warn(f"stale{i}", f"{topic}: message rejected: stale stamp "
                       f"t={stamp * 1e-9:.6f} s, awaiting t={expected * 1e-9:.6f} s")
             return
@@ -153,17 +171,25 @@ class ControllerNode(SilNode):
             pubs = [(self.pubs[0], c.RIGHT_MOTOR_CMD_VOLTAGE, c.WHEEL_STATES, True),
                     (self.pubs[1], c.LEFT_MOTOR_CMD_VOLTAGE, c.WHEEL_STATES, True),
                     (self.pubs[2], c.SLIDING_SURFACE, None, False)]
-            if not self.wait_subscribers(pubs, self.others, stop_requested):
+            ready, why = self.wait_subscribers(pubs, self.others, stop_requested,
+                                               self.startup_timeout)
+            if not ready and why is None:
                 return
+            if why is not None:
+                self.get_logger().warning(f"start-up: going on after {self.startup_timeout:g} "
+                                          f"s without: {why}")
             self._ready = True
         self.set_sim_time(stamp)
         ws, cr, cl, ref = slot
         meas = Measurement(ws[1], ws[2], (cr[1], cl[1]), (cr[2], cl[2]))
         cmd = self.ctl.update(meas, ref[2], ref[3])
-        for publish, data in zip(self._publish, wire.command_payloads(cmd, stamp)):
+        auth = self.auth
+        tags = (0.0, 0.0) if auth is None else (
+            auth.tag(0, stamp, cmd.v_d[0], cmd.v_q[0]), auth.tag(1, stamp, cmd.v_d[1], cmd.v_q[1]))
+        for publish, data in zip(self._publish, wire.command_payloads(cmd, stamp, tags)):
             publish(data)
         k = stamp // self.ts_ns
-        if k != self.k:
+        if k != self.k and self.k:
             self.warn("skip", f"samples {self.k}..{k - 1} never completed; went on with {k}")
         self.k = k + 1
         pending = self._pending

@@ -10,6 +10,7 @@ bag or wait for its last messages to be acknowledged).
 
 from __future__ import annotations
 
+import math
 import os
 import signal
 import sys
@@ -66,6 +67,7 @@ class SilNode(Node):
 
     finished: bool = False
     exit_code: int = 0
+    commanders: frozenset[str] = frozenset()  # node names the drive obeys (parameter commander)
     _spin_future: Any = None  # what run_node's executor loop waits on (end_run completes it)
 
     def __init__(self, name: str, **kwargs: Any) -> None:
@@ -190,6 +192,10 @@ class SilNode(Node):
             nodes = {(i.node_namespace, i.node_name) for i in subs}
             if role is not None:
                 peers = self.role_nodes(role)
+                if role in c.COMMAND_TOPICS and self.commanders:
+                    # only the commander counts: an outside node that merely publishes
+                    # commands must not hold up the start
+                    peers = {p for p in peers if p[1] in self.commanders}
                 if not peers:
                     return f"no node publishes {role} yet"
                 missing = peers - nodes if strict else set()
@@ -204,20 +210,25 @@ class SilNode(Node):
 
     def wait_subscribers(
         self, pubs: Sequence[tuple[Any, str, str | None, bool]], others: int,
-        stop: Callable[[], bool], report_every: float = 5.0,
-    ) -> bool:
+        stop: Callable[[], bool], timeout: float = math.inf, report_every: float = 5.0,
+    ) -> tuple[bool, str | None]:
         """Block (polling every 5 ms) until :meth:`subscribers_ready`; log what is missing
-        every ``report_every`` s. False if ``stop()`` became true first."""
-        t_report = time.monotonic() + report_every
+        every ``report_every`` s.  (True, None) when ready; (False, None) if ``stop()``
+        became true first; (False, what is missing) after ``timeout`` s of wall time."""
+        t0 = time.monotonic()
+        t_report = t0 + report_every
         while not stop():
             why = self.subscribers_ready(pubs, others)
             if why is None:
-                return True
-            if time.monotonic() >= t_report:
+                return True, None
+            now = time.monotonic()
+            if now - t0 >= timeout:
+                return False, why
+            if now >= t_report:
                 self.get_logger().info(f"waiting before the first message: {why}")
                 t_report += report_every
             time.sleep(0.005)
-        return False
+        return False, None
 
 
 def _threads() -> list[int]:

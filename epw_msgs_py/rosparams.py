@@ -208,11 +208,21 @@ def runtime_specs(*, warn_period: float = 1.0) -> list[Spec]:
         Spec("wait_for_subscribers", 0, "1",
              "before its first message, wait until this many nodes besides the SIL's own "
              "(e.g. 1 for a recorder) subscribe to each of the node's topics", 0, 64),
+        Spec("startup_timeout", 60.0, "s", "wall time to wait for the peers before the first "
+             "message; then the plant goes to its safe state, the others go on without them",
+             0.1, 86400.0),
+        Spec("commander", "epw_controller", "", "comma-separated node names the drive obeys "
+             "(cmd_voltage); the plant and the reference node wait only for them at start-up"),
         Spec("warn_period", float(warn_period), "s",
              "a repeated warning (same problem) is logged at most once per this wall time",
              0.0, 3600.0, dynamic=True),
         affinity_spec(),
     ]
+
+
+def name_list(text: str) -> frozenset[str]:
+    """The node names of a comma-separated parameter value (blanks dropped)."""
+    return frozenset(n.strip().lstrip("/") for n in text.split(",") if n.strip())
 
 
 def idle_spec() -> Spec:

@@ -49,6 +49,8 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from epw_msgs_py.auth import KEY_ENV, new_key
+
 ROOT = Path(__file__).resolve().parent.parent
 NODES = ("recorder", "controller", "trajectory", "plant")
 MODULES = {"plant": "epw_plant", "trajectory": "epw_trajectory",
@@ -203,6 +205,8 @@ def sil_env(work_dir: Path, domain: int | None = None,
     env["PYTHONPATH"] = os.pathsep.join(
         p for p in (str(ROOT), env.get("PYTHONPATH", "")) if p)
     env.setdefault("PYTHONUNBUFFERED", "1")
+    # the plant obeys only commands tagged with this run's key (epw_msgs_py.auth)
+    env.setdefault(KEY_ENV, new_key())
     return env
 
 
@@ -290,6 +294,7 @@ class SilRun:
         self.procs: dict[str, subprocess.Popen[bytes]] = {}
         self.codes: dict[str, int | None] = {}
         self.stopped: dict[str, int] = {}
+        self._lost: set[str] = set()  # peers that died mid-run (reported once)
         self.interrupted = 0
         names = [n for n in NODES if (cfg.record or n != "recorder")
                  and (start_plant or n != "plant")]
@@ -302,11 +307,26 @@ class SilRun:
 
     def _start(self, name: str) -> None:
         cmd = [self.python, "-m", MODULES[name], *node_args(name, self.cfg, self.timing_file)]
-        with open(self.log_dir / f"{name}.log", "wb") as log:
+        with open(self.log_dir / f"{name}.log", "ab") as log:  # (a restart appends)
             self.procs[name] = subprocess.Popen(
                 cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                 env=self.env, cwd=str(ROOT), preexec_fn=_die_with_parent,
             )
+
+    def restart(self, name: str) -> None:
+        """Start node ``name`` again (it died or was killed): it rejoins the running SIL."""
+        p = self.procs.get(name)
+        if p is not None and p.poll() is None:
+            raise SilError(f"restart {name}: it is still running (pid {p.pid})")
+        self.codes.pop(name, None)
+        self._lost.discard(name)
+        self._start(name)
+
+    def plant_started(self) -> bool:
+        """True once the plant has begun stepping (after that the plant itself handles a
+        lost peer: safe state, then on to the end)."""
+        text = self.log("plant")
+        return "step 0" in text or "start-up: still missing" in text
 
     def start_plant(self) -> None:
         """Start the plant of a run made with ``start_plant=False``."""
@@ -346,7 +366,14 @@ class SilRun:
             self._poll()
             if "plant" in self.codes:
                 break
-            dead = [n for n in self.codes if n != "plant"]
+            dead = [n for n in self.codes if n != "plant" and n not in self._lost]
+            if dead and self.plant_started():
+                for n in dead:  # mid-run: the plant's watchdog and liveness act on it
+                    self._lost.add(n)
+                    why = failure_text(n, self.codes[n], None).split(" (no error")[0]
+                    print(f"run_sil: {why} during the run; the plant handles its loss",
+                          file=sys.stderr, flush=True)
+                dead = []
             if dead or time.monotonic() > deadline:
                 self.stop()
                 if dead:

@@ -364,6 +364,12 @@ def decode_vector3_stamped(data: bytes) -> tuple[int, float, float, float]:
     return _check_stamp(v[0], v[1]), v[2], v[3], v[4]
 
 
+def command(stamp_ns: int, side: int, v_d: float, v_q: float, tag: float = 0.0) -> bytes:
+    """One cmd_voltage of motor ``side`` (0 right, 1 left), as the controller sends it."""
+    sec, nsec = divmod(stamp_ns, NS)
+    return (_V3_RIGHT if side == 0 else _V3_LEFT).pack(sec, nsec, v_d, v_q, tag)
+
+
 def decode_command(data: bytes, side: int) -> tuple[int, float, float, float]:
     """A cmd_voltage of motor ``side`` (0 right, 1 left) -> (stamp_ns, v_d, v_q, tag).  The
     frame id must be that motor's; the values are *not* checked for finiteness (a NaN from the

@@ -242,7 +242,11 @@ class DriveSupervisor:
         self.n = Counters()
         self._cmd: list[tuple[float, float] | None] = [None, None]
         self._held = ((0.0, 0.0), (0.0, 0.0))  # (v_d, v_q) pairs last applied
-        self._last_valid_k = 0  # the watchdog counts from the start too
+        self._last_valid_k = 0
+        self._last_valid_t = 0.0  # on the watchdog's clock (s)
+        self.armed = False  # the watchdog runs from the first fresh command on (the drive
+        # holds zero volts until then; the node bounds that wait by its start-up timeout)
+        self.max_gap = 0.0  # longest time between two fresh commands (s, watchdog clock)
         self.stopped_k: int | None = None  # first sample at rest after the fault
 
     # --- inputs ----------------------------------------------------------------------------
@@ -275,7 +279,8 @@ class DriveSupervisor:
         self.stopped_k = None
         return True
 
-    def release(self, k: int, commander_alive: bool | None = None) -> tuple[bool, str]:
+    def release(self, k: int, commander_alive: bool | None = None,
+                t_watch: float | None = None) -> tuple[bool, str]:
         """Release the brake and resume: only when held (at rest, brake gripping) and the
         commander is back (``commander_alive``; None: a valid command came within the
         timeout)."""
@@ -291,26 +296,36 @@ class DriveSupervisor:
         self.state = DriveState.RUNNING
         self.fault_reason = ""
         self._last_valid_k = k  # the watchdog starts afresh
+        self._last_valid_t = k * self.ts if t_watch is None else t_watch
         return True, "brake released; the drive follows its commander again"
 
     # --- one sample ------------------------------------------------------------------------
-    def actuate(self, k: int, s: tuple[float, float], v: tuple[float, float]) -> Actuation:
+    def actuate(self, k: int, s: tuple[float, float], v: tuple[float, float],
+                t_watch: float | None = None) -> Actuation:
         """The actuation over [t_k, t_k+1] from the commands offered for sample k, the
-        wheel positions ``s`` and speeds ``v`` (m, m/s) at t_k."""
+        wheel positions ``s`` and speeds ``v`` (m, m/s) at t_k.  ``t_watch``: the watchdog's
+        clock (s; default the sample time k ts).  A real-time drive passes its wall clock
+        (times the real-time factor), so a plant catching up on its own overrun, stepping
+        several samples at once, is not mistaken for a lost controller."""
         r, lft = self._cmd
         self._cmd = [None, None]
         fresh = r is not None and lft is not None
+        now = k * self.ts if t_watch is None else t_watch
         if fresh:
+            if self.armed:
+                self.max_gap = max(self.max_gap, now - self._last_valid_t)
+            self.armed = True
             self._last_valid_k = k
+            self._last_valid_t = now
         if self.state is DriveState.RUNNING:
             if fresh:
                 self.n.applied += 1
                 self._held = ((r[0], lft[0]), (r[1], lft[1]))  # type: ignore[index]
             else:
                 self.n.missed += 1
-                gap = k - self._last_valid_k
-                if gap >= self.timeout_samples:
-                    self.fault(k, f"command timeout: no valid command for {gap * self.ts:.3f} s "
+                gap = now - self._last_valid_t
+                if self.armed and gap >= self.p.command_timeout - 1e-9:
+                    self.fault(k, f"command timeout: no valid command for {gap:.3f} s "
                                f"(limit {self.p.command_timeout:g} s)")
         if self.state is DriveState.RUNNING:
             v_d, v_q = self._held
@@ -339,6 +354,7 @@ class DriveSupervisor:
             "fault": self.fault_reason,
             **{f"{k}_commands": v for k, v in vars(n).items() if k not in ("applied",)},
             "applied_samples": n.applied,
+            "max_command_gap_ms": round(self.max_gap * 1e3, 3),
         }
         values["missed_samples"] = values.pop("missed_commands")
         if self.state is not DriveState.RUNNING:

@@ -1,4 +1,5 @@
-"""The plant node: owns simulated time, publishes the measured state, applies the commands.
+"""The plant node: owns simulated time, publishes the measured state, applies the commands,
+and fails safe.
 
 Lockstep (``mode:=lockstep``, default): for k = 0 .. n it publishes the plant's messages of
 sample k (``/epw/wheel_states`` and both currents first, the controller's inputs; then
@@ -8,16 +9,30 @@ publishes the applied voltages of sample k.  No timer, no sim-time wait: the run
 as the loop closes, and gives the numbers of ``epw_plant.offline.run`` bit for bit.
 
 Real time (``mode:=realtime``): the spin loop paces sample k to ``t0 + k Ts/rtf`` (monotonic
-clock; the executor waits at most until the next deadline).
-At each deadline the commands stamped t_k are applied if both arrived; otherwise the last
-applied ones are held (a *missed* command).  A command arriving after its deadline is counted
-*late* and dropped.  Steps the plant itself takes more than one period late (CPU overload) are
-*overrun* steps.  The counters go to ``/epw/plant/stats`` (JointState, names late_commands,
-missed_commands, overrun_steps, steps; position = counts) every ``stats_period`` of simulated
-time and at the end, and into the log at the end.
+clock).  At each deadline the commands stamped t_k are applied if both arrived; otherwise the
+last applied ones are held (a *missed* sample).  A command arriving after its deadline is
+counted *late* and dropped; steps the plant itself takes more than one period late are
+*overrun* steps.  Counters go to ``/epw/plant/stats`` and ``/diagnostics``.
 
-The node ends by itself after the last sample once its messages are acknowledged by every
-subscriber (``ack_timeout``), exit code 0; a signal before that ends it with exit code 3.
+Safety (``epw_plant.drive.DriveSupervisor``, the decisions; this node only wires them):
+
+- *Commander*: only commands tagged with the ``EPW_COMMAND_KEY`` key (``epw_msgs_py.auth``)
+  count; others are refused and counted.  At start-up the plant waits only for the nodes
+  named by ``commander``.
+- *Watchdog*: no valid command for ``command_timeout`` (real time), a command that is not
+  finite or beyond ``drive.v_fault``, an impossible plant state, a lost peer (lockstep: no
+  command for ``peer_timeout`` s of wall time; the log names the missing node) or a call of
+  ``/epw/plant/safe_stop`` put the drive in its safe state: active short circuit, then the
+  parking brake.  Only ``/epw/plant/release_brake`` (std_srvs/Trigger) ends it.
+- In lockstep a safe stop no longer waits for commands: the plant simulates the rest of the
+  scenario by itself, so the bag shows what the chair does.  A restarted controller rejoins
+  at the plant's current sample (its inputs are transient local).
+- A recorder that stops taking messages holds the plant back (``recorder_window``) for at most
+  ``recorder_timeout`` s; then the plant goes on and counts the samples published unwatched.
+
+Exit code: 0 after the last sample once its messages are acknowledged (at most
+``ack_timeout`` s in all, SIGINT ends the wait); 3 if stopped by a signal; 4 if the drive ended
+in its safe state or the plant state became impossible.
 """
 
 from __future__ import annotations
@@ -27,36 +42,47 @@ import math
 import time
 from typing import Any
 
+from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
+from std_srvs.srv import Trigger
 
 from epw_msgs_py import contract as c
 from epw_msgs_py import wire
+from epw_msgs_py.auth import KEY_ENV, CommandAuth
 from epw_msgs_py.errors import ContractError
-from epw_msgs_py.nodekit import SilNode, run_node
+from epw_msgs_py.nodekit import ERROR, WARN, SilNode, run_node, stop_requested
 from epw_msgs_py.rosparams import (
     Spec,
+    StartupError,
     common_specs,
     declare,
     declare_scenario,
     install_guard,
+    name_list,
     plant_specs,
     runtime_specs,
     scenario_from,
     table1_specs,
 )
+from epw_plant.drive import BrakeParams, DriveParams, DriveState, DriveSupervisor, check_state
 from epw_plant.offline import make_parts
+from epw_plant.params import ParameterError
 from epw_plant.scenario import Scenario
 
 MODES = ("lockstep", "realtime")
 MAX_CATCHUP = 50  # steps one timer tick may take before the schedule is re-anchored
+FREE_RUN_BATCH = 20  # lockstep after a safe stop: samples per 1 ms timer tick
+EXIT_FAULT = 4
 
 # wire.plant_payloads order, and the publishing order of one sample (controller inputs first)
 _STATE_TOPICS = wire.PLANT_PAYLOAD_TOPICS
 _ORDER = (1, 3, 4, 0, 2, 5, 6)
+_SIDES = ("right", "left")
 
 
 def own_specs() -> list[Spec]:
     """The plant node's own parameters (besides the scenario's)."""
+    dp, bp = DriveParams(), BrakeParams()
     return [
         Spec("mode", "lockstep", "", "lockstep: wait for every command; realtime: pace to the "
              "wall clock", choices=MODES),
@@ -64,13 +90,29 @@ def own_specs() -> list[Spec]:
              "time)", 0.01, 100.0, dynamic=True),
         Spec("stats_period", 0.1, "s", "simulated time between /epw/plant/stats messages",
              1e-3, 3600.0, dynamic=True),
-        Spec("ack_timeout", 10.0, "s", "at the end, how long to wait for subscribers to "
-             "acknowledge the last messages", 0.0, 600.0),
-        Spec("timing_file", "", "", "if set, write the run's wall time and step rate there "
-             "as JSON at the end"),
+        Spec("ack_timeout", 10.0, "s", "at the end, how long to wait in all for subscribers "
+             "to acknowledge the last messages", 0.0, 600.0),
+        Spec("timing_file", "", "", "if set, write the run's wall time, step rate and drive "
+             "outcome there as JSON at the end"),
         Spec("recorder_window", 300, "1", "lockstep with wait_for_subscribers > 0: stay at "
              "most this many samples ahead of the recorder's progress (0 = off); keeps its "
              "queues (depth 1000) from overflowing", 0, 900),
+        Spec("recorder_timeout", 5.0, "s", "wall time the plant waits for a recorder that "
+             "stopped taking messages before it goes on without it", 0.1, 3600.0),
+        Spec("command_timeout", dp.command_timeout, "s", "real time: no valid command for "
+             "this long (simulated time) -> safe stop", 0.002, 10.0),
+        Spec("peer_timeout", 5.0, "s", "lockstep: wall time without the commands of a sample "
+             "before the controller (or its input) counts as lost -> safe stop", 0.1, 3600.0),
+        Spec("drive.v_fault", dp.v_fault, "V", "a command with |v_dq| above this is a "
+             "controller fault -> safe stop (between plant.v_bus_limit and this it is "
+             "clamped and counted)", 1.0, 1e5),
+        Spec("brake.torque", bp.torque, "N*m", "parking brake holding torque per wheel, at "
+             "the wheel", 0.1, 1e4),
+        Spec("brake.engage_speed", bp.engage_speed, "m/s", "in a safe stop the brake is "
+             "commanded on once both wheels are slower than this", 1e-3, 5.0),
+        Spec("brake.engage_after", bp.engage_after, "s", "in a safe stop the brake is "
+             "commanded on after this long at the latest", 0.01, 60.0),
+        Spec("brake.delay", bp.delay, "s", "from the brake command to holding", 0.0, 1.0),
     ]
 
 
@@ -78,6 +120,17 @@ def param_specs(scn: Scenario) -> list[Spec]:
     """Every parameter of the plant node for scenario ``scn`` (besides ``scenario``)."""
     return (common_specs(scn) + plant_specs(scn) + table1_specs(scn.params) + own_specs()
             + runtime_specs())
+
+
+def drive_params(values: dict[str, Any], v_limit: float | None) -> DriveParams:
+    """The drive's parameters from the declared values (StartupError naming the field)."""
+    try:
+        brake = BrakeParams(**{k.split(".", 1)[1]: v for k, v in values.items()
+                               if k.startswith("brake.")})
+        return DriveParams(command_timeout=values["command_timeout"], v_limit=v_limit,
+                           v_fault=values["drive.v_fault"], brake=brake)
+    except ParameterError as err:
+        raise StartupError(f"parameters drive.*/brake.*: {err}") from err
 
 
 class PlantNode(SilNode):
@@ -89,6 +142,7 @@ class PlantNode(SilNode):
         specs = param_specs(scn)
         values = declare(self, specs)
         self.apply_scheduling(values)
+        self.commanders = name_list(values["commander"])
         self.scn = scn = scenario_from(scn, values)
         self.mode = values["mode"]
         self.rtf = values["rtf"]
@@ -96,23 +150,28 @@ class PlantNode(SilNode):
         self.others = values["wait_for_subscribers"]
         self.ack_timeout = values["ack_timeout"]
         self.timing_file = values["timing_file"]
+        self.startup_timeout = values["startup_timeout"]
+        self.peer_timeout = values["peer_timeout"]
+        self.recorder_timeout = values["recorder_timeout"]
         self.plant = make_parts(scn)[0]
         self.ts_ns = scn.ts_ns
         self.n = scn.n_steps
+        self.dp = drive_params(values, scn.v_bus_limit)
+        self.sup = DriveSupervisor(self.dp, scn.ts, scn.params.R)
+        try:
+            self.auth = CommandAuth.from_env()
+        except ContractError as err:
+            raise StartupError(f"environment {err}") from err
         self._stats_every = max(1, round(values["stats_period"] / scn.ts))
         self.window = values["recorder_window"] if self.others and self.mode == "lockstep" else 0
         self.recorded_k = -1  # recorder's progress (sample index)
         self._blocked = False
         self._t_blocked = 0.0
+        self.unwatched = 0  # samples published after the recorder was given up
+        self._recorder_lost = False
         install_guard(self, specs, self._apply)
 
-        self.pubs = {t: self.create_publisher(c.TOPICS[t].msg_class, t, c.TOPICS[t].qos)
-                     for t in (*_STATE_TOPICS, c.RIGHT_MOTOR_VOLTAGE, c.LEFT_MOTOR_VOLTAGE)}
-        self.pubs[wire.PLANT_STATS] = self.create_publisher(
-            wire.PLANT_STATS_SPEC.msg_class, wire.PLANT_STATS, wire.PLANT_STATS_SPEC.qos)
-        p = self.pubs
-        self._pub_state = [(i, p[_STATE_TOPICS[i]].publish) for i in _ORDER]
-        self._pub_volt = (p[c.RIGHT_MOTOR_VOLTAGE].publish, p[c.LEFT_MOTOR_VOLTAGE].publish)
+        # subscriptions first: a node seen publishing has its subscriptions already
         for side, topic in enumerate((c.RIGHT_MOTOR_CMD_VOLTAGE, c.LEFT_MOTOR_CMD_VOLTAGE)):
             self.create_subscription(
                 c.TOPICS[topic].msg_class, topic,
@@ -123,17 +182,39 @@ class PlantNode(SilNode):
             spec = wire.RECORDER_PROGRESS_SPEC
             self.create_subscription(spec.msg_class, spec.name, self._on_progress, spec.qos,
                                      raw=True)
+        self.pubs = {t: self.create_publisher(c.TOPICS[t].msg_class, t, c.TOPICS[t].qos)
+                     for t in (*_STATE_TOPICS, c.RIGHT_MOTOR_VOLTAGE, c.LEFT_MOTOR_VOLTAGE)}
+        self.pubs[wire.PLANT_STATS] = self.create_publisher(
+            wire.PLANT_STATS_SPEC.msg_class, wire.PLANT_STATS, wire.PLANT_STATS_SPEC.qos)
+        p = self.pubs
+        self._pub_state = [(i, p[_STATE_TOPICS[i]].publish) for i in _ORDER]
+        self._pub_volt = (p[c.RIGHT_MOTOR_VOLTAGE].publish, p[c.LEFT_MOTOR_VOLTAGE].publish)
+        self.create_service(Trigger, c.RELEASE_BRAKE, self._on_release)
+        self.create_service(Trigger, c.SAFE_STOP, self._on_safe_stop)
         self.k = 0
-        self._cmd: list[tuple[float, float] | None] = [None, None]
-        self._held = ((0.0, 0.0), (0.0, 0.0))  # (v_d, v_q) pairs last applied
-        self.late = self.missed = self.overruns = 0
-        self._t_start = self._t_end = 0.0
+        self.overruns = 0
+        self.started = False
+        self.free_run = False  # lockstep in a safe stop: step without waiting for commands
+        self.state_fault = ""
+        self._probe: Any = None  # a reference subscription while a peer looks lost
+        self._ref_seen = -1  # newest reference stamp it saw (ns)
+        self._s_fault = 0.0  # centre position at the fault (m)
+        self._t_start = self._t_end = self._t_progress = 0.0
         self._timer: Any = None
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._free_timer = self.create_timer(0.001, self._free_step, clock=steady)
+        self._free_timer.cancel()
+        self.create_timer(0.05, self._watch, clock=steady)
+        self.start_diagnostics(self._report)
         self.get_logger().info(
             f"{self.mode}: {self.n + 1} samples of {scn.ts * 1e3:g} ms "
             f"({scn.duration:g} s), controller inputs on {c.WHEEL_STATES}"
             + (f", rtf {self.rtf:g}" if self.mode == "realtime" else "")
-        )
+            + f"; inverter limit {self.dp.v_limit or 0:g} V, command timeout "
+              f"{self.dp.command_timeout:g} s, commander {','.join(sorted(self.commanders))}")
+        if self.auth is None:
+            self.get_logger().warning(f"{KEY_ENV} is not set: commands are not authenticated; "
+                                      "any publisher on cmd_voltage can drive the chair")
 
     # --- parameters at run time ----------------------------------------------------------
     def _apply(self, changes: dict[str, Any]) -> str | None:
@@ -142,9 +223,11 @@ class PlantNode(SilNode):
         if "stats_period" in changes:
             self._stats_every = max(1, round(changes["stats_period"] / self.scn.ts))
         if "rtf" in changes:
+            w = self._watch_time()
             self.rtf = changes["rtf"]
             if self._timer is not None:
                 self._start_timer()
+                self._t_w0 = time.monotonic() - w / self.rtf  # the watchdog clock goes on
         return None
 
     # --- start ---------------------------------------------------------------------------
@@ -156,10 +239,17 @@ class PlantNode(SilNode):
         needs = {c.CLOCK: (c.WHEEL_REFERENCE, False), c.WHEEL_STATES: (cmd, True),
                  c.RIGHT_MOTOR_CURRENT: (cmd, True), c.LEFT_MOTOR_CURRENT: (cmd, True)}
         pubs = [(pub, t, *needs.get(t, (None, False))) for t, pub in self.pubs.items()]
-        if not self.wait_subscribers(pubs, self.others, stop):
-            return
-        self.get_logger().info("subscribers ready; step 0")
-        self._t_start = time.perf_counter()
+        ready, why = self.wait_subscribers(pubs, self.others, stop, self.startup_timeout)
+        if not ready and why is None:
+            return  # a signal
+        self._t_start = self._t_progress = time.perf_counter()
+        self.started = True
+        if why is not None:
+            self.get_logger().error(f"start-up: still missing after {self.startup_timeout:g} "
+                                    f"s: {why}")
+            self._fault(f"start-up timeout: {why}")
+        else:
+            self.get_logger().info("subscribers ready; step 0")
         self._publish_state()
         if self.mode == "realtime":
             self._start_timer()
@@ -170,7 +260,16 @@ class PlantNode(SilNode):
         self._rate = 1.0 / period
         self._period = period
         self._t0 = time.monotonic() - self.k * period
+        if self._timer is None:  # the watchdog's clock: 0 at sample 0, scaled by rtf
+            self._t_w0 = self._t0
         self._timer = True
+
+    def _watch_time(self) -> float | None:
+        """The drive watchdog's clock in real time (wall s x rtf); None in lockstep (the
+        sample time: lockstep liveness is ``peer_timeout``'s)."""
+        if self._timer is None:
+            return None
+        return (time.monotonic() - self._t_w0) * self.rtf
 
     def paced(self) -> bool:
         return self.mode == "realtime"
@@ -185,55 +284,74 @@ class PlantNode(SilNode):
             if time.monotonic() >= self._t0 + (self.k + 1) * self._period:
                 self._tick()
 
+    # --- commands --------------------------------------------------------------------------
+    def _on_cmd(self, side: int, topic: str, data: bytes) -> None:
+        if self.finished:
+            return
+        n = self.sup.n
+        try:
+            stamp, v_d, v_q, tag = wire.decode_command(data, side)
+        except ContractError as err:
+            n.malformed += 1
+            self.warn(f"bad{side}", f"{topic}: message rejected ({err}); malformed commands: "
+                      f"{n.malformed}")
+            return
+        if self.auth is not None and not self.auth.verify(side, stamp, v_d, v_q, tag):
+            n.refused += 1
+            self.warn(f"auth{side}", f"{topic}: command refused: not from the commander (its "
+                      f"tag does not verify); refused commands: {n.refused}")
+            return
+        expected = self.k * self.ts_ns
+        if stamp != expected:
+            if stamp < expected and self.mode == "realtime":
+                n.late += 1
+                self.warn(f"late{side}", f"{topic}: command for t={stamp * 1e-9:.6f} s came "
+                          f"after its deadline (late commands: {n.late})")
+                return
+            what = "stale" if stamp < expected else "future"
+            setattr(n, what, getattr(n, what) + 1)
+            self.warn(f"{what}{side}", f"{topic}: message rejected: {what} stamp "
+                      f"t={stamp * 1e-9:.9f} s, expected the current sample "
+                      f"t={expected * 1e-9:.9f} s")
+            return
+        running = self.sup.state is DriveState.RUNNING
+        both = self.sup.command(self.k, side, v_d, v_q)
+        if running and self.sup.state is not DriveState.RUNNING:
+            self._on_fault()
+        elif both and self.mode == "lockstep" and not self.free_run:
+            self._advance()
+
     # --- one sample ----------------------------------------------------------------------
     def _publish_state(self) -> None:
         data = wire.plant_payloads(self.plant.output(), self.k * self.ts_ns)
         for i, publish in self._pub_state:
             publish(data[i])
 
-    def _on_cmd(self, side: int, topic: str, data: bytes) -> None:
-        if self.finished:
-            return
-        try:
-            stamp, v_d, v_q, _ = wire.decode_vector3_stamped(data)
-        except ContractError as err:
-            self.warn(f"bad{side}", f"{topic}: message rejected ({err}); keeping the last "
-                      "valid command")
-            return
-        expected = self.k * self.ts_ns
-        if stamp != expected:
-            if stamp < expected and self.mode == "realtime":
-                self.late += 1
-                self.warn(f"late{side}", f"{topic}: command for t={stamp * 1e-9:.6f} s came "
-                          f"after its deadline (late commands: {self.late})")
-                return
-            what = "stale" if stamp < expected else "future"
-            self.warn(f"{what}{side}", f"{topic}: message rejected: {what} stamp "
-                      f"t={stamp * 1e-9:.9f} s, expected the current sample "
-                      f"t={expected * 1e-9:.9f} s")
-            return
-        if self._cmd[side] is not None:
-            self.warn(f"dup{side}", f"{topic}: second command for t={stamp * 1e-9:.6f} s "
-                      "ignored (keeping the first)")
-            return
-        self._cmd[side] = (v_d, v_q)
-        if self.mode == "lockstep" and self._cmd[1 - side] is not None:
-            self._advance()
-
     def _advance(self) -> None:
-        """Apply the command of sample k (or hold the last one) and go to k + 1."""
-        r, lft = self._cmd
-        if r is None or lft is None:
-            self.missed += 1
-            v_d, v_q = self._held
-        else:
-            v_d, v_q = (r[0], lft[0]), (r[1], lft[1])
-            self._held = (v_d, v_q)
-        self._cmd = [None, None]
+        """Apply the actuation of sample k (the supervisor's) and go to k + 1."""
         k = self.k
         plant = self.plant
-        applied = plant.step(v_d, v_q) if k < self.n else plant.preview(v_d, v_q)
+        sup = self.sup
+        x = plant.stepper.x
+        before = sup.state
+        act = sup.actuate(k, (x[0], x[2]), (x[1], x[3]), self._watch_time())
+        if act.state is not before:
+            self._on_transition(before)
+        if k < self.n:
+            applied = plant.step(act.v_d, act.v_q, sup.brake.force if act.braking else None)
+        else:
+            applied = plant.preview(act.v_d, act.v_q)
         stamp = k * self.ts_ns
+        self._t_progress = time.perf_counter()
+        bad = check_state(plant.stepper.x, self.dp) if k < self.n else None
+        if bad is not None:
+            # nothing sensible follows an impossible state: end the run with what is recorded
+            self.state_fault = str(bad)
+            self.get_logger().error(f"t={(k + 1) * self.scn.ts:.3f} s: {bad}; the run ends "
+                                    "(safe state)")
+            sup.fault(k, str(bad))
+            self._end()
+            return
         if k < self.n:
             self.k = k + 1
             if self.window and self.k - self.recorded_k > self.window:
@@ -241,28 +359,20 @@ class PlantNode(SilNode):
                 self._t_blocked = time.monotonic()
             else:
                 self._publish_state()
+                if self._recorder_lost:
+                    self.unwatched += 1
         vr, vl = wire.voltage_payloads(applied, stamp)
         self._pub_volt[0](vr)
         self._pub_volt[1](vl)
         if k == self.n or k % self._stats_every == 0:
             self._publish_stats(stamp, k + 1)
         if k == self.n:
-            self._t_end = time.perf_counter()
-            self.end_run()
+            self._end()
 
-    def _on_progress(self, data: bytes) -> None:
-        try:
-            self.recorded_k = max(self.recorded_k, wire.decode_clock(data) // self.ts_ns)
-        except ContractError as err:
-            self.warn("progress", f"{wire.RECORDER_PROGRESS}: message rejected ({err})")
-            return
-        if self._blocked:
-            if self.k - self.recorded_k <= self.window // 2:
-                self._blocked = False
-                self._publish_state()
-            elif time.monotonic() - self._t_blocked > 5.0:
-                self.warn("blocked", f"waiting for the recorder: it has sample "
-                          f"{self.recorded_k}, the plant is at {self.k}")
+    def _end(self) -> None:
+        self._t_end = time.perf_counter()
+        self._free_timer.cancel()
+        self.end_run()
 
     def _tick(self) -> None:
         due = int((time.monotonic() - self._t0) * self._rate)
@@ -277,36 +387,205 @@ class PlantNode(SilNode):
             self._advance()
             taken += 1
 
+    def _free_step(self) -> None:
+        """Lockstep in a safe stop: the plant simulates on by itself."""
+        for _ in range(FREE_RUN_BATCH):
+            if self.finished or self._blocked or not self.free_run:
+                return
+            self._advance()
+
     def _publish_stats(self, stamp: int, steps: int) -> None:
+        n = self.sup.n
         self.pubs[wire.PLANT_STATS].publish(
-            wire.plant_stats(stamp, self.late, self.missed, self.overruns, steps))
+            wire.plant_stats(stamp, n.late, n.missed, self.overruns, steps))
+
+    # --- faults ----------------------------------------------------------------------------
+    def _fault(self, why: str) -> None:
+        if self.sup.fault(self.k, why):
+            self._on_fault()
+
+    def _on_fault(self) -> None:
+        """The supervisor just entered its safe stop."""
+        x = self.plant.stepper.x
+        self._s_fault = 0.5 * (x[0] + x[2])
+        self.get_logger().error(
+            f"SAFE STOP at t={self.k * self.scn.ts:.3f} s: {self.sup.fault_reason}; active "
+            f"short circuit, parking brake below {self.dp.brake.engage_speed:g} m/s")
+        if self.mode == "lockstep" and self.started and not self.free_run:
+            self.free_run = True
+            self._free_timer.reset()
+
+    def _on_transition(self, before: DriveState) -> None:
+        st = self.sup.state
+        if before is DriveState.RUNNING:
+            self._on_fault()
+        elif st is DriveState.HELD:
+            x = self.plant.stepper.x
+            fk = self.sup.fault_k or 0
+            self.get_logger().warning(
+                f"parking brake holding at t={self.k * self.scn.ts:.3f} s, "
+                f"{(self.k - fk) * self.scn.ts:.3f} s and "
+                f"{0.5 * (x[0] + x[2]) - self._s_fault:.3f} m after the safe stop began")
+
+    def _probe_reference(self) -> None:
+        """Subscribe, for a moment, to the reference (transient local: the newest reference
+        the reference node sent arrives at once), to tell a silent reference node from a
+        silent controller without a subscription on the per-sample path."""
+        if self._probe is None:
+            spec = c.TOPICS[c.WHEEL_REFERENCE]
+
+            def on_ref(data: bytes) -> None:
+                try:
+                    self._ref_seen = max(self._ref_seen, wire.stamp_ns_of(data))
+                except Exception:  # noqa: BLE001 (a malformed reference says nothing)
+                    pass
+            self._probe = self.create_subscription(spec.msg_class, spec.name, on_ref, spec.qos,
+                                                   raw=True)
+
+    def _missing_peer(self) -> str:
+        """Who the lockstep is waiting for, from the ROS graph and the reference probe."""
+        cmd = {n for _, n in self.role_nodes(c.RIGHT_MOTOR_CMD_VOLTAGE)}
+        ours = sorted(cmd & self.commanders) if self.commanders else sorted(cmd)
+        if not ours:
+            names = ",".join(sorted(self.commanders)) or "any"
+            return f"controller ({names}) is gone: no commander publishes cmd_voltage"
+        now = self.k * self.ts_ns
+        if not self.role_nodes(c.WHEEL_REFERENCE) or (self._probe is not None
+                                                      and self._ref_seen < now):
+            last = "none" if self._ref_seen < 0 else f"up to t={self._ref_seen * 1e-9:.3f} s"
+            return (f"reference node lost (references seen: {last}): the controller "
+                    f"{','.join(ours)} has no input for t={now * 1e-9:.3f} s")
+        return (f"controller {','.join(ours)} sent no valid command (it is still in the ROS "
+                "graph; a killed process stays there until its DDS lease ends)")
+
+    def _watch(self) -> None:
+        """Wall-clock liveness (every 50 ms): a lost peer, a stalled recorder."""
+        if self.finished or not self.started:
+            return
+        now = time.monotonic()
+        if self._blocked and now - self._t_blocked > self.recorder_timeout:
+            self._recorder_lost = True
+            self._blocked = False
+            self.window = 0
+            self.get_logger().error(
+                f"recorder stalled: no progress past sample {self.recorded_k} for "
+                f"{self.recorder_timeout:g} s; going on without it (samples it misses are "
+                "lost from the bag; counted as unwatched)")
+            self._publish_state()
+            self.unwatched += 1
+            return
+        if (self.mode == "realtime" and not self.sup.armed and self.sup.state is
+                DriveState.RUNNING and time.perf_counter() - self._t_start > self.startup_timeout):
+            self._fault(f"no valid command within startup_timeout {self.startup_timeout:g} s "
+                        f"of the start: {self._missing_peer()}")
+        waited = time.perf_counter() - self._t_progress
+        if (self.mode == "lockstep" and not self.free_run and not self._blocked
+                and waited > 0.7 * self.peer_timeout):
+            self._probe_reference()
+        if (self.mode == "lockstep" and not self.free_run and not self._blocked
+                and waited > self.peer_timeout):
+            who = self._missing_peer()
+            self.get_logger().error(f"lockstep: no command for t={self.k * self.scn.ts:.3f} "
+                                    f"s within peer_timeout {self.peer_timeout:g} s: {who}")
+            self._fault(f"peer lost: {who}")
+
+    def _on_progress(self, data: bytes) -> None:
+        try:
+            self.recorded_k = max(self.recorded_k, wire.decode_clock(data) // self.ts_ns)
+        except ContractError as err:
+            self.warn("progress", f"{wire.RECORDER_PROGRESS}: message rejected ({err})")
+            return
+        if self._blocked and self.k - self.recorded_k <= self.window // 2:
+            self._blocked = False
+            self._publish_state()
+
+    # --- services --------------------------------------------------------------------------
+    def _on_release(self, _req: Any, resp: Any) -> Any:
+        alive = None
+        if self.mode == "lockstep":
+            cmd = {n for _, n in self.role_nodes(c.RIGHT_MOTOR_CMD_VOLTAGE)}
+            alive = bool(cmd & self.commanders) if self.commanders else bool(cmd)
+        ok, text = self.sup.release(self.k, alive, self._watch_time())
+        resp.success, resp.message = ok, text
+        if ok:
+            self.get_logger().warning(f"{c.RELEASE_BRAKE}: {text}")
+        else:
+            self.get_logger().info(f"{c.RELEASE_BRAKE}: refused: {text}")
+        if ok and self.free_run:
+            self.free_run = False
+            self._free_timer.cancel()
+            self._t_progress = time.perf_counter()
+        return resp
+
+    def _on_safe_stop(self, _req: Any, resp: Any) -> Any:
+        if self.sup.state is not DriveState.RUNNING:
+            resp.success, resp.message = True, f"already {self.sup.state.value}"
+        else:
+            self._fault("operator stop (service)")
+            resp.success, resp.message = True, "safe stop: active short circuit, then brake"
+        return resp
+
+    # --- health ----------------------------------------------------------------------------
+    def _report(self) -> tuple[int, str, dict[str, Any]]:
+        level, text, values = self.sup.report()
+        values.update(sample=self.k, t=f"{self.k * self.scn.ts:.3f}", mode=self.mode,
+                      authenticated=self.auth is not None, overrun_steps=self.overruns,
+                      recorder="lost" if self._recorder_lost else "ok",
+                      unwatched_samples=self.unwatched)
+        if self.state_fault:
+            return ERROR, self.state_fault, values
+        if level < WARN and (self.auth is None or self._recorder_lost):
+            return WARN, "running; " + ("recorder lost" if self._recorder_lost
+                                        else "commands not authenticated"), values
+        return level, text, values
 
     # --- end -----------------------------------------------------------------------------
+    def _drive_outcome(self) -> dict[str, Any]:
+        sup = self.sup
+        ts = self.scn.ts
+        return {"state": sup.state.value, "fault": sup.fault_reason or self.state_fault,
+                "fault_t": None if sup.fault_k is None else sup.fault_k * ts,
+                "held_t": None if sup.stopped_k is None else sup.stopped_k * ts,
+                "counters": vars(sup.n), "unwatched": self.unwatched,
+                "max_command_gap_s": sup.max_gap,
+                "recorder_lost": self._recorder_lost}
+
     def finish(self, executor: Any) -> None:
         self._timer = None
+        self._free_timer.cancel()
         log = self.get_logger()
+        self.publish_diagnostics()
         if not self.finished:
             log.warning(f"stopped by a signal at sample {self.k} of {self.n}")
             self.exit_code = 3
             return
         wall = self._t_end - self._t_start
-        steps = self.n + 1
+        steps = self.k + 1
         rate = steps / wall if wall > 0 else math.inf
-        rtf = self.scn.duration / wall if wall > 0 else math.inf
-        waited = [pub.wait_for_all_acked(Duration(seconds=self.ack_timeout))
-                  for pub in self.pubs.values()]
+        rtf = steps * self.scn.ts / wall if wall > 0 else math.inf
+        # bounded in all, and answering SIGINT: a dead subscriber never acknowledges
+        deadline = time.monotonic() + self.ack_timeout
+        pending = list(self.pubs.values())
+        while pending and time.monotonic() < deadline and not stop_requested():
+            pending = [p for p in pending
+                       if not p.wait_for_all_acked(Duration(nanoseconds=50_000_000))]
+        n = self.sup.n
         log.info(
             f"done: {steps} samples in {wall:.3f} s wall ({rate:.0f} steps/s, real-time "
-            f"factor {rtf:.2f}); late commands {self.late}, missed {self.missed}, overrun "
-            f"steps {self.overruns}"
-            + ("" if all(waited) else "; some subscribers did not acknowledge in time")
+            f"factor {rtf:.2f}); late commands {n.late}, missed samples {n.missed}, overrun "
+            f"steps {self.overruns}, refused {n.refused}, clamped {n.clamped}; drive "
+            f"{self.sup.state.value}"
+            + ("" if not pending else f"; {len(pending)} topic(s) not acknowledged in time")
         )
+        if self.sup.state is not DriveState.RUNNING or self.state_fault:
+            log.error(f"the run ended in the safe state: {self.sup.fault_reason}")
+            self.exit_code = EXIT_FAULT
         if self.timing_file:
             with open(self.timing_file, "w") as f:
                 json.dump({"mode": self.mode, "steps": steps, "wall_s": wall,
                            "steps_per_s": rate, "real_time_factor": rtf, "ts_s": self.scn.ts,
-                           "late": self.late, "missed": self.missed,
-                           "overruns": self.overruns}, f)
+                           "late": n.late, "missed": n.missed, "overruns": self.overruns,
+                           "drive": self._drive_outcome()}, f)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -44,6 +44,7 @@ from epw_msgs_py.rosparams import (
     declare_scenario,
     idle_spec,
     install_guard,
+    name_list,
     runtime_specs,
     scenario_from,
     table1_specs,
@@ -92,6 +93,8 @@ class TrajectoryNode(SilNode):
         specs = param_specs(scn)
         values = declare(self, specs)
         self.apply_scheduling(values)
+        self.commanders = name_list(values["commander"])
+        self.startup_timeout = values["startup_timeout"]
         self.scn = scn = scenario_from(scn, values)
         self.mode = values["mode"]
         self.gen = make_parts(scn)[1]
@@ -205,8 +208,13 @@ class TrajectoryNode(SilNode):
         if not self._ready:
             pubs = [(self.pub_ref, c.WHEEL_REFERENCE, c.RIGHT_MOTOR_CMD_VOLTAGE, True),
                     (self.pub_state, c.STEERING_STATE, None, False)]
-            if not self.wait_subscribers(pubs, self.others, stop_requested):
+            ready, why = self.wait_subscribers(pubs, self.others, stop_requested,
+                                               self.startup_timeout)
+            if not ready and why is None:
                 return
+            if why is not None:
+                self.get_logger().warning(f"start-up: going on after {self.startup_timeout:g} "
+                                          f"s without: {why}")
             self._ready = True
         k = now // self.ts_ns
         last = min(k + self.lead, self.n)

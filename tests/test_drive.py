@@ -66,6 +66,29 @@ def test_watchdog_holds_then_trips_exactly_at_the_timeout():
     assert sup.n.missed == 50 and sup.n.applied == 100
 
 
+def test_the_watchdog_is_armed_by_the_first_command():
+    sup = supervisor(command_timeout=0.05)
+    for k in range(500):  # no controller yet: zero volts, no fault
+        act = sup.actuate(k, (0.0, 0.0), (0.0, 0.0))
+        assert act.state is DriveState.RUNNING and act.v_q == (0.0, 0.0)
+    feed(sup, 500)
+    sup.actuate(500, (0.0, 0.0), (0.0, 0.0))
+    for k in range(501, 551):
+        sup.actuate(k, (0.0, 0.0), (0.0, 0.0))
+    assert sup.fault_k == 550
+
+
+def test_the_watchdog_runs_on_the_clock_it_is_given():
+    sup = supervisor(command_timeout=0.05)
+    feed(sup, 0)
+    sup.actuate(0, (0.0, 0.0), (0.0, 0.0), t_watch=0.0)
+    for k in range(1, 200):  # a plant catching up: 200 samples within 10 ms of wall time
+        sup.actuate(k, (0.0, 0.0), (0.0, 0.0), t_watch=k * 5e-5)
+    assert sup.state is DriveState.RUNNING
+    sup.actuate(200, (0.0, 0.0), (0.0, 0.0), t_watch=0.0501)
+    assert sup.state is DriveState.SAFE_STOP
+
+
 def test_one_missing_side_is_a_missed_sample_not_a_half_command():
     sup = supervisor()
     feed(sup, 0, (1.0, 1.0))

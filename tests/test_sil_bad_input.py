@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 import re
 import time
@@ -12,7 +13,6 @@ from std_msgs.msg import Float64
 from trajectory_msgs.msg import JointTrajectory
 
 from epw_msgs_py import contract as c
-from epw_msgs_py import convert as cv
 from epw_msgs_py import wire
 from epw_msgs_py.sil import SilConfig, SilRun, next_domain, ros_context, sil_env
 from epw_plant.offline import run
@@ -43,10 +43,11 @@ def test_bad_messages_are_refused_and_the_run_goes_on(tmp_path):
                  wire.PLANT_STATS_SPEC]:
         node.create_subscription(spec.msg_class, spec.name, keep(spec.name), spec.qos,
                                  raw=True)
-    # publishing commands and references makes this node a peer of the SIL's start-up
-    # handshake: the plant waits until it subscribes to the plant's state (as a controller
-    # must), the reference node until it subscribes to the reference; so it sees the run
-    # from sample 0, and its bursts come while the run goes (however fast that is)
+    # publishing references makes this node a peer of the reference node's start-up
+    # handshake (it waits until the node subscribes to the reference), and the plant is
+    # started only once the node's subscriptions match: it sees the run from sample 0, and
+    # its bursts come while the run goes (however fast that is).  Its cmd_voltage publisher
+    # does not hold the plant up: the plant waits only for its commander (epw_controller)
     pubs = {t: node.create_publisher(c.TOPICS[t].msg_class, t, c.TOPICS[t].qos)
             for t in (c.STEERING_ANGLE, c.RIGHT_MOTOR_CMD_VOLTAGE, c.WHEEL_REFERENCE)}
     wrong_names = JointTrajectory()
@@ -78,10 +79,12 @@ def test_bad_messages_are_refused_and_the_run_goes_on(tmp_path):
                 for bad in (math.nan, math.inf, -math.inf, 9.0):
                     steer.publish(Float64(data=bad))
                 cmd = pubs[c.RIGHT_MOTOR_CMD_VOLTAGE]
-                cmd.publish(wire.vector3_stamped(now - 200 * TS, 1.0, 2.0))  # stale
-                cmd.publish(wire.vector3_stamped(now + 10_000 * TS, 1.0, 2.0))  # future
-                cmd.publish(cv.serialize(cv.vector3_stamped(now, 0.0, 0.0)).replace(
-                    b"\x00" * 8, b"\x00\x00\x00\x00\x00\x00\xf8\x7f", 1))  # x = NaN
+                cmd.publish(wire.command(now - 200 * TS, 0, 1.0, 2.0))  # stale
+                cmd.publish(wire.command(now + 10_000 * TS, 0, 1.0, 2.0))  # future
+                cmd.publish(wire.command(now, 0, math.nan, 0.0))  # NaN
+                cmd.publish(wire.command(now, 0, 0.0, 1e9))  # 1e9 V, the current sample
+                cmd.publish(wire.command(now, 0, 0.0, 1e9, 12345.0))  # a forged tag
+                cmd.publish(wire.vector3_stamped(now, 0.0, 1e9))  # wrong frame id
                 wrong_names.header.stamp.sec, wrong_names.header.stamp.nanosec = divmod(
                     now + 20 * TS, 1_000_000_000)
                 pubs[c.WHEEL_REFERENCE].publish(wrong_names)
@@ -103,10 +106,15 @@ def test_bad_messages_are_refused_and_the_run_goes_on(tmp_path):
     assert re.search(r"steering_angle=inf: must be finite", traj), traj
     assert "steering_angle=9.0 rad is out of range [-0.6, 0.6] rad" in traj, traj
     assert "keeping the scenario's steering profile" in traj
-    assert "cmd_voltage: message rejected: stale stamp" in plant, plant
-    assert "cmd_voltage: message rejected: future stamp" in plant, plant
-    assert re.search(r"cmd_voltage: message rejected \(\S*x=nan: must be finite", plant), plant
-    assert 1 <= plant.count("stale stamp") < sent  # throttled
+    # none of the rogue's commands carries the commander's tag: all refused, counted
+    refused = "right_motor/cmd_voltage: command refused: not from the commander"
+    assert refused in plant, plant
+    assert 1 <= plant.count(refused) < sent  # throttled
+    assert "message rejected (header.frame_id='': must be 'right_motor')" in plant, plant
+    drive = json.loads(sil.timing_file.read_text())["drive"]
+    assert drive["state"] == "running"
+    assert drive["counters"]["refused"] == 5 * sent, drive
+    assert drive["counters"]["malformed"] == sent, drive
     assert "wheel_reference: message rejected (joint_names=['front_wheel', 'back_wheel']" in ctl
     assert "done: 6001 samples" in plant
     # nothing bad got through: the last state is the offline run's, bit for bit

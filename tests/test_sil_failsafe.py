@@ -1,0 +1,196 @@
+"""The drive fails safe, faults injected from outside processes: a killed controller (real time
+and lockstep), a restarted one, a killed reference node or recorder, an operator stop and the
+brake release over the plant's services."""
+
+from __future__ import annotations
+
+import json
+import signal
+import time
+from pathlib import Path
+
+from rclpy.experimental.events_executor import EventsExecutor
+from rclpy.node import Node
+from std_srvs.srv import Trigger
+
+from epw_msgs_py import contract as c
+from epw_msgs_py.bagread import open_bag
+from epw_msgs_py.sil import SilConfig, SilRun, next_domain, ros_context, sil_env
+from epw_plant.offline import run
+from epw_plant.scenario import load_scenario
+
+TS = 1_000_000
+
+
+def _scenario(tmp: Path, text: str) -> Path:
+    p = tmp / "scenario.yaml"
+    p.write_text(text)
+    return p
+
+
+def _start(tmp: Path, scenario: Path, **kw) -> SilRun:
+    logs = tmp / "logs"
+    kw.setdefault("bag", tmp / "bag")
+    return SilRun(SilConfig(scenario=scenario, **kw), logs, sil_env(logs, next_domain()))
+
+
+def _until(pred, timeout: float, what: str) -> None:
+    deadline = time.monotonic() + timeout
+    while not pred():
+        assert time.monotonic() < deadline, what
+        time.sleep(0.01)
+
+
+def _end(sil: SilRun, timeout: float = 120.0) -> dict[str, int | None]:
+    """Wait for the plant, then stop the others (what is left of them) like SilRun.wait."""
+    sil.procs["plant"].wait(timeout=timeout)
+    sil._stop(["trajectory", "controller"])
+    sil._stop(["recorder"])
+    return {n: p.returncode for n, p in sil.procs.items()}
+
+
+def _drive(sil: SilRun) -> dict:
+    return json.loads(sil.timing_file.read_text())["drive"]
+
+
+def _wheels(bag: Path) -> dict[int, tuple[tuple[float, float], tuple[float, float]]]:
+    """Header stamp (ns) -> (wheel angles, wheel speeds) of every /epw/wheel_states."""
+    out = {}
+    with open_bag(bag) as b:
+        for _, _, msg in b.decoded([c.WHEEL_STATES]):
+            st = msg.header.stamp
+            out[st.sec * 10**9 + st.nanosec] = (tuple(msg.position), tuple(msg.velocity))
+    return out
+
+
+def test_realtime_controller_killed_stops_the_chair_and_holds_it(tmp_path):
+    # cruise at 2.3 m/s on the 10 % grade from 1.6 s; the controller dies at about 2.5 s
+    scn_file = _scenario(tmp_path, "duration: 4.5\ntrajectory: {distance: 7.0, duration: 4.5}\n"
+                         "grade: {points: [[0.5, 0.0], [1.0, 0.1]]}\nsteering: {points_deg: "
+                         "[[0.0, 0.0]]}\n")
+    with _start(tmp_path, scn_file, realtime=True) as sil:
+        _until(lambda: "step 0" in sil.log("plant"), 60, "the plant did not start")
+        t0 = time.monotonic()
+        time.sleep(2.5)
+        sil.procs["controller"].send_signal(signal.SIGKILL)
+        t_kill = time.monotonic() - t0
+        codes = _end(sil)
+        d = _drive(sil)
+        log = sil.log("plant")
+    assert codes["plant"] == 4, log[-3000:]
+    assert d["state"] == "held" and "command timeout" in d["fault"], d
+    timeout = 0.1
+    # detected within the timeout of the kill (the wall clock paces sim time at rtf 1)
+    assert t_kill - 0.3 < d["fault_t"] < t_kill + timeout + 0.3, (t_kill, d)
+    assert d["held_t"] - d["fault_t"] < 3.0, d
+    w = _wheels(tmp_path / "bag")
+    assert len(w) == 4501  # the bag has every sample, to the end
+    s = {t: 0.5 * (p[0] + p[1]) * 0.17 for t, (p, _) in w.items()}
+    s_max = max(s.values())
+    assert s_max - s[max(s)] < 0.05  # rolled back less than 5 cm
+    held_from = round(d["held_t"] * 1e9) + 200 * TS
+    assert all(abs(v[0]) + abs(v[1]) < 1e-2 for t, (_, v) in w.items() if t > held_from)
+    assert "SAFE STOP" in log and "parking brake holding" in log
+
+
+def test_lockstep_controller_killed_safe_state_to_the_end_nonzero_exit(tmp_path):
+    scn_file = _scenario(tmp_path, "duration: 2.0\n")
+    params = {"plant": {"peer_timeout": 1.0}}
+    with _start(tmp_path, scn_file, params=params) as sil:
+        _until(lambda: "step 0" in sil.log("plant"), 60, "the plant did not start")
+        time.sleep(0.3)
+        sil.procs["controller"].send_signal(signal.SIGKILL)
+        codes = _end(sil)
+        d = _drive(sil)
+        log = sil.log("plant")
+    assert codes["plant"] == 4 and codes["recorder"] == 0, log[-3000:]
+    assert "peer lost: controller" in d["fault"] and "epw_controller" in d["fault"], d
+    assert "lockstep: no command for t=" in log
+    assert d["state"] == "held"
+    assert len(_wheels(tmp_path / "bag")) == 2001  # simulated on to the end, all recorded
+
+
+def test_lockstep_controller_restarted_rejoins_with_the_offline_numbers(tmp_path):
+    scn_file = _scenario(tmp_path, "duration: 2.0\n")
+    with _start(tmp_path, scn_file) as sil:
+        _until(lambda: "step 0" in sil.log("plant"), 60, "the plant did not start")
+        time.sleep(0.3)
+        sil.procs["controller"].send_signal(signal.SIGKILL)
+        sil.procs["controller"].wait()
+        sil.restart("controller")  # by hand, with the same key: it joins the running lockstep
+        codes = _end(sil)
+        log = sil.log("plant")
+    assert codes == {"recorder": 0, "controller": 0, "trajectory": 0, "plant": 0}, log[-3000:]
+    recs = []
+    run(load_scenario(scn_file), recs.append)
+    got = _wheels(tmp_path / "bag")
+    assert len(got) == 2001
+    for r in recs:
+        assert got[r.t_ns] == (r.out.wheel_angle, r.out.wheel_speed), r.k
+
+
+def test_lockstep_reference_node_killed_is_named(tmp_path):
+    scn_file = _scenario(tmp_path, "duration: 1.5\n")
+    with _start(tmp_path, scn_file, record=False, params={"plant": {"peer_timeout": 1.0}}) as sil:
+        _until(lambda: "step 0" in sil.log("plant"), 60, "the plant did not start")
+        time.sleep(0.2)
+        sil.procs["trajectory"].send_signal(signal.SIGKILL)
+        codes = _end(sil)
+        d = _drive(sil)
+    assert codes["plant"] == 4
+    assert "reference node lost" in d["fault"], d
+
+
+def test_recorder_killed_never_stalls_the_plant(tmp_path):
+    scn_file = _scenario(tmp_path, "duration: 3.0\n")
+    params = {"plant": {"recorder_timeout": 1.0, "recorder_window": 50}}
+    with _start(tmp_path, scn_file, params=params) as sil:
+        _until(lambda: "step 0" in sil.log("plant"), 60, "the plant did not start")
+        sil.procs["recorder"].send_signal(signal.SIGKILL)
+        codes = _end(sil, timeout=60)
+        d = _drive(sil)
+        log = sil.log("plant")
+    assert codes["plant"] == 0, log[-3000:]
+    assert "recorder stalled" in log and d["recorder_lost"] and d["state"] == "running"
+    assert "done: 3001 samples" in log
+
+
+def _call(node: Node, ex: EventsExecutor, cli, timeout: float = 10.0) -> Trigger.Response:
+    deadline = time.monotonic() + timeout
+    while not cli.service_is_ready():
+        assert time.monotonic() < deadline, f"{cli.srv_name}: no service"
+        ex.spin_once(timeout_sec=0.05)
+    fut = cli.call_async(Trigger.Request())
+    while not fut.done():
+        assert time.monotonic() < deadline, f"{cli.srv_name}: no answer"
+        ex.spin_once(timeout_sec=0.05)
+    return fut.result()
+
+
+def test_operator_stop_then_release_over_the_services(tmp_path):
+    scn_file = _scenario(tmp_path, "duration: 4.0\n")
+    with _start(tmp_path, scn_file, realtime=True, record=False) as sil:
+        ctx = ros_context(int(sil.env["ROS_DOMAIN_ID"]))
+        node = Node("operator", context=ctx)
+        ex = EventsExecutor(context=ctx)
+        ex.add_node(node)
+        stop = node.create_client(Trigger, c.SAFE_STOP)
+        release = node.create_client(Trigger, c.RELEASE_BRAKE)
+        try:
+            _until(lambda: "step 0" in sil.log("plant"), 60, "the plant did not start")
+            time.sleep(1.0)
+            r = _call(node, ex, stop)
+            assert r.success, r.message
+            r = _call(node, ex, release)  # at once: still stopping, refused
+            assert not r.success and "still stopping" in r.message
+            _until(lambda: "parking brake holding" in sil.log("plant"), 10, "no brake")
+            r = _call(node, ex, release)
+            assert r.success, r.message
+        finally:
+            node.destroy_node()
+            ctx.try_shutdown()
+        codes = _end(sil)
+        d = _drive(sil)
+        log = sil.log("plant")
+    assert codes["plant"] == 0, log[-3000:]
+    assert d["state"] == "running" and "operator stop" in log
