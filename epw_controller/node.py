@@ -113,6 +113,9 @@ class ControllerNode(SilNode):
         self.pubs = [mk(c.TOPICS[t].msg_class, t, c.TOPICS[t].qos) for t in (
             c.RIGHT_MOTOR_CMD_VOLTAGE, c.LEFT_MOTOR_CMD_VOLTAGE, c.SLIDING_SURFACE)]
         self._publish = [p.publish for p in self.pubs]
+        self.start_diagnostics(lambda: self.problem_report(
+            "running" if self._ready else "waiting for inputs",
+            {"next_sample": self.k, "authenticated": self.auth is not None}))
         self.get_logger().info(f"{scn.controller.kind}: k = ({scn.controller.k_right:g}, "
                                f"{scn.controller.k_left:g}) 1/s, Ts {scn.ts * 1e3:g} ms")
 

@@ -74,6 +74,7 @@ class SilNode(Node):
         super().__init__(name, **kwargs)
         self.warn_period = 1.0
         self._warned: dict[str, list[float]] = {}  # key -> [last wall time, suppressed]
+        self.problems: dict[str, int] = {}  # warn key -> how often (for /diagnostics)
         self._sim_clock: Any = None
         self._adopt_sim_time()
 
@@ -119,13 +120,29 @@ class SilNode(Node):
     def publish_diagnostics(self) -> None:
         """One DiagnosticArray with this node's status (name = the node's full name)."""
         level, text, values = self._diag_report()
+        stamp = self.diagnostics_stamp()
         status = DiagnosticStatus(
             level=bytes([level]), name=self.get_fully_qualified_name().lstrip("/"),
             message=text, hardware_id="epw-sil",
             values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
         msg = DiagnosticArray(status=[status])
-        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
         self._diag_pub.publish(msg)
+
+    def diagnostics_stamp(self) -> int:
+        """Stamp (ns) of this node's /diagnostics: its clock (simulated time under
+        ``use_sim_time``); the plant, which owns simulated time, overrides it."""
+        return max(0, self.get_clock().now().nanoseconds)
+
+    def problem_report(self, state: str, values: dict[str, Any] | None = None) -> Report:
+        """A node's health from the problems :meth:`warn` counted: OK when none, else WARN
+        with the count per problem (the node's ``values`` first)."""
+        out: dict[str, Any] = {"state": state, **(values or {})}
+        out.update({f"refused_{k}": v for k, v in sorted(self.problems.items())})
+        if self.problems:
+            n = sum(self.problems.values())
+            return WARN, f"{state}; {n} input(s) refused or problems (see values)", out
+        return OK, state, out
 
     def warn(self, key: str, text: str) -> None:
         """Log ``text`` now if problem ``key`` was not logged within ``warn_period`` s."""
@@ -133,7 +150,9 @@ class SilNode(Node):
         entry = self._warned.get(key)
         if entry is not None and now - entry[0] < self.warn_period:
             entry[1] += 1
+            self.problems[key] += 1
             return
+        self.problems[key] = self.problems.get(key, 0) + 1
         suppressed = 0 if entry is None else int(entry[1])
         self._warned[key] = [now, 0]
         more = f" (+{suppressed} more since the last report)" if suppressed else ""

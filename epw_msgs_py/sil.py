@@ -305,12 +305,20 @@ class SilRun:
             self.stop()
             raise
 
+    def command(self, name: str) -> list[str]:
+        """Node ``name``'s command line (a subclass may put it behind a prefix)."""
+        return [self.python, "-m", MODULES[name], *node_args(name, self.cfg, self.timing_file)]
+
+    def node_env(self, name: str) -> Mapping[str, str]:
+        """Node ``name``'s environment (the run's; a subclass may vary it per node)."""
+        return self.env
+
     def _start(self, name: str) -> None:
-        cmd = [self.python, "-m", MODULES[name], *node_args(name, self.cfg, self.timing_file)]
+        cmd = self.command(name)
         with open(self.log_dir / f"{name}.log", "ab") as log:  # (a restart appends)
             self.procs[name] = subprocess.Popen(
                 cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                env=self.env, cwd=str(ROOT), preexec_fn=_die_with_parent,
+                env=self.node_env(name), cwd=str(ROOT), preexec_fn=_die_with_parent,
             )
 
     def restart(self, name: str) -> None:

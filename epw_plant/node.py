@@ -526,6 +526,9 @@ class PlantNode(SilNode):
         return resp
 
     # --- health ----------------------------------------------------------------------------
+    def diagnostics_stamp(self) -> int:
+        return self.k * self.ts_ns
+
     def _report(self) -> tuple[int, str, dict[str, Any]]:
         level, text, values = self.sup.report()
         values.update(sample=self.k, t=f"{self.k * self.scn.ts:.3f}", mode=self.mode,

@@ -130,6 +130,10 @@ class TrajectoryNode(SilNode):
                           c.TOPICS[c.WHEEL_REFERENCE].qos)
         self.pub_state = mk(c.TOPICS[c.STEERING_STATE].msg_class, c.STEERING_STATE,
                             c.TOPICS[c.STEERING_STATE].qos)
+        self.start_diagnostics(lambda: self.problem_report(
+            "running" if self._ready else "waiting for /clock",
+            {"mode": self.mode, "next_sample": self.next,
+             "steering": "teleop" if self.teleop is not None else "scenario"}))
         self.get_logger().info(f"mode {self.mode}: {self.n + 1} samples")
 
     def _apply(self, changes: dict[str, Any]) -> str | None:
