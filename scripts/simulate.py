@@ -39,6 +39,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--out", type=Path, help="bag folder to create (must not exist)")
     ap.add_argument("--compression", choices=("zstd", "none"), default="zstd")
     ap.add_argument("--no-bag", action="store_true", help="simulate and report only")
+    ap.add_argument("--controller-lost-at", type=float, metavar="T",
+                    help="no command reaches the drive from T s on (its watchdog acts)")
     ap.add_argument("--quiet", action="store_true", help="no summary table on stdout")
     return ap.parse_args(argv)
 
@@ -97,7 +99,7 @@ class BagSink:
 
 
 def simulate(
-    scn: Scenario, sink: BagSink | None
+    scn: Scenario, sink: BagSink | None, controller_lost_at: float | None = None
 ) -> tuple[RunResult, MetricsAccumulator, float]:
     """Run ``scn`` streaming into ``sink``; returns result, metrics, wall time (s)."""
     metrics = MetricsAccumulator(window=max(1, round(0.005 / scn.ts)))
@@ -122,7 +124,7 @@ def simulate(
             sink(rec, ts_ns)
 
     t0 = time.perf_counter()
-    result = run(scn, on_step)
+    result = run(scn, on_step, controller_lost_at)
     return result, metrics, time.perf_counter() - t0
 
 
@@ -147,6 +149,11 @@ def report(scn: Scenario, result: RunResult, metrics: MetricsAccumulator, wall: 
             "relative_residual": a.relative_residual,
         },
         "voltage_saturated_steps": result.saturation_count,
+        "drive": {"state": result.drive.state.value, "fault": result.drive.fault_reason,
+                  "fault_t": None if result.drive.fault_k is None
+                  else result.drive.fault_k * scn.ts,
+                  "held_t": None if result.drive.stopped_k is None
+                  else result.drive.stopped_k * scn.ts},
         "wall_time_s": wall,
         "real_time_factor": scn.duration / wall if wall > 0 else float("inf"),
     }
@@ -160,6 +167,9 @@ def summary_text(rep: dict) -> str:
         ("energy in", f"{e['input_J']:.6g} J"),
         ("energy residual", f"{e['residual_J']:.3g} J ({e['relative_residual']:.2e})"),
         ("|V| saturated", f"{rep['voltage_saturated_steps']} steps"),
+        ("drive", rep["drive"]["state"] + (f" (fault at {rep['drive']['fault_t']:.3f} s: "
+                                           f"{rep['drive']['fault']})"
+                                           if rep["drive"]["fault_t"] is not None else "")),
         ("wall time", f"{rep['wall_time_s']:.3f} s (x{rep['real_time_factor']:.1f} real time)"),
     ]
     return format_table(rep["wheels"], extra)
@@ -177,7 +187,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     sink = None if out is None else BagSink(out, args.compression)
     try:
-        result, metrics, wall = simulate(scn, sink)
+        result, metrics, wall = simulate(scn, sink, args.controller_lost_at)
     except BaseException:
         if sink is not None:
             sink.writer.abort()
@@ -195,6 +205,10 @@ def main(argv: list[str] | None = None) -> int:
         print(text)
         if out is not None:
             print(f"bag: {out}")
+    if result.drive.state.value != "running":
+        print(f"simulate.py: the drive ended in its safe state: {result.drive.fault_reason}",
+              file=sys.stderr)
+        return 4
     return 0
 
 

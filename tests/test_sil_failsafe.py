@@ -16,6 +16,7 @@ from std_srvs.srv import Trigger
 from epw_msgs_py import contract as c
 from epw_msgs_py.bagread import open_bag
 from epw_msgs_py.sil import SilConfig, SilRun, next_domain, ros_context, sil_env
+from epw_plant.drive import DriveParams
 from epw_plant.offline import run
 from epw_plant.scenario import load_scenario
 
@@ -79,7 +80,7 @@ def test_realtime_controller_killed_stops_the_chair_and_holds_it(tmp_path):
         log = sil.log("plant")
     assert codes["plant"] == 4, log[-3000:]
     assert d["state"] == "held" and "command timeout" in d["fault"], d
-    timeout = 0.1
+    timeout = DriveParams().command_timeout
     # detected within the timeout of the kill (the wall clock paces sim time at rtf 1)
     assert t_kill - 0.3 < d["fault_t"] < t_kill + timeout + 0.3, (t_kill, d)
     assert d["held_t"] - d["fault_t"] < 3.0, d
