@@ -5,13 +5,12 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from offline_ref import flat, offline_messages
 
 from epw_msgs_py import contract as c
-from epw_msgs_py import step_msgs as sm
 from epw_msgs_py import wire
 from epw_msgs_py.bagread import open_bag
 from epw_msgs_py.sil import SilConfig, SilRun, next_domain, sil_env
-from epw_plant.offline import run
 from epw_plant.scenario import load_scenario
 
 # published once per sample by the SIL (steering_angle and cmd_vel only come from a teleop)
@@ -33,42 +32,6 @@ def run_sil(tmp: Path, scenario: Path, **cfg_kw) -> tuple[Path, SilRun]:
         assert codes == {"plant": 0, "trajectory": 0, "controller": 0, "recorder": 0}, (
             {n: sil.log(n)[-2000:] for n in codes})
     return bag, sil
-
-
-def _flat(msg, prefix: str = "") -> dict[str, object]:
-    """Dotted field name -> value (numbers, strings) of a message, recursively."""
-    out: dict[str, object] = {}
-    for name in msg.get_fields_and_field_types():
-        v = getattr(msg, name)
-        key = prefix + name
-        if hasattr(v, "get_fields_and_field_types"):
-            out.update(_flat(v, key + "."))
-        elif isinstance(v, (int, float, str)):
-            out[key] = v
-        else:
-            for i, item in enumerate(v):
-                if hasattr(item, "get_fields_and_field_types"):
-                    out.update(_flat(item, f"{key}[{i}]."))
-                else:
-                    out[f"{key}[{i}]"] = item
-    return out
-
-
-def offline_messages(scn) -> dict[str, list]:
-    """Topic -> the messages of every sample of the offline run (step_msgs)."""
-    out: dict[str, list] = {}
-
-    def on_step(rec) -> None:
-        t = rec.t_ns
-        msgs = sm.plant_messages(rec.out, t) + sm.voltage_messages(rec.applied, t)
-        msgs += sm.command_messages(rec.cmd, t)
-        msgs += sm.reference_messages(rec.ref0, rec.ref1, t, scn.ts_ns, rec.delta_cmd,
-                                      rec.delta, rec.delta_rate)
-        for topic, m in msgs:
-            out.setdefault(topic, []).append(m)
-
-    run(scn, on_step)
-    return out
 
 
 @pytest.fixture(scope="module")
@@ -96,13 +59,13 @@ def test_bag_matches_the_offline_run(paper_8s):
         assert len(got.get(topic, ())) == n, topic
         stamps = [wire.stamp_ns_of(sm_bytes) for _, sm_bytes in raw[topic]]
         assert stamps == [k * scn.ts_ns for k in range(n)], topic
-        exp = [_flat(m) for m in expected[topic]]
+        exp = [flat(m) for m in expected[topic]]
         ranges = {
             key: max(abs(e[key] - exp[0][key]) for e in exp) or 1.0
             for key, v in exp[0].items() if isinstance(v, float)
         }
         for (_, m), e in zip(got[topic], exp):
-            f = _flat(m)
+            f = flat(m)
             assert f.keys() == e.keys(), topic
             for key, v in e.items():
                 if topic in TAGGED and key == "vector.z":

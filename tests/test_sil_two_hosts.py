@@ -8,14 +8,13 @@ import json
 import subprocess
 
 import pytest
+from offline_ref import flat, offline_messages
 
 from epw_msgs_py import contract as c
 from epw_msgs_py import netns
-from epw_msgs_py import step_msgs as sm
 from epw_msgs_py.bagread import open_bag
 from epw_msgs_py.sil import SilConfig, next_domain, sil_env
 from epw_msgs_py.two_hosts import DISCOVERY, PLACEMENT, TwoHostRun, host_env
-from epw_plant.offline import run
 from epw_plant.scenario import load_scenario
 
 # published once per sample by the SIL (steering_angle and cmd_vel only come from a teleop)
@@ -34,45 +33,10 @@ def _stamp(msg) -> int:
     return t.sec * 1_000_000_000 + t.nanosec
 
 
-def _bits(v: object) -> object:
-    return float(v).hex() if isinstance(v, float) else v
-
-
-def _flat(msg, prefix: str = "") -> dict[str, object]:
-    """Dotted field name -> value of a message, recursively (as in test_sil_e2e), floats as
-    ``float.hex`` so that equality is bit for bit (-0.0 is not 0.0)."""
-    out: dict[str, object] = {}
-    for name in msg.get_fields_and_field_types():
-        v = getattr(msg, name)
-        key = prefix + name
-        if hasattr(v, "get_fields_and_field_types"):
-            out.update(_flat(v, key + "."))
-        elif isinstance(v, (int, float, str)):
-            out[key] = _bits(v)
-        else:
-            for i, item in enumerate(v):
-                if hasattr(item, "get_fields_and_field_types"):
-                    out.update(_flat(item, f"{key}[{i}]."))
-                else:
-                    out[f"{key}[{i}]"] = _bits(item)
-    return out
-
-
 def offline_by_stamp(scn) -> dict[str, dict[int, dict[str, object]]]:
-    """Topic -> header stamp -> flattened message of the offline run (step_msgs)."""
-    out: dict[str, dict[int, dict[str, object]]] = {}
-
-    def on_step(rec) -> None:
-        t = rec.t_ns
-        msgs = sm.plant_messages(rec.out, t) + sm.voltage_messages(rec.applied, t)
-        msgs += sm.command_messages(rec.cmd, t)
-        msgs += sm.reference_messages(rec.ref0, rec.ref1, t, scn.ts_ns, rec.delta_cmd,
-                                      rec.delta, rec.delta_rate)
-        for topic, m in msgs:
-            out.setdefault(topic, {})[_stamp(m)] = _flat(m)
-
-    run(scn, on_step)
-    return out
+    """Topic -> header stamp -> flattened message (floats as hex) of the offline run."""
+    return {topic: {_stamp(m): flat(m, bits=True) for m in msgs}
+            for topic, msgs in offline_messages(scn).items()}
 
 
 @pytest.fixture(scope="module")
@@ -159,7 +123,7 @@ def test_two_hosts_match_the_offline_run(pair, discovery, tmp_path):
             by_stamp = got.setdefault(topic, {})
             t = _stamp(msg)
             assert t not in by_stamp, (topic, t)  # one message per sample
-            by_stamp[t] = _flat(msg)
+            by_stamp[t] = flat(msg, bits=True)
     key = env.get(KEY_ENV)
     if key:
         from epw_msgs_py.auth import CommandAuth  # (the launcher sets the key from there)
