@@ -1,12 +1,13 @@
 """The drive's safety layer: command watchdog, safe state, parking brake, plant self-check.
 
-Pure logic (no middleware), in samples of the plant's period ``ts``; the plant node feeds it
+Pure logic (no middleware), in samples of the plant's period ``ts`` (the watchdog may run on
+a clock of the caller's, see :meth:`DriveSupervisor.actuate`); the plant node feeds it
 commands and the measured state, and applies what :meth:`DriveSupervisor.actuate` returns.
 
 **Safe state: active short circuit (ASC).** On a fault the inverter closes all three low-side
 switches: v_d = v_q = 0.  The magnets' back-EMF then drives a current through R_s that brakes
-the motor in proportion to its speed (at cruise 2.3 m/s on the 10 % grade it stops the chair in
-about 1.3 s), the DC link gets no uncontrolled regenerated energy, and no healthy controller is
+the motor in proportion to its speed (from 2.3 m/s on the 10 % grade the chair is at rest
+about 1.2 s later), the DC link gets no uncontrolled regenerated energy, and no healthy controller is
 needed.  The alternative, zero torque (pulse inhibit / STO), would let the chair roll freely
 down a slope until the brake engages; at high speed its diode-rectified back-EMF can also
 overcharge the DC link.  ASC alone does not hold the chair: on a grade it creeps back (here
@@ -265,9 +266,6 @@ class DriveSupervisor:
             self.n.clamped += 1
         self._cmd[side] = (v_d, v_q)
         return self._cmd[1 - side] is not None
-
-    def has_both(self) -> bool:
-        return self._cmd[0] is not None and self._cmd[1] is not None
 
     def fault(self, k: int, why: str) -> bool:
         """Enter the safe stop at sample k for ``why``; False if already there."""
