@@ -7,9 +7,9 @@ commands and the measured state, and applies what :meth:`DriveSupervisor.actuate
 **Safe state: active short circuit (ASC).** On a fault the inverter closes all three low-side
 switches: v_d = v_q = 0.  The magnets' back-EMF then drives a current through R_s that brakes
 the motor in proportion to its speed (from 2.3 m/s on the 10 % grade the chair is at rest
-about 1.2 s later), the DC link gets no uncontrolled regenerated energy, and no healthy controller is
-needed.  The alternative, zero torque (pulse inhibit / STO), would let the chair roll freely
-down a slope until the brake engages; at high speed its diode-rectified back-EMF can also
+about 1.2 s later), the DC link gets no uncontrolled regenerated energy, and no healthy
+controller is needed.  The alternative, zero torque (pulse inhibit / STO), would let the
+chair roll freely down a slope until the brake engages; at high speed its diode-rectified back-EMF can also
 overcharge the DC link.  ASC alone does not hold the chair: on a grade it creeps back (here
 0.13 m/s on 10 %), hence the **parking brake**: a spring-applied electromagnetic brake on each
 wheel (modelled as a saturated spring-damper lock, :class:`BrakeParams`), commanded on once

@@ -198,6 +198,7 @@ class PlantNode(SilNode):
         self.state_fault = ""
         self._probe: Any = None  # a reference subscription while a peer looks lost
         self._ref_seen = -1  # newest reference stamp it saw (ns)
+        self._ref_rx = 0.0  # when it last received one (perf_counter s)
         self._s_fault = 0.0  # centre position at the fault (m)
         self._t_start = self._t_end = self._t_progress = 0.0
         self._timer: Any = None
@@ -435,6 +436,7 @@ class PlantNode(SilNode):
             spec = c.TOPICS[c.WHEEL_REFERENCE]
 
             def on_ref(data: bytes) -> None:
+                self._ref_rx = time.perf_counter()
                 try:
                     self._ref_seen = max(self._ref_seen, wire.stamp_ns_of(data))
                 except Exception:  # noqa: BLE001 (a malformed reference says nothing)
@@ -482,8 +484,11 @@ class PlantNode(SilNode):
         if (self.mode == "lockstep" and not self.free_run and not self._blocked
                 and waited > 0.7 * self.peer_timeout):
             self._probe_reference()
+        # (the probe's history arrives oldest first: judge once it has gone quiet)
+        streaming = (time.perf_counter() - self._ref_rx < 0.2
+                     and self._ref_seen < self.k * self.ts_ns and waited < 2 * self.peer_timeout)
         if (self.mode == "lockstep" and not self.free_run and not self._blocked
-                and waited > self.peer_timeout):
+                and waited > self.peer_timeout and not streaming):
             who = self._missing_peer()
             self.get_logger().error(f"lockstep: no command for t={self.k * self.scn.ts:.3f} "
                                     f"s within peer_timeout {self.peer_timeout:g} s: {who}")

@@ -169,7 +169,7 @@ def _call(node: Node, ex: EventsExecutor, cli, timeout: float = 10.0) -> Trigger
 
 
 def test_operator_stop_then_release_over_the_services(tmp_path):
-    scn_file = _scenario(tmp_path, "duration: 4.0\n")
+    scn_file = _scenario(tmp_path, "duration: 5.0\n")
     with _start(tmp_path, scn_file, realtime=True, record=False) as sil:
         ctx = ros_context(int(sil.env["ROS_DOMAIN_ID"]))
         node = Node("operator", context=ctx)
@@ -179,7 +179,7 @@ def test_operator_stop_then_release_over_the_services(tmp_path):
         release = node.create_client(Trigger, c.RELEASE_BRAKE)
         try:
             _until(lambda: "step 0" in sil.log("plant"), 60, "the plant did not start")
-            time.sleep(1.0)
+            time.sleep(3.0)  # 1.6 m/s: about 1 s to stop
             r = _call(node, ex, stop)
             assert r.success, r.message
             r = _call(node, ex, release)  # at once: still stopping, refused
