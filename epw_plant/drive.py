@@ -5,16 +5,16 @@ a clock of the caller's, see :meth:`DriveSupervisor.actuate`); the plant node fe
 commands and the measured state, and applies what :meth:`DriveSupervisor.actuate` returns.
 
 **Safe state: active short circuit (ASC).** On a fault the inverter closes all three low-side
-switches: v_d = v_q = 0.  The magnets' back-EMF then drives a current through R_s that brakes
-the motor in proportion to its speed (from 2.3 m/s on the 10 % grade the chair is at rest
-about 1.2 s later), the DC link gets no uncontrolled regenerated energy, and no healthy
-controller is needed.  The alternative, zero torque (pulse inhibit / STO), would let the
-chair roll freely down a slope until the brake engages; at high speed its diode-rectified back-EMF can also
-overcharge the DC link.  ASC alone does not hold the chair: on a grade it creeps back (here
-0.13 m/s on 10 %), hence the **parking brake**: a spring-applied electromagnetic brake on each
-wheel (modelled as a saturated spring-damper lock, :class:`BrakeParams`), commanded on once
-both wheels are below ``engage_speed`` (or ``engage_after`` s into the safe stop at the
-latest), acting ``delay`` s later, and never released except by an explicit :meth:`release`.
+switches: v_d = v_q = 0. The magnets' back-EMF then drives a current through R_s that brakes
+the motor in proportion to its speed (from 2.3 m/s on the 10 % grade the chair is at rest about
+1.2 s later), the DC link gets no uncontrolled regenerated energy, and no healthy controller is
+needed. The alternative, zero torque (pulse inhibit / STO), would let the chair roll freely
+down a slope until the brake engages; at high speed its diode-rectified back-EMF can also
+overcharge the DC link. ASC alone does not hold the chair: on a grade it creeps back (here 0.13
+m/s on 10 %), hence the **parking brake**: a spring-applied electromagnetic brake on each wheel
+(modelled as a saturated spring-damper lock, :class:`BrakeParams`), commanded on once both
+wheels are below ``engage_speed`` (or ``engage_after`` s into the safe stop at the latest),
+acting ``delay`` s later, and never released except by an explicit :meth:`release`.
 
 The sequence follows IEC 61800-5-2's SS1 (stop, then hold) and ISO 7176-14's demand that an
 electric wheelchair stops and stays stopped when its control signal is lost.
