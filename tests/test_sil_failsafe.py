@@ -69,7 +69,8 @@ def test_realtime_controller_killed_stops_the_chair_and_holds_it(tmp_path):
     scn_file = _scenario(tmp_path, "duration: 4.5\ntrajectory: {distance: 7.0, duration: 4.5}\n"
                          "grade: {points: [[0.5, 0.0], [1.0, 0.1]]}\nsteering: {points_deg: "
                          "[[0.0, 0.0]]}\n")
-    with _start(tmp_path, scn_file, realtime=True) as sil:
+    with _start(tmp_path, scn_file, realtime=True,
+                params={"plant": {"ack_timeout": 2.0}}) as sil:
         _until(lambda: "step 0" in sil.log("plant"), 60, "the plant did not start")
         t0 = time.monotonic()
         time.sleep(2.5)
@@ -96,7 +97,7 @@ def test_realtime_controller_killed_stops_the_chair_and_holds_it(tmp_path):
 
 def test_lockstep_controller_killed_safe_state_to_the_end_nonzero_exit(tmp_path):
     scn_file = _scenario(tmp_path, "duration: 2.0\n")
-    params = {"plant": {"peer_timeout": 1.0}}
+    params = {"plant": {"peer_timeout": 1.0, "ack_timeout": 2.0}}
     with _start(tmp_path, scn_file, params=params) as sil:
         _until(lambda: "step 0" in sil.log("plant"), 60, "the plant did not start")
         time.sleep(0.3)
@@ -132,7 +133,8 @@ def test_lockstep_controller_restarted_rejoins_with_the_offline_numbers(tmp_path
 
 def test_lockstep_reference_node_killed_is_named(tmp_path):
     scn_file = _scenario(tmp_path, "duration: 1.5\n")
-    with _start(tmp_path, scn_file, record=False, params={"plant": {"peer_timeout": 1.0}}) as sil:
+    params = {"plant": {"peer_timeout": 1.0, "ack_timeout": 2.0}}
+    with _start(tmp_path, scn_file, record=False, params=params) as sil:
         _until(lambda: "step 0" in sil.log("plant"), 60, "the plant did not start")
         time.sleep(0.2)
         sil.procs["trajectory"].send_signal(signal.SIGKILL)
@@ -144,7 +146,7 @@ def test_lockstep_reference_node_killed_is_named(tmp_path):
 
 def test_recorder_killed_never_stalls_the_plant(tmp_path):
     scn_file = _scenario(tmp_path, "duration: 3.0\n")
-    params = {"plant": {"recorder_timeout": 1.0, "recorder_window": 50}}
+    params = {"plant": {"recorder_timeout": 1.0, "recorder_window": 50, "ack_timeout": 2.0}}
     with _start(tmp_path, scn_file, params=params) as sil:
         _until(lambda: "step 0" in sil.log("plant"), 60, "the plant did not start")
         sil.procs["recorder"].send_signal(signal.SIGKILL)
@@ -179,7 +181,12 @@ def test_operator_stop_then_release_over_the_services(tmp_path):
         release = node.create_client(Trigger, c.RELEASE_BRAKE)
         try:
             _until(lambda: "step 0" in sil.log("plant"), 60, "the plant did not start")
-            time.sleep(3.0)  # 1.6 m/s: about 1 s to stop
+            t0 = time.monotonic()
+            deadline = t0 + 10.0
+            while not (stop.service_is_ready() and release.service_is_ready()):
+                assert time.monotonic() < deadline, "the plant's services did not come up"
+                ex.spin_once(timeout_sec=0.05)
+            time.sleep(max(0.0, 3.0 - (time.monotonic() - t0)))  # 1.6 m/s: >1 s to stop
             r = _call(node, ex, stop)
             assert r.success, r.message
             r = _call(node, ex, release)  # at once: still stopping, refused
