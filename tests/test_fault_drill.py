@@ -1,0 +1,143 @@
+"""The fault drill's decisions (epw_msgs_py.drill): catalogue, figures, verdicts, table.
+No SIL run: the verdicts are fed synthetic figures."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+import pytest
+
+from epw_msgs_py import drill
+from epw_msgs_py.sil import ROOT
+
+MS = 1_000_000
+
+
+def test_catalogue_names_and_selection():
+    names = [f.name for f in drill.CATALOGUE]
+    assert len(names) == len(set(names))
+    for must in ("rt_controller_kill", "rogue_1e9V", "negative_stamp", "huge_stamp",
+                 "publisher_only", "lockstep_controller_kill", "lockstep_trajectory_kill",
+                 "lockstep_recorder_kill", "controller_restart", "sigterm_launcher",
+                 "startup_failure", "cli", "hostile_flood"):
+        assert must in names
+    assert [f.name for f in drill.select(None, quick=False)] == names
+    quick = drill.select(None, quick=True)
+    assert quick and all(f.quick for f in quick) and len(quick) < len(names)
+    assert [f.name for f in drill.select(["cli", "rogue_1e9V"], quick=False)] == [
+        "rogue_1e9V", "cli"]  # catalogue order
+    with pytest.raises(ValueError, match="unknown fault 'rouge_1e9V'; did you mean rogue_1e9V"):
+        drill.select(["rouge_1e9V"], quick=False)
+
+
+def test_missing_samples_counts_grid_stamps_once():
+    assert drill.missing_samples([0, MS, 2 * MS], 2, MS) == 0
+    assert drill.missing_samples([0, 0, 2 * MS, 5 * MS, MS + 1, -MS], 2, MS) == 1
+    lost = drill.lost_by_topic({"/a": [0, MS]}, ["/a", "/b"], 1, MS)
+    assert lost == {"/a": 0, "/b": 2}
+
+
+def test_stop_figures_rollback_distance_and_rest():
+    r = drill.R_WHEEL
+    # forward to 1.0 m at t = 1 s (held at 1.2 s), rolls back 2 cm, then still
+    wheels = {}
+    for k in range(0, 3001, 10):
+        t = k * MS
+        s = min(k, 1000) / 1000 - (0.02 if k > 1500 else 0.0)
+        v = 0.0 if k > 1500 else 1.0
+        wheels[t] = ((s / r, s / r), (v, v))
+    f = drill.stop_figures(wheels, kill_t=0.5, held_t=1.2)
+    assert f["rollback_m"] == pytest.approx(0.02)
+    assert f["stopping_distance_m"] == pytest.approx(0.5)
+    assert f["speed_after_hold"] == 2.0  # still moving at 1.4 s
+    assert drill.stop_figures(wheels, 0.5, 1.4)["speed_after_hold"] == 0.0
+    assert drill.stop_figures({}, 0.5, None)["rollback_m"] is None
+
+
+def test_log_time_of_an_rclpy_line():
+    text = ("[INFO] [1700000000.250000000] [epw_plant]: step 0\n"
+            "[ERROR] [1700000002.500000000] [epw_plant]: SAFE STOP at t=0.3 s\n")
+    assert drill.first_log_time(text, "SAFE STOP") == pytest.approx(1700000002.5)
+    assert drill.first_log_time(text, "nothing") is None
+    assert drill.log_time("no brackets") is None
+
+
+def _rt_figures(**over):
+    fig = {"n": 11500, "command_timeout": 0.05, "kill_t": 7.0, "exit": {"plant": 4},
+           "drive": {"state": "held", "fault": "command timeout: no valid command for 0.050 s",
+                     "fault_t": 7.04, "held_t": 8.3},
+           "rollback_m": 0.01, "speed_after_hold": 1e-4, "stopping_distance_m": 1.5,
+           "wheel_states": 11501, "logs_traceback": []}
+    fig.update(over)
+    return fig
+
+
+def test_rt_kill_verdicts():
+    row = drill.judge("rt_controller_kill", _rt_figures())
+    assert row.verdict == "PASS", row.checks
+    assert row.detect == "0.040 s" and row.exit == "plant 4"
+    assert "distance 150.0 cm" in row.outcome
+    late = drill.judge("rt_controller_kill", _rt_figures(
+        drive={"state": "held", "fault": "command timeout", "fault_t": 7.2, "held_t": 8.3}))
+    assert late.verdict == "FAIL"
+    assert any(not ok and "safe stop 0.200 s after the kill" in t for ok, t in late.checks)
+    assert drill.judge("rt_controller_kill", _rt_figures(rollback_m=0.06)).verdict == "FAIL"
+    assert drill.judge("rt_controller_kill", _rt_figures(wheel_states=11000)).verdict == "FAIL"
+    assert drill.judge("rt_controller_kill", _rt_figures(
+        logs_traceback=["plant"])).verdict == "FAIL"
+
+
+def test_bit_for_bit_and_counting_verdicts():
+    fig = {"exit": {"plant": 0}, "sent": 10, "bit_for_bit": True, "mismatch": None,
+           "drive": {"state": "running", "counters": {"refused": 10, "invalid": 0}},
+           "lost": {"/clock": 0}}
+    assert drill.judge("rogue_1e9V", fig).verdict == "PASS"
+    fig["drive"]["counters"]["refused"] = 9
+    assert drill.judge("rogue_1e9V", fig).verdict == "FAIL"
+    fig["drive"]["counters"]["refused"] = 10
+    fig.update(bit_for_bit=False, mismatch="t=0.1 s")
+    row = drill.judge("rogue_1e9V", fig)
+    assert row.verdict == "FAIL" and "first mismatch: t=0.1 s" in drill.format_failures([row])
+
+
+def test_lockstep_kill_verdicts():
+    fig = {"killed": "controller", "peer_timeout": 2.0, "detect_s": 2.06,
+           "drive": {"state": "held", "fault": "peer lost: controller epw_controller ..."},
+           "named_in_log": True, "lost": {"/clock": 0}, "exit": {"plant": 4}}
+    assert drill.judge("lockstep_controller_kill", fig).verdict == "PASS"
+    assert drill.judge("lockstep_controller_kill", {**fig, "detect_s": 2.5}).verdict == "FAIL"
+    assert drill.judge("lockstep_controller_kill", {**fig, "lost": {"/clock": 3}}
+                       ).verdict == "FAIL"
+    rec = {"killed": "recorder", "recorder_timeout": 2.0, "detect_s": 2.3,
+           "stalled_logged": True, "done_all": True, "exit": {"plant": 0},
+           "drive": {"state": "running", "recorder_lost": True, "unwatched": 5},
+           "lost": {"/clock": 700}}
+    row = drill.judge("lockstep_recorder_kill", rec)
+    assert row.verdict == "PASS", row.checks
+    assert row.lost.startswith("700 (clock 700")
+
+
+def test_drill_error_is_a_fail_and_the_table_escapes_pipes():
+    row = drill.judge("cli", {"error": "RuntimeError: no plant"})
+    assert row.verdict == "FAIL" and "drill error" in row.outcome
+    ok = drill.Row("x", "—", "a | b", "0", "0", "PASS")
+    table = drill.format_table([ok, row])
+    lines = table.splitlines()
+    assert lines[0] == ("| fault | time to detect | outcome | messages lost | exit code | "
+                        "verdict |")
+    assert "a \\| b" in lines[2] and lines[3].endswith("| FAIL |")
+    assert json.dumps(drill.jsonable({"a": math.nan, "b": (1, math.inf)}), allow_nan=False)
+
+
+def test_script_lists_its_faults():
+    p = subprocess.run([sys.executable, str(ROOT / "scripts" / "fault_drill.py"), "--list",
+                        "--quick"], capture_output=True, text=True, timeout=60)
+    assert p.returncode == 0, p.stderr
+    assert [ln.split(" ")[0].rstrip(":") for ln in p.stdout.splitlines()] == [
+        f.name for f in drill.select(None, quick=True)]
+    bad = subprocess.run([sys.executable, str(ROOT / "scripts" / "fault_drill.py"), "--only",
+                          "nope"], capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and "unknown fault 'nope'" in bad.stderr
