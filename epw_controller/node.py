@@ -46,6 +46,7 @@ from epw_msgs_py.rosparams import (
     scenario_from,
     table1_specs,
 )
+from epw_plant.drive import DriveParams
 from epw_plant.offline import make_parts
 from epw_plant.scenario import Scenario
 
@@ -83,6 +84,8 @@ class ControllerNode(SilNode):
         except ContractError as err:
             raise StartupError(f"environment {err}") from err
         self.startup_timeout = values["startup_timeout"]
+        self.bounds = DriveParams()  # what the plant's own self-check calls impossible
+        self.R = scn.params.R
         self.ctl: SlidingModeController = make_parts(scn)[2]
         self.ts_ns = scn.ts_ns
         self.n = scn.n_steps
@@ -139,6 +142,10 @@ class ControllerNode(SilNode):
             self.warn(f"bad{i}", f"{topic}: message rejected ({err}); waiting for a valid one")
             return
         stamp = msg[0]
+        bad = self._implausible(i, msg)
+        if bad:
+            self.warn(f"range{i}", f"{topic}: message rejected: {bad}")
+            return
         if i == _REF and msg[1] != self.ts_ns:
             self.warn(f"dt{i}", f"{topic}: message rejected: point 1 is {msg[1]} ns ahead, "
                       f"the sample period is {self.ts_ns} ns")
@@ -168,6 +175,20 @@ class ControllerNode(SilNode):
         slot[i] = msg
         if None not in slot:
             self._compute(stamp, slot)
+
+    def _implausible(self, i: int, msg: Any) -> str | None:
+        """Why a measurement cannot come from the plant (the drive's self-check bounds), or
+        None: a forged absurd value must not reach the control law."""
+        lim = self.bounds
+        if i == _WS:
+            for w in msg[2]:
+                if abs(w * self.R) > lim.speed_max:
+                    return f"wheel speed {w!r} rad/s: |v| must be <= {lim.speed_max:g} m/s"
+        elif i in (_CR, _CL):
+            for v in msg[1:3]:
+                if abs(v) > lim.current_max:
+                    return f"current {v!r} A: must be within +-{lim.current_max:g} A"
+        return None
 
     def _compute(self, stamp: int, slot: list[Any]) -> None:
         if not self._ready:

@@ -60,6 +60,8 @@ SLIDING_SURFACE = "/epw/sliding_surface"
 GRADE = "/epw/grade"
 
 COMMAND_TOPICS = frozenset({RIGHT_MOTOR_CMD_VOLTAGE, LEFT_MOTOR_CMD_VOLTAGE})
+SIL_NODES = frozenset({"epw_plant", "epw_trajectory", "epw_controller"})
+"""The SIL's own node names: the only peers a start-up handshake waits for."""
 COMMANDER = "epw_controller"
 """Node name the plant obeys by default (its parameter ``commander``)."""
 

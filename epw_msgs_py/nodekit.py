@@ -211,10 +211,13 @@ class SilNode(Node):
             nodes = {(i.node_namespace, i.node_name) for i in subs}
             if role is not None:
                 peers = self.role_nodes(role)
+                # only the SIL's own nodes (for commands: the commander) count as peers
+                # that must subscribe: an outside node that merely publishes must not hold
+                # up the start
                 if role in c.COMMAND_TOPICS and self.commanders:
-                    # only the commander counts: an outside node that merely publishes
-                    # commands must not hold up the start
                     peers = {p for p in peers if p[1] in self.commanders}
+                elif strict:
+                    peers = {p for p in peers if p[1] in c.SIL_NODES | self.commanders}
                 if not peers:
                     return f"no node publishes {role} yet"
                 missing = peers - nodes if strict else set()

@@ -480,19 +480,26 @@ class PlantNode(SilNode):
                 DriveState.RUNNING and time.perf_counter() - self._t_start > self.startup_timeout):
             self._fault(f"no valid command within startup_timeout {self.startup_timeout:g} s "
                         f"of the start: {self._missing_peer()}")
+        if self.mode != "lockstep" or self.free_run or self._blocked:
+            return
         waited = time.perf_counter() - self._t_progress
-        if (self.mode == "lockstep" and not self.free_run and not self._blocked
-                and waited > 0.7 * self.peer_timeout):
+        if waited > 0.5 * self.peer_timeout:
             self._probe_reference()
-        # (the probe's history arrives oldest first: judge once it has gone quiet)
-        streaming = (time.perf_counter() - self._ref_rx < 0.2
-                     and self._ref_seen < self.k * self.ts_ns and waited < 2 * self.peer_timeout)
-        if (self.mode == "lockstep" and not self.free_run and not self._blocked
-                and waited > self.peer_timeout and not streaming):
+        if waited > self.peer_timeout and not self._probe_streaming(waited):
             who = self._missing_peer()
             self.get_logger().error(f"lockstep: no command for t={self.k * self.scn.ts:.3f} "
                                     f"s within peer_timeout {self.peer_timeout:g} s: {who}")
             self._fault(f"peer lost: {who}")
+
+    def _probe_streaming(self, waited: float) -> bool:
+        """The reference probe may still be receiving the history (oldest first, and it may
+        take a while to start): wait until it has gone quiet, its writer has left the graph,
+        or two timeouts have passed."""
+        if waited >= 2 * self.peer_timeout or self._ref_seen >= self.k * self.ts_ns:
+            return False
+        if self._ref_seen >= 0 and time.perf_counter() - self._ref_rx >= 0.2:
+            return False
+        return bool(self.role_nodes(c.WHEEL_REFERENCE))
 
     def _on_progress(self, data: bytes) -> None:
         try:

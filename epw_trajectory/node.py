@@ -67,6 +67,8 @@ def own_specs() -> list[Spec]:
         Spec("mode", "scenario", "", "scenario: the scenario's profile and steering (teleop "
              "steering overrides); cmd_vel: free driving from /epw/cmd_vel", choices=MODES),
         idle_spec(),
+        Spec("clock_jump_max", 1.0, "s", "a /clock further ahead of the last one is ignored "
+             "(counted) as forged", 0.01, 86400.0),
         Spec("lead", 25, "1", "samples the reference is published ahead of /clock: the "
              "controller never waits for it; a teleop steering command acts this many "
              "samples later (keep it within the controller's stamp_window)", 1, 1000),
@@ -117,6 +119,8 @@ class TrajectoryNode(SilNode):
         self._ready = False
         self.next = 0  # next sample to compute
         self.now_ns = -1  # latest clock
+        self.first_k = -1  # sample of the first clock
+        self.clock_jump_ns = round(values["clock_jump_max"] * 1e9)
         self.teleop: float | None = None
         self._cmd_vel_warned = False
         for topic, cb in ((c.CLOCK, self._on_clock), (c.STEERING_ANGLE, self._on_steering),
@@ -207,6 +211,15 @@ class TrajectoryNode(SilNode):
                       f"(was {self.now_ns * 1e-9:.6f} s); ignored (restart this node for a "
                       "new run)")
             return
+        end = self.n * self.ts_ns
+        jump = self.clock_jump_ns if self.now_ns >= 0 else end
+        if now > end or now - self.now_ns > jump:
+            # a forged clock must not carry the node past the samples the plant still needs
+            self.warn("clock_future", f"{c.CLOCK}: t={now * 1e-9:.6f} s ignored: beyond "
+                      + (f"the run's end t={end * 1e-9:g} s" if now > end else
+                         f"clock_jump_max ({self.clock_jump_ns * 1e-9:g} s) ahead of "
+                         f"t={self.now_ns * 1e-9:.6f} s"))
+            return
         self.now_ns = now
         self.set_sim_time(now)
         if not self._ready:
@@ -221,9 +234,14 @@ class TrajectoryNode(SilNode):
                                           f"s without: {why}")
             self._ready = True
         k = now // self.ts_ns
+        if self.first_k < 0:
+            self.first_k = k  # (joining a running SIL: nothing older is needed)
         last = min(k + self.lead, self.n)
         while self.next <= last:
-            self._sample(self.next, publish=self.next >= k)
+            # samples the clock jumped over are published too: after a real-time catch-up
+            # the controller drops them as stale, but a clock that jumped ahead of the plant
+            # (forged) must not leave the plant's next samples without a reference
+            self._sample(self.next, publish=self.next >= self.first_k)
 
     # --- one sample ----------------------------------------------------------------------
     def _sample(self, j: int, publish: bool) -> None:

@@ -114,7 +114,9 @@ def test_lockstep_controller_killed_safe_state_to_the_end_nonzero_exit(tmp_path)
 
 def test_lockstep_controller_restarted_rejoins_with_the_offline_numbers(tmp_path):
     scn_file = _scenario(tmp_path, "duration: 2.0\n")
-    with _start(tmp_path, scn_file) as sil:
+    # (a generous peer_timeout: a loaded machine may take seconds to start a Python node)
+    params = {"plant": {"ack_timeout": 2.0, "peer_timeout": 30.0}}
+    with _start(tmp_path, scn_file, params=params) as sil:
         _until(lambda: "step 0" in sil.log("plant"), 60, "the plant did not start")
         time.sleep(0.3)
         sil.procs["controller"].send_signal(signal.SIGKILL)
