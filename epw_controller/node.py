@@ -12,10 +12,16 @@ they break the contract (NaN/inf, wrong joint names or point count), when their 
 than the sample awaited (stale), more than ``stamp_window`` samples ahead (future), off the
 sample grid, or a second message for the same stamp.
 
-Joining a running SIL (a restart): until its first complete sample the node takes inputs of
-any stamp (its inputs are transient local, so it gets the last samples the plant and the
-reference node sent), then computes them in order and catches up with the plant's current
-sample; the commands for samples already past are refused by the plant as stale.
+Behind the plant (joining a running SIL after a restart, or lagging in real time): the node
+runs the law on every complete sample in order, so its memory (the differentiated speed
+error) stays exact, but publishes commands only for the newest wheel state it has: the plant
+would refuse the others as stale.  Until its first complete sample it takes inputs of any
+stamp (they are transient local: it gets the last samples the plant and the reference node
+sent).
+
+Measurements the plant cannot have made and references no reference node would send (beyond
+the drive's self-check bounds, ``epw_controller.inputs``) are refused; a second, different
+message for a stamp is reported as a conflicting publisher.
 
 Commands carry the tag of ``EPW_COMMAND_KEY`` (``epw_msgs_py.auth``) when it is set.
 
@@ -26,6 +32,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from epw_controller.inputs import CURRENT, REFERENCE, WHEEL_STATES, implausible
 from epw_controller.smc import ControllerParams, Measurement, SlidingModeController
 from epw_msgs_py import contract as c
 from epw_msgs_py import wire
@@ -52,6 +59,7 @@ from epw_plant.scenario import Scenario
 
 _WS, _CR, _CL, _REF = range(4)
 _TOPICS = (c.WHEEL_STATES, c.RIGHT_MOTOR_CURRENT, c.LEFT_MOTOR_CURRENT, c.WHEEL_REFERENCE)
+_KINDS = (WHEEL_STATES, CURRENT, CURRENT, REFERENCE)
 
 
 def own_specs() -> list[Spec]:
@@ -96,6 +104,8 @@ class ControllerNode(SilNode):
 
         self._ready = False
         self.k = 0  # next sample to compute
+        self._newest_state = -1  # newest wheel_states stamp taken (ns)
+        self.n_behind = 0  # samples computed without publishing (behind the plant)
         # stamp -> [wheel_states, current right, current left, reference] (decoded)
         self._pending: dict[int, list[Any]] = {}
         decoders = (
@@ -118,7 +128,8 @@ class ControllerNode(SilNode):
         self._publish = [p.publish for p in self.pubs]
         self.start_diagnostics(lambda: self.problem_report(
             "running" if self._ready else "waiting for inputs",
-            {"next_sample": self.k, "authenticated": self.auth is not None}))
+            {"next_sample": self.k, "authenticated": self.auth is not None,
+             "samples_behind_plant": self.n_behind}))
         self.get_logger().info(f"{scn.controller.kind}: k = ({scn.controller.k_right:g}, "
                                f"{scn.controller.k_left:g}) 1/s, Ts {scn.ts * 1e3:g} ms")
 
@@ -142,7 +153,7 @@ class ControllerNode(SilNode):
             self.warn(f"bad{i}", f"{topic}: message rejected ({err}); waiting for a valid one")
             return
         stamp = msg[0]
-        bad = self._implausible(i, msg)
+        bad = implausible(_KINDS[i], msg, self.bounds, self.R)
         if bad:
             self.warn(f"range{i}", f"{topic}: message rejected: {bad}")
             return
@@ -169,26 +180,19 @@ class ControllerNode(SilNode):
         if slot is None:
             slot = self._pending[stamp] = [None, None, None, None]
         elif slot[i] is not None:
-            self.warn(f"dup{i}", f"{topic}: second message for t={stamp * 1e-9:.6f} s "
-                      "ignored (keeping the first)")
+            if slot[i] != msg:  # not a redelivery: another node publishes this input
+                self.warn(f"conflict{i}", f"{topic}: a different message for "
+                          f"t={stamp * 1e-9:.6f} s: another publisher sends this input "
+                          "(inputs are not authenticated); keeping the first")
+            else:
+                self.warn(f"dup{i}", f"{topic}: second message for t={stamp * 1e-9:.6f} s "
+                          "ignored (keeping the first)")
             return
         slot[i] = msg
+        if i == _WS and stamp > self._newest_state:
+            self._newest_state = stamp
         if None not in slot:
             self._compute(stamp, slot)
-
-    def _implausible(self, i: int, msg: Any) -> str | None:
-        """Why a measurement cannot come from the plant (the drive's self-check bounds), or
-        None: a forged absurd value must not reach the control law."""
-        lim = self.bounds
-        if i == _WS:
-            for w in msg[2]:
-                if abs(w * self.R) > lim.speed_max:
-                    return f"wheel speed {w!r} rad/s: |v| must be <= {lim.speed_max:g} m/s"
-        elif i in (_CR, _CL):
-            for v in msg[1:3]:
-                if abs(v) > lim.current_max:
-                    return f"current {v!r} A: must be within +-{lim.current_max:g} A"
-        return None
 
     def _compute(self, stamp: int, slot: list[Any]) -> None:
         if not self._ready:
@@ -207,11 +211,6 @@ class ControllerNode(SilNode):
         ws, cr, cl, ref = slot
         meas = Measurement(ws[1], ws[2], (cr[1], cl[1]), (cr[2], cl[2]))
         cmd = self.ctl.update(meas, ref[2], ref[3])
-        auth = self.auth
-        tags = (0.0, 0.0) if auth is None else (
-            auth.tag(0, stamp, cmd.v_d[0], cmd.v_q[0]), auth.tag(1, stamp, cmd.v_d[1], cmd.v_q[1]))
-        for publish, data in zip(self._publish, wire.command_payloads(cmd, stamp, tags)):
-            publish(data)
         k = stamp // self.ts_ns
         if k != self.k and self.k:
             self.warn("skip", f"samples {self.k}..{k - 1} never completed; went on with {k}")
@@ -219,6 +218,16 @@ class ControllerNode(SilNode):
         pending = self._pending
         for s in [s for s in pending if s <= stamp]:
             del pending[s]
+        if stamp < self._newest_state:
+            # behind the plant (real time, or joining): the command would come too late;
+            # the law ran to keep its memory exact, the plant needs the newest sample's
+            self.n_behind += 1
+            return
+        auth = self.auth
+        tags = (0.0, 0.0) if auth is None else (
+            auth.tag(0, stamp, cmd.v_d[0], cmd.v_q[0]), auth.tag(1, stamp, cmd.v_d[1], cmd.v_q[1]))
+        for publish, data in zip(self._publish, wire.command_payloads(cmd, stamp, tags)):
+            publish(data)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -276,6 +276,12 @@ def node_args(name: str, cfg: SilConfig, timing: Path | None) -> list[str]:
     return out
 
 
+def key_scoped(env: Mapping[str, str], name: str) -> dict[str, str]:
+    """``env`` for node ``name``: the command key (:mod:`epw_msgs_py.auth`) only for the
+    plant and the controller."""
+    return {k: v for k, v in env.items() if k != KEY_ENV or name in ("plant", "controller")}
+
+
 class SilRun:
     """The four processes of one run (a context manager: leaving it stops what still runs).
 
@@ -310,8 +316,9 @@ class SilRun:
         return [self.python, "-m", MODULES[name], *node_args(name, self.cfg, self.timing_file)]
 
     def node_env(self, name: str) -> Mapping[str, str]:
-        """Node ``name``'s environment (the run's; a subclass may vary it per node)."""
-        return self.env
+        """Node ``name``'s environment: the run's, the command key only for the plant and
+        the controller (a subclass may vary it further)."""
+        return key_scoped(self.env, name)
 
     def _start(self, name: str) -> None:
         cmd = self.command(name)

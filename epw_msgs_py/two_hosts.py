@@ -29,7 +29,7 @@ from collections.abc import Mapping
 from pathlib import Path
 
 from . import netns
-from .sil import SilConfig, SilRun
+from .sil import SilConfig, SilRun, key_scoped
 
 PLACEMENT = {"plant": "a", "recorder": "a", "controller": "b", "trajectory": "b"}
 """Node -> side of the pair: the plant (and the recorder beside it) on host a."""
@@ -74,4 +74,4 @@ class TwoHostRun(SilRun):
         return [*self.pair.exec_prefix(self.namespace(name)), *super().command(name)]
 
     def node_env(self, name: str) -> Mapping[str, str]:
-        return self.envs[PLACEMENT[name]]
+        return key_scoped(self.envs[PLACEMENT[name]], name)

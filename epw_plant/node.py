@@ -203,8 +203,8 @@ class PlantNode(SilNode):
         self._t_start = self._t_end = self._t_progress = 0.0
         self._timer: Any = None
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._free_timer = self.create_timer(0.001, self._free_step, clock=steady)
-        self._free_timer.cancel()
+        self._steady = steady
+        self._free_timer: Any = None  # made at a safe stop in lockstep (none on the hot path)
         self.create_timer(0.05, self._watch, clock=steady)
         self.start_diagnostics(self._report)
         self.get_logger().info(
@@ -372,7 +372,7 @@ class PlantNode(SilNode):
 
     def _end(self) -> None:
         self._t_end = time.perf_counter()
-        self._free_timer.cancel()
+        self._stop_free_run()
         self.end_run()
 
     def _tick(self) -> None:
@@ -395,6 +395,11 @@ class PlantNode(SilNode):
                 return
             self._advance()
 
+    def _stop_free_run(self) -> None:
+        if self._free_timer is not None:
+            self.destroy_timer(self._free_timer)
+            self._free_timer = None
+
     def _publish_stats(self, stamp: int, steps: int) -> None:
         n = self.sup.n
         self.pubs[wire.PLANT_STATS].publish(
@@ -414,7 +419,9 @@ class PlantNode(SilNode):
             f"short circuit, parking brake below {self.dp.brake.engage_speed:g} m/s")
         if self.mode == "lockstep" and self.started and not self.free_run:
             self.free_run = True
-            self._free_timer.reset()
+            if self._free_timer is None:
+                self._free_timer = self.create_timer(0.001, self._free_step,
+                                                     clock=self._steady)
 
     def _on_transition(self, before: DriveState) -> None:
         st = self.sup.state
@@ -492,14 +499,14 @@ class PlantNode(SilNode):
             self._fault(f"peer lost: {who}")
 
     def _probe_streaming(self, waited: float) -> bool:
-        """The reference probe may still be receiving the history (oldest first, and it may
-        take a while to start): wait until it has gone quiet, its writer has left the graph,
-        or two timeouts have passed."""
-        if waited >= 2 * self.peer_timeout or self._ref_seen >= self.k * self.ts_ns:
+        """The reference probe is still receiving the reference node's history (oldest
+        first): wait until it goes quiet (0.2 s) or two timeouts have passed.  A probe that
+        got nothing at all has nothing to wait for: a dead writer keeps no history."""
+        if waited >= 2 * self.peer_timeout or self._ref_seen < 0:
             return False
-        if self._ref_seen >= 0 and time.perf_counter() - self._ref_rx >= 0.2:
+        if self._ref_seen >= self.k * self.ts_ns:
             return False
-        return bool(self.role_nodes(c.WHEEL_REFERENCE))
+        return time.perf_counter() - self._ref_rx < 0.2
 
     def _on_progress(self, data: bytes) -> None:
         try:
@@ -525,7 +532,7 @@ class PlantNode(SilNode):
             self.get_logger().info(f"{c.RELEASE_BRAKE}: refused: {text}")
         if ok and self.free_run:
             self.free_run = False
-            self._free_timer.cancel()
+            self._stop_free_run()
             self._t_progress = time.perf_counter()
         return resp
 
@@ -567,7 +574,7 @@ class PlantNode(SilNode):
 
     def finish(self, executor: Any) -> None:
         self._timer = None
-        self._free_timer.cancel()
+        self._stop_free_run()
         log = self.get_logger()
         self.publish_diagnostics()
         if not self.finished:

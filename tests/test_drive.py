@@ -227,3 +227,22 @@ def test_command_tags_verify_only_for_the_same_key_side_stamp_and_values():
     assert CommandAuth.from_env({}) is None
     with pytest.raises(ContractError, match="EPW_COMMAND_KEY"):
         CommandAuth("not hex")
+
+
+def test_controller_inputs_beyond_the_drive_bounds_are_refused():
+    from epw_controller.inputs import CURRENT, REFERENCE, WHEEL_STATES, implausible
+
+    p = DriveParams()
+    t = 2_000_000_000  # 2 s: a wheel can be at most 20 m/s * 2 s + 1 m = 41 m away
+    ok_ws = (t, (10.0 / R, 10.0 / R), (2.3 / R, 2.3 / R))
+    assert implausible(WHEEL_STATES, ok_ws, p, R) is None
+    assert "wheel angle" in implausible(WHEEL_STATES, (t, (42.0 / R, 0.0), (0.0, 0.0)), p, R)
+    assert "wheel speed" in implausible(WHEEL_STATES, (t, (0.0, 0.0), (0.0, 1e9)), p, R)
+    assert implausible(CURRENT, (t, 1.0, 2.0, 0.0), p, R) is None
+    assert "current 1e+300 A" in implausible(CURRENT, (t, 0.0, 1e300, 0.0), p, R)
+    point = ((1.0, 1.0), (10.0, 10.0), (5.0, 5.0))
+    assert implausible(REFERENCE, (t, 1_000_000, point, point), p, R) is None
+    fast = ((1.0, 1.0), (200.0, 10.0), (5.0, 5.0))
+    assert "reference speed" in implausible(REFERENCE, (t, 1_000_000, point, fast), p, R)
+    jerky = ((1.0, 1.0), (10.0, 10.0), (5.0, 1e6))
+    assert "reference acceleration" in implausible(REFERENCE, (t, 1_000_000, jerky, point), p, R)
