@@ -200,9 +200,10 @@ def own_specs() -> list[Spec]:
         Spec("compression", "zstd", "", "MCAP chunk compression", choices=("zstd", "none")),
         Spec("drain_quiet", 0.3, "s", "on a signal, stop once no message came for this long",
              0.01, 60.0),
-        Spec("max_clock_jump", 60.0, "s", "with use_sim_time, a /clock further ahead of the "
-             "recorder's clock than this is recorded as an anomaly and does not move it",
-             1e-6, 1e9),
+        Spec("max_clock_jump", 1.0, "s", "with use_sim_time, a /clock further ahead of the "
+             "recorder's clock than this is recorded as an anomaly and does not move it (the "
+             "plant's clock steps one sample at a time; a forged jump must not defeat the "
+             "plant's flow control, which follows the recorder's clock)", 1e-6, 1e9),
         Spec("stamp_tolerance", 60.0, "s", "a header stamp further than this from the receive "
              "time is counted as an anomaly (the message is still recorded)", 1e-6, 1e9),
         idle_spec(),  # (a lockstep plant waits for its progress: nothing is lost)

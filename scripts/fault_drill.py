@@ -502,8 +502,11 @@ def f_publisher_only_wheel_states(d: Path, quick: bool) -> dict[str, Any]:
 def _lockstep_kill(d: Path, who: str) -> dict[str, Any]:
     scn = _scenario(d, "duration: 3.0\n")
     n = _n_of(scn)
-    params = {"plant": {"peer_timeout": 2.0, "recorder_timeout": 2.0}}
-    fig: dict[str, Any] = {"n": n, "killed": who, "peer_timeout": 2.0, "recorder_timeout": 2.0}
+    # a killed recorder is not a lockstep peer; until its DDS lease ends (20 s) writing to it
+    # slows every publisher, so the peers get the default peer_timeout there
+    peer = 5.0 if who == "recorder" else 2.0
+    params = {"plant": {"peer_timeout": peer, "recorder_timeout": 2.0}}
+    fig: dict[str, Any] = {"n": n, "killed": who, "peer_timeout": peer, "recorder_timeout": 2.0}
     with _start(d, scn, params=params) as sil:
         _until(lambda: "step 0" in sil.log("plant"), 90, "the plant did not start")
         time.sleep(0.3)
