@@ -151,6 +151,9 @@ def test_recorder_killed_never_stalls_the_plant(tmp_path):
     params = {"plant": {"recorder_timeout": 1.0, "recorder_window": 50, "ack_timeout": 2.0}}
     with _start(tmp_path, scn_file, params=params) as sil:
         _until(lambda: "step 0" in sil.log("plant"), 60, "the plant did not start")
+        # (mid-run: a recorder dead before the reference node's start-up handshake matched
+        # it holds that handshake until its DDS lease ends, and the plant stops safely)
+        time.sleep(0.5)
         sil.procs["recorder"].send_signal(signal.SIGKILL)
         codes = _end(sil, timeout=60)
         d = _drive(sil)
