@@ -79,7 +79,7 @@ class BrakeParams:
 class DriveParams:
     """Watchdog, limits and self-check bounds of the drive."""
 
-    command_timeout: float = 0.2  # s without a valid command -> safe stop (README: why)
+    command_timeout: float = 0.3  # s without a valid command -> safe stop (README: why)
     v_limit: float | None = DEFAULT_V_LIMIT  # V: the inverter clamps above (None = off)
     v_fault: float = 2 * DEFAULT_V_LIMIT  # V: commands above are a controller fault
     speed_max: float = 20.0  # m/s: a wheel faster than this is physically impossible
