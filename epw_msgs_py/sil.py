@@ -264,7 +264,9 @@ def node_args(name: str, cfg: SilConfig, timing: Path | None) -> list[str]:
             p["timing_file"] = str(timing)
     if name == "recorder":
         p["out"] = str(cfg.bag)
-        p["idle_priority"] = True
+        # in lockstep the plant waits for its progress; in real time nothing does, and a
+        # recorder starved at idle priority would overflow its queues and lose samples
+        p["idle_priority"] = not cfg.realtime
     if name == "trajectory" and not cfg.realtime:
         p["idle_priority"] = True  # `lead` samples ahead: it runs while the critical path waits
     if cfg.pin and name in (plan := cpu_plan()):

@@ -1,7 +1,6 @@
 """The drive's safety layer: command watchdog, safe state, parking brake, plant self-check.
 
-Pure logic (no middleware), in samples of the plant's period ``ts`` (the watchdog may run on
-a clock of the caller's, see :meth:`DriveSupervisor.actuate`); the plant node feeds it
+Pure logic (no middleware), in samples of the plant's period ``ts``; the plant node feeds it
 commands and the measured state, and applies what :meth:`DriveSupervisor.actuate` returns.
 
 **Safe state: active short circuit (ASC).** On a fault the inverter closes all three low-side
@@ -244,10 +243,10 @@ class DriveSupervisor:
         self._cmd: list[tuple[float, float] | None] = [None, None]
         self._held = ((0.0, 0.0), (0.0, 0.0))  # (v_d, v_q) pairs last applied
         self._last_valid_k = 0
-        self._last_valid_t = 0.0  # on the watchdog's clock (s)
+        self._last_valid_t = 0.0  # sample time of the last fresh command (s)
         self.armed = False  # the watchdog runs from the first fresh command on (the drive
         # holds zero volts until then; the node bounds that wait by its start-up timeout)
-        self.max_gap = 0.0  # longest time between two fresh commands (s, watchdog clock)
+        self.max_gap = 0.0  # longest time between two fresh commands (s of sample time)
         self.stopped_k: int | None = None  # first sample at rest after the fault
 
     # --- inputs ----------------------------------------------------------------------------
@@ -277,8 +276,7 @@ class DriveSupervisor:
         self.stopped_k = None
         return True
 
-    def release(self, k: int, commander_alive: bool | None = None,
-                t_watch: float | None = None) -> tuple[bool, str]:
+    def release(self, k: int, commander_alive: bool | None = None) -> tuple[bool, str]:
         """Release the brake and resume: only when held (at rest, brake gripping) and the
         commander is back (``commander_alive``; None: a valid command came within the
         timeout)."""
@@ -294,21 +292,20 @@ class DriveSupervisor:
         self.state = DriveState.RUNNING
         self.fault_reason = ""
         self._last_valid_k = k  # the watchdog starts afresh
-        self._last_valid_t = k * self.ts if t_watch is None else t_watch
+        self._last_valid_t = k * self.ts
         return True, "brake released; the drive follows its commander again"
 
     # --- one sample ------------------------------------------------------------------------
-    def actuate(self, k: int, s: tuple[float, float], v: tuple[float, float],
-                t_watch: float | None = None) -> Actuation:
+    def actuate(self, k: int, s: tuple[float, float], v: tuple[float, float]) -> Actuation:
         """The actuation over [t_k, t_k+1] from the commands offered for sample k, the
-        wheel positions ``s`` and speeds ``v`` (m, m/s) at t_k.  ``t_watch``: the watchdog's
-        clock (s; default the sample time k ts).  A real-time drive passes its wall clock
-        (times the real-time factor), so a plant catching up on its own overrun, stepping
-        several samples at once, is not mistaken for a lost controller."""
+        wheel positions ``s`` and speeds ``v`` (m, m/s) at t_k.  The watchdog counts sample
+        time: in real time that is the wall clock, except while the machine itself stalls
+        (the plant re-anchors its schedule after a burst of catch-up steps), so a stall that
+        stopped every process is not blamed on the controller."""
         r, lft = self._cmd
         self._cmd = [None, None]
         fresh = r is not None and lft is not None
-        now = k * self.ts if t_watch is None else t_watch
+        now = k * self.ts
         if fresh:
             if self.armed:
                 self.max_gap = max(self.max_gap, now - self._last_valid_t)

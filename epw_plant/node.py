@@ -224,11 +224,9 @@ class PlantNode(SilNode):
         if "stats_period" in changes:
             self._stats_every = max(1, round(changes["stats_period"] / self.scn.ts))
         if "rtf" in changes:
-            w = self._watch_time()
             self.rtf = changes["rtf"]
             if self._timer is not None:
                 self._start_timer()
-                self._t_w0 = time.monotonic() - w / self.rtf  # the watchdog clock goes on
         return None
 
     # --- start ---------------------------------------------------------------------------
@@ -261,16 +259,7 @@ class PlantNode(SilNode):
         self._rate = 1.0 / period
         self._period = period
         self._t0 = time.monotonic() - self.k * period
-        if self._timer is None:  # the watchdog's clock: 0 at sample 0, scaled by rtf
-            self._t_w0 = self._t0
         self._timer = True
-
-    def _watch_time(self) -> float | None:
-        """The drive watchdog's clock in real time (wall s x rtf); None in lockstep (the
-        sample time: lockstep liveness is ``peer_timeout``'s)."""
-        if self._timer is None:
-            return None
-        return (time.monotonic() - self._t_w0) * self.rtf
 
     def paced(self) -> bool:
         return self.mode == "realtime"
@@ -335,7 +324,7 @@ class PlantNode(SilNode):
         sup = self.sup
         x = plant.stepper.x
         before = sup.state
-        act = sup.actuate(k, (x[0], x[2]), (x[1], x[3]), self._watch_time())
+        act = sup.actuate(k, (x[0], x[2]), (x[1], x[3]))
         if act.state is not before:
             self._on_transition(before)
         if k < self.n:
@@ -524,7 +513,7 @@ class PlantNode(SilNode):
         if self.mode == "lockstep":
             cmd = {n for _, n in self.role_nodes(c.RIGHT_MOTOR_CMD_VOLTAGE)}
             alive = bool(cmd & self.commanders) if self.commanders else bool(cmd)
-        ok, text = self.sup.release(self.k, alive, self._watch_time())
+        ok, text = self.sup.release(self.k, alive)
         resp.success, resp.message = ok, text
         if ok:
             self.get_logger().warning(f"{c.RELEASE_BRAKE}: {text}")

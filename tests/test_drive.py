@@ -78,17 +78,6 @@ def test_the_watchdog_is_armed_by_the_first_command():
     assert sup.fault_k == 550
 
 
-def test_the_watchdog_runs_on_the_clock_it_is_given():
-    sup = supervisor(command_timeout=0.05)
-    feed(sup, 0)
-    sup.actuate(0, (0.0, 0.0), (0.0, 0.0), t_watch=0.0)
-    for k in range(1, 200):  # a plant catching up: 200 samples within 10 ms of wall time
-        sup.actuate(k, (0.0, 0.0), (0.0, 0.0), t_watch=k * 5e-5)
-    assert sup.state is DriveState.RUNNING
-    sup.actuate(200, (0.0, 0.0), (0.0, 0.0), t_watch=0.0501)
-    assert sup.state is DriveState.SAFE_STOP
-
-
 def test_one_missing_side_is_a_missed_sample_not_a_half_command():
     sup = supervisor()
     feed(sup, 0, (1.0, 1.0))
