@@ -16,7 +16,8 @@ from epw_msgs_py.sil import SilConfig, SilRun, next_domain, ros_context, sil_env
 
 def test_teleop_steering_turns_the_chair_the_right_way(tmp_path):
     scenario = tmp_path / "straight.yaml"
-    scenario.write_text("duration: 4.0\nsteering:\n  points_deg: [[0.0, 0.0]]\n")
+    # (6 s: the test node sees the run with a lag; the right turn needs time after the switch)
+    scenario.write_text("duration: 6.0\nsteering:\n  points_deg: [[0.0, 0.0]]\n")
     domain = next_domain()
     logs = tmp_path / "logs"
     logs.mkdir()
@@ -55,7 +56,7 @@ def test_teleop_steering_turns_the_chair_the_right_way(tmp_path):
             codes = sil.wait(timeout=30)
             assert codes["plant"] == 0, sil.log("plant")
             t_end = time.monotonic() + 2.0
-            while time.monotonic() < t_end and len(seen["ws"]) < 4001:
+            while time.monotonic() < t_end and len(seen["ws"]) < 6001:
                 ex.spin_once(timeout_sec=0.01)
             log = sil.log("trajectory")
     finally:
