@@ -26,7 +26,9 @@ from dataclasses import dataclass, field
 from enum import Enum
 from typing import NamedTuple
 
-from epw_plant.params import ParameterError
+from epw_plant.params import EPWParams, ParameterError
+
+_TABLE1 = EPWParams()  # the brake is rated from Table 1 (its one source)
 
 # The inverter: |v_dq| <= V_dc / sqrt(2) in the power-invariant d-q frame (SVPWM, linear
 # range: phase peak V_dc / sqrt(3), times sqrt(3/2)); a 212 V DC link gives 150 V, 25 % above
@@ -59,7 +61,7 @@ class BrakeParams:
     under the 10 % load 10 µm, lock mode about 40 Hz (well inside RK4's range at 0.5 ms).
     """
 
-    torque: float = 1.27 / 0.03
+    torque: float = _TABLE1.Cem_n / _TABLE1.gear_ratio
     engage_speed: float = 0.1  # m/s: both wheels slower than this -> brake on
     engage_after: float = 2.0  # s into a safe stop: brake on whatever the speed
     delay: float = 0.03  # s from command to holding (armature drop-out)
