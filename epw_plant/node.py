@@ -202,10 +202,9 @@ class PlantNode(SilNode):
         self._s_fault = 0.0  # centre position at the fault (m)
         self._t_start = self._t_end = self._t_progress = 0.0
         self._timer: Any = None
-        steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._steady = steady
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._free_timer: Any = None  # made at a safe stop in lockstep (none on the hot path)
-        self.create_timer(0.05, self._watch, clock=steady)
+        self.create_timer(0.05, self._watch, clock=self._steady)
         self.start_diagnostics(self._report)
         self.get_logger().info(
             f"{self.mode}: {self.n + 1} samples of {scn.ts * 1e3:g} ms "

@@ -42,6 +42,16 @@ def _until(pred, timeout: float, what: str) -> None:
         time.sleep(0.01)
 
 
+def _kill_after(sil: SilRun, name: str, delay: float) -> float:
+    """SIGKILL node ``name`` ``delay`` s of wall time after the plant's first step; returns
+    the wall time from that step to the kill (s)."""
+    _until(lambda: "step 0" in sil.log("plant"), 60, "the plant did not start")
+    t0 = time.monotonic()
+    time.sleep(delay)
+    sil.procs[name].send_signal(signal.SIGKILL)
+    return time.monotonic() - t0
+
+
 def _end(sil: SilRun, timeout: float = 120.0) -> dict[str, int | None]:
     """Wait for the plant, then stop the others (what is left of them) like SilRun.wait."""
     sil.procs["plant"].wait(timeout=timeout)
@@ -71,11 +81,7 @@ def test_realtime_controller_killed_stops_the_chair_and_holds_it(tmp_path):
                          "[[0.0, 0.0]]}\n")
     with _start(tmp_path, scn_file, realtime=True,
                 params={"plant": {"ack_timeout": 2.0}}) as sil:
-        _until(lambda: "step 0" in sil.log("plant"), 60, "the plant did not start")
-        t0 = time.monotonic()
-        time.sleep(2.5)
-        sil.procs["controller"].send_signal(signal.SIGKILL)
-        t_kill = time.monotonic() - t0
+        t_kill = _kill_after(sil, "controller", 2.5)
         codes = _end(sil)
         d = _drive(sil)
         log = sil.log("plant")
@@ -102,9 +108,7 @@ def test_lockstep_controller_killed_safe_state_to_the_end_nonzero_exit(tmp_path)
     scn_file = _scenario(tmp_path, "duration: 2.0\n")
     params = {"plant": {"peer_timeout": 1.0, "ack_timeout": 2.0}}
     with _start(tmp_path, scn_file, params=params) as sil:
-        _until(lambda: "step 0" in sil.log("plant"), 60, "the plant did not start")
-        time.sleep(0.3)
-        sil.procs["controller"].send_signal(signal.SIGKILL)
+        _kill_after(sil, "controller", 0.3)
         codes = _end(sil)
         d = _drive(sil)
         log = sil.log("plant")
@@ -120,9 +124,7 @@ def test_lockstep_controller_restarted_rejoins_with_the_offline_numbers(tmp_path
     # (a generous peer_timeout: a loaded machine may take seconds to start a Python node)
     params = {"plant": {"ack_timeout": 2.0, "peer_timeout": 30.0}}
     with _start(tmp_path, scn_file, params=params) as sil:
-        _until(lambda: "step 0" in sil.log("plant"), 60, "the plant did not start")
-        time.sleep(0.3)
-        sil.procs["controller"].send_signal(signal.SIGKILL)
+        _kill_after(sil, "controller", 0.3)
         sil.procs["controller"].wait()
         sil.restart("controller")  # by hand, with the same key: it joins the running lockstep
         codes = _end(sil)
@@ -140,9 +142,7 @@ def test_lockstep_reference_node_killed_is_named(tmp_path):
     scn_file = _scenario(tmp_path, "duration: 1.5\n")
     params = {"plant": {"peer_timeout": 1.0, "ack_timeout": 2.0}}
     with _start(tmp_path, scn_file, record=False, params=params) as sil:
-        _until(lambda: "step 0" in sil.log("plant"), 60, "the plant did not start")
-        time.sleep(0.2)
-        sil.procs["trajectory"].send_signal(signal.SIGKILL)
+        _kill_after(sil, "trajectory", 0.2)
         codes = _end(sil)
         d = _drive(sil)
     assert codes["plant"] == 4
@@ -153,11 +153,9 @@ def test_recorder_killed_never_stalls_the_plant(tmp_path):
     scn_file = _scenario(tmp_path, "duration: 3.0\n")
     params = {"plant": {"recorder_timeout": 1.0, "recorder_window": 50, "ack_timeout": 2.0}}
     with _start(tmp_path, scn_file, params=params) as sil:
-        _until(lambda: "step 0" in sil.log("plant"), 60, "the plant did not start")
         # (mid-run: a recorder dead before the reference node's start-up handshake matched
         # it holds that handshake until its DDS lease ends, and the plant stops safely)
-        time.sleep(0.5)
-        sil.procs["recorder"].send_signal(signal.SIGKILL)
+        _kill_after(sil, "recorder", 0.5)
         codes = _end(sil, timeout=60)
         d = _drive(sil)
         log = sil.log("plant")
