@@ -38,8 +38,8 @@ from epw_msgs_py import contract as c
 from epw_msgs_py import wire
 from epw_msgs_py.auth import CommandAuth
 from epw_msgs_py.errors import ContractError
-from epw_msgs_py.nodekit import SilNode, run_node, stop_requested
-from epw_msgs_py.rosparams import (
+from epw_msgs_py.runtime.nodebase import SilNode, run_node, stop_requested
+from epw_msgs_py.runtime.params import (
     Spec,
     StartupError,
     common_specs,
@@ -54,8 +54,8 @@ from epw_msgs_py.rosparams import (
     table1_specs,
 )
 from epw_plant.drive import DriveParams
-from epw_plant.offline import make_parts
-from epw_plant.scenario import Scenario
+from epw_sil.offline import make_parts
+from epw_sil.scenario import Scenario
 
 _WS, _CR, _CL, _REF = range(4)
 _TOPICS = (c.WHEEL_STATES, c.RIGHT_MOTOR_CURRENT, c.LEFT_MOTOR_CURRENT, c.WHEEL_REFERENCE)
@@ -232,7 +232,7 @@ class ControllerNode(SilNode):
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m epw_controller [--ros-args ...]``; ``--help`` lists every parameter."""
-    from epw_msgs_py.rosparams import help_specs
+    from epw_msgs_py.runtime.params import help_specs
 
     return run_node("epw_controller", ControllerNode, argv, specs=lambda: help_specs(param_specs),
                     about=__doc__ or "")

@@ -28,7 +28,7 @@ import secrets
 import struct
 from collections.abc import Mapping
 
-from .errors import ContractError
+from epw_msgs_py.errors import ContractError
 
 KEY_ENV = "EPW_COMMAND_KEY"
 _MSG = struct.Struct("<Bqdd")

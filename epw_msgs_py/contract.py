@@ -28,8 +28,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from trajectory_msgs.msg import JointTrajectory
 
-from . import msgdefs
-from .errors import ContractError
+from epw_msgs_py import msgdefs
+from epw_msgs_py.errors import ContractError
 
 # --- joint names and frames -------------------------------------------------------------
 RIGHT_WHEEL = "right_wheel"

@@ -16,7 +16,7 @@ import sys
 from functools import cache
 from pathlib import Path
 
-from .errors import DefinitionError
+from epw_msgs_py.errors import DefinitionError
 
 _DELIMITER = "=" * 80 + "\n"
 _NAME = r"[a-zA-Z][a-zA-Z0-9_]*"

@@ -6,7 +6,7 @@ message in rclpy, these codecs about 1 µs.  They also make payloads reproducibl
 rclpy's serializer leaves CDR padding bytes uninitialized (they change from process to
 process), these write zeros, so a lockstep run gives bit-identical bags run after run.
 
-The *content* mirrors :mod:`epw_msgs_py.step_msgs` exactly (same fields, frames, order of
+The *content* mirrors :mod:`epw_sil.step_msgs` exactly (same fields, frames, order of
 operations on the floats); ``tests/test_nodes_wire.py`` checks every encoder against it
 field by field and byte by byte outside the padding.
 
@@ -26,9 +26,9 @@ from typing import Any
 
 from rclpy.serialization import deserialize_message
 
-from . import contract as c
-from . import convert as cv
-from .errors import ContractError
+from epw_msgs_py import contract as c
+from epw_msgs_py import convert as cv
+from epw_msgs_py.errors import ContractError
 
 NS = 1_000_000_000
 ENCAPSULATION = b"\x00\x01\x00\x00"  # CDR little endian, no options
@@ -208,7 +208,7 @@ def _traj_layout(dt_ns: int) -> Layout:
     return lay
 
 
-# --- encoders (content as epw_msgs_py.step_msgs) -----------------------------------------
+# --- encoders (content as epw_sil.step_msgs) -----------------------------------------
 def clock(stamp_ns: int) -> bytes:
     """rosgraph_msgs/Clock."""
     sec, nsec = divmod(stamp_ns, NS)

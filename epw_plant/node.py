@@ -6,7 +6,7 @@ sample k (``/epw/wheel_states`` and both currents first, the controller's inputs
 ``/clock``, motor states, odometry, grade), waits for both ``cmd_voltage`` messages stamped
 t_k, applies them over one period (``Plant.step``; ``Plant.preview`` at the last sample) and
 publishes the applied voltages of sample k.  No timer, no sim-time wait: the run goes as fast
-as the loop closes, and gives the numbers of ``epw_plant.offline.run`` bit for bit.
+as the loop closes, and gives the numbers of ``epw_sil.offline.run`` bit for bit.
 
 Real time (``mode:=realtime``): the spin loop paces sample k to ``t0 + k Ts/rtf`` (monotonic
 clock).  At each deadline the commands stamped t_k are applied if both arrived; otherwise the
@@ -50,8 +50,8 @@ from epw_msgs_py import contract as c
 from epw_msgs_py import wire
 from epw_msgs_py.auth import KEY_ENV, CommandAuth
 from epw_msgs_py.errors import ContractError
-from epw_msgs_py.nodekit import ERROR, WARN, SilNode, run_node, stop_requested
-from epw_msgs_py.rosparams import (
+from epw_msgs_py.runtime.nodebase import ERROR, WARN, SilNode, run_node, stop_requested
+from epw_msgs_py.runtime.params import (
     Spec,
     StartupError,
     common_specs,
@@ -65,9 +65,9 @@ from epw_msgs_py.rosparams import (
     table1_specs,
 )
 from epw_plant.drive import BrakeParams, DriveParams, DriveState, DriveSupervisor, check_state
-from epw_plant.offline import make_parts
 from epw_plant.params import ParameterError
-from epw_plant.scenario import Scenario
+from epw_sil.offline import make_parts
+from epw_sil.scenario import Scenario
 
 MODES = ("lockstep", "realtime")
 MAX_CATCHUP = 50  # steps one timer tick may take before the schedule is re-anchored
@@ -600,7 +600,7 @@ class PlantNode(SilNode):
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m epw_plant [--ros-args ...]``; ``--help`` lists every parameter."""
-    from epw_msgs_py.rosparams import help_specs
+    from epw_msgs_py.runtime.params import help_specs
 
     return run_node("epw_plant", PlantNode, argv, specs=lambda: help_specs(param_specs),
                     about=__doc__ or "")

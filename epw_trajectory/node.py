@@ -5,7 +5,7 @@ samples up to k + ``lead`` not yet sent (on the first clock samples 0 .. lead), 
 controller holds the reference of a sample well before the plant's state of that sample
 arrives: the per-sample critical path is one plant <-> controller round trip, and the
 reference node never has to be scheduled within a sample period.  References are computed
-sample by sample in order, exactly as ``epw_plant.offline.run`` does
+sample by sample in order, exactly as ``epw_sil.offline.run`` does
 (``ReferenceGenerator.step(delta_cmd)``, wheel angles in rad); when the clock jumps ahead
 (real-time catch-up) the samples in between are computed but only those from t_k on are
 published.
@@ -35,8 +35,8 @@ from typing import Any
 from epw_msgs_py import contract as c
 from epw_msgs_py import wire
 from epw_msgs_py.errors import ContractError
-from epw_msgs_py.nodekit import SilNode, run_node, stop_requested
-from epw_msgs_py.rosparams import (
+from epw_msgs_py.runtime.nodebase import SilNode, run_node, stop_requested
+from epw_msgs_py.runtime.params import (
     Spec,
     StartupError,
     common_specs,
@@ -50,8 +50,8 @@ from epw_msgs_py.rosparams import (
     table1_specs,
     trajectory_specs,
 )
-from epw_plant.offline import make_parts, reference_angles
-from epw_plant.scenario import Scenario
+from epw_sil.offline import make_parts, reference_angles
+from epw_sil.scenario import Scenario
 from epw_trajectory.freedrive import FreeDriveGenerator, FreeDriveParams
 
 MODES = ("scenario", "cmd_vel")
@@ -267,7 +267,7 @@ class TrajectoryNode(SilNode):
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m epw_trajectory [--ros-args ...]``; ``--help`` lists every parameter."""
-    from epw_msgs_py.rosparams import help_specs
+    from epw_msgs_py.runtime.params import help_specs
 
     return run_node("epw_trajectory", TrajectoryNode, argv, specs=lambda: help_specs(param_specs),
                     about=__doc__ or "")

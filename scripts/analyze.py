@@ -28,9 +28,9 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from epw_msgs_py import analysis as an  # noqa: E402
-from epw_plant.metrics import ROWS  # noqa: E402
 from epw_plant.params import EPWParams, ParameterError  # noqa: E402
+from epw_sil import analysis as an  # noqa: E402
+from epw_sil.metrics import ROWS  # noqa: E402
 
 EXIT_OK, EXIT_USAGE, EXIT_NO_PROJECT_TOPICS = 0, 2, 3
 

@@ -17,13 +17,13 @@ from collections.abc import Sequence
 from pathlib import Path
 
 try:
-    from epw_msgs_py.bagread import open_bag
+    from epw_msgs_py.storage.reader import open_bag
 except ImportError:  # run from a checkout without the package installed
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-    from epw_msgs_py.bagread import open_bag
+    from epw_msgs_py.storage.reader import open_bag
 
-from epw_msgs_py.bagtools import format_info, recover, reindex
 from epw_msgs_py.errors import BagError
+from epw_msgs_py.storage.tools import format_info, recover, reindex
 
 
 def _info(args: argparse.Namespace) -> int:

@@ -5,7 +5,7 @@
 
 Per round, interleaved (the order alternates from round to round): (a) rosbags' AnyReader
 with the ROS2_JAZZY typestore iterating and deserializing every message of the bag; (b) the
-analysis pass of ``epw_msgs_py.analysis.analyze_bag`` (every message read, the project's
+analysis pass of ``epw_sil.analysis.analyze_bag`` (every message read, the project's
 topics decoded, exact metrics, envelopes; no figures).  Rates are the bag's total message
 count over the wall time; the medians are compared with the goal ratio 0.5.  Without
 ``--bag`` the paper scenario is simulated into a temporary bag first.  ``--figures`` also
@@ -25,9 +25,9 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from epw_msgs_py import analysis as an  # noqa: E402
 from epw_msgs_py.analysis_cdr import message_end  # noqa: E402
-from epw_msgs_py.bagread import open_bag  # noqa: E402
+from epw_msgs_py.storage.reader import open_bag  # noqa: E402
+from epw_sil import analysis as an  # noqa: E402
 
 GOAL = 0.5
 
@@ -74,7 +74,7 @@ def readable_by_rosbags(bag: Path, tmp: Path) -> Path:
     except Exception as err:  # rosbags raises its own error types
         print(f"rosbags cannot read {bag} as written ({err}); benchmarking both on a copy "
               "with payloads cut to their CDR length")
-    from epw_msgs_py.bag import Rosbag2Writer
+    from epw_msgs_py.storage.writer import Rosbag2Writer
 
     out = tmp / "trimmed"
     with open_bag(bag) as src, Rosbag2Writer(out) as dst:

@@ -21,8 +21,8 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from epw_plant.offline import run  # noqa: E402
-from epw_plant.scenario import load_scenario  # noqa: E402
+from epw_sil.offline import run  # noqa: E402
+from epw_sil.scenario import load_scenario  # noqa: E402
 
 sys.path.insert(0, str(ROOT / "scripts"))
 import simulate  # noqa: E402

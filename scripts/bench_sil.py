@@ -9,7 +9,7 @@
    rclpy: the goal's baseline), once as serialized bytes (``raw=True`` /
    ``publish(bytes)``, what the SIL nodes do).  For reference also the message-object
    ping-pong with both processes pinned to one CPU (what the SIL does for plant and
-   controller; see ``epw_msgs_py.sil.cpu_plan``).  Reported as round trips per second.
+   controller; see ``epw_msgs_py.runtime.launcher.cpu_plan``).  Reported as round trips per second.
 2. SIL: plant, trajectory, controller and recorder as separate processes on the paper
    scenario (default; 11.5 s at Ts = 1 ms), lockstep, recording every topic; the plant's own
    timing (first sample to last command) gives steps per second and the real-time factor.
@@ -35,7 +35,7 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from epw_msgs_py.sil import SilConfig, SilRun, next_domain, sil_env  # noqa: E402
+from epw_msgs_py.runtime.launcher import SilConfig, SilRun, next_domain, sil_env  # noqa: E402
 
 
 def pingpong_role(role: str, n: int, raw: bool) -> int:
@@ -48,7 +48,7 @@ def pingpong_role(role: str, n: int, raw: bool) -> int:
     from rclpy.task import Future
 
     from epw_msgs_py import contract as c
-    from epw_msgs_py.nodekit import make_executor
+    from epw_msgs_py.runtime.nodebase import make_executor
 
     if os.environ.get("EPW_BENCH_CPU"):
         os.sched_setaffinity(0, {int(os.environ["EPW_BENCH_CPU"])})
@@ -128,7 +128,7 @@ def sil(scenario: Path | None, work: Path) -> dict[str, float]:
         if any(codes.values()):
             raise SystemExit(f"bench_sil: SIL run failed {codes}; logs in {logs}")
         t = run.timing()
-    from epw_msgs_py.bagread import open_bag
+    from epw_msgs_py.storage.reader import open_bag
 
     with open_bag(work / "bag") as b:
         t["bag_messages"] = b.message_count

@@ -47,8 +47,9 @@ except ImportError:  # started with a Python outside the venv: use the project's
     raise
 
 from epw_msgs_py import contract as c  # noqa: E402
-from epw_msgs_py import drill, wire  # noqa: E402
-from epw_msgs_py.sil import SilConfig, SilRun, next_domain, ros_context, sil_env  # noqa: E402
+from epw_msgs_py import wire  # noqa: E402
+from epw_msgs_py.runtime import drill  # noqa: E402
+from epw_msgs_py.runtime.launcher import SilConfig, SilRun, next_domain, ros_context, sil_env  # noqa: E402
 
 NS = 1_000_000_000
 TS = 1_000_000  # the scenarios' 1 ms
@@ -105,7 +106,7 @@ def _tracebacks(sil: SilRun) -> list[str]:
 
 
 def _n_of(scn: Path) -> int:
-    from epw_plant.scenario import load_scenario
+    from epw_sil.scenario import load_scenario
 
     return load_scenario(scn).n_steps
 
@@ -114,8 +115,8 @@ def _bag_stamps(bag: Path, exclude: dict[str, set[bytes]] | None = None,
                 tolerant: bool = False) -> tuple[dict[str, list[int]], dict[str, list[bytes]]]:
     """Per topic the header stamps (ns) in the bag, without the outside nodes' messages
     (``exclude``: their exact bytes); also the wheel_states payloads kept."""
-    from epw_msgs_py.bagread import open_bag
-    from epw_msgs_py.record import read_stamp
+    from epw_msgs_py.runtime.recorder import read_stamp
+    from epw_msgs_py.storage.reader import open_bag
 
     exclude = exclude or {}
     stamps: dict[str, list[int]] = {}
@@ -156,8 +157,8 @@ def _wheels(payloads: list[bytes]) -> tuple[dict[int, tuple], list[str]]:
 
 def _compare_offline(scn: Path, wheels: dict[int, tuple], problems: list[str]
                      ) -> dict[str, Any]:
-    from epw_plant.offline import run
-    from epw_plant.scenario import load_scenario
+    from epw_sil.offline import run
+    from epw_sil.scenario import load_scenario
 
     recs: list[Any] = []
     run(load_scenario(scn), recs.append)
@@ -173,8 +174,8 @@ def _compare_offline(scn: Path, wheels: dict[int, tuple], problems: list[str]
 
 
 def _recorder_meta(bag: Path) -> dict[str, str]:
-    from epw_msgs_py.bagread import open_bag
-    from epw_msgs_py.record import METADATA_NAME
+    from epw_msgs_py.runtime.recorder import METADATA_NAME
+    from epw_msgs_py.storage.reader import open_bag
 
     with open_bag(bag) as b:
         for mf in b._mcaps:
@@ -186,7 +187,7 @@ def _recorder_meta(bag: Path) -> dict[str, str]:
 
 def _final_diagnostics(bag: Path) -> dict[str, dict[str, str]]:
     """The last /diagnostics status of every node in the bag (name -> key -> value)."""
-    from epw_msgs_py.bagread import open_bag
+    from epw_msgs_py.storage.reader import open_bag
 
     out: dict[str, dict[str, str]] = {}
     try:
@@ -404,9 +405,9 @@ def _stamp_fault(d: Path, quick: bool, stamp: int) -> dict[str, Any]:
     fig["sent_topics"] = sorted(payloads)
     fig["recorder_log_anomalies"] = next(
         (ln.split("anomalies: ", 1)[1] for ln in rec_log.splitlines() if "anomalies: " in ln), None)
-    from epw_msgs_py.bagread import open_bag
     from epw_msgs_py.errors import BagError
-    from epw_msgs_py.record import read_stamp
+    from epw_msgs_py.runtime.recorder import read_stamp
+    from epw_msgs_py.storage.reader import open_bag
 
     bag = d / "bag"
     try:
@@ -636,7 +637,7 @@ def f_sigterm_launcher(d: Path, quick: bool) -> dict[str, Any]:
         time.sleep(0.2)
     fig["left_after_15s"] = left()
     fig["gone_after_s"] = time.monotonic() - t_term
-    from epw_msgs_py.bagread import open_bag
+    from epw_msgs_py.storage.reader import open_bag
 
     try:
         with open_bag(bag) as b:

@@ -25,7 +25,7 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from epw_msgs_py.replay import Player, ReplayError, parse_remap  # noqa: E402
+from epw_msgs_py.runtime.replay import Player, ReplayError, parse_remap  # noqa: E402
 
 EXIT_OK, EXIT_USAGE, EXIT_NO_SUBSCRIBERS = 0, 2, 4
 

@@ -7,4 +7,4 @@
 # tests and scripts/bench_sil.py).
 set -euo pipefail
 source "$(dirname "$0")/_venv.sh"
-exec "$EPW_PY" -m epw_msgs_py.sil "$@"
+exec "$EPW_PY" -m epw_msgs_py.runtime.launcher "$@"

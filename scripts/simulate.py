@@ -21,9 +21,9 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from epw_plant.metrics import MetricsAccumulator, format_table  # noqa: E402
-from epw_plant.offline import RunResult, StepRecord, run  # noqa: E402
-from epw_plant.scenario import Scenario, ScenarioError, load_scenario  # noqa: E402
+from epw_sil.metrics import MetricsAccumulator, format_table  # noqa: E402
+from epw_sil.offline import RunResult, StepRecord, run  # noqa: E402
+from epw_sil.scenario import Scenario, ScenarioError, load_scenario  # noqa: E402
 
 
 class UsageError(ValueError):
@@ -68,7 +68,7 @@ class BagSink:
     def __init__(self, out: Path, compression: str) -> None:
         from epw_msgs_py import contract as c
         from epw_msgs_py import wire
-        from epw_msgs_py.bag import Rosbag2Writer
+        from epw_msgs_py.storage.writer import Rosbag2Writer
 
         self.wire = wire
         self.writer = Rosbag2Writer(out, compression=compression, discard_on_error=True)

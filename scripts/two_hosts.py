@@ -7,10 +7,10 @@ scenario in one namespace, side by side in one run.  Root only.
 
 Variants, run interleaved ``--repeat`` times:
 
-- ``one_ns``: :class:`epw_msgs_py.sil.SilRun` as ``scripts/run_sil.sh`` starts it (root
+- ``one_ns``: :class:`epw_msgs_py.runtime.launcher.SilRun` as ``scripts/run_sil.sh`` starts it (root
   namespace, localhost discovery; Fast DDS then carries the samples over shared memory);
 - ``veth_<discovery>``: plant and recorder in namespace a, controller and trajectory in b
-  (:class:`epw_msgs_py.two_hosts.TwoHostRun`); every sample crosses the veth as UDP.
+  (:class:`epw_msgs_py.runtime.two_hosts.TwoHostRun`); every sample crosses the veth as UDP.
 
 Prints the plant's steps/s and real-time factor per run, the veth's packet counts, and the
 medians.  The bags and logs (one folder per run) are kept under ``--out`` if given, else
@@ -31,9 +31,9 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from epw_msgs_py import netns  # noqa: E402
-from epw_msgs_py.sil import SilConfig, SilRun, next_domain, sil_env  # noqa: E402
-from epw_msgs_py.two_hosts import DISCOVERY, TwoHostRun  # noqa: E402
+from epw_msgs_py.runtime import netns  # noqa: E402
+from epw_msgs_py.runtime.launcher import SilConfig, SilRun, next_domain, sil_env  # noqa: E402
+from epw_msgs_py.runtime.two_hosts import DISCOVERY, TwoHostRun  # noqa: E402
 
 
 def one_run(variant: str, scenario: Path, work: Path, pair: netns.NetnsPair,

@@ -7,9 +7,9 @@ import functools
 import numpy as np
 import pytest
 
-from epw_msgs_py.testing import ROSBAG2_FIXTURES
-from epw_plant.offline import StepRecord, run
-from epw_plant.scenario import Scenario, load_scenario
+from epw_msgs_py.storage.testdata import ROSBAG2_FIXTURES
+from epw_sil.offline import StepRecord, run
+from epw_sil.scenario import Scenario, load_scenario
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:

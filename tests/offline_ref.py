@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from epw_msgs_py import step_msgs as sm
-from epw_plant.offline import run
+from epw_sil import step_msgs as sm
+from epw_sil.offline import run
 
 
 def flat(msg: Any, prefix: str = "", bits: bool = False) -> dict[str, object]:

@@ -13,13 +13,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from epw_msgs_py import analysis as an
 from epw_msgs_py import contract as c
-from epw_msgs_py.analysis import STEERING_STATE
-from epw_msgs_py.bag import Rosbag2Writer
-from epw_msgs_py.bagread import open_bag
-from epw_msgs_py.testing import ROSBAG2_FIXTURES as FIXTURES
-from epw_plant.metrics import MetricsAccumulator
+from epw_msgs_py.storage.reader import open_bag
+from epw_msgs_py.storage.testdata import ROSBAG2_FIXTURES as FIXTURES
+from epw_msgs_py.storage.writer import Rosbag2Writer
+from epw_sil import analysis as an
+from epw_sil.analysis import STEERING_STATE
+from epw_sil.metrics import MetricsAccumulator
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "scripts"))
@@ -112,7 +112,7 @@ def test_report_files(fsmc_run, tmp_path):
     files = an.write_report(fsmc_run, tmp_path / "rep")
     names = {f.name for f in files}
     want = {f"{stem}.png" for stem, *_ in __import__(
-        "epw_msgs_py.analysis_plots", fromlist=["FIGURES"]).FIGURES}
+        "epw_sil.analysis_plots", fromlist=["FIGURES"]).FIGURES}
     assert want | {"fig05_reference.png", "path.png", "metrics.md", "metrics.json"} <= names
     for f in files:
         assert f.stat().st_size > (20_000 if f.suffix == ".png" else 500), f

@@ -16,7 +16,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from epw_msgs_py import analysis_cdr as cdr
 from epw_msgs_py import convert as cv
-from epw_msgs_py.testing import ENCODERS, sample_values
+from epw_msgs_py.storage.testdata import ENCODERS, sample_values
 
 FRAMES = ["", "a", "ab", "abc", "abcd", "abcde", "odom", "right_motor", "x" * 13]
 
@@ -157,7 +157,7 @@ def short_run_bag(tmp_path_factory):
 
 def test_real_bag_messages(short_run_bag):
     """Every message of a simulated run decodes to what rclpy gives."""
-    from epw_msgs_py.bagread import open_bag
+    from epw_msgs_py.storage.reader import open_bag
 
     with open_bag(short_run_bag) as bag:
         decs = {n: cdr.decoder_for(t.type) for n, t in bag.topics.items()}

@@ -10,11 +10,11 @@ from pathlib import Path
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
-from epw_msgs_py import analysis as an
 from epw_msgs_py import contract as c
 from epw_msgs_py import convert
-from epw_msgs_py.bag import Rosbag2Writer
-from epw_msgs_py.testing import ENCODERS, sample_values
+from epw_msgs_py.storage.testdata import ENCODERS, sample_values
+from epw_msgs_py.storage.writer import Rosbag2Writer
+from epw_sil import analysis as an
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "scripts"))

@@ -18,11 +18,11 @@ from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
 from epw_msgs_py import contract, convert, msgdefs
-from epw_msgs_py.bag import Rosbag2Writer
-from epw_msgs_py.bagread import open_bag
 from epw_msgs_py.errors import BagError
-from epw_msgs_py.testing import ENCODERS, write_sample_bag
-from epw_msgs_py.testing import ROSBAG2_FIXTURES as FIXTURES
+from epw_msgs_py.storage.reader import open_bag
+from epw_msgs_py.storage.testdata import ENCODERS, write_sample_bag
+from epw_msgs_py.storage.testdata import ROSBAG2_FIXTURES as FIXTURES
+from epw_msgs_py.storage.writer import Rosbag2Writer
 
 _FX = pytest.mark.rosbag2_fixtures
 

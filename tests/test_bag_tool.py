@@ -17,9 +17,9 @@ from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
 from epw_msgs_py import contract
-from epw_msgs_py.bagread import open_bag
-from epw_msgs_py.testing import ROSBAG2_FIXTURES as FIXTURES
-from epw_msgs_py.testing import write_sample_bag
+from epw_msgs_py.storage.reader import open_bag
+from epw_msgs_py.storage.testdata import ROSBAG2_FIXTURES as FIXTURES
+from epw_msgs_py.storage.testdata import write_sample_bag
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = ROOT / "scripts" / "bag_tool.py"
@@ -219,8 +219,9 @@ def test_recover_after_a_real_crash(tmp_path: Path, capsys: pytest.CaptureFixtur
     bag = tmp_path / "crash"
     code = textwrap.dedent(f"""
         import os
-        from epw_msgs_py.bag import Rosbag2Writer
-        from epw_msgs_py import contract, convert
+        from epw_msgs_py.storage.writer import Rosbag2Writer
+        from epw_msgs_py import contract
+        from epw_msgs_py import convert
         w = Rosbag2Writer({str(bag)!r}, chunk_size=8192)
         w.add_contract_topics([contract.CLOCK, contract.ODOM])
         for i in range(3000):

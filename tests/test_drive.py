@@ -19,11 +19,11 @@ from epw_plant.drive import (
     check_state,
 )
 from epw_plant.model import PlantModel
-from epw_plant.offline import run
 from epw_plant.params import EPWParams, ParameterError
 from epw_plant.plant import Plant
-from epw_plant.scenario import load_scenario
 from epw_plant.signals import PiecewiseLinear
+from epw_sil.offline import run
+from epw_sil.scenario import load_scenario
 
 TS = 1e-3
 R = EPWParams().R

@@ -1,4 +1,4 @@
-"""The launcher (``epw_msgs_py.sil``): failure reporting, empty bags, signals, NaN summaries."""
+"""The launcher (``epw_msgs_py.runtime.launcher``): failure reports, empty bags, signals, NaN."""
 
 from __future__ import annotations
 
@@ -16,9 +16,7 @@ import pytest
 
 from epw_msgs_py import contract as c
 from epw_msgs_py import convert
-from epw_msgs_py.bag import Rosbag2Writer
-from epw_msgs_py.bagread import open_bag
-from epw_msgs_py.sil import (
+from epw_msgs_py.runtime.launcher import (
     ROOT,
     SilError,
     bag_samples,
@@ -30,7 +28,9 @@ from epw_msgs_py.sil import (
     signal_exit_code,
     summary,
 )
-from epw_msgs_py.testing import ENCODERS, sample_values, write_sample_bag
+from epw_msgs_py.storage.reader import open_bag
+from epw_msgs_py.storage.testdata import ENCODERS, sample_values, write_sample_bag
+from epw_msgs_py.storage.writer import Rosbag2Writer
 
 
 # --- pure parts -----------------------------------------------------------------------------
@@ -120,10 +120,12 @@ def test_summary_refuses_non_finite_values_and_names_the_topic(tmp_path):
 # --- the launcher as a process ------------------------------------------------------------
 def _launcher(tmp_path: Path, *args: str, stderr: object = subprocess.PIPE
               ) -> subprocess.Popen[str]:
-    """``python -m epw_msgs_py.sil`` on its own domain, its work folder under ``tmp_path``."""
+    """``python -m epw_msgs_py.runtime.launcher`` on its own domain, its work folder under
+    ``tmp_path``."""
     env = dict(os.environ, TMPDIR=str(tmp_path), ROS_DOMAIN_ID=str(next_domain()))
     return subprocess.Popen(
-        [sys.executable, "-m", "epw_msgs_py.sil", "--no-pin", *args], env=env, cwd=ROOT,
+        [sys.executable, "-m", "epw_msgs_py.runtime.launcher", "--no-pin", *args],
+        env=env, cwd=ROOT,
         stdout=subprocess.PIPE, stderr=stderr, text=True)  # type: ignore[call-overload]
 
 

@@ -11,9 +11,10 @@ import pytest
 import yaml
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from epw_msgs_py import _yaml, contract, convert, msgdefs
+from epw_msgs_py import contract, convert, msgdefs
 from epw_msgs_py.errors import ContractError, DefinitionError
-from epw_msgs_py.testing import ENCODERS, sample_values
+from epw_msgs_py.storage import metadata_yaml as _yaml
+from epw_msgs_py.storage.testdata import ENCODERS, sample_values
 
 SHARE = Path(sys.prefix) / "share"
 

@@ -8,9 +8,9 @@ from types import SimpleNamespace
 import pytest
 
 from epw_msgs_py import contract as c
-from epw_msgs_py.nodekit import SilNode, pin_cpus
-from epw_msgs_py.rosparams import StartupError, parse_cpus
-from epw_msgs_py.sil import SilConfig, cpu_plan, node_args
+from epw_msgs_py.runtime.launcher import SilConfig, cpu_plan, node_args
+from epw_msgs_py.runtime.nodebase import SilNode, pin_cpus
+from epw_msgs_py.runtime.params import StartupError, parse_cpus
 
 
 class FakeGraph:
@@ -110,7 +110,7 @@ def test_a_reader_matched_after_the_first_sample_still_gets_it():
     from rclpy.node import Node
 
     from epw_msgs_py import wire
-    from epw_msgs_py.sil import next_domain, ros_context
+    from epw_msgs_py.runtime.launcher import next_domain, ros_context
 
     ctx = ros_context(next_domain())
     try:

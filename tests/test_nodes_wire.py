@@ -14,11 +14,11 @@ from trajectory_msgs.msg import JointTrajectory
 
 from epw_msgs_py import contract as c
 from epw_msgs_py import convert as cv
-from epw_msgs_py import step_msgs as sm
 from epw_msgs_py import wire
 from epw_msgs_py.errors import ContractError
-from epw_plant.offline import run
-from epw_plant.scenario import load_scenario
+from epw_sil import step_msgs as sm
+from epw_sil.offline import run
+from epw_sil.scenario import load_scenario
 
 
 @pytest.fixture(scope="module")

@@ -19,9 +19,9 @@ from pathlib import Path
 import pytest
 
 from epw_msgs_py import contract as c
-from epw_msgs_py.bagread import open_bag
-from epw_msgs_py.replay import Player, ReplayError, parse_remap
-from epw_msgs_py.testing import ROSBAG2_FIXTURES
+from epw_msgs_py.runtime.replay import Player, ReplayError, parse_remap
+from epw_msgs_py.storage.reader import open_bag
+from epw_msgs_py.storage.testdata import ROSBAG2_FIXTURES
 
 ROOT = Path(__file__).resolve().parent.parent
 DOMAIN = 100 + os.getpid() % 100

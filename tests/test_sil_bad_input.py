@@ -14,9 +14,9 @@ from trajectory_msgs.msg import JointTrajectory
 
 from epw_msgs_py import contract as c
 from epw_msgs_py import wire
-from epw_msgs_py.sil import SilConfig, SilRun, next_domain, ros_context, sil_env
-from epw_plant.offline import run
-from epw_plant.scenario import load_scenario
+from epw_msgs_py.runtime.launcher import SilConfig, SilRun, next_domain, ros_context, sil_env
+from epw_sil.offline import run
+from epw_sil.scenario import load_scenario
 
 TS = 1_000_000
 PLANT_TOPICS = (c.CLOCK, c.WHEEL_STATES, c.MOTOR_STATES, c.RIGHT_MOTOR_CURRENT,

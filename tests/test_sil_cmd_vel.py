@@ -10,7 +10,7 @@ from rclpy.node import Node
 
 from epw_msgs_py import contract as c
 from epw_msgs_py import wire
-from epw_msgs_py.sil import SilConfig, SilRun, next_domain, ros_context, sil_env
+from epw_msgs_py.runtime.launcher import SilConfig, SilRun, next_domain, ros_context, sil_env
 from epw_plant.params import EPWParams
 
 

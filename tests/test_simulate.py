@@ -10,8 +10,8 @@ from pathlib import Path
 import pytest
 
 from epw_msgs_py import contract as c
-from epw_plant.offline import run
-from epw_plant.scenario import load_scenario
+from epw_sil.offline import run
+from epw_sil.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "scripts"))

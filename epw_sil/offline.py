@@ -17,7 +17,7 @@ from epw_plant.drive import DriveParams, DriveSupervisor
 from epw_plant.integrator import EnergyAudit
 from epw_plant.model import PlantModel
 from epw_plant.plant import AppliedVoltage, Plant, PlantOutput
-from epw_plant.scenario import Scenario
+from epw_sil.scenario import Scenario
 from epw_trajectory.differential import ReferenceGenerator, WheelReference
 
 Ref = tuple[tuple[float, float], tuple[float, float], tuple[float, float]]

@@ -3,7 +3,7 @@
 Names follow the scenario YAML: ``ts``, ``duration``, ``plant.inertia_scale``, ``params.R_s``
 (Table 1), ``trajectory.distance``, ``steering.rate_max``, ``controller.k_right`` ...; defaults
 are the values of the scenario file named by the ``scenario`` parameter (empty = the paper's),
-so a node started without parameters runs exactly ``epw_plant.offline.run`` of that file.
+so a node started without parameters runs exactly ``epw_sil.offline.run`` of that file.
 
 Every parameter has a descriptor: a description with its unit and a FloatingPointRange /
 IntegerRange (or the allowed words).  Ranges of Table 1 values are ``[default/1000,
@@ -38,7 +38,7 @@ from rclpy.parameter import Parameter
 
 from epw_controller.smc import KINDS, ControllerParams
 from epw_plant.params import EPWParams
-from epw_plant.scenario import Scenario, load_scenario
+from epw_sil.scenario import Scenario, load_scenario
 
 
 class StartupError(ValueError):

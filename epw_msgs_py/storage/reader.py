@@ -20,11 +20,11 @@ from typing import Any
 import yaml
 from rclpy.serialization import deserialize_message
 
-from ._mcap import McapFile
-from .bag import METADATA_FILE
-from .contract import normalize_profile
-from .convert import message_class
-from .errors import BagError, DefinitionError
+from epw_msgs_py.contract import normalize_profile
+from epw_msgs_py.convert import message_class
+from epw_msgs_py.errors import BagError, DefinitionError
+from epw_msgs_py.storage.mcap import McapFile
+from epw_msgs_py.storage.writer import METADATA_FILE
 
 __all__ = ["Bag", "TopicInfo", "open_bag", "topics_from_mcaps", "ros_distro_of"]
 

@@ -19,7 +19,7 @@ from typing import BinaryIO
 
 import zstandard
 
-from .errors import BagError
+from epw_msgs_py.errors import BagError
 
 MAGIC = b"\x89MCAP0\r\n"
 

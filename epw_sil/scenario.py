@@ -170,7 +170,7 @@ def _build(data: dict[str, Any], base_dir: Path | None = None) -> Scenario:
 
 def paper_scenario_data() -> dict[str, Any]:
     """The packaged paper scenario as a mapping."""
-    text = resources.files("epw_plant").joinpath(PAPER_SCENARIO).read_text()
+    text = resources.files("epw_sil").joinpath(PAPER_SCENARIO).read_text()
     return yaml.safe_load(text)
 
 

@@ -1,12 +1,12 @@
 """Analysis of a recorded run: metrics, energy, real-time timing and plot-ready series.
 
 :func:`analyze_bag` streams a bag (folder or lone ``.mcap``, read tolerantly through
-:mod:`epw_msgs_py.bagread`) once, in bounded memory:
+:mod:`epw_msgs_py.storage.reader`) once, in bounded memory:
 
 - the messages of one sample (one header stamp) are joined from the contract topics
   (wheel states, reference, currents, applied voltages, motor states, grade, steering state,
   odometry) and fed, in stamp order, to the offline simulation's own
-  :class:`epw_plant.metrics.MetricsAccumulator` (exact over every sample; a metric whose
+  :class:`epw_sil.metrics.MetricsAccumulator` (exact over every sample; a metric whose
   topic is missing is reported as ``None``);
 - energy integrals are exact sums over every sample interval (see :data:`ENERGY_METHOD`);
 - plotted series are kept as min/max envelopes of at most ``buckets`` time buckets (the
@@ -45,13 +45,12 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from epw_plant.metrics import ROWS, MetricsAccumulator
+from epw_msgs_py import analysis_cdr as cdr
+from epw_msgs_py import contract as c
+from epw_msgs_py.errors import BagError
+from epw_msgs_py.storage.reader import Bag, open_bag
 from epw_plant.params import EPWParams
-
-from . import analysis_cdr as cdr
-from . import contract as c
-from .bagread import Bag, open_bag
-from .errors import BagError
+from epw_sil.metrics import ROWS, MetricsAccumulator
 
 __all__ = [
     "AnalysisError", "RunAnalysis", "Envelope", "analyze_bag", "write_report",
@@ -138,7 +137,8 @@ LEVEL_NAMES = {0: "OK", 1: "WARN", 2: "ERROR", 3: "STALE"}
 TRACKED_KEYS = ("drive_state", "brake")
 """Diagnostic values kept over time (for the drive-state figure)."""
 RECORDER_METADATA = "epw_recorder"
-"""Name of the MCAP metadata record with a recorder's counters (see epw_msgs_py.record)."""
+"""Name of the MCAP metadata record with a recorder's counters (see
+epw_msgs_py.runtime.recorder)."""
 
 REALTIME_KEYS = ("late", "missed", "miss", "overrun", "deadline", "dropped", "skipped")
 """Field names (substrings) counted as real-time timing counters in a stats topic."""
@@ -904,7 +904,7 @@ def _diagnostics_usable(bag: Bag, run: RunAnalysis) -> DiagnosticsLog | None:
 
 def _read_diagnostics(data: bytes, lt: int, diag: DiagnosticsLog, errors: dict[str, int],
                       first_error: dict[str, str]) -> None:
-    from .convert import deserialize
+    from epw_msgs_py.convert import deserialize
 
     try:
         msg = deserialize(data, DIAGNOSTICS_TYPE)
@@ -1066,7 +1066,7 @@ def _read_stats(
     topic: str, data: bytes, bag: Bag, seen: dict[str, dict[str, float]],
     counts: dict[str, int], errors: dict[str, int], first_error: dict[str, str],
 ) -> None:
-    from .convert import deserialize
+    from epw_msgs_py.convert import deserialize
 
     try:
         msg = deserialize(data, bag.topics[topic].type)
@@ -1394,7 +1394,7 @@ def write_report(run: RunAnalysis, out_dir: str | os.PathLike[str], *,
     written: list[Path] = []
     figs: list[Path] = []
     if figures and (run.samples or run.diagnostics):
-        from . import analysis_plots
+        from epw_sil import analysis_plots
 
         figs = analysis_plots.run_figures([run], out) if run.samples else []
         drive = analysis_plots.diagnostics_figure(run, out)
@@ -1490,7 +1490,7 @@ def write_comparison(runs: Sequence[RunAnalysis], out_dir: str | os.PathLike[str
     written: list[Path] = []
     with_data = [r for r in runs if r.samples]
     if figures and with_data:
-        from . import analysis_plots
+        from epw_sil import analysis_plots
 
         written += analysis_plots.run_figures(with_data, out)
     md, js = out / "comparison.md", out / "comparison.json"

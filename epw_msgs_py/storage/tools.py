@@ -9,10 +9,15 @@ from pathlib import Path
 
 import yaml
 
-from ._mcap import McapFile
-from .bag import METADATA_FILE, Rosbag2Writer, bag_metadata, write_metadata_file
-from .bagread import Bag, natural_key, open_bag, ros_distro_of, topics_from_mcaps
-from .errors import BagError
+from epw_msgs_py.errors import BagError
+from epw_msgs_py.storage.mcap import McapFile
+from epw_msgs_py.storage.reader import Bag, natural_key, open_bag, ros_distro_of, topics_from_mcaps
+from epw_msgs_py.storage.writer import (
+    METADATA_FILE,
+    Rosbag2Writer,
+    bag_metadata,
+    write_metadata_file,
+)
 
 __all__ = ["format_info", "reindex", "recover", "RecoverResult"]
 

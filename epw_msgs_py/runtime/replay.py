@@ -1,6 +1,6 @@
 """Republish a bag's messages at their recorded timing (like ``ros2 bag play``).
 
-:class:`Player` reads a bag through :mod:`epw_msgs_py.bagread` (tolerantly: a truncated
+:class:`Player` reads a bag through :mod:`epw_msgs_py.storage.reader` (tolerantly: a truncated
 file plays up to its cut) and publishes each message's recorded CDR bytes unchanged
 (``Publisher.publish(bytes)`` is rclpy's raw publish) on its topic, optionally renamed
 (``remap``), at ``t_wall = t_start + (log_time - first_log_time - start_offset) / rate``.
@@ -27,10 +27,10 @@ from typing import Any
 
 from rclpy.qos import QoSProfile
 
-from . import contract as c
-from .bagread import Bag, open_bag
-from .convert import message_class
-from .errors import BagError, DefinitionError
+from epw_msgs_py import contract as c
+from epw_msgs_py.convert import message_class
+from epw_msgs_py.errors import BagError, DefinitionError
+from epw_msgs_py.storage.reader import Bag, open_bag
 
 __all__ = ["ReplayError", "Player", "PlayStats", "parse_remap", "TopicPlan"]
 

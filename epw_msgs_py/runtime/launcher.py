@@ -1,7 +1,7 @@
 """Start the SIL as separate processes (plant, trajectory, controller, recorder), wait for the
 end, stop them cleanly; used by ``scripts/run_sil.sh``, ``scripts/bench_sil.py`` and the tests.
 
-    python -m epw_msgs_py.sil [--controller {fsmc,smc}] [--inertia-scale X] [--realtime
+    python -m epw_msgs_py.runtime.launcher [--controller {fsmc,smc}] [--inertia-scale X] [--realtime
                               [--rtf X]] [--out DIR] [--scenario FILE] [--teleop] [--no-pin]
 
 Isolation: every run gets ``ROS_DOMAIN_ID`` (unless set: 10 + PID mod 200) and
@@ -19,7 +19,7 @@ set.
 End: the plant exits after its last sample once its messages are acknowledged; then the
 trajectory and controller get SIGINT, then the recorder, which finishes the bag.  The bag
 folder gets ``logs/`` (every node's stderr) and ``report/summary.txt`` (the table of
-``scripts/simulate.py``, computed from the bag by ``epw_msgs_py.analysis``).
+``scripts/simulate.py``, computed from the bag by ``epw_sil.analysis``).
 
 Failures: SIGINT, SIGTERM or SIGHUP to the launcher is forwarded to every node (plant,
 trajectory and controller first, then the recorder, which finishes the bag); it exits 128 +
@@ -51,10 +51,10 @@ from pathlib import Path
 
 from epw_msgs_py.auth import KEY_ENV, new_key
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 NODES = ("recorder", "controller", "trajectory", "plant")
 MODULES = {"plant": "epw_plant", "trajectory": "epw_trajectory",
-           "controller": "epw_controller", "recorder": "epw_msgs_py.record"}
+           "controller": "epw_controller", "recorder": "epw_msgs_py.runtime.recorder"}
 
 FASTDDS_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
@@ -140,8 +140,8 @@ def bag_samples(path: Path) -> int | None:
     if not path.exists():
         return None
     from epw_msgs_py import contract as c
-    from epw_msgs_py.bagread import open_bag
     from epw_msgs_py.errors import BagError
+    from epw_msgs_py.storage.reader import open_bag
 
     try:
         with open_bag(path, tolerant=True) as bag:
@@ -448,15 +448,15 @@ class SilRun:
 def summary(bag: Path, timing: Mapping[str, float] | None, controller: str) -> str:
     """simulate.py's summary table, from the bag; SilError if it has no complete sample or
     a metric is not finite (naming the metric, the wheel and the topics it comes from)."""
-    from epw_msgs_py.analysis import analyze_bag
-    from epw_plant.metrics import format_table
+    from epw_sil.analysis import analyze_bag
+    from epw_sil.metrics import format_table
 
     run = analyze_bag(bag)
     if not run.wheels or any(v is None for w in run.wheels.values() for v in w.values()):
         raise SilError("\n  ".join(["summary: no complete samples in the bag", *run.warnings]))
     bad = nonfinite_metrics(run.wheels)
     if bad:
-        from epw_msgs_py import analysis
+        from epw_sil import analysis
 
         key, side = bad[0].split(" ", 1)
         topics = getattr(analysis, "_NEEDS", {}).get(key, ())

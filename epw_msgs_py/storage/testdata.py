@@ -7,8 +7,8 @@ import os
 from pathlib import Path
 from typing import Any
 
-from . import contract, convert
-from .bag import Rosbag2Writer
+from epw_msgs_py import contract, convert
+from epw_msgs_py.storage.writer import Rosbag2Writer
 
 Sample = dict[str, tuple[Any, ...]]
 
@@ -17,7 +17,7 @@ def rosbag2_fixtures() -> Path:
     """The small bags rosbag2 itself wrote: ``$EPW_SHARED_DIR/fixtures/rosbag2``, by default
     ``shared/`` beside the checkout (``../shared``)."""
     shared = os.environ.get("EPW_SHARED_DIR")
-    base = Path(shared) if shared else Path(__file__).resolve().parents[2] / "shared"
+    base = Path(shared) if shared else Path(__file__).resolve().parents[3] / "shared"
     return base / "fixtures" / "rosbag2"
 
 

@@ -18,8 +18,8 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 
-from . import contract as c
-from .analysis import LEVEL_NAMES, SERIES_INDEX, TRACKED_KEYS, RunAnalysis
+from epw_msgs_py import contract as c
+from epw_sil.analysis import LEVEL_NAMES, SERIES_INDEX, TRACKED_KEYS, RunAnalysis
 
 __all__ = ["run_figures", "diagnostics_figure", "drive_node", "FIGURES"]
 

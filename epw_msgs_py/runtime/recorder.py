@@ -1,7 +1,7 @@
 """Recorder: every contract topic, ``/epw/plant/stats`` and ``/diagnostics`` into a rosbag2
 MCAP bag.
 
-    python -m epw_msgs_py.record [--ros-args -p out:=DIR -p compression:=zstd|none
+    python -m epw_msgs_py.runtime.recorder [--ros-args -p out:=DIR -p compression:=zstd|none
                                   -p topics:=/clock,/epw/wheel_states ...]
 
 Subscriptions are serialized (``raw=True``): the CDR bytes go to the bag untouched, whatever
@@ -34,10 +34,10 @@ from typing import Any
 
 from epw_msgs_py import contract as c
 from epw_msgs_py import wire
-from epw_msgs_py.bag import Rosbag2Writer
 from epw_msgs_py.errors import BagError
-from epw_msgs_py.nodekit import OK, WARN, Report, SilNode, run_node
-from epw_msgs_py.rosparams import Spec, StartupError, affinity_spec, declare, idle_spec
+from epw_msgs_py.runtime.nodebase import OK, WARN, Report, SilNode, run_node
+from epw_msgs_py.runtime.params import Spec, StartupError, affinity_spec, declare, idle_spec
+from epw_msgs_py.storage.writer import Rosbag2Writer
 
 HEADERLESS = {"std_msgs/msg/Float64"}
 METADATA_NAME = "epw_recorder"
@@ -389,9 +389,10 @@ class RecorderNode(SilNode):
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m epw_msgs_py.record [--ros-args ...]``; ``--help`` lists every parameter."""
+    """``python -m epw_msgs_py.runtime.recorder [--ros-args ...]``; ``--help`` lists every
+    parameter."""
     return run_node("epw_recorder", RecorderNode, argv, specs=own_specs, about=__doc__ or "",
-                    scenario=False, command="epw_msgs_py.record")
+                    scenario=False, command="epw_msgs_py.runtime.recorder")
 
 
 if __name__ == "__main__":

@@ -27,8 +27,8 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 from rclpy.time import Time
 
-from . import contract as c
-from .rosparams import (
+from epw_msgs_py import contract as c
+from epw_msgs_py.runtime.params import (
     ROS_OWN_PARAMETERS,
     Spec,
     StartupError,

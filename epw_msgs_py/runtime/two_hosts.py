@@ -1,11 +1,12 @@
 """The SIL on two "hosts": plant and recorder in one network namespace, controller and
-trajectory in another, joined by a veth pair (:mod:`epw_msgs_py.netns`); root only.
+trajectory in another, joined by a veth pair (:mod:`epw_msgs_py.runtime.netns`); root only.
 
     with netns.veth_pair() as pair, TwoHostRun(cfg, pair, log_dir, env) as run:
         codes = run.wait()
 
-Each node's command line is :func:`epw_msgs_py.sil.node_args` behind ``ip netns exec NS``;
-its environment is the run's (:func:`epw_msgs_py.sil.sil_env`: domain, Fast DDS profile,
+Each node's command line is :func:`epw_msgs_py.runtime.launcher.node_args`
+behind ``ip netns exec NS``; its environment is the run's
+(:func:`epw_msgs_py.runtime.launcher.sil_env`: domain, Fast DDS profile,
 publication mode, and whatever else the launcher puts there, e.g. ``EPW_COMMAND_KEY``),
 with discovery opened to the veth (:func:`host_env`):
 
@@ -18,8 +19,8 @@ with discovery opened to the veth (:func:`host_env`):
   discovery (239.255.0.1, port 7400 + 250 domain).  Fast DDS 2.14 sends it out of every
   interface, so no multicast route is needed in the namespaces.
 
-Waiting and stopping are :class:`epw_msgs_py.sil.SilRun`'s: the plant exits after its last
-sample; then trajectory and controller get SIGINT, then the recorder, which finishes the bag.
+Waiting and stopping are :class:`epw_msgs_py.runtime.launcher.SilRun`'s: the plant exits after its
+last sample; then trajectory and controller get SIGINT, then the recorder, which finishes the bag.
 """
 
 from __future__ import annotations
@@ -28,8 +29,8 @@ import sys
 from collections.abc import Mapping
 from pathlib import Path
 
-from . import netns
-from .sil import SilConfig, SilRun, key_scoped
+from epw_msgs_py.runtime import netns
+from epw_msgs_py.runtime.launcher import SilConfig, SilRun, key_scoped
 
 PLACEMENT = {"plant": "a", "recorder": "a", "controller": "b", "trajectory": "b"}
 """Node -> side of the pair: the plant (and the recorder beside it) on host a."""
@@ -55,8 +56,9 @@ def host_env(env: Mapping[str, str], pair: netns.NetnsPair, side: str,
 
 
 class TwoHostRun(SilRun):
-    """A :class:`~epw_msgs_py.sil.SilRun` split over ``pair``: each node behind ``ip netns
-    exec`` of its side, with its side's environment; waiting and stopping are SilRun's."""
+    """A :class:`~epw_msgs_py.runtime.launcher.SilRun` split over ``pair``: each node
+    behind ``ip netns exec`` of its side, with its side's environment; waiting and stopping are
+    SilRun's."""
 
     def __init__(self, cfg: SilConfig, pair: netns.NetnsPair, log_dir: Path,
                  env: Mapping[str, str], discovery: str = "static_peers",

@@ -13,10 +13,9 @@ import math
 from typing import Any
 
 from epw_controller.smc import Command, Measurement
+from epw_msgs_py import contract as c
+from epw_msgs_py import convert as cv
 from epw_plant.plant import AppliedVoltage, PlantOutput
-
-from . import contract as c
-from . import convert as cv
 
 Ref = tuple[tuple[float, float], tuple[float, float], tuple[float, float]]
 Messages = list[tuple[str, Any]]

@@ -26,12 +26,13 @@ from typing import Any
 
 from rclpy.qos import QoSProfile
 
-from . import _yaml, msgdefs
-from ._cdr import fixed_length
-from ._mcap import McapWriter
-from .contract import TOPICS, offered_qos_profiles
-from .convert import message_class, serialize
-from .errors import BagError, ContractError, DefinitionError
+from epw_msgs_py import msgdefs
+from epw_msgs_py._cdr import fixed_length
+from epw_msgs_py.contract import TOPICS, offered_qos_profiles
+from epw_msgs_py.convert import message_class, serialize
+from epw_msgs_py.errors import BagError, ContractError, DefinitionError
+from epw_msgs_py.storage import metadata_yaml as _yaml
+from epw_msgs_py.storage.mcap import McapWriter
 
 __all__ = ["Rosbag2Writer", "bag_metadata", "metadata_yaml", "METADATA_FILE", "ROS_DISTRO"]
 

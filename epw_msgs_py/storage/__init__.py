@@ -1,0 +1,1 @@
+"""epw_msgs_py/storage."""
