@@ -29,17 +29,18 @@ the same order, so the chattering comparison is like for like.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
 from epw_controller.fuzzy import FuzzyMap, FuzzyParams
+from epw_msgs_py.errors import EpwError
+from epw_msgs_py.validate import choice, non_negative, positive
 from epw_plant.params import EPWParams
 
 KINDS = ("fsmc", "smc")
 
 
-class ControllerError(ValueError):
+class ControllerError(EpwError):
     """A bad controller parameter."""
 
 
@@ -56,15 +57,12 @@ class ControllerParams:
     accel_filter_tau: float = 0.0  # s, low-pass on the differentiated speed error (0: none)
 
     def __post_init__(self) -> None:
-        if self.kind not in KINDS:
-            raise ControllerError(f"controller kind={self.kind!r}: must be one of {KINDS}")
-        for name in ("k_right", "k_left", "smc_gain", "fuzzy_sigma_max", "fuzzy_u_max"):
-            val = getattr(self, name)
-            if not (isinstance(val, (int, float)) and math.isfinite(val) and val > 0):
-                raise ControllerError(f"controller {name}={val!r}: must be a finite number > 0")
-        tau = self.accel_filter_tau
-        if not (isinstance(tau, (int, float)) and math.isfinite(tau) and tau >= 0):
-            raise ControllerError(f"controller accel_filter_tau={tau!r} s: must be >= 0")
+        choice("controller kind", self.kind, KINDS, error=ControllerError)
+        for name, unit in (("k_right", "1/s"), ("k_left", "1/s"), ("smc_gain", "V"),
+                           ("fuzzy_sigma_max", "m/s^2"), ("fuzzy_u_max", "V")):
+            positive(f"controller {name}", getattr(self, name), unit=unit, error=ControllerError)
+        non_negative("controller accel_filter_tau", self.accel_filter_tau, unit="s",
+                     error=ControllerError)
 
 
 class Measurement(NamedTuple):
@@ -93,8 +91,7 @@ class SlidingModeController:
     """
 
     def __init__(self, model: EPWParams, params: ControllerParams, ts: float) -> None:
-        if not (isinstance(ts, (int, float)) and math.isfinite(ts) and ts > 0):
-            raise ControllerError(f"controller ts={ts!r} s: must be a finite number > 0")
+        positive("controller ts", ts, unit="s", error=ControllerError)
         self.model = model
         self.ts = float(ts)
         self.retune(params)

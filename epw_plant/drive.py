@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 from enum import Enum
 from typing import NamedTuple
 
+from epw_msgs_py.validate import number, positive
 from epw_plant.params import EPWParams, ParameterError
 
 _TABLE1 = EPWParams()  # the brake is rated from Table 1 (its one source)
@@ -43,11 +44,6 @@ class DriveState(str, Enum):
     RUNNING = "running"
     SAFE_STOP = "safe_stop"
     HELD = "held"
-
-
-def _positive(name: str, v: object) -> None:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
-        raise ParameterError(f"{name}={v!r}: must be a finite number > 0")
 
 
 @dataclass(frozen=True)
@@ -70,10 +66,9 @@ class BrakeParams:
 
     def __post_init__(self) -> None:
         for name in ("torque", "engage_speed", "engage_after", "stiffness", "damping"):
-            _positive(f"brake.{name}", getattr(self, name))
-        v = self.delay
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 <= v < 10:
-            raise ParameterError(f"brake.delay={v!r} s: must be a number in [0, 10)")
+            positive(f"brake.{name}", getattr(self, name), error=ParameterError)
+        number("brake.delay", self.delay, lo=0.0, hi=10.0, hi_open=True, unit="s",
+               error=ParameterError)
 
 
 @dataclass(frozen=True)
@@ -89,12 +84,11 @@ class DriveParams:
 
     def __post_init__(self) -> None:
         for name in ("command_timeout", "v_fault", "speed_max", "current_max"):
-            _positive(name, getattr(self, name))
+            positive(name, getattr(self, name), error=ParameterError)
         if self.v_limit is not None:
-            _positive("v_limit", self.v_limit)
-        if self.v_limit is not None and self.v_fault < self.v_limit:
-            raise ParameterError(f"v_fault={self.v_fault!r} V: must be >= v_limit "
-                                 f"({self.v_limit!r} V)")
+            positive("v_limit", self.v_limit, unit="V", error=ParameterError)
+            number("v_fault", self.v_fault, lo=self.v_limit, unit="V (v_limit)",
+                   error=ParameterError)
 
 
 class Actuation(NamedTuple):

@@ -17,6 +17,8 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
+from epw_msgs_py.errors import EpwError
+from epw_msgs_py.validate import integer, positive
 from epw_plant.model import (
     N_POSE,
     N_STATE,
@@ -34,7 +36,7 @@ DEFAULT_SUBSTEPS = 4
 """RK4 sub-steps per sample period when neither caller nor scenario says otherwise."""
 
 
-class IntegratorError(ValueError):
+class IntegratorError(EpwError):
     """A bad time step, sub-step count or voltage limit."""
 
 
@@ -90,12 +92,10 @@ class PlantStepper:
         v_bus_limit: float | None = None,
         x0: Sequence[float] | None = None,
     ) -> None:
-        if not (isinstance(ts, (int, float)) and math.isfinite(ts) and ts > 0):
-            raise IntegratorError(f"time step ts={ts!r} s: must be a finite number > 0")
-        if not (isinstance(substeps, int) and substeps >= 1):
-            raise IntegratorError(f"substeps={substeps!r}: must be an integer >= 1")
-        if v_bus_limit is not None and not (math.isfinite(v_bus_limit) and v_bus_limit > 0):
-            raise IntegratorError(f"v_bus_limit={v_bus_limit!r} V: must be > 0 or None (off)")
+        positive("time step ts", ts, unit="s", error=IntegratorError)
+        integer("substeps", substeps, lo=1, error=IntegratorError)
+        if v_bus_limit is not None:
+            positive("v_bus_limit", v_bus_limit, unit="V, or None (off)", error=IntegratorError)
         self.model = model
         self.ts = float(ts)
         self.substeps = substeps

@@ -19,6 +19,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 
+from epw_msgs_py.validate import positive
 from epw_plant.params import EPWParams, ParameterError
 from epw_plant.signals import PiecewiseLinear
 
@@ -37,9 +38,7 @@ class PlantModel:
     grade: Callable[[float], float] = field(default_factory=PiecewiseLinear)
 
     def __post_init__(self) -> None:
-        s = self.inertia_scale
-        if not (isinstance(s, (int, float)) and math.isfinite(s) and s > 0):
-            raise ParameterError(f"inertia_scale={s!r}: must be a finite number > 0")
+        positive("inertia_scale", self.inertia_scale, error=ParameterError)
 
     @cached_property
     def consts(self) -> tuple[float, ...]:

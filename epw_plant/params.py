@@ -16,8 +16,11 @@ from typing import Any
 
 import yaml
 
+from epw_msgs_py.errors import EpwError
+from epw_msgs_py.validate import integer, number
 
-class ParameterError(ValueError):
+
+class ParameterError(EpwError):
     """A parameter value that violates its rule; the message names field, value and rule."""
 
 
@@ -54,26 +57,13 @@ class EPWParams:
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
-            value = getattr(self, f.name)
-            rule = f.metadata["rule"]
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ParameterError(
-                    f"parameter {f.name}={value!r}: must be a number ({f.metadata['unit']})"
-                )
-            if not math.isfinite(value):
-                raise ParameterError(f"parameter {f.name}={value!r}: must be finite")
-            if rule == "> 0" and not value > 0:
-                raise ParameterError(
-                    f"parameter {f.name}={value!r} {f.metadata['unit']}: must be > 0"
-                    f" ({f.metadata['meaning']})"
-                )
-            if rule == ">= 0" and not value >= 0:
-                raise ParameterError(
-                    f"parameter {f.name}={value!r} {f.metadata['unit']}: must be >= 0"
-                    f" ({f.metadata['meaning']})"
-                )
-            if rule == "integer >= 1" and (int(value) != value or value < 1):
-                raise ParameterError(f"parameter {f.name}={value!r}: must be an integer >= 1")
+            where, value, rule = f"parameter {f.name}", getattr(self, f.name), f.metadata["rule"]
+            if rule == "integer >= 1":
+                integer(where, value, lo=1, error=ParameterError)
+            else:  # "> 0" or ">= 0"
+                unit = "" if f.metadata["unit"] == "1" else f.metadata["unit"]
+                number(where, value, lo=0.0, lo_open=rule == "> 0", unit=unit,
+                       error=ParameterError)
 
     # --- derived coefficients of eq. (10); cached because the dataclass is frozen ----------
     @cached_property

@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import bisect
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from epw_msgs_py.errors import EpwError
+from epw_msgs_py.validate import is_number
 
-class ProfileError(ValueError):
+
+class ProfileError(EpwError):
     """A malformed profile (times not increasing, non-finite values)."""
 
 
@@ -26,8 +28,8 @@ class PiecewiseLinear:
         if len(self.times) != len(self.values):
             raise ProfileError("profile: times and values differ in length")
         for t, y in zip(self.times, self.values):
-            if not (math.isfinite(t) and math.isfinite(y)):
-                raise ProfileError(f"profile point ({t}, {y}): must be finite")
+            if not (is_number(t) and is_number(y)):
+                raise ProfileError(f"profile point ({t!r}, {y!r}): must be finite numbers")
         for t0, t1 in zip(self.times, self.times[1:]):
             if not t1 > t0:
                 raise ProfileError(f"profile times must increase strictly: {t0} then {t1}")
@@ -36,10 +38,13 @@ class PiecewiseLinear:
     def from_points(cls, points: Sequence[Sequence[float]], scale: float = 1.0) -> PiecewiseLinear:
         """From ``[[t, y], ...]``, values multiplied by ``scale`` (unit conversion)."""
         try:
-            pts = [(float(t), float(y) * scale) for t, y in points]
+            pts = [(t, y) for t, y in points]
         except (TypeError, ValueError) as exc:
             raise ProfileError(f"profile points must be [[t, value], ...], got {points!r}") from exc
-        return cls(tuple(p[0] for p in pts), tuple(p[1] for p in pts))
+        for t, y in pts:  # before float() would turn a bool or a string into a number
+            if not (is_number(t) and is_number(y)):
+                raise ProfileError(f"profile point [{t!r}, {y!r}]: must be finite numbers")
+        return cls(tuple(float(t) for t, _ in pts), tuple(float(y) * scale for _, y in pts))
 
     def __call__(self, t: float) -> float:
         ts = self.times

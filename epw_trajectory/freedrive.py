@@ -39,10 +39,12 @@ from dataclasses import dataclass, fields
 import numpy as np
 from scipy.linalg import expm
 
+from epw_msgs_py.errors import EpwError
+from epw_msgs_py.validate import in_range, is_number, is_real, number, positive
 from epw_trajectory.differential import WheelReference
 
 
-class FreeDriveError(ValueError):
+class FreeDriveError(EpwError):
     """A bad free-drive parameter, setting or command (names field, value and rule)."""
 
 
@@ -79,15 +81,8 @@ class FreeDriveParams:
 
     def __post_init__(self) -> None:
         for f in fields(self):
-            val = getattr(self, f.name)
-            if isinstance(val, bool) or not isinstance(val, (int, float)):
-                raise FreeDriveError(
-                    f"free-drive {f.name}={val!r}: must be a number ({_UNITS[f.name]})"
-                )
-            if not (math.isfinite(val) and val > 0):
-                raise FreeDriveError(
-                    f"free-drive {f.name}={val!r} {_UNITS[f.name]}: must be finite and > 0"
-                )
+            positive(f"free-drive {f.name}", getattr(self, f.name), unit=_UNITS[f.name],
+                     error=FreeDriveError)
 
 
 def _gains(omega_n: float, ts: float) -> tuple[float, float]:
@@ -124,11 +119,11 @@ def _transition(omega_n: float, ts: float) -> tuple[tuple[float, ...], tuple[flo
 
 
 def _finite(name: str, value: float, unit: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
+    if is_number(value):
+        return float(value)
+    if not is_real(value):
         raise FreeDriveError(f"free-drive command {name}={value!r}: must be a number ({unit})")
-    if not math.isfinite(value):
-        raise FreeDriveError(f"free-drive command {name}={value!r} {unit}: must be finite")
-    return float(value)
+    raise FreeDriveError(f"free-drive command {name}={value!r} {unit}: must be finite")
 
 
 class FreeDriveGenerator:
@@ -149,12 +144,9 @@ class FreeDriveGenerator:
     ) -> None:
         self.p = params
         for name, val, unit in (("track_width", track_width, "m"), ("ts", ts, "s")):
-            if isinstance(val, bool) or not isinstance(val, (int, float)) or not (
-                math.isfinite(val) and val > 0
-            ):
+            if not in_range(val, 0.0, lo_open=True):
                 raise FreeDriveError(f"free-drive {name}={val!r} {unit}: must be finite and > 0")
-        if not (isinstance(t0, (int, float)) and math.isfinite(t0)):
-            raise FreeDriveError(f"free-drive t0={t0!r} s: must be finite")
+        number("free-drive t0", t0, unit="s", error=FreeDriveError)
         self.ts = float(ts)
         self.t0 = float(t0)
         self.half_track = 0.5 * float(track_width)

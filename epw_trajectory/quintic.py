@@ -10,14 +10,16 @@ For the paper's 17.8 m, 11.5 s and 2.3 m/s: t_a = 3.761 s, peak acceleration 0.9
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
 
+from epw_msgs_py.errors import EpwError
+from epw_msgs_py.validate import in_range, positive
 
-class TrajectoryError(ValueError):
+
+class TrajectoryError(EpwError):
     """An infeasible or malformed trajectory specification."""
 
 
@@ -70,10 +72,10 @@ class CentreProfile:
 
     def __post_init__(self) -> None:
         D, T, v = self.distance, self.duration, self.cruise_speed
-        for name, val in (("distance", D), ("duration", T), ("cruise_speed", v)):
-            if not (isinstance(val, (int, float)) and math.isfinite(val) and val > 0):
-                raise TrajectoryError(f"trajectory {name}={val!r}: must be a finite number > 0")
-        if not D / T < v < 2 * D / T:
+        for name, val, unit in (("distance", D, "m"), ("duration", T, "s"),
+                                ("cruise_speed", v, "m/s")):
+            positive(f"trajectory {name}", val, unit=unit, error=TrajectoryError)
+        if not in_range(v, D / T, 2 * D / T, lo_open=True, hi_open=True):
             raise TrajectoryError(
                 f"trajectory cruise_speed={v!r} m/s: must lie in ({D / T:.4g}, {2 * D / T:.4g})"
                 f" m/s to cover distance={D} m in duration={T} s with a cruise phase"

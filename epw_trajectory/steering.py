@@ -14,8 +14,11 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import expm
 
+from epw_msgs_py.errors import EpwError
+from epw_msgs_py.validate import in_range, is_number, positive
 
-class SteeringError(ValueError):
+
+class SteeringError(EpwError):
     """A bad steering-shaper parameter or command."""
 
 
@@ -28,11 +31,9 @@ class SteeringParams:
     omega_n: float = 20.0  # rad/s
 
     def __post_init__(self) -> None:
-        for name in ("rate_max", "delta_max", "omega_n"):
-            val = getattr(self, name)
-            if not (isinstance(val, (int, float)) and math.isfinite(val) and val > 0):
-                raise SteeringError(f"steering {name}={val!r}: must be a finite number > 0")
-        if self.delta_max >= math.pi / 2:
+        for name, unit in (("rate_max", "rad/s"), ("delta_max", "rad"), ("omega_n", "rad/s")):
+            positive(f"steering {name}", getattr(self, name), unit=unit, error=SteeringError)
+        if not in_range(self.delta_max, hi=math.pi / 2, hi_open=True):
             raise SteeringError(f"steering delta_max={self.delta_max!r} rad: must be < π/2")
 
 
@@ -63,7 +64,7 @@ class SteeringShaper:
 
     def command(self, delta_cmd: float) -> float:
         """Rate-limit a new command; it is held over the coming sample period."""
-        if not math.isfinite(delta_cmd):
+        if not is_number(delta_cmd):
             raise SteeringError(f"steering command {delta_cmd!r}: must be finite")
         dmax = self.p.delta_max
         target = min(max(delta_cmd, -dmax), dmax)
