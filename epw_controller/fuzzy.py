@@ -51,12 +51,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from numbers import Integral, Real
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-
-from epw_msgs_py.errors import EpwError
-from epw_msgs_py.validate import in_range, is_integer
 
 __all__ = ["FuzzyMap", "FuzzyParamError", "FuzzyParams"]
 
@@ -69,7 +67,7 @@ _HALF_WIDTH = 0.5
 _FIXED_BREAKS = np.array([-1.0, -0.75, -0.5, -0.25, 0.0, 0.25, 0.5, 0.75, 1.0])
 
 
-class FuzzyParamError(EpwError):
+class FuzzyParamError(ValueError):
     """Invalid ``FuzzyParams`` field; the message names the field, the value and the rule."""
 
 
@@ -78,9 +76,13 @@ def _bad(field: str, value: object, rule: str) -> FuzzyParamError:
 
 
 def _positive_float(field: str, value: object) -> float:
-    if not in_range(value, 0.0, lo_open=True):
-        raise _bad(field, value, "must be a finite real number > 0")
-    return float(value)
+    rule = "must be a finite real number > 0"
+    if isinstance(value, bool) or not isinstance(value, Real):
+        raise _bad(field, value, rule)
+    v = float(value)
+    if not (math.isfinite(v) and v > 0.0):
+        raise _bad(field, value, rule)
+    return v
 
 
 @dataclass(frozen=True)
@@ -106,12 +108,12 @@ class FuzzyParams:
         object.__setattr__(self, "sigma_max", _positive_float("sigma_max", self.sigma_max))
         object.__setattr__(self, "u_max", _positive_float("u_max", self.u_max))
         n = self.n_table
-        if not (is_integer(n) and n >= 5 and (n - 1) % 4 == 0):
+        if isinstance(n, bool) or not isinstance(n, Integral) or n < 5 or (n - 1) % 4:
             raise _bad("n_table", n, "must be an int >= 5 with (n_table - 1) % 4 == 0")
         object.__setattr__(self, "n_table", int(n))
         m = self.n_out
         if m is not None:
-            if not (is_integer(m) and m >= 3):
+            if isinstance(m, bool) or not isinstance(m, Integral) or m < 3:
                 raise _bad("n_out", m, "must be None (exact centroid) or an int >= 3")
             object.__setattr__(self, "n_out", int(m))
 
