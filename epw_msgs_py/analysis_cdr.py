@@ -19,6 +19,8 @@ import math
 import struct
 from collections.abc import Callable
 
+from epw_msgs_py.errors import EpwError
+
 __all__ = [
     "CdrError", "stamp_ns", "clock_ns", "float64", "vector3_stamped", "joint_state",
     "joint_trajectory", "odometry", "message_end", "DECODERS", "JointStateDecoder",
@@ -28,7 +30,7 @@ __all__ = [
 NS_PER_S = 1_000_000_000
 
 
-class CdrError(ValueError):
+class CdrError(EpwError):
     """A buffer that is not plain CDR of the expected layout (too short or wrong kind)."""
 
 

@@ -30,6 +30,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from epw_msgs_py import msgdefs
 from epw_msgs_py.errors import ContractError
+from epw_msgs_py.validate import is_integer
 
 # --- joint names and frames -------------------------------------------------------------
 RIGHT_WHEEL = "right_wheel"
@@ -320,7 +321,7 @@ def normalize_profile(q: Mapping[str, Any]) -> dict[str, Any]:
     out = dict(q)
     for key, names in _OLD_ENUMS.items():
         v = out.get(key)
-        if isinstance(v, int) and not isinstance(v, bool):
+        if is_integer(v):
             out[key] = names[v] if 0 <= v < len(names) else "unknown"
     return out
 

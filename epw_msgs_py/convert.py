@@ -18,7 +18,6 @@ from collections.abc import Sequence
 from functools import cache
 from typing import Any
 
-import numpy as np
 from builtin_interfaces.msg import Duration, Time
 from geometry_msgs.msg import (
     Point,
@@ -42,6 +41,7 @@ from epw_msgs_py._cdr import exact_length
 from epw_msgs_py.contract import BASE_FRAME, MOTOR_JOINTS, ODOM_FRAME, WHEEL_JOINTS
 from epw_msgs_py.errors import ContractError, DefinitionError
 from epw_msgs_py.msgdefs import split_type_name
+from epw_msgs_py.validate import is_integer, is_number, is_real
 
 __all__ = [
     "clock", "joint_state", "wheel_states", "motor_states", "vector3_stamped",
@@ -130,13 +130,10 @@ class _B:
 # --- validation -------------------------------------------------------------------------
 
 
-_INT_TYPES = (int, np.integer)
-
-
 def _stamp(stamp_ns: int, field: str = "stamp_ns") -> tuple[int, int]:
     if type(stamp_ns) is int and 0 <= stamp_ns <= MAX_STAMP_NS:
         return divmod(stamp_ns, NS_PER_S)
-    if isinstance(stamp_ns, bool) or not isinstance(stamp_ns, _INT_TYPES):
+    if not is_integer(stamp_ns):
         raise ContractError(field, stamp_ns, "must be an integer number of nanoseconds")
     ns = int(stamp_ns)
     if not 0 <= ns <= MAX_STAMP_NS:
@@ -147,13 +144,11 @@ def _stamp(stamp_ns: int, field: str = "stamp_ns") -> tuple[int, int]:
 def _float(value: float, field: str) -> float:
     if type(value) is float and value - value == 0.0:
         return value
-    try:
-        f = float(value)
-    except (TypeError, ValueError) as err:
-        raise ContractError(field, value, "must be a real number") from err
-    if f - f != 0.0:
-        raise ContractError(field, value, "must be finite (no NaN or inf)")
-    return f
+    if is_number(value):
+        return float(value)
+    if not is_real(value):
+        raise ContractError(field, value, "must be a real number")
+    raise ContractError(field, value, "must be finite (no NaN or inf)")
 
 
 def _pair_in(values: Pair, field: str) -> list[float]:
@@ -173,10 +168,9 @@ def _floats(values: Sequence[float], n: int, field: str) -> list[float]:
         raise ContractError(field, values, f"must be a sequence of {n} floats") from err
     if k != n:
         raise ContractError(field, values, f"must have exactly {n} values, has {k}")
-    try:
-        out = [float(v) for v in values]
-    except (TypeError, ValueError) as err:
-        raise ContractError(field, values, "must contain real numbers") from err
+    if not all(map(is_real, values)):
+        raise ContractError(field, values, "must contain real numbers")
+    out = [float(v) for v in values]
     s = sum(out)
     if s - s != 0.0:  # some value is NaN or inf (or the sum overflowed)
         for i, v in enumerate(out):

@@ -47,7 +47,7 @@ import numpy as np
 
 from epw_msgs_py import analysis_cdr as cdr
 from epw_msgs_py import contract as c
-from epw_msgs_py.errors import BagError
+from epw_msgs_py.errors import BagError, EpwError
 from epw_msgs_py.storage.reader import Bag, open_bag
 from epw_plant.params import EPWParams
 from epw_sil.metrics import ROWS, MetricsAccumulator
@@ -66,7 +66,7 @@ ENERGY_METHOD = (
 )
 
 
-class AnalysisError(ValueError):
+class AnalysisError(EpwError):
     """A bag or output location that cannot be analysed or written at all."""
 
 

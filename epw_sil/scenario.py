@@ -17,6 +17,7 @@ from typing import Any
 import yaml
 
 from epw_controller.smc import ControllerParams
+from epw_msgs_py.errors import EpwError
 from epw_plant.drive import DEFAULT_V_LIMIT
 from epw_plant.integrator import DEFAULT_SUBSTEPS
 from epw_plant.params import EPWParams
@@ -27,7 +28,7 @@ from epw_trajectory.steering import SteeringParams
 PAPER_SCENARIO = "paper_scenario.yaml"
 
 
-class ScenarioError(ValueError):
+class ScenarioError(EpwError):
     """A scenario file that cannot be used as written."""
 
 

@@ -28,6 +28,8 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from epw_msgs_py.errors import EpwError  # noqa: E402
+from epw_msgs_py.validate import integer, positive  # noqa: E402
 from epw_plant.params import EPWParams, ParameterError  # noqa: E402
 from epw_sil import analysis as an  # noqa: E402
 from epw_sil.metrics import ROWS  # noqa: E402
@@ -35,7 +37,7 @@ from epw_sil.metrics import ROWS  # noqa: E402
 EXIT_OK, EXIT_USAGE, EXIT_NO_PROJECT_TOPICS = 0, 2, 3
 
 
-class UsageError(ValueError):
+class UsageError(EpwError):
     """A command-line value that cannot be used."""
 
 
@@ -108,11 +110,10 @@ def main(argv: list[str] | None = None) -> int:
         labels = _labels(args)
         if len(args.bags) > 1 and args.out is None:
             raise UsageError("several bags are compared into one folder: give --out DIR")
-        if args.buckets < 16:
-            raise UsageError(f"--buckets {args.buckets}: must be at least 16")
+        integer("--buckets", args.buckets, lo=16, error=UsageError)
         params = EPWParams.from_yaml(args.params) if args.params else EPWParams()
-        if args.wheel_radius is not None and not args.wheel_radius > 0:
-            raise UsageError(f"--wheel-radius {args.wheel_radius}: must be > 0 m")
+        if args.wheel_radius is not None:
+            positive("--wheel-radius", args.wheel_radius, unit="m", error=UsageError)
     except (UsageError, ParameterError) as exc:
         print(f"analyze.py: error: {exc}", file=sys.stderr)
         return EXIT_USAGE

@@ -26,6 +26,7 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from epw_msgs_py.runtime.replay import Player, ReplayError, parse_remap  # noqa: E402
+from epw_msgs_py.validate import non_negative  # noqa: E402
 
 EXIT_OK, EXIT_USAGE, EXIT_NO_SUBSCRIBERS = 0, 2, 4
 
@@ -55,8 +56,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     try:
-        if args.delay < 0 or args.wait_subscribers < 0:
-            raise ReplayError("--delay and --wait-subscribers must be >= 0 s")
+        non_negative("--delay", args.delay, unit="s", error=ReplayError)
+        non_negative("--wait-subscribers", args.wait_subscribers, unit="s", error=ReplayError)
         player = Player(
             args.bag, rate=args.rate, topics=args.topics, remap=parse_remap(args.remap),
             loop=args.loop, start_offset=args.start_offset, clock_hz=args.clock,

@@ -30,6 +30,9 @@ from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any, TextIO
 
+from epw_msgs_py.errors import EpwError
+from epw_msgs_py.validate import is_number
+
 DEFAULT_TOPIC = "/epw/steering_angle"
 DEFAULT_STEP_DEG = 0.5
 DEFAULT_MAX_DEG = math.degrees(0.6)  # = SteeringParams.delta_max; the shaper clamps there too
@@ -115,10 +118,10 @@ class TeleopState:
     def __post_init__(self) -> None:
         for name in ("step", "max_angle"):
             val = getattr(self, name)
-            if not (math.isfinite(val) and val > 0):
-                raise ValueError(f"teleop {name}={val!r} rad: must be finite and > 0")
+            if not (is_number(val) and val > 0):
+                raise EpwError(f"teleop {name}={val!r} rad: must be finite and > 0")
         if self.max_angle >= math.pi / 2:
-            raise ValueError(f"teleop max_angle={self.max_angle!r} rad: must be < pi/2")
+            raise EpwError(f"teleop max_angle={self.max_angle!r} rad: must be < pi/2")
 
     @property
     def n_max(self) -> int:
@@ -190,7 +193,7 @@ def _parse(argv: Sequence[str]) -> argparse.Namespace:
     ap.add_argument("--max-deg", type=float, default=DEFAULT_MAX_DEG, help="|delta| limit, deg")
     ap.add_argument("--rate", type=float, default=10.0, help="re-publish rate, Hz (wall clock)")
     args = ap.parse_args(list(argv))
-    if not (math.isfinite(args.rate) and args.rate > 0):
+    if not (is_number(args.rate) and args.rate > 0):
         ap.error(f"--rate={args.rate!r}: must be finite and > 0")
     try:
         args.state = TeleopState(math.radians(args.step_deg), math.radians(args.max_deg))

@@ -20,6 +20,8 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from epw_msgs_py.errors import EpwError
+
 R_WHEEL = 0.17
 """Wheel radius (m): centre position = mean of the wheel angles x R."""
 
@@ -112,14 +114,14 @@ BY_NAME = {f.name: f for f in CATALOGUE}
 
 
 def select(only: Sequence[str] | None, quick: bool) -> list[Fault]:
-    """The faults to run: ``only`` (in catalogue order; ValueError naming an unknown one and
+    """The faults to run: ``only`` (in catalogue order; EpwError naming an unknown one and
     the closest name), else the quick subset or all."""
     if only:
         bad = [n for n in only if n not in BY_NAME]
         if bad:
             close = difflib.get_close_matches(bad[0], list(BY_NAME), n=1)
             hint = f"; did you mean {close[0]}?" if close else ""
-            raise ValueError(f"unknown fault {bad[0]!r}{hint} (known: {', '.join(BY_NAME)})")
+            raise EpwError(f"unknown fault {bad[0]!r}{hint} (known: {', '.join(BY_NAME)})")
         return [f for f in CATALOGUE if f.name in set(only)]
     return [f for f in CATALOGUE if f.quick or not quick]
 

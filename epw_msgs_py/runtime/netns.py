@@ -27,6 +27,9 @@ from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 
+from epw_msgs_py.errors import EpwError
+from epw_msgs_py.validate import choice, integer
+
 IP = "ip"
 _count = itertools.count(1)
 
@@ -50,9 +53,7 @@ class NetnsPair:
     def exec_prefix(self, ns: str) -> list[str]:
         """Command prefix running a program in namespace ``ns`` (``a`` or ``b`` of this pair,
         by name): ``ip netns exec NS``, which then execs the program (same PID)."""
-        if ns not in (self.a, self.b):
-            raise ValueError(f"{ns!r} is not one of {self.a!r}, {self.b!r}")
-        return exec_prefix(ns)
+        return exec_prefix(choice("namespace", ns, (self.a, self.b)))
 
 
 def exec_prefix(ns: str) -> list[str]:
@@ -71,14 +72,13 @@ def names(tag: str | None = None) -> tuple[str, str, str, str]:
     tag = tag or f"{os.getpid() % 100000}x{next(_count)}"
     base = f"epw{tag}"
     if len(base) + 1 > 15:
-        raise ValueError(f"tag {tag!r} too long for an interface name")
+        raise EpwError(f"tag {tag!r} too long for an interface name")
     return base + "a", base + "b", base + "a", base + "b"
 
 
 def subnet_addresses(subnet: int) -> tuple[str, str]:
     """The two ends' addresses in 10.203.``subnet``.0/24 (subnet 0..255)."""
-    if not 0 <= subnet <= 255:
-        raise ValueError(f"subnet {subnet}: outside 0..255")
+    integer("subnet", subnet, lo=0, hi=255)
     return f"10.203.{subnet}.1", f"10.203.{subnet}.2"
 
 

@@ -37,11 +37,12 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from epw_controller.smc import KINDS, ControllerParams
+from epw_msgs_py.errors import EpwError
 from epw_plant.params import EPWParams
 from epw_sil.scenario import Scenario, load_scenario
 
 
-class StartupError(ValueError):
+class StartupError(EpwError):
     """A parameter (or the scenario) a node cannot start with; the message names it."""
 
 

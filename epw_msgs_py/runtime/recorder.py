@@ -38,6 +38,7 @@ from epw_msgs_py.errors import BagError
 from epw_msgs_py.runtime.nodebase import OK, WARN, Report, SilNode, run_node
 from epw_msgs_py.runtime.params import Spec, StartupError, affinity_spec, declare, idle_spec
 from epw_msgs_py.storage.writer import Rosbag2Writer
+from epw_msgs_py.validate import integer
 
 HEADERLESS = {"std_msgs/msg/Float64"}
 METADATA_NAME = "epw_recorder"
@@ -78,9 +79,7 @@ class ReceiveClock:
     earlier than the clock or too far ahead leaves it alone (the caller counts the kind)."""
 
     def __init__(self, max_jump_ns: int) -> None:
-        if max_jump_ns <= 0:
-            raise ValueError(f"max_jump_ns={max_jump_ns}: must be > 0")
-        self.max_jump_ns = max_jump_ns
+        self.max_jump_ns = integer("max_jump_ns", max_jump_ns, lo=1)
         self.now_ns = 0
         self.valid = False
 
@@ -125,9 +124,7 @@ class StampAudit:
     """Counts stamp anomalies and callback errors per topic; decides what a stamp is."""
 
     def __init__(self, tolerance_ns: int) -> None:
-        if tolerance_ns <= 0:
-            raise ValueError(f"tolerance_ns={tolerance_ns}: must be > 0")
-        self.tolerance_ns = tolerance_ns
+        self.tolerance_ns = integer("tolerance_ns", tolerance_ns, lo=1)
         self.anomalies: dict[str, dict[str, int]] = {}
         self.errors: dict[str, int] = {}
         self.first_error: dict[str, str] = {}

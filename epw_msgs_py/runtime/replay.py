@@ -16,7 +16,6 @@ runs elsewhere.  Isolate test runs with ``ROS_DOMAIN_ID`` and
 
 from __future__ import annotations
 
-import math
 import os
 import threading
 import time
@@ -29,15 +28,16 @@ from rclpy.qos import QoSProfile
 
 from epw_msgs_py import contract as c
 from epw_msgs_py.convert import message_class
-from epw_msgs_py.errors import BagError, DefinitionError
+from epw_msgs_py.errors import BagError, DefinitionError, EpwError
 from epw_msgs_py.storage.reader import Bag, open_bag
+from epw_msgs_py.validate import non_negative, positive
 
 __all__ = ["ReplayError", "Player", "PlayStats", "parse_remap", "TopicPlan"]
 
 NS_PER_S = 1_000_000_000
 
 
-class ReplayError(ValueError):
+class ReplayError(EpwError):
     """Replay options that cannot be used with this bag (names what to change)."""
 
 
@@ -125,16 +125,13 @@ class Player:
         start_offset: float = 0.0,
         clock_hz: float | None = None,
     ) -> None:
-        if not (isinstance(rate, (int, float)) and math.isfinite(rate) and rate > 0):
-            raise ReplayError(f"rate={rate!r}: must be a finite number > 0")
-        if not (math.isfinite(start_offset) and start_offset >= 0):
-            raise ReplayError(f"start_offset={start_offset!r} s: must be >= 0")
-        if clock_hz is not None and not (math.isfinite(clock_hz) and clock_hz > 0):
-            raise ReplayError(f"clock_hz={clock_hz!r}: must be > 0 (or None for no /clock)")
+        self.rate = positive("rate", rate, error=ReplayError)
+        self.start_offset = non_negative("start_offset", start_offset, unit="s",
+                                         error=ReplayError)
+        if clock_hz is not None:
+            positive("clock_hz", clock_hz, unit="Hz, or None for no /clock", error=ReplayError)
         self.path = Path(path)
-        self.rate = float(rate)
         self.loop = loop
-        self.start_offset = float(start_offset)
         self.clock_hz = clock_hz
         try:
             self.bag: Bag = open_bag(self.path, tolerant=True)

@@ -31,6 +31,7 @@ from pathlib import Path
 
 from epw_msgs_py.runtime import netns
 from epw_msgs_py.runtime.launcher import SilConfig, SilRun, key_scoped
+from epw_msgs_py.validate import choice
 
 PLACEMENT = {"plant": "a", "recorder": "a", "controller": "b", "trajectory": "b"}
 """Node -> side of the pair: the plant (and the recorder beside it) on host a."""
@@ -41,17 +42,15 @@ def host_env(env: Mapping[str, str], pair: netns.NetnsPair, side: str,
              discovery: str = "static_peers") -> dict[str, str]:
     """``env`` for the processes on ``side`` (``"a"`` or ``"b"``) of ``pair``, with discovery
     across the veth (see the module doc)."""
-    if side not in ("a", "b"):
-        raise ValueError(f"side {side!r}: 'a' or 'b'")
+    choice("side", side, ("a", "b"))
+    choice("discovery", discovery, DISCOVERY)
     out = dict(env)
     if discovery == "static_peers":
         out["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
         out["ROS_STATIC_PEERS"] = pair.addr_b if side == "a" else pair.addr_a
-    elif discovery == "subnet":
+    else:
         out["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SUBNET"
         out.pop("ROS_STATIC_PEERS", None)
-    else:
-        raise ValueError(f"discovery {discovery!r}: one of {', '.join(DISCOVERY)}")
     return out
 
 

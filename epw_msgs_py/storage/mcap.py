@@ -20,6 +20,7 @@ from typing import BinaryIO
 import zstandard
 
 from epw_msgs_py.errors import BagError
+from epw_msgs_py.validate import integer
 
 MAGIC = b"\x89MCAP0\r\n"
 
@@ -94,8 +95,7 @@ class McapWriter:
     ) -> None:
         if compression not in ("zstd", ""):
             raise BagError(f"compression {compression!r}: must be 'zstd' or '' (none)")
-        if chunk_size < 1024:
-            raise BagError(f"chunk_size={chunk_size}: must be at least 1024 bytes")
+        integer("chunk_size", chunk_size, lo=1024, error=BagError)
         self.path = path
         self._f: BinaryIO = open(path, "xb", buffering=1 << 20)
         self._pos = 0

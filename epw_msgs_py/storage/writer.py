@@ -33,6 +33,7 @@ from epw_msgs_py.convert import message_class, serialize
 from epw_msgs_py.errors import BagError, ContractError, DefinitionError
 from epw_msgs_py.storage import metadata_yaml as _yaml
 from epw_msgs_py.storage.mcap import McapWriter
+from epw_msgs_py.validate import choice
 
 __all__ = ["Rosbag2Writer", "bag_metadata", "metadata_yaml", "METADATA_FILE", "ROS_DISTRO"]
 
@@ -163,8 +164,7 @@ class Rosbag2Writer:
         discard_on_error: bool = False,
         custom_data: Mapping[str, str] | None = None,
     ) -> None:
-        if compression not in ("zstd", "none"):
-            raise BagError(f"compression={compression!r}: must be 'zstd' or 'none'")
+        choice("compression", compression, ("zstd", "none"), error=BagError)
         if custom_data and not all(
             isinstance(k, str) and isinstance(v, str) for k, v in custom_data.items()
         ):
