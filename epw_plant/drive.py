@@ -65,8 +65,9 @@ class BrakeParams:
     damping: float = 5.0e4  # N*s/m
 
     def __post_init__(self) -> None:
-        for name in ("torque", "engage_speed", "engage_after", "stiffness", "damping"):
-            positive(f"brake.{name}", getattr(self, name), error=ParameterError)
+        for name, unit in (("torque", "N*m"), ("engage_speed", "m/s"), ("engage_after", "s"),
+                           ("stiffness", "N/m"), ("damping", "N*s/m")):
+            positive(f"brake.{name}", getattr(self, name), unit=unit, error=ParameterError)
         number("brake.delay", self.delay, lo=0.0, hi=10.0, hi_open=True, unit="s",
                error=ParameterError)
 
@@ -83,8 +84,9 @@ class DriveParams:
     brake: BrakeParams = field(default_factory=BrakeParams)
 
     def __post_init__(self) -> None:
-        for name in ("command_timeout", "v_fault", "speed_max", "current_max"):
-            positive(name, getattr(self, name), error=ParameterError)
+        for name, unit in (("command_timeout", "s"), ("v_fault", "V"), ("speed_max", "m/s"),
+                           ("current_max", "A")):
+            positive(name, getattr(self, name), unit=unit, error=ParameterError)
         if self.v_limit is not None:
             positive("v_limit", self.v_limit, unit="V", error=ParameterError)
             number("v_fault", self.v_fault, lo=self.v_limit, unit="V (v_limit)",
