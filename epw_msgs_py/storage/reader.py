@@ -23,7 +23,7 @@ from rclpy.serialization import deserialize_message
 from epw_msgs_py.contract import normalize_profile
 from epw_msgs_py.convert import message_class
 from epw_msgs_py.errors import BagError, DefinitionError
-from epw_msgs_py.storage.mcap import McapFile
+from epw_msgs_py.storage.mcap_reader import McapFile
 from epw_msgs_py.storage.writer import METADATA_FILE
 
 __all__ = ["Bag", "TopicInfo", "open_bag", "topics_from_mcaps", "ros_distro_of"]
@@ -171,6 +171,10 @@ class Bag:
             for s in mf.info.schemas.values():
                 out.setdefault(s.name, (s.encoding, s.data.decode("utf-8", "replace")))
         return out
+
+    def metadata_records(self) -> list[tuple[str, dict[str, str]]]:
+        """The MCAP metadata records ``(name, key/values)`` of every file, in file order."""
+        return [rec for mf in self._mcaps for rec in mf.info.metadata]
 
     def close(self) -> None:
         for mf in self._mcaps:

@@ -10,7 +10,7 @@ from pathlib import Path
 import yaml
 
 from epw_msgs_py.errors import BagError
-from epw_msgs_py.storage.mcap import McapFile
+from epw_msgs_py.storage.mcap_reader import McapFile
 from epw_msgs_py.storage.reader import Bag, natural_key, open_bag, ros_distro_of, topics_from_mcaps
 from epw_msgs_py.storage.writer import (
     METADATA_FILE,

@@ -32,7 +32,7 @@ from epw_msgs_py.contract import TOPICS, offered_qos_profiles
 from epw_msgs_py.convert import message_class, serialize
 from epw_msgs_py.errors import BagError, ContractError, DefinitionError
 from epw_msgs_py.storage import metadata_yaml as _yaml
-from epw_msgs_py.storage.mcap import McapWriter
+from epw_msgs_py.storage.mcap_writer import McapWriter
 
 __all__ = ["Rosbag2Writer", "bag_metadata", "metadata_yaml", "METADATA_FILE", "ROS_DISTRO"]
 

@@ -1,10 +1,8 @@
-"""Minimal MCAP (v0 format) writer and reader, written for speed and for crash recovery.
+"""MCAP (v0 format) reader, indexed when it can be and tolerant of crashes when asked.
 
-The writer produces chunked files (zstd or uncompressed) with message indexes, a summary
-section (schemas, channels, statistics, chunk and metadata indexes), summary offsets and CRCs,
-so any MCAP reader can seek.  The reader uses the summary when the file has one, otherwise it
-scans records from the start; in tolerant mode it stops quietly at the first incomplete record
-and still salvages the complete messages of a cut-off chunk.
+It uses the summary section when the file has one, otherwise it scans records from the
+start; in tolerant mode it stops quietly at the first incomplete record and still salvages
+the complete messages of a cut-off chunk.
 """
 
 from __future__ import annotations
@@ -20,284 +18,36 @@ from typing import BinaryIO
 import zstandard
 
 from epw_msgs_py.errors import BagError
+from epw_msgs_py.storage.mcap_records import (
+    CHUNK_HEAD,
+    FOOTER,
+    MAGIC,
+    MAX_U64,
+    MSG_FIELDS,
+    MSG_HEAD,
+    OP_CHANNEL,
+    OP_CHUNK,
+    OP_CHUNK_INDEX,
+    OP_DATA_END,
+    OP_FOOTER,
+    OP_HEADER,
+    OP_MESSAGE,
+    OP_MESSAGE_INDEX,
+    OP_METADATA,
+    OP_METADATA_INDEX,
+    OP_SCHEMA,
+    OP_STATISTICS,
+    OP_SUMMARY_OFFSET,
+    REC,
+    U16,
+    U32,
+    U64,
+    read_bytes,
+    read_str,
+    read_str_map,
+)
 
-MAGIC = b"\x89MCAP0\r\n"
-
-OP_HEADER = 0x01
-OP_FOOTER = 0x02
-OP_SCHEMA = 0x03
-OP_CHANNEL = 0x04
-OP_MESSAGE = 0x05
-OP_CHUNK = 0x06
-OP_MESSAGE_INDEX = 0x07
-OP_CHUNK_INDEX = 0x08
-OP_ATTACHMENT = 0x09
-OP_ATTACHMENT_INDEX = 0x0A
-OP_STATISTICS = 0x0B
-OP_METADATA = 0x0C
-OP_METADATA_INDEX = 0x0D
-OP_SUMMARY_OFFSET = 0x0E
-OP_DATA_END = 0x0F
-
-_U8 = struct.Struct("<B")
-_U16 = struct.Struct("<H")
-_U32 = struct.Struct("<I")
-_U64 = struct.Struct("<Q")
-_REC = struct.Struct("<BQ")
-_MSG_HEAD = struct.Struct("<BQHIQQ")  # record header + channel, sequence, log, publish time
-_MSG_FIELDS = struct.Struct("<HIQQ")
-_CHUNK_HEAD = struct.Struct("<QQQI")
-_FOOTER = struct.Struct("<BQQQI")  # opcode, length 20, summary_start, offset_start, crc
-_MAX_U64 = 2**64 - 1
 _LOOSE_BLOCK = 4 << 20  # bytes of un-chunked messages read at a time
-
-
-def _str(s: str) -> bytes:
-    b = s.encode("utf-8")
-    return _U32.pack(len(b)) + b
-
-
-def _bytes(b: bytes) -> bytes:
-    return _U32.pack(len(b)) + b
-
-
-def _str_map(d: dict[str, str]) -> bytes:
-    body = b"".join(_str(k) + _str(v) for k, v in d.items())
-    return _U32.pack(len(body)) + body
-
-
-def _record(op: int, body: bytes) -> bytes:
-    return _REC.pack(op, len(body)) + body
-
-
-# ---------------------------------------------------------------------------------------
-# Writer
-# ---------------------------------------------------------------------------------------
-
-
-class McapWriter:
-    """Chunked MCAP writer.  Not thread-safe; call :meth:`close` exactly once.
-
-    ``compression`` is ``"zstd"`` or ``""``; ``chunk_size`` is the uncompressed chunk size
-    (bytes) at which a chunk is compressed and written (and the file flushed).
-    """
-
-    def __init__(
-        self,
-        path: Path,
-        *,
-        profile: str = "ros2",
-        library: str = "",
-        compression: str = "zstd",
-        chunk_size: int = 768 * 1024,
-        zstd_level: int = 1,
-    ) -> None:
-        if compression not in ("zstd", ""):
-            raise BagError(f"compression {compression!r}: must be 'zstd' or '' (none)")
-        if chunk_size < 1024:
-            raise BagError(f"chunk_size={chunk_size}: must be at least 1024 bytes")
-        self.path = path
-        self._f: BinaryIO = open(path, "xb", buffering=1 << 20)
-        self._pos = 0
-        self._crc = 0
-        self._compression = compression
-        self._cctx = zstandard.ZstdCompressor(level=zstd_level) if compression else None
-        self._chunk_size = chunk_size
-        self._schemas: list[bytes] = []  # schema record bodies (summary)
-        self._channels: list[bytes] = []  # channel record bodies (summary)
-        self._chunk_indexes: list[bytes] = []
-        self._metadata_indexes: list[bytes] = []
-        self.channel_counts: dict[int, int] = {}
-        self._buf = bytearray()
-        self._index: list[list[int]] = [[]]  # per channel id: flat [log_time, offset, ...]
-        self._chunk_has_messages = False
-        self._cend = 0
-        self._unsorted = False
-        self.message_count = 0
-        self.start_time: int | None = None
-        self.end_time: int | None = None
-        self.closed = False
-        self._out(MAGIC)
-        self._out(_record(OP_HEADER, _str(profile) + _str(library)))
-
-    # -- low level
-    def _out(self, data: bytes | bytearray) -> None:
-        self._f.write(data)
-        self._pos += len(data)
-        self._crc = zlib.crc32(data, self._crc)
-
-    @property
-    def total_messages(self) -> int:
-        """Messages written, including those still in the open chunk."""
-        return self.message_count + sum(len(i) for i in self._index) // 2
-
-    def add_schema(self, name: str, encoding: str, data: bytes) -> int:
-        """Register a schema; returns its id (1, 2, ...)."""
-        sid = len(self._schemas) + 1
-        body = _U16.pack(sid) + _str(name) + _str(encoding) + _bytes(data)
-        self._schemas.append(body)
-        self._put(_record(OP_SCHEMA, body))
-        return sid
-
-    def add_channel(
-        self, topic: str, message_encoding: str, schema_id: int, metadata: dict[str, str]
-    ) -> int:
-        """Register a channel; returns its id (1, 2, ...)."""
-        cid = len(self._channels) + 1
-        body = (
-            _U16.pack(cid) + _U16.pack(schema_id) + _str(topic) + _str(message_encoding)
-            + _str_map(metadata)
-        )
-        self._channels.append(body)
-        self._index.append([])
-        self.channel_counts[cid] = 0
-        self._put(_record(OP_CHANNEL, body))
-        return cid
-
-    def _put(self, record: bytes) -> None:
-        """A non-message record: into the open chunk if it has messages, else the file."""
-        if self._chunk_has_messages:
-            self._buf += record
-        else:
-            self._out(record)
-
-    def add_metadata(self, name: str, metadata: dict[str, str]) -> None:
-        """Write a Metadata record (outside chunks) and index it in the summary."""
-        self.flush_chunk()
-        offset = self._pos
-        rec = _record(OP_METADATA, _str(name) + _str_map(metadata))
-        self._out(rec)
-        self._metadata_indexes.append(_U64.pack(offset) + _U64.pack(len(rec)) + _str(name))
-
-    def write_message(
-        self, channel_id: int, sequence: int, log_time: int, publish_time: int, data: bytes
-    ) -> None:
-        """Append one message (times in ns) to the open chunk."""
-        head = _MSG_HEAD.pack(OP_MESSAGE, 22 + len(data), channel_id, sequence, log_time,
-                              publish_time)
-        idx = self._index[channel_id]
-        buf = self._buf
-        idx.append(log_time)
-        idx.append(len(buf))
-        buf += head
-        buf += data
-        self._chunk_has_messages = True
-        if log_time >= self._cend:
-            self._cend = log_time
-        else:
-            self._unsorted = True
-        if len(buf) >= self._chunk_size:
-            self.flush_chunk()
-
-    def flush_chunk(self) -> None:
-        """Compress and write the open chunk and its message indexes; flush the file."""
-        if not self._chunk_has_messages:
-            return
-        raw = bytes(self._buf)
-        start, end, n = _MAX_U64, 0, 0
-        for cid, idx in enumerate(self._index):
-            if not idx:
-                continue
-            times = idx[0::2]
-            if self._unsorted:
-                start = min(start, min(times))
-                pairs = sorted(zip(times, idx[1::2], strict=True))
-                idx[:] = [v for pair in pairs for v in pair]
-            else:
-                start = min(start, times[0])
-            end = max(end, idx[-2])
-            k = len(times)
-            n += k
-            self.channel_counts[cid] += k
-        data = self._cctx.compress(raw) if self._cctx is not None else raw
-        chunk_start = self._pos
-        body_head = _CHUNK_HEAD.pack(start, end, len(raw), zlib.crc32(raw))
-        body_head += _str(self._compression) + _U64.pack(len(data))
-        self._out(_REC.pack(OP_CHUNK, len(body_head) + len(data)) + body_head)
-        self._out(data)
-        chunk_length = self._pos - chunk_start
-        index_offsets = bytearray()
-        index_start = self._pos
-        for cid, idx in enumerate(self._index):
-            if not idx:
-                continue
-            index_offsets += _U16.pack(cid) + _U64.pack(self._pos)
-            entries = struct.pack(f"<{len(idx)}Q", *idx)
-            self._out(_record(OP_MESSAGE_INDEX, _U16.pack(cid) + _bytes(entries)))
-            idx.clear()
-        self._chunk_indexes.append(
-            struct.pack("<QQQQ", start, end, chunk_start, chunk_length)
-            + _bytes(bytes(index_offsets))
-            + _U64.pack(self._pos - index_start)
-            + _str(self._compression)
-            + struct.pack("<QQ", len(data), len(raw))
-        )
-        self.message_count += n
-        self.start_time = start if self.start_time is None else min(self.start_time, start)
-        self.end_time = end if self.end_time is None else max(self.end_time, end)
-        self._buf = bytearray()
-        self._chunk_has_messages = False
-        self._cend = 0
-        self._unsorted = False
-        self._f.flush()
-
-    def close(self) -> None:
-        """Write the last chunk, the data end, the summary and the footer."""
-        if self.closed:
-            return
-        self.flush_chunk()
-        self._out(_record(OP_DATA_END, _U32.pack(self._crc)))
-        summary_start = self._pos
-        self._crc = 0  # from here on: summary CRC
-        groups: list[tuple[int, int, int]] = []
-
-        def group(op: int, bodies: list[bytes]) -> None:
-            if not bodies:
-                return
-            start = self._pos
-            for body in bodies:
-                self._out(_record(op, body))
-            groups.append((op, start, self._pos - start))
-
-        group(OP_SCHEMA, self._schemas)
-        group(OP_CHANNEL, self._channels)
-        counts = b"".join(_U16.pack(c) + _U64.pack(k) for c, k in self.channel_counts.items())
-        stats = (
-            _U64.pack(self.message_count)
-            + _U16.pack(len(self._schemas))
-            + _U32.pack(len(self._channels))
-            + _U32.pack(0)
-            + _U32.pack(len(self._metadata_indexes))
-            + _U32.pack(len(self._chunk_indexes))
-            + _U64.pack(self.start_time or 0)
-            + _U64.pack(self.end_time or 0)
-            + _bytes(counts)
-        )
-        group(OP_STATISTICS, [stats])
-        group(OP_CHUNK_INDEX, self._chunk_indexes)
-        group(OP_METADATA_INDEX, self._metadata_indexes)
-        offsets_start = self._pos
-        for op, start, length in groups:
-            self._out(_record(OP_SUMMARY_OFFSET, _U8.pack(op) + _U64.pack(start)
-                              + _U64.pack(length)))
-        footer_head = _REC.pack(OP_FOOTER, 20) + _U64.pack(summary_start) + _U64.pack(
-            offsets_start
-        )
-        crc = zlib.crc32(footer_head, self._crc)
-        self._f.write(footer_head + _U32.pack(crc) + MAGIC)
-        self._f.close()
-        self.closed = True
-
-    def discard(self) -> None:
-        """Close the file without finishing it (the caller deletes it)."""
-        if not self.closed:
-            self._f.close()
-            self.closed = True
-
-
-# ---------------------------------------------------------------------------------------
-# Reader
-# ---------------------------------------------------------------------------------------
 
 
 @dataclass
@@ -350,53 +100,25 @@ class FileInfo:
     blocks: list[_Block] = field(default_factory=list)
 
 
-def _read_str(buf: bytes | memoryview, pos: int) -> tuple[str, int]:
-    (n,) = _U32.unpack_from(buf, pos)
-    pos += 4
-    if pos + n > len(buf):
-        raise ValueError("string runs past its record")
-    return bytes(buf[pos:pos + n]).decode("utf-8"), pos + n
-
-
-def _read_bytes(buf: bytes | memoryview, pos: int) -> tuple[bytes, int]:
-    (n,) = _U32.unpack_from(buf, pos)
-    pos += 4
-    if pos + n > len(buf):
-        raise ValueError("byte array runs past its record")
-    return bytes(buf[pos:pos + n]), pos + n
-
-
-def _read_str_map(buf: bytes | memoryview, pos: int) -> tuple[dict[str, str], int]:
-    (n,) = _U32.unpack_from(buf, pos)
-    pos += 4
-    end = pos + n
-    out: dict[str, str] = {}
-    while pos < end:
-        k, pos = _read_str(buf, pos)
-        v, pos = _read_str(buf, pos)
-        out[k] = v
-    return out, end
-
-
 def _parse_schema(body: bytes) -> Schema:
-    (sid,) = _U16.unpack_from(body, 0)
-    name, p = _read_str(body, 2)
-    enc, p = _read_str(body, p)
-    data, _ = _read_bytes(body, p)
+    (sid,) = U16.unpack_from(body, 0)
+    name, p = read_str(body, 2)
+    enc, p = read_str(body, p)
+    data, _ = read_bytes(body, p)
     return Schema(sid, name, enc, data)
 
 
 def _parse_channel(body: bytes) -> Channel:
     cid, sid = struct.unpack_from("<HH", body, 0)
-    topic, p = _read_str(body, 4)
-    enc, p = _read_str(body, p)
-    meta, _ = _read_str_map(body, p)
+    topic, p = read_str(body, 4)
+    enc, p = read_str(body, p)
+    meta, _ = read_str_map(body, p)
     return Channel(cid, sid, topic, enc, meta)
 
 
 def _parse_metadata(body: bytes) -> tuple[str, dict[str, str]]:
-    name, p = _read_str(body, 0)
-    meta, _ = _read_str_map(body, p)
+    name, p = read_str(body, 0)
+    meta, _ = read_str_map(body, p)
     return name, meta
 
 
@@ -464,13 +186,13 @@ class McapFile:
             raise BagError(f"{self.path}: not an MCAP file (bad magic)")
         if len(head) < 17 or head[8] != OP_HEADER:
             return self._fail(info, "truncated before the header record")
-        (hlen,) = _U64.unpack_from(head, 9)
+        (hlen,) = U64.unpack_from(head, 9)
         body = f.read(hlen)
         if len(body) < hlen:
             return self._fail(info, "truncated inside the header record")
         try:
-            info.profile, p = _read_str(body, 0)
-            info.library, _ = _read_str(body, p)
+            info.profile, p = read_str(body, 0)
+            info.library, _ = read_str(body, p)
         except (ValueError, struct.error) as err:
             return self._fail(info, f"corrupt header record ({err})")
         self._data_start = 17 + hlen
@@ -507,7 +229,7 @@ class McapFile:
             return None
         self._f.seek(size - 37)
         raw = self._f.read(29)
-        op, length, summary_start, _offsets, _crc = _FOOTER.unpack(raw)
+        op, length, summary_start, _offsets, _crc = FOOTER.unpack(raw)
         if op != OP_FOOTER or length != 20:
             return None
         summary_end = size - 37
@@ -524,7 +246,7 @@ class McapFile:
         chunks: list[_Block] = []
         stats_seen = False
         while pos + 9 <= len(buf):
-            op, ln = _REC.unpack_from(buf, pos)
+            op, ln = REC.unpack_from(buf, pos)
             body = buf[pos + 9:pos + 9 + ln]
             if len(body) < ln:
                 raise ValueError("summary record runs past the footer")
@@ -537,17 +259,17 @@ class McapFile:
                 info.channels[c.id] = c
             elif op == OP_STATISTICS:
                 stats_seen = True
-                (info.message_count,) = _U64.unpack_from(body, 0)
+                (info.message_count,) = U64.unpack_from(body, 0)
                 t0, t1 = struct.unpack_from("<QQ", body, 8 + 2 + 4 * 4)
                 if info.message_count:
                     info.start_time, info.end_time = t0, t1
-                counts, _ = _read_bytes(body, 42)
+                counts, _ = read_bytes(body, 42)
                 for i in range(0, len(counts), 10):
                     cid, k = struct.unpack_from("<HQ", counts, i)
                     info.channel_counts[cid] = k
             elif op == OP_CHUNK_INDEX:
                 t0, t1, off, length = struct.unpack_from("<QQQQ", body, 0)
-                (map_len,) = _U32.unpack_from(body, 32)
+                (map_len,) = U32.unpack_from(body, 32)
                 index = {
                     cid: ioff
                     for cid, ioff in struct.iter_unpack("<HQ", body[36:36 + map_len])
@@ -577,10 +299,10 @@ class McapFile:
         blocks: list[_Block] = []
         metadata: list[tuple[str, dict[str, str]]] = []
         loose: _Block | None = None
-        total, t_min, t_max = 0, _MAX_U64, -1
+        total, t_min, t_max = 0, MAX_U64, -1
         f.seek(pos)
         while pos + 9 <= stop:
-            op, ln = _REC.unpack(f.read(9))
+            op, ln = REC.unpack(f.read(9))
             body_end = pos + 9 + ln
             if op in (OP_DATA_END, OP_FOOTER):
                 break
@@ -615,7 +337,7 @@ class McapFile:
                 elif op == OP_METADATA:
                     metadata.append(_parse_metadata(body))
                 elif op == OP_MESSAGE:
-                    cid, _seq, lt, _pt = _MSG_FIELDS.unpack_from(body, 0)
+                    cid, _seq, lt, _pt = MSG_FIELDS.unpack_from(body, 0)
                     counts[cid] = counts.get(cid, 0) + 1
                     total += 1
                     t_min, t_max = min(t_min, lt), max(t_max, lt)
@@ -652,10 +374,10 @@ class McapFile:
             self._fail(info, f"chunk at byte {pos} is cut off (file truncated)")
         try:
             records, partial = self._chunk_records(body, truncated)
-            n, t0, t1 = 0, _MAX_U64, 0
+            n, t0, t1 = 0, MAX_U64, 0
             for op, rec in _iter_records(records, partial):
                 if op == OP_MESSAGE:
-                    cid, _seq, lt, _pt = _MSG_FIELDS.unpack_from(rec, 0)
+                    cid, _seq, lt, _pt = MSG_FIELDS.unpack_from(rec, 0)
                     counts[cid] = counts.get(cid, 0) + 1
                     n += 1
                     t0, t1 = min(t0, lt), max(t1, lt)
@@ -672,9 +394,9 @@ class McapFile:
 
     def _chunk_records(self, body: bytes, truncated: bool) -> tuple[bytes, bool]:
         """Decompressed records of a chunk body; ``partial`` if some bytes are missing."""
-        t0, t1, usize, crc = _CHUNK_HEAD.unpack_from(body, 0)
-        comp, p = _read_str(body, 28)
-        (clen,) = _U64.unpack_from(body, p)
+        t0, t1, usize, crc = CHUNK_HEAD.unpack_from(body, 0)
+        comp, p = read_str(body, 28)
+        (clen,) = U64.unpack_from(body, p)
         p += 8
         data = body[p:p + clen]
         partial = truncated or len(data) < clen
@@ -698,7 +420,7 @@ class McapFile:
         ``start``/``end`` bound log time (inclusive, ns)."""
         blocks = self.info.blocks
         lo = -1 if start is None else start
-        hi = _MAX_U64 if end is None else end
+        hi = MAX_U64 if end is None else end
         heap: list[tuple[int, int, int, int, bytes]] = []
         order = 0
         for i, blk in enumerate(blocks):
@@ -736,7 +458,7 @@ class McapFile:
                 if self.tolerant:
                     return []
                 raise BagError(f"{self.path}: no chunk at byte {blk.offset}")
-            (ln,) = _U64.unpack_from(raw, 1)
+            (ln,) = U64.unpack_from(raw, 1)
             try:
                 records, partial = self._chunk_records(raw[9:], len(raw) < 9 + ln)
             except (ValueError, struct.error, zstandard.ZstdError) as err:
@@ -771,7 +493,7 @@ class McapFile:
             head = f.read(9 + 6)
             if len(head) < 15 or head[0] != OP_MESSAGE_INDEX:
                 return None
-            (nbytes,) = _U32.unpack_from(head, 11)
+            (nbytes,) = U32.unpack_from(head, 11)
             body = f.read(nbytes)
             if len(body) < nbytes or nbytes % 16:
                 return None
@@ -787,7 +509,7 @@ def _messages(
     """Message records of a chunk's bytes (at ``offsets`` if given, else all of them)."""
     out: list[tuple[int, int, int, int, bytes]] = []
     append = out.append
-    head = _MSG_HEAD.unpack_from
+    head = MSG_HEAD.unpack_from
     n = len(records)
     if offsets is not None:
         for pos in offsets:
@@ -798,7 +520,7 @@ def _messages(
             order += 1
             append((lt, order, cid, pt, records[pos + 31:end]))
         return out
-    rec = _REC.unpack_from
+    rec = REC.unpack_from
     pos = 0
     last = n - 31  # from here on a record may be shorter than a message header
     while pos < n:
@@ -836,7 +558,7 @@ def _iter_records(buf: bytes, partial: bool) -> Iterator[tuple[int, memoryview]]
     ``partial``, else it is an error."""
     view = memoryview(buf)
     pos, n = 0, len(buf)
-    unpack = _REC.unpack_from
+    unpack = REC.unpack_from
     while pos < n:
         if pos + 9 > n:
             if partial:
