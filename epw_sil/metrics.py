@@ -137,14 +137,15 @@ ROWS = (
 
 
 def format_table(
-    summary: dict[str, dict[str, float]], extra: Sequence[tuple[str, str]] = ()
+    summary: dict[str, dict[str, float | None]], extra: Sequence[tuple[str, str]] = ()
 ) -> str:
-    """A fixed-width text table of ``summary`` (+ ``extra`` (label, value) rows)."""
+    """A fixed-width text table of ``summary`` (+ ``extra`` (label, value) rows); a metric
+    that is None (its topic missing from a bag) reads ``n/a``."""
     lines = [f"{'metric':<18} {'right':>14} {'left':>14}  unit", "-" * 56]
     for label, key, scale, unit in ROWS:
-        r = summary["right"][key] * scale
-        lft = summary["left"][key] * scale
-        lines.append(f"{label:<18} {r:>14.6g} {lft:>14.6g}  {unit}")
+        r, lft = (("n/a" if v is None else f"{v * scale:.6g}")
+                  for v in (summary["right"][key], summary["left"][key]))
+        lines.append(f"{label:<18} {r:>14} {lft:>14}  {unit}")
     for label, value in extra:
         lines.append(f"{label:<18} {value:>29}")
     return "\n".join(lines)

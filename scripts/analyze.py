@@ -29,8 +29,11 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from epw_plant.params import EPWParams, ParameterError  # noqa: E402
-from epw_sil import analysis as an  # noqa: E402
-from epw_sil.metrics import ROWS  # noqa: E402
+from epw_sil.analysis.compare import write_comparison  # noqa: E402
+from epw_sil.analysis.load import analyze_bag, default_out_dir  # noqa: E402
+from epw_sil.analysis.report import format_value, summary_lines, write_report  # noqa: E402
+from epw_sil.analysis.result import AnalysisError, RunAnalysis  # noqa: E402
+from epw_sil.metrics import format_table  # noqa: E402
 
 EXIT_OK, EXIT_USAGE, EXIT_NO_PROJECT_TOPICS = 0, 2, 3
 
@@ -81,19 +84,13 @@ def _labels(args: argparse.Namespace) -> list[str]:
     return labels
 
 
-def metrics_text(run: an.RunAnalysis) -> str:
-    """The per-wheel table for the terminal."""
-    lines = [f"{'metric':<18} {'right':>14} {'left':>14}  unit", "-" * 56]
-    wheels = run.wheels or {}
-    for label, key, scale, unit in ROWS:
-        vals = []
-        for side in ("right", "left"):
-            v = wheels.get(side, {}).get(key)
-            vals.append("n/a" if v is None else f"{v * scale:.6g}")
-        lines.append(f"{label:<18} {vals[0]:>14} {vals[1]:>14}  {unit}")
+def metrics_text(run: RunAnalysis) -> str:
+    """The per-wheel table for the terminal (a run with samples)."""
+    assert run.wheels is not None  # every run with samples has them
+    lines = [format_table(run.wheels)]
     if run.energy:
         e = run.energy
-        lines.append(f"{'energy in':<18} {an._fmt(e.get('input_J')):>29}  J "
+        lines.append(f"{'energy in':<18} {format_value(e.get('input_J')):>29}  J "
                      "(ZOH voltage x trapezoid current)")
     if run.realtime:
         for topic, info in run.realtime["topics"].items():
@@ -117,11 +114,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"analyze.py: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     progress = args.progress or (not args.no_progress and sys.stderr.isatty())
-    runs: list[an.RunAnalysis] = []
+    runs: list[RunAnalysis] = []
     status = EXIT_OK
     try:
         for bag, label in zip(args.bags, labels):
-            run = an.analyze_bag(bag, params=params, wheel_radius=args.wheel_radius,
+            run = analyze_bag(bag, params=params, wheel_radius=args.wheel_radius,
                                 label=label, buckets=args.buckets, progress=progress)
             runs.append(run)
             if not run.has_project_topics:
@@ -130,25 +127,25 @@ def main(argv: list[str] | None = None) -> int:
                     len(args.bags) == 1 or args.run_figures):
                 print("drawing the figures ...", file=sys.stderr)
             if len(args.bags) == 1:
-                out = args.out or an.default_out_dir(bag)
-                an.write_report(run, out, figures=not args.no_figures)
+                out = args.out or default_out_dir(bag)
+                write_report(run, out, figures=not args.no_figures)
             else:
-                an.write_report(run, args.out / _safe(run.label),
+                write_report(run, args.out / _safe(run.label),
                                figures=args.run_figures and not args.no_figures)
             if not args.quiet:
-                print("\n".join(an.summary_lines(run)))
+                print("\n".join(summary_lines(run)))
                 if run.samples:
                     print(metrics_text(run))
                 print()
         if len(runs) > 1:
             if progress and not args.no_figures:
                 print("drawing the overlay figures ...", file=sys.stderr)
-            an.write_comparison(runs, args.out, figures=not args.no_figures)
-    except an.AnalysisError as exc:
+            write_comparison(runs, args.out, figures=not args.no_figures)
+    except AnalysisError as exc:
         print(f"analyze.py: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     if not args.quiet:
-        where = args.out if len(runs) > 1 else (args.out or an.default_out_dir(args.bags[0]))
+        where = args.out if len(runs) > 1 else (args.out or default_out_dir(args.bags[0]))
         what = "comparison.md" if len(runs) > 1 else "metrics.md"
         print(f"report: {where / what}")
     for run in runs:

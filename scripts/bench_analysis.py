@@ -5,7 +5,7 @@
 
 Per round, interleaved (the order alternates from round to round): (a) rosbags' AnyReader
 with the ROS2_JAZZY typestore iterating and deserializing every message of the bag; (b) the
-analysis pass of ``epw_sil.analysis.analyze_bag`` (every message read, the project's
+analysis pass of ``epw_sil.analysis.load.analyze_bag`` (every message read, the project's
 topics decoded, exact metrics, envelopes; no figures).  Rates are the bag's total message
 count over the wall time; the medians are compared with the goal ratio 0.5.  Without
 ``--bag`` the paper scenario is simulated into a temporary bag first.  ``--figures`` also
@@ -27,7 +27,8 @@ if str(ROOT) not in sys.path:
 
 from epw_msgs_py.analysis_cdr import message_end  # noqa: E402
 from epw_msgs_py.storage.reader import open_bag  # noqa: E402
-from epw_sil import analysis as an  # noqa: E402
+from epw_sil.analysis.load import analyze_bag  # noqa: E402
+from epw_sil.analysis.report import write_report  # noqa: E402
 
 GOAL = 0.5
 
@@ -48,7 +49,7 @@ def rosbags_read(bag: Path) -> int:
 
 
 def analysis_read(bag: Path) -> int:
-    run = an.analyze_bag(bag)
+    run = analyze_bag(bag)
     if not run.samples:
         raise SystemExit(f"bench_analysis.py: {bag}: no samples analysed ({run.missing})")
     return run.messages_read
@@ -124,9 +125,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"ratio analysis / rosbags = {ratio:.2f} ({verdict} the goal {GOAL})")
         if args.figures:
             t0 = time.perf_counter()
-            run = an.analyze_bag(bag)
+            run = analyze_bag(bag)
             t1 = time.perf_counter()
-            an.write_report(run, tmp / "report")
+            write_report(run, tmp / "report")
             t2 = time.perf_counter()
             print(f"full report: analysis {t1 - t0:.3f} s + figures and tables "
                   f"{t2 - t1:.3f} s = {t2 - t0:.3f} s")

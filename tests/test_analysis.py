@@ -17,8 +17,12 @@ from epw_msgs_py import contract as c
 from epw_msgs_py.storage.reader import open_bag
 from epw_msgs_py.storage.testdata import ROSBAG2_FIXTURES as FIXTURES
 from epw_msgs_py.storage.writer import Rosbag2Writer
-from epw_sil import analysis as an
-from epw_sil.analysis import STEERING_STATE
+from epw_sil.analysis.compare import write_comparison
+from epw_sil.analysis.load import analyze_bag
+from epw_sil.analysis.report import metrics_markdown, write_report
+from epw_sil.analysis.result import AnalysisError, RunAnalysis
+from epw_sil.analysis.series import Decimated, Envelope, Intervals
+from epw_sil.analysis.topics import SERIES_INDEX
 from epw_sil.metrics import MetricsAccumulator
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -58,8 +62,8 @@ def smc_short(tmp_path_factory) -> SimBag:
 
 
 @pytest.fixture(scope="module")
-def fsmc_run(fsmc) -> an.RunAnalysis:
-    return an.analyze_bag(fsmc.path)
+def fsmc_run(fsmc) -> RunAnalysis:
+    return analyze_bag(fsmc.path)
 
 
 def test_metrics_equal_the_offline_simulation(fsmc, fsmc_run):
@@ -102,17 +106,17 @@ def test_intervals_path_and_envelopes(fsmc_run):
     assert xy[-1, 1] == pytest.approx(17.8, abs=0.01) and xy[-1, 2] < 0  # a right turn
     env = run.envelope
     assert env is not None and env.used <= env.capacity
-    lo, hi = env.extent(an.SERIES_INDEX["vm_r"])
+    lo, hi = env.extent(SERIES_INDEX["vm_r"])
     assert hi == pytest.approx(run.wheels["right"]["peak_v_mag_V"], rel=1e-12)
-    lo, hi = env.extent(an.SERIES_INDEX["e_l"])
+    lo, hi = env.extent(SERIES_INDEX["e_l"])
     assert max(-lo, hi) == pytest.approx(run.wheels["left"]["max_pos_error_m"] * 1e3, rel=1e-9)
 
 
 def test_report_files(fsmc_run, tmp_path):
-    files = an.write_report(fsmc_run, tmp_path / "rep")
+    files = write_report(fsmc_run, tmp_path / "rep")
     names = {f.name for f in files}
     want = {f"{stem}.png" for stem, *_ in __import__(
-        "epw_sil.analysis_plots", fromlist=["FIGURES"]).FIGURES}
+        "epw_sil.analysis.plots", fromlist=["FIGURES"]).FIGURES}
     assert want | {"fig05_reference.png", "path.png", "metrics.md", "metrics.json"} <= names
     for f in files:
         assert f.stat().st_size > (20_000 if f.suffix == ".png" else 500), f
@@ -125,11 +129,11 @@ def test_report_files(fsmc_run, tmp_path):
 
 
 def test_comparison_of_two_bags(fsmc, smc_short, fsmc_run, tmp_path):
-    smc = an.analyze_bag(smc_short.path)
+    smc = analyze_bag(smc_short.path)
     for side in ("right", "left"):
         assert smc.wheels[side]["tv_v_q_per_s_Vps"] == pytest.approx(
             smc_short.metrics.summary()[side]["tv_v_q_per_s_Vps"], rel=1e-12)
-    files = an.write_comparison([fsmc_run, smc], tmp_path / "cmp", figures=False)
+    files = write_comparison([fsmc_run, smc], tmp_path / "cmp", figures=False)
     assert [f.name for f in files] == ["comparison.md", "comparison.json"]
     md = (tmp_path / "cmp" / "comparison.md").read_text()
     assert "| fsmc | smc | smc / fsmc |" in md
@@ -163,7 +167,7 @@ def test_cli_usage_errors(fsmc, tmp_path, capsys):
 @pytest.mark.parametrize("name", ["talker", "wbag"])
 def test_fixtures_from_rosbag2_say_there_are_no_project_topics(name, tmp_path, capsys):
     bag = FIXTURES / name
-    run = an.analyze_bag(bag)
+    run = analyze_bag(bag)
     assert not run.has_project_topics and run.samples == 0
     assert "std_msgs/msg/String" in {t for t, _n in run.bag_topics.values()}
     assert c.WHEEL_STATES in run.missing
@@ -180,7 +184,7 @@ def test_fixtures_from_rosbag2_say_there_are_no_project_topics(name, tmp_path, c
 def test_empty_bag_names_the_empty_topics(tmp_path, capsys):
     with Rosbag2Writer(tmp_path / "empty") as w:
         w.add_contract_topics()
-    run = an.analyze_bag(tmp_path / "empty")
+    run = analyze_bag(tmp_path / "empty")
     assert not run.has_project_topics
     assert "declared in this bag but none can be read" in run.no_topics_reason
     assert run.missing[c.WHEEL_STATES].startswith("has no messages")
@@ -194,7 +198,7 @@ def test_truncated_bag_still_reports(fsmc, tmp_path):
     data = mcap.read_bytes()
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(data[: len(data) // 2])
-    run = an.analyze_bag(cut)
+    run = analyze_bag(cut)
     assert run.problems and "truncated" in " ".join(run.problems)
     assert 1000 < run.samples < 11501
     assert run.wheels["right"]["max_pos_error_m"] > 0
@@ -241,7 +245,7 @@ def _copy(src: Path, dst: Path, *, drop: Iterable[str] = (), end_ns: int = 300_0
 
 def test_missing_topics_are_named_and_the_rest_is_reported(fsmc, tmp_path):
     bag = _copy(fsmc.path, tmp_path / "partial", drop={c.MOTOR_STATES, c.GRADE, c.ODOM})
-    run = an.analyze_bag(bag)
+    run = analyze_bag(bag)
     assert set(run.missing) == {c.MOTOR_STATES, c.GRADE, c.ODOM}
     assert "not in the bag" in run.missing[c.MOTOR_STATES]
     assert run.samples == 301  # 0 to 300 ms inclusive
@@ -249,7 +253,7 @@ def test_missing_topics_are_named_and_the_rest_is_reported(fsmc, tmp_path):
     assert w["peak_abs_cem_Nm"] is None and w["max_pos_error_m"] > 0
     assert run.energy["mechanical_J"] is None and run.energy["input_J"] > 0
     assert run.energy["gravity_work_J"] is None
-    files = {f.name for f in an.write_report(run, tmp_path / "rep")}
+    files = {f.name for f in write_report(run, tmp_path / "rep")}
     assert "fig10_cem.png" not in files and "path.png" not in files
     assert "fig14_vq.png" in files
     md = (tmp_path / "rep" / "metrics.md").read_text()
@@ -259,7 +263,7 @@ def test_missing_topics_are_named_and_the_rest_is_reported(fsmc, tmp_path):
 def test_wrong_types_and_undecodable_messages(fsmc, tmp_path):
     bag = _copy(fsmc.path, tmp_path / "odd", retype={c.WHEEL_STATES: "std_msgs/msg/String"},
                 corrupt=c.RIGHT_MOTOR_VOLTAGE)
-    run = an.analyze_bag(bag)
+    run = analyze_bag(bag)
     assert "has type std_msgs/msg/String, expected sensor_msgs/msg/JointState" in \
         run.missing[c.WHEEL_STATES]
     assert run.decode_errors == {c.RIGHT_MOTOR_VOLTAGE: 30}
@@ -272,9 +276,9 @@ def test_wrong_types_and_undecodable_messages(fsmc, tmp_path):
 def test_former_contract_and_sparse_optional_topics(fsmc, tmp_path):
     """/epw/grade as Float64 (before it was stamped), no /epw/steering_state (shading from
     /epw/steering_angle), odometry at a tenth of the rate: every sample still counts."""
-    bag = _copy(fsmc.path, tmp_path / "old", drop={STEERING_STATE}, grade_float=True,
+    bag = _copy(fsmc.path, tmp_path / "old", drop={c.STEERING_STATE}, grade_float=True,
                 every={c.ODOM: 10}, start_ns=4_000_000_000, end_ns=8_000_000_000)
-    run = an.analyze_bag(bag)
+    run = analyze_bag(bag)
     assert run.samples == 4001 and not run.incomplete_samples and not run.missing
     (a, b), = run.slope_change_intervals
     assert a == pytest.approx(4.5, abs=2e-3) and b == pytest.approx(5.5, abs=2e-3)
@@ -289,19 +293,19 @@ def test_former_contract_and_sparse_optional_topics(fsmc, tmp_path):
 def test_only_optional_topics_give_no_samples(fsmc, tmp_path):
     keep = {c.ODOM, c.GRADE, c.CLOCK}
     bag = _copy(fsmc.path, tmp_path / "odom", drop=set(c.TOPICS) - keep, end_ns=50_000_000)
-    run = an.analyze_bag(bag)
+    run = analyze_bag(bag)
     assert run.has_project_topics and run.samples == 0 and run.wheels is None
     assert any("none of the drive topics" in w for w in run.warnings)
-    assert an.write_report(run, tmp_path / "rep")[0].name == "metrics.md"
+    assert write_report(run, tmp_path / "rep")[0].name == "metrics.md"
 
 
 def test_wheel_radius_scales_positions(fsmc, fsmc_run):
     bag = fsmc.path
-    run = an.analyze_bag(bag, wheel_radius=0.34)
+    run = analyze_bag(bag, wheel_radius=0.34)
     assert run.wheels["left"]["final_pos_m"] == pytest.approx(
         2 * fsmc_run.wheels["left"]["final_pos_m"], rel=1e-12)
-    with pytest.raises(an.AnalysisError, match="wheel radius"):
-        an.analyze_bag(bag, wheel_radius=-1.0)
+    with pytest.raises(AnalysisError, match="wheel radius"):
+        analyze_bag(bag, wheel_radius=-1.0)
 
 
 def test_realtime_counters_from_a_stats_topic(fsmc, fsmc_run, tmp_path):
@@ -324,13 +328,13 @@ def test_realtime_counters_from_a_stats_topic(fsmc, fsmc_run, tmp_path):
                 st = JointState(name=["late_commands", "missed_commands", "steps"],
                                 position=[late, 1.0, lt / 1e6])
                 w.write("/epw/plant/stats", serialize(st), lt)
-    run = an.analyze_bag(dst)
+    run = analyze_bag(dst)
     info = run.realtime["topics"]["/epw/plant/stats"]
     assert info["messages"] == 5
     assert info["counters"] == {"position.late_commands": 4.0,
                                 "position.missed_commands": 1.0}
     assert run.samples == 201
-    md = an.metrics_markdown(run)
+    md = metrics_markdown(run)
     assert "position.late_commands | 4 |" in md
     assert fsmc_run.realtime is None  # no stats topic: an offline run
 
@@ -339,13 +343,13 @@ def test_progress_bar_on_request(fsmc, tmp_path):
     import io
 
     buf = io.StringIO()
-    an.analyze_bag(fsmc.path, progress=buf)
+    analyze_bag(fsmc.path, progress=buf)
     text = buf.getvalue()
     assert "100.0%" in text and "msgs" in text and text.endswith("\n")
 
 
 def test_envelope_keeps_extremes_in_bounded_memory():
-    env = an.Envelope(2, capacity=64)
+    env = Envelope(2, capacity=64)
     t = np.arange(100_000) * 1e-3
     y = np.column_stack((np.sin(t), np.where(np.arange(len(t)) == 77_777, 5.0, 0.0)))
     for k in range(0, len(t), 1000):
@@ -359,13 +363,13 @@ def test_envelope_keeps_extremes_in_bounded_memory():
 
 
 def test_decimated_and_intervals():
-    d = an.Decimated(1, capacity=100)
+    d = Decimated(1, capacity=100)
     for k in range(0, 10_000, 333):
         d.feed(np.arange(k, min(k + 333, 10_000), dtype=float)[:, None])
     arr = d.array()
     assert len(arr) <= 101 and arr[0, 0] == 0 and arr[-1, 0] == 9999
     assert np.all(np.diff(arr[:-1, 0]) == d.stride)
-    iv = an.Intervals(gap=0.0015)
+    iv = Intervals(gap=0.0015)
     t = np.arange(20) * 1e-3
     iv.feed(t[:10], np.array([0, 1, 1, 0, 1, 0, 0, 0, 1, 1], bool))
     iv.feed(t[10:], np.array([1, 0, 0, 0, 0, 0, 0, 0, 0, 1], bool))

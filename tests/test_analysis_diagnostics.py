@@ -14,7 +14,9 @@ from epw_msgs_py import contract as c
 from epw_msgs_py import convert
 from epw_msgs_py.storage.testdata import ENCODERS, sample_values
 from epw_msgs_py.storage.writer import Rosbag2Writer
-from epw_sil import analysis as an
+from epw_sil.analysis.diagnostics import DiagnosticsLog
+from epw_sil.analysis.load import analyze_bag
+from epw_sil.analysis.report import write_report
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "scripts"))
@@ -94,7 +96,7 @@ def bags(tmp_path_factory) -> dict[str, Path]:
 
 
 def test_receive_time_logging_gives_the_same_analysis(bags):
-    ideal, recv = an.analyze_bag(bags["ideal"]), an.analyze_bag(bags["recv"])
+    ideal, recv = analyze_bag(bags["ideal"]), analyze_bag(bags["recv"])
     assert ideal.samples == recv.samples == STEPS
     assert not recv.incomplete_samples and not recv.out_of_order_samples and not recv.gaps
     assert recv.wheels == ideal.wheels and recv.energy == ideal.energy
@@ -103,7 +105,7 @@ def test_receive_time_logging_gives_the_same_analysis(bags):
 
 
 def test_node_diagnostics_worst_level_transitions_and_final_values(bags):
-    run = an.analyze_bag(bags["ideal"])
+    run = analyze_bag(bags["ideal"])
     d = run.diagnostics
     assert d["messages"] == 8
     plant, ctrl = d["nodes"]["epw_plant"], d["nodes"]["epw_controller"]
@@ -121,7 +123,7 @@ def test_node_diagnostics_worst_level_transitions_and_final_values(bags):
         "brake": [[0.0, "released"], [pytest.approx(0.3), "engaged"]]}
     assert ctrl["worst_level_name"] == "OK" and len(ctrl["transitions"]) == 1
     assert ctrl["values"] == {"clamped_commands": "7"}
-    assert an.analyze_bag(bags["recv"]).diagnostics["nodes"]["epw_plant"]["values"] == \
+    assert analyze_bag(bags["recv"]).diagnostics["nodes"]["epw_plant"]["values"] == \
         plant["values"]
 
 
@@ -151,21 +153,21 @@ def test_terminal_summary_and_comparison(bags, tmp_path, capsys):
 
 
 def test_a_bag_without_diagnostics_analyses_as_before(bags, tmp_path):
-    run = an.analyze_bag(bags["plain"])
+    run = analyze_bag(bags["plain"])
     assert run.diagnostics is None and run.samples == STEPS and not run.warnings
-    files = {f.name for f in an.write_report(run, tmp_path / "rep")}
+    files = {f.name for f in write_report(run, tmp_path / "rep")}
     assert "drive_state.png" not in files and "fig06_displacement.png" in files
     md = (tmp_path / "rep" / "metrics.md").read_text()
     assert "diagnostics" not in md.lower() and "Recorder" not in md
 
 
 def test_no_drive_state_no_figure_and_undecodable_diagnostics(tmp_path):
-    run = an.analyze_bag(write_bag(tmp_path / "b", drive=False, garbage=True))
+    run = analyze_bag(write_bag(tmp_path / "b", drive=False, garbage=True))
     assert set(run.diagnostics["nodes"]) == {"epw_controller"}
     assert run.decode_errors == {c.DIAGNOSTICS: 1}
     assert any(w.startswith("/diagnostics: 1 message(s) could not be decoded")
                for w in run.warnings)
-    files = {f.name for f in an.write_report(run, tmp_path / "rep")}
+    files = {f.name for f in write_report(run, tmp_path / "rep")}
     assert "drive_state.png" not in files
 
 
@@ -177,15 +179,15 @@ def test_a_bag_with_only_diagnostics(tmp_path):
         w.write_msg(c.DIAGNOSTICS, msg, 0)
         msg.status = [_plant(250)]
         w.write_msg(c.DIAGNOSTICS, msg, 250 * MS)
-    run = an.analyze_bag(bag)
+    run = analyze_bag(bag)
     assert not run.has_project_topics
     assert run.diagnostics["nodes"]["epw_plant"]["worst_level_name"] == "WARN"
-    files = {f.name for f in an.write_report(run, tmp_path / "rep")}
+    files = {f.name for f in write_report(run, tmp_path / "rep")}
     assert "drive_state.png" in files
 
 
 def test_transitions_are_capped():
-    log = an.DiagnosticsLog(max_transitions=3)
+    log = DiagnosticsLog(max_transitions=3)
     for k in range(10):
         msg = DiagnosticArray(status=[_status("n", k % 2, f"m{k}")])
         log.feed(k * MS, msg)

@@ -448,7 +448,7 @@ class SilRun:
 def summary(bag: Path, timing: Mapping[str, float] | None, controller: str) -> str:
     """simulate.py's summary table, from the bag; SilError if it has no complete sample or
     a metric is not finite (naming the metric, the wheel and the topics it comes from)."""
-    from epw_sil.analysis import analyze_bag
+    from epw_sil.analysis.load import analyze_bag
     from epw_sil.metrics import format_table
 
     run = analyze_bag(bag)
@@ -456,7 +456,7 @@ def summary(bag: Path, timing: Mapping[str, float] | None, controller: str) -> s
         raise SilError("\n  ".join(["summary: no complete samples in the bag", *run.warnings]))
     bad = nonfinite_metrics(run.wheels)
     if bad:
-        from epw_sil import analysis
+        from epw_sil.analysis import load as analysis
 
         key, side = bad[0].split(" ", 1)
         topics = getattr(analysis, "_NEEDS", {}).get(key, ())

@@ -19,7 +19,9 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 
 from epw_msgs_py import contract as c
-from epw_sil.analysis import LEVEL_NAMES, SERIES_INDEX, TRACKED_KEYS, RunAnalysis
+from epw_sil.analysis.diagnostics import LEVEL_NAMES, TRACKED_KEYS
+from epw_sil.analysis.result import RunAnalysis
+from epw_sil.analysis.topics import SERIES_INDEX
 
 __all__ = ["run_figures", "diagnostics_figure", "drive_node", "FIGURES"]
 
