@@ -299,6 +299,17 @@ def test_only_optional_topics_give_no_samples(fsmc, tmp_path):
     assert write_report(run, tmp_path / "rep")[0].name == "metrics.md"
 
 
+def test_terminal_table_reads_na_without_the_topic(fsmc, tmp_path):
+    """analyze.py prints metrics.format_table: a metric whose topic is missing reads n/a."""
+    bag = _copy(fsmc.path, tmp_path / "partial", drop={c.MOTOR_STATES})
+    lines = analyze.metrics_text(analyze_bag(bag)).splitlines()
+    cem = next(line for line in lines if line.startswith("peak |Cem|"))
+    assert cem.split()[-3:] == ["n/a", "n/a", "N*m"]
+    iq = next(line for line in lines if line.startswith("peak |Iq|"))
+    assert float(iq.split()[-3]) > 0.5  # 0.8 A in the first 0.3 s that _copy keeps
+    assert lines[-1].startswith("energy in")
+
+
 def test_wheel_radius_scales_positions(fsmc, fsmc_run):
     bag = fsmc.path
     run = analyze_bag(bag, wheel_radius=0.34)
@@ -306,6 +317,8 @@ def test_wheel_radius_scales_positions(fsmc, fsmc_run):
         2 * fsmc_run.wheels["left"]["final_pos_m"], rel=1e-12)
     with pytest.raises(AnalysisError, match="wheel radius"):
         analyze_bag(bag, wheel_radius=-1.0)
+    with pytest.raises(AnalysisError, match="wheel radius=True"):  # a bool is not a number
+        analyze_bag(bag, wheel_radius=True)
 
 
 def test_realtime_counters_from_a_stats_topic(fsmc, fsmc_run, tmp_path):
