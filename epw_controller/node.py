@@ -32,7 +32,9 @@ from __future__ import annotations
 
 from typing import Any
 
+from epw_controller.config import ControllerConfig
 from epw_controller.inputs import CURRENT, REFERENCE, WHEEL_STATES, implausible
+from epw_controller.node_params import controller_config_from, controller_params, node_specs
 from epw_controller.smc import ControllerParams, Measurement, SlidingModeController
 from epw_msgs_py import contract as c
 from epw_msgs_py import wire
@@ -42,38 +44,22 @@ from epw_msgs_py.runtime.nodebase import SilNode, run_node, stop_requested
 from epw_msgs_py.runtime.params import (
     Spec,
     StartupError,
-    common_specs,
-    controller_params,
-    controller_specs,
     declare,
     declare_scenario,
     install_guard,
     name_list,
-    runtime_specs,
-    scenario_from,
-    table1_specs,
 )
+from epw_msgs_py.scenario_file import ScenarioFile
 from epw_plant.drive import DriveParams
-from epw_sil.offline import make_parts
-from epw_sil.scenario import Scenario
 
 _WS, _CR, _CL, _REF = range(4)
 _TOPICS = (c.WHEEL_STATES, c.RIGHT_MOTOR_CURRENT, c.LEFT_MOTOR_CURRENT, c.WHEEL_REFERENCE)
 _KINDS = (WHEEL_STATES, CURRENT, CURRENT, REFERENCE)
 
 
-def own_specs() -> list[Spec]:
-    """The controller node's own parameters."""
-    return [
-        Spec("stamp_window", 1000, "1", "how many samples ahead of the awaited one an input "
-             "may be stamped (further ahead: rejected as future)", 1, 100000),
-    ]
-
-
-def param_specs(scn: Scenario) -> list[Spec]:
-    """Every parameter of the controller node for scenario ``scn`` (besides ``scenario``)."""
-    return (common_specs(scn) + controller_specs(scn) + table1_specs(scn.params)
-            + own_specs() + runtime_specs())
+def param_specs(scenario: ScenarioFile) -> list[Spec]:
+    """Every parameter of the controller node for ``scenario`` (besides ``scenario``)."""
+    return node_specs(ControllerConfig.from_file(scenario))
 
 
 class ControllerNode(SilNode):
@@ -81,12 +67,12 @@ class ControllerNode(SilNode):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("epw_controller", **kwargs)
-        scn = declare_scenario(self)
-        specs = param_specs(scn)
+        cfg = declare_scenario(self, ControllerConfig.from_file)
+        specs = node_specs(cfg)
         values = declare(self, specs)
         self.apply_scheduling(values)
         self.commanders = name_list(values["commander"])
-        self.scn = scn = scenario_from(scn, values)
+        self.scn = scn = controller_config_from(cfg, values)
         try:
             self.auth = CommandAuth.from_env()
         except ContractError as err:
@@ -94,7 +80,7 @@ class ControllerNode(SilNode):
         self.startup_timeout = values["startup_timeout"]
         self.bounds = DriveParams()  # what the plant's own self-check calls impossible
         self.R = scn.params.R
-        self.ctl: SlidingModeController = make_parts(scn)[2]
+        self.ctl: SlidingModeController = scn.build()
         self.ts_ns = scn.ts_ns
         self.n = scn.n_steps
         self.window = values["stamp_window"] * self.ts_ns

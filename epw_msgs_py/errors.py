@@ -4,8 +4,8 @@ Every error a user can act on (a bad parameter, scenario key, message, bag or co
 an ``EpwError``: catch that one class at an edge to report any of them.  It derives from
 ``ValueError`` so that callers that catch ``ValueError`` keep working.  Each package defines its
 own subclasses next to the code that raises them (``ParameterError`` in ``epw_plant.params``,
-``ScenarioError`` in ``epw_sil.scenario`` ...); messages name the field, the value and what is
-allowed (see :mod:`epw_msgs_py.validate`).
+``ScenarioError`` in ``epw_msgs_py.scenario_file`` ...); messages name the field, the value and
+what is allowed (see :mod:`epw_msgs_py.validate`).
 """
 
 from __future__ import annotations

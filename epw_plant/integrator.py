@@ -2,10 +2,11 @@
 
 Integrator: classical 4th-order Runge-Kutta with ``substeps`` equal sub-steps per sample period
 ``ts``. It is explicit, fixed-step and deterministic (the same inputs give bit-identical
-states), which lockstep SIL and golden runs need. Accuracy: with the default 4 sub-steps at
-``ts`` = 1 ms the wheel positions of the paper scenario stay within 1e-6 m of scipy's DOP853 at
-rtol 1e-10 on the same held voltages (``tests/test_plant_accuracy.py``); the d-q coupling
-oscillates at P Ω ≈ 1800 rad/s at cruise, hence the sub-steps.
+states), which lockstep SIL and golden runs need; the caller gives the count (the scenario's
+``plant.substeps``, 2 in the paper's). Accuracy: with 4 sub-steps at ``ts`` = 1 ms the wheel
+positions of the paper scenario stay within 1e-6 m of scipy's DOP853 at rtol 1e-10 on the same
+held voltages (``tests/test_plant_accuracy.py``); the d-q coupling oscillates at P Ω ≈ 1800
+rad/s at cruise, hence the sub-steps.
 
 The energy audit integrals are quadrature states of the same RK4 (Simpson weights on the stage
 powers), so the audit closes to the integrator's accuracy.
@@ -29,9 +30,6 @@ from epw_plant.model import (
 
 BrakeForce = Callable[[float, float, float, float], tuple[float, float]]
 """(S_r, S_r', S_l, S_l') -> brake forces (N) on the wheels (see drive.ParkingBrake.force)."""
-
-DEFAULT_SUBSTEPS = 4
-"""RK4 sub-steps per sample period when neither caller nor scenario says otherwise."""
 
 
 class IntegratorError(ValueError):
@@ -86,7 +84,7 @@ class PlantStepper:
         self,
         model: PlantModel,
         ts: float,
-        substeps: int = DEFAULT_SUBSTEPS,
+        substeps: int,
         v_bus_limit: float | None = None,
         x0: Sequence[float] | None = None,
     ) -> None:

@@ -54,22 +54,16 @@ from epw_msgs_py.runtime.nodebase import ERROR, WARN, SilNode, run_node, stop_re
 from epw_msgs_py.runtime.params import (
     Spec,
     StartupError,
-    common_specs,
     declare,
     declare_scenario,
     install_guard,
     name_list,
-    plant_specs,
-    runtime_specs,
-    scenario_from,
-    table1_specs,
 )
-from epw_plant.drive import BrakeParams, DriveParams, DriveState, DriveSupervisor, check_state
-from epw_plant.params import ParameterError
-from epw_sil.offline import make_parts
-from epw_sil.scenario import Scenario
+from epw_msgs_py.scenario_file import ScenarioFile
+from epw_plant.config import PlantConfig
+from epw_plant.drive import DriveState, check_state
+from epw_plant.node_params import drive_params, node_specs, plant_config_from
 
-MODES = ("lockstep", "realtime")
 MAX_CATCHUP = 50  # steps one timer tick may take before the schedule is re-anchored
 FREE_RUN_BATCH = 20  # lockstep after a safe stop: samples per 1 ms timer tick
 EXIT_FAULT = 4
@@ -80,57 +74,9 @@ _ORDER = (1, 3, 4, 0, 2, 5, 6)
 _SIDES = ("right", "left")
 
 
-def own_specs() -> list[Spec]:
-    """The plant node's own parameters (besides the scenario's)."""
-    dp, bp = DriveParams(), BrakeParams()
-    return [
-        Spec("mode", "lockstep", "", "lockstep: wait for every command; realtime: pace to the "
-             "wall clock", choices=MODES),
-        Spec("rtf", 1.0, "1", "real-time factor of realtime mode (2 = twice as fast as real "
-             "time)", 0.01, 100.0, dynamic=True),
-        Spec("stats_period", 0.1, "s", "simulated time between /epw/plant/stats messages",
-             1e-3, 3600.0, dynamic=True),
-        Spec("ack_timeout", 10.0, "s", "at the end, how long to wait in all for subscribers "
-             "to acknowledge the last messages", 0.0, 600.0),
-        Spec("timing_file", "", "", "if set, write the run's wall time, step rate and drive "
-             "outcome there as JSON at the end"),
-        Spec("recorder_window", 300, "1", "lockstep with wait_for_subscribers > 0: stay at "
-             "most this many samples ahead of the recorder's progress (0 = off); keeps its "
-             "queues (depth 1000) from overflowing", 0, 900),
-        Spec("recorder_timeout", 5.0, "s", "wall time the plant waits for a recorder that "
-             "stopped taking messages before it goes on without it", 0.1, 3600.0),
-        Spec("command_timeout", dp.command_timeout, "s", "real time: no valid command for "
-             "this long (simulated time) -> safe stop", 0.002, 10.0),
-        Spec("peer_timeout", 5.0, "s", "lockstep: wall time without the commands of a sample "
-             "before the controller (or its input) counts as lost -> safe stop", 0.1, 3600.0),
-        Spec("drive.v_fault", dp.v_fault, "V", "a command with |v_dq| above this is a "
-             "controller fault -> safe stop (between plant.v_bus_limit and this it is "
-             "clamped and counted)", 1.0, 1e5),
-        Spec("brake.torque", bp.torque, "N*m", "parking brake holding torque per wheel, at "
-             "the wheel", 0.1, 1e4),
-        Spec("brake.engage_speed", bp.engage_speed, "m/s", "in a safe stop the brake is "
-             "commanded on once both wheels are slower than this", 1e-3, 5.0),
-        Spec("brake.engage_after", bp.engage_after, "s", "in a safe stop the brake is "
-             "commanded on after this long at the latest", 0.01, 60.0),
-        Spec("brake.delay", bp.delay, "s", "from the brake command to holding", 0.0, 1.0),
-    ]
-
-
-def param_specs(scn: Scenario) -> list[Spec]:
-    """Every parameter of the plant node for scenario ``scn`` (besides ``scenario``)."""
-    return (common_specs(scn) + plant_specs(scn) + table1_specs(scn.params) + own_specs()
-            + runtime_specs())
-
-
-def drive_params(values: dict[str, Any], v_limit: float | None) -> DriveParams:
-    """The drive's parameters from the declared values (StartupError naming the field)."""
-    try:
-        brake = BrakeParams(**{k.split(".", 1)[1]: v for k, v in values.items()
-                               if k.startswith("brake.")})
-        return DriveParams(command_timeout=values["command_timeout"], v_limit=v_limit,
-                           v_fault=values["drive.v_fault"], brake=brake)
-    except ParameterError as err:
-        raise StartupError(f"parameters drive.*/brake.*: {err}") from err
+def param_specs(scenario: ScenarioFile) -> list[Spec]:
+    """Every parameter of the plant node for ``scenario`` (besides ``scenario``)."""
+    return node_specs(PlantConfig.from_file(scenario))
 
 
 class PlantNode(SilNode):
@@ -138,12 +84,12 @@ class PlantNode(SilNode):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("epw_plant", **kwargs)
-        scn = declare_scenario(self)
-        specs = param_specs(scn)
+        cfg = declare_scenario(self, PlantConfig.from_file)
+        specs = node_specs(cfg)
         values = declare(self, specs)
         self.apply_scheduling(values)
         self.commanders = name_list(values["commander"])
-        self.scn = scn = scenario_from(scn, values)
+        self.scn = scn = plant_config_from(cfg, values)
         self.mode = values["mode"]
         self.rtf = values["rtf"]
         self.warn_period = values["warn_period"]
@@ -153,11 +99,10 @@ class PlantNode(SilNode):
         self.startup_timeout = values["startup_timeout"]
         self.peer_timeout = values["peer_timeout"]
         self.recorder_timeout = values["recorder_timeout"]
-        self.plant = make_parts(scn)[0]
+        self.dp = drive_params(values, scn.v_bus_limit)
+        self.plant, self.sup = scn.build(self.dp)
         self.ts_ns = scn.ts_ns
         self.n = scn.n_steps
-        self.dp = drive_params(values, scn.v_bus_limit)
-        self.sup = DriveSupervisor(self.dp, scn.ts, scn.params.R)
         try:
             self.auth = CommandAuth.from_env()
         except ContractError as err:

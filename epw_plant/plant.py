@@ -9,7 +9,7 @@ import math
 from collections.abc import Sequence
 from typing import NamedTuple
 
-from epw_plant.integrator import DEFAULT_SUBSTEPS, BrakeForce, EnergyAudit, PlantStepper
+from epw_plant.integrator import BrakeForce, EnergyAudit, PlantStepper
 from epw_plant.model import PlantModel, electromagnetic_torque, wheel_torques
 
 
@@ -47,7 +47,7 @@ class Plant:
         self,
         model: PlantModel,
         ts: float,
-        substeps: int = DEFAULT_SUBSTEPS,
+        substeps: int,
         v_bus_limit: float | None = None,
         x0: Sequence[float] | None = None,
     ) -> None:

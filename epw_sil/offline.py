@@ -12,15 +12,12 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import NamedTuple
 
-from epw_controller.smc import Command, Measurement, SlidingModeController
+from epw_controller.smc import Command, Measurement
 from epw_plant.drive import DriveParams, DriveSupervisor
 from epw_plant.integrator import EnergyAudit
-from epw_plant.model import PlantModel
-from epw_plant.plant import AppliedVoltage, Plant, PlantOutput
+from epw_plant.plant import AppliedVoltage, PlantOutput
 from epw_sil.scenario import Scenario
-from epw_trajectory.differential import ReferenceGenerator, WheelReference
-
-Ref = tuple[tuple[float, float], tuple[float, float], tuple[float, float]]
+from epw_trajectory.differential import Ref, reference_angles
 
 
 class StepRecord(NamedTuple):
@@ -36,16 +33,6 @@ class StepRecord(NamedTuple):
     ref1: Ref  # reference at t_k + ts
     cmd: Command
     applied: AppliedVoltage
-
-
-def reference_angles(ref: WheelReference, wheel_radius: float) -> Ref:
-    """A metric wheel reference as wheel angles (rad, rad/s, rad/s²), as on the wire."""
-    R = wheel_radius
-    return (
-        (ref.position[0] / R, ref.position[1] / R),
-        (ref.velocity[0] / R, ref.velocity[1] / R),
-        (ref.acceleration[0] / R, ref.acceleration[1] / R),
-    )
 
 
 def measurement(out: PlantOutput) -> Measurement:
@@ -64,26 +51,15 @@ class RunResult:
     drive: DriveSupervisor  # its state, fault, counters at the end
 
 
-def make_parts(scn: Scenario) -> tuple[Plant, ReferenceGenerator, SlidingModeController]:
-    """Plant, reference generator and controller of a scenario."""
-    p = scn.params
-    plant = Plant(
-        PlantModel(p, scn.inertia_scale, scn.grade), scn.ts, scn.substeps, scn.v_bus_limit
-    )
-    gen = ReferenceGenerator(scn.trajectory, scn.steering_shaper, p.L, p.l, scn.ts)
-    ctl = SlidingModeController(p, scn.controller, scn.ts)
-    return plant, gen, ctl
-
-
 def run(scn: Scenario, on_step: Callable[[StepRecord], None] | None = None,
         controller_lost_at: float | None = None, drive: DriveParams | None = None) -> RunResult:
     """Simulate ``scn``; ``on_step`` receives every sample's record.  The commands pass the
     drive's supervisor as in the plant node (``drive``: its parameters, default
     ``DriveParams`` with the scenario's inverter limit); from ``controller_lost_at`` (s) on,
     no command reaches it (the controller is gone: the drive's watchdog acts)."""
-    plant, gen, ctl = make_parts(scn)
-    dp = drive or DriveParams(v_limit=scn.v_bus_limit)
-    sup = DriveSupervisor(dp, scn.ts, scn.params.R)
+    plant, sup = scn.plant_config.build(drive)
+    gen = scn.trajectory_config.build()
+    ctl = scn.controller_config.build()
     k_lost = scn.n_steps + 1 if controller_lost_at is None else round(controller_lost_at / scn.ts)
     R = scn.params.R
     ts_ns = scn.ts_ns

@@ -1,61 +1,74 @@
 """A scenario (trajectory, steering, grade, plant and controller settings) from one YAML file.
 
-The paper's section-4 scenario is the packaged default, ``paper_scenario.yaml``. A user file
-is merged over it key by key; an unknown key, a bad value or a missing file raises
-``ScenarioError`` naming the key, the value and what is allowed.
+The file is read and merged over the paper's (``epw_msgs_py.scenario_file``); each part parses
+its own sections (``PlantConfig``, ``TrajectoryConfig``, ``ControllerConfig``).  A
+``Scenario`` is their union with one value per field (``ts`` and Table 1 are shared by all
+three), so a changed field (``dataclasses.replace``) reaches every part built from it.  An
+unknown key, a bad value or a missing file raises ``ScenarioError`` naming the key, the value
+and what is allowed.
 """
 
 from __future__ import annotations
 
-import dataclasses
-import math
 from dataclasses import dataclass, field
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
-import yaml
-
+from epw_controller.config import ControllerConfig
 from epw_controller.smc import ControllerParams
-from epw_plant.drive import DEFAULT_V_LIMIT
-from epw_plant.integrator import DEFAULT_SUBSTEPS
+from epw_msgs_py.scenario_file import SampleGrid, ScenarioFile, load_file
+from epw_plant.config import PlantConfig
 from epw_plant.params import EPWParams
 from epw_plant.signals import PiecewiseLinear
+from epw_trajectory.config import TrajectoryConfig
 from epw_trajectory.quintic import CentreProfile
 from epw_trajectory.steering import SteeringParams
 
-PAPER_SCENARIO = "paper_scenario.yaml"
-
-
-class ScenarioError(ValueError):
-    """A scenario file that cannot be used as written."""
-
 
 @dataclass(frozen=True)
-class Scenario:
+class Scenario(SampleGrid):
     """Everything one run needs. Times in s, angles in rad, grade as tan(ψ)."""
 
-    ts: float = 0.001
-    duration: float = 11.5
-    trajectory: CentreProfile = field(default_factory=CentreProfile)
-    steering: PiecewiseLinear = field(default_factory=PiecewiseLinear)
-    steering_shaper: SteeringParams = field(default_factory=SteeringParams)
-    grade: PiecewiseLinear = field(default_factory=PiecewiseLinear)
-    inertia_scale: float = 1.0
-    v_bus_limit: float | None = DEFAULT_V_LIMIT  # V; None = off
-    substeps: int = DEFAULT_SUBSTEPS
-    params: EPWParams = field(default_factory=EPWParams)
-    controller: ControllerParams = field(default_factory=ControllerParams)
+    trajectory: CentreProfile
+    steering: PiecewiseLinear
+    steering_shaper: SteeringParams
+    grade: PiecewiseLinear
+    inertia_scale: float
+    v_bus_limit: float | None  # V; None = off
+    substeps: int
+    params: EPWParams
+    controller: ControllerParams
+    _source: ScenarioFile = field(repr=False, compare=False)
+
+    @classmethod
+    def from_file(cls, scenario: ScenarioFile) -> Scenario:
+        """Every part's sections of ``scenario``."""
+        pl = PlantConfig.from_file(scenario)
+        tr = TrajectoryConfig.from_file(scenario)
+        ctl = ControllerConfig.from_file(scenario)
+        return cls(
+            ts=pl.ts, duration=pl.duration, trajectory=tr.trajectory, steering=tr.steering,
+            steering_shaper=tr.steering_shaper, grade=pl.grade, inertia_scale=pl.inertia_scale,
+            v_bus_limit=pl.v_bus_limit, substeps=pl.substeps, params=pl.params,
+            controller=ctl.controller, _source=scenario,
+        )
 
     @property
-    def ts_ns(self) -> int:
-        """Sample period in integer nanoseconds (stamps are k * ts_ns)."""
-        return round(self.ts * 1e9)
+    def plant_config(self) -> PlantConfig:
+        """The plant's part."""
+        return PlantConfig(self.ts, self.duration, self.grade, self.inertia_scale,
+                           self.v_bus_limit, self.substeps, self.params)
 
     @property
-    def n_steps(self) -> int:
-        """Number of sample periods simulated."""
-        return round(self.duration / self.ts)
+    def trajectory_config(self) -> TrajectoryConfig:
+        """The reference generator's part."""
+        return TrajectoryConfig(self.ts, self.duration, self.trajectory, self.steering,
+                                self.steering_shaper, self.params)
+
+    @property
+    def controller_config(self) -> ControllerConfig:
+        """The controller's part."""
+        return ControllerConfig(self.ts, self.duration, self.controller, self.params)
 
     def with_overrides(
         self,
@@ -72,123 +85,9 @@ class Scenario:
             data["plant"] = {"inertia_scale": inertia_scale}
         if ts is not None:
             data["ts"] = ts
-        return _build(_merge(self._source, data)) if data else self
-
-    _source: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
-
-
-_TOP = {"ts", "duration", "trajectory", "steering", "grade", "plant", "controller"}
-_SECTIONS = {
-    "trajectory": {"distance", "duration", "cruise_speed"},
-    "steering": {"points_deg", "points", "rate_max", "delta_max", "omega_n"},
-    "grade": {"points"},
-    "plant": {"inertia_scale", "v_bus_limit", "substeps", "params", "params_file"},
-    "controller": {f.name for f in dataclasses.fields(ControllerParams)},
-}
-
-
-def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
-    out = dict(base)
-    for key, val in over.items():
-        if isinstance(val, dict) and isinstance(out.get(key), dict) and key != "params":
-            out[key] = _merge(out[key], val)
-        else:
-            out[key] = val
-    return out
-
-
-def _check_keys(where: str, data: Any, allowed: set[str]) -> dict[str, Any]:
-    if data is None:
-        return {}
-    if not isinstance(data, dict):
-        raise ScenarioError(f"scenario {where}: must be a mapping, got {data!r}")
-    unknown = sorted(set(data) - allowed)
-    if unknown:
-        raise ScenarioError(
-            f"scenario {where}: unknown key {unknown[0]!r}; allowed: {', '.join(sorted(allowed))}"
-        )
-    return data
-
-
-def _positive(where: str, val: Any) -> float:
-    if isinstance(val, bool) or not isinstance(val, (int, float)) or not math.isfinite(val):
-        raise ScenarioError(f"scenario {where}={val!r}: must be a finite number > 0")
-    if not val > 0:
-        raise ScenarioError(f"scenario {where}={val!r}: must be > 0")
-    return float(val)
-
-
-def _build(data: dict[str, Any], base_dir: Path | None = None) -> Scenario:
-    data = _check_keys("top level", data, _TOP)
-    sec = {name: _check_keys(name, data.get(name), keys) for name, keys in _SECTIONS.items()}
-    try:
-        ts = _positive("ts", data.get("ts", 0.001))
-        traj = CentreProfile(**sec["trajectory"])
-        duration = _positive("duration", data.get("duration", traj.duration))
-        if duration < ts:
-            raise ScenarioError(f"scenario duration={duration} s: must be >= ts={ts} s")
-        st = dict(sec["steering"])
-        if "points_deg" in st and "points" in st:
-            raise ScenarioError("scenario steering: give points_deg or points (rad), not both")
-        if "points_deg" in st:
-            steering = PiecewiseLinear.from_points(st.pop("points_deg"), math.pi / 180.0)
-        else:
-            steering = PiecewiseLinear.from_points(st.pop("points", []))
-        shaper = SteeringParams(**st)
-        grade = PiecewiseLinear.from_points(sec["grade"].get("points", []))
-        pl = sec["plant"]
-        params = EPWParams()
-        if pl.get("params_file"):
-            pf = Path(pl["params_file"])
-            if not pf.is_absolute() and base_dir is not None:
-                pf = base_dir / pf
-            params = EPWParams.from_yaml(pf)
-        params = params.replace(**(pl.get("params") or {}))
-        v_lim = pl.get("v_bus_limit")
-        substeps = pl.get("substeps", DEFAULT_SUBSTEPS)
-        if not isinstance(substeps, int) or isinstance(substeps, bool) or substeps < 1:
-            raise ScenarioError(f"scenario plant.substeps={substeps!r}: must be an integer >= 1")
-        return Scenario(
-            ts=ts,
-            duration=duration,
-            trajectory=traj,
-            steering=steering,
-            steering_shaper=shaper,
-            grade=grade,
-            inertia_scale=_positive("plant.inertia_scale", pl.get("inertia_scale", 1.0)),
-            v_bus_limit=None if v_lim is None else _positive("plant.v_bus_limit", v_lim),
-            substeps=substeps,
-            params=params,
-            controller=ControllerParams(**sec["controller"]),
-            _source=data,
-        )
-    except ScenarioError:
-        raise
-    except (ValueError, TypeError) as exc:
-        raise ScenarioError(f"scenario: {exc}") from exc
-
-
-def paper_scenario_data() -> dict[str, Any]:
-    """The packaged paper scenario as a mapping."""
-    text = resources.files("epw_sil").joinpath(PAPER_SCENARIO).read_text()
-    return yaml.safe_load(text)
+        return Scenario.from_file(self._source.merged(data)) if data else self
 
 
 def load_scenario(path: str | Path | None = None) -> Scenario:
     """The paper scenario, with the file at ``path`` (if any) merged over it."""
-    base = paper_scenario_data()
-    if path is None:
-        return _build(base)
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise ScenarioError(f"scenario file {path}: cannot read ({exc.strerror})") from exc
-    try:
-        user = yaml.safe_load(text) or {}
-    except yaml.YAMLError as exc:
-        raise ScenarioError(f"scenario file {path}: not valid YAML ({exc})") from exc
-    if not isinstance(user, dict):
-        raise ScenarioError(f"scenario file {path}: must hold a mapping")
-    _check_keys(f"file {path}", user, _TOP)
-    return _build(_merge(base, user), path.parent)
+    return Scenario.from_file(load_file(path))

@@ -25,6 +25,20 @@ class WheelReference(NamedTuple):
     acceleration: tuple[float, float]
 
 
+Ref = tuple[tuple[float, float], tuple[float, float], tuple[float, float]]
+"""A reference in wheel angles, as on the wire: (positions rad, speeds rad/s, rad/s²)."""
+
+
+def reference_angles(ref: WheelReference, wheel_radius: float) -> Ref:
+    """A metric wheel reference as wheel angles (rad, rad/s, rad/s²), as on the wire."""
+    R = wheel_radius
+    return (
+        (ref.position[0] / R, ref.position[1] / R),
+        (ref.velocity[0] / R, ref.velocity[1] / R),
+        (ref.acceleration[0] / R, ref.acceleration[1] / R),
+    )
+
+
 def yaw_rate(v: float, a: float, delta: float, delta_rate: float, l: float) -> tuple[float, float]:
     """(ω rad/s, ω' rad/s²) of a chair of length l at speed v, acceleration a, steering δ."""
     tan_d = math.tan(delta)

@@ -29,7 +29,6 @@ values are refused with a throttled warning; the last valid command stays in for
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Any
 
 from epw_msgs_py import contract as c
@@ -39,51 +38,21 @@ from epw_msgs_py.runtime.nodebase import SilNode, run_node, stop_requested
 from epw_msgs_py.runtime.params import (
     Spec,
     StartupError,
-    common_specs,
     declare,
     declare_scenario,
-    idle_spec,
     install_guard,
     name_list,
-    runtime_specs,
-    scenario_from,
-    table1_specs,
-    trajectory_specs,
 )
-from epw_sil.offline import make_parts, reference_angles
-from epw_sil.scenario import Scenario
+from epw_msgs_py.scenario_file import ScenarioFile
+from epw_trajectory.config import TrajectoryConfig
+from epw_trajectory.differential import reference_angles
 from epw_trajectory.freedrive import FreeDriveGenerator, FreeDriveParams
-
-MODES = ("scenario", "cmd_vel")
-_FD_UNITS = {"v_max": "m/s", "accel_max": "m/s^2", "jerk_max": "m/s^3", "omega_max": "rad/s",
-             "yaw_accel_max": "rad/s^2", "yaw_jerk_max": "rad/s^3", "wheel_speed_max": "m/s",
-             "timeout": "s"}
+from epw_trajectory.node_params import node_specs, trajectory_config_from
 
 
-def own_specs() -> list[Spec]:
-    """The reference node's own parameters."""
-    fd = FreeDriveParams()
-    return [
-        Spec("mode", "scenario", "", "scenario: the scenario's profile and steering (teleop "
-             "steering overrides); cmd_vel: free driving from /epw/cmd_vel", choices=MODES),
-        idle_spec(),
-        Spec("clock_jump_max", 1.0, "s", "a /clock further ahead of the last one is ignored "
-             "(counted) as forged", 0.01, 86400.0),
-        Spec("lead", 25, "1", "samples the reference is published ahead of /clock: the "
-             "controller never waits for it; a teleop steering command acts this many "
-             "samples later (keep it within the controller's stamp_window)", 1, 1000),
-    ] + [
-        Spec(f"freedrive.{f.name}", float(getattr(fd, f.name)), _FD_UNITS[f.name],
-             f"free-drive limit {f.name} (mode cmd_vel)",
-             getattr(fd, f.name) / 1000.0, getattr(fd, f.name) * 1000.0)
-        for f in dataclasses.fields(FreeDriveParams)
-    ]
-
-
-def param_specs(scn: Scenario) -> list[Spec]:
-    """Every parameter of the reference node for scenario ``scn`` (besides ``scenario``)."""
-    return (common_specs(scn) + trajectory_specs(scn)
-            + table1_specs(scn.params, ("L", "l", "R")) + own_specs() + runtime_specs())
+def param_specs(scenario: ScenarioFile) -> list[Spec]:
+    """Every parameter of the reference node for ``scenario`` (besides ``scenario``)."""
+    return node_specs(TrajectoryConfig.from_file(scenario))
 
 
 class TrajectoryNode(SilNode):
@@ -91,15 +60,15 @@ class TrajectoryNode(SilNode):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("epw_trajectory", **kwargs)
-        scn = declare_scenario(self)
-        specs = param_specs(scn)
+        cfg = declare_scenario(self, TrajectoryConfig.from_file)
+        specs = node_specs(cfg)
         values = declare(self, specs)
         self.apply_scheduling(values)
         self.commanders = name_list(values["commander"])
         self.startup_timeout = values["startup_timeout"]
-        self.scn = scn = scenario_from(scn, values)
+        self.scn = scn = trajectory_config_from(cfg, values)
         self.mode = values["mode"]
-        self.gen = make_parts(scn)[1]
+        self.gen = scn.build()
         fd_values = {k.split(".", 1)[1]: v for k, v in values.items()
                      if k.startswith("freedrive.")}
         try:

@@ -21,9 +21,10 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from epw_msgs_py.scenario_file import ScenarioError  # noqa: E402
 from epw_sil.metrics import MetricsAccumulator, format_table  # noqa: E402
 from epw_sil.offline import RunResult, StepRecord, run  # noqa: E402
-from epw_sil.scenario import Scenario, ScenarioError, load_scenario  # noqa: E402
+from epw_sil.scenario import Scenario, load_scenario  # noqa: E402
 
 
 class UsageError(ValueError):

@@ -1,30 +1,30 @@
-"""ROS parameters of the SIL nodes: declaration with descriptors, validation, scenario mapping.
+"""ROS parameters of the SIL nodes: declaration with descriptors, validation, --help.
 
+The generic machinery only; each node's own parameters (its scenario sections, Table 1, its
+settings) and their mapping back into the node's config live next to the node
+(``epw_plant.node_params``, ``epw_trajectory.node_params``, ``epw_controller.node_params``).
 Names follow the scenario YAML: ``ts``, ``duration``, ``plant.inertia_scale``, ``params.R_s``
 (Table 1), ``trajectory.distance``, ``steering.rate_max``, ``controller.k_right`` ...; defaults
 are the values of the scenario file named by the ``scenario`` parameter (empty = the paper's),
 so a node started without parameters runs exactly ``epw_sil.offline.run`` of that file.
 
 Every parameter has a descriptor: a description with its unit and a FloatingPointRange /
-IntegerRange (or the allowed words).  Ranges of Table 1 values are ``[default/1000,
-default*1000]`` of the Table 1 value (``[0, 1000*default]`` for ``>= 0`` rules): wide enough for
-any physical variant, narrow enough to catch a unit slip or a sign error.  Parameters marked
-``dynamic`` may change while the node runs; the others are read-only (set them at start-up
-with ``-p`` or ``--params-file``).  An integer given for a double parameter is taken as the
-double.
+IntegerRange (or the allowed words).  Parameters marked ``dynamic`` may change while the node
+runs; the others are read-only (set them at start-up with ``-p`` or ``--params-file``).  An
+integer given for a double parameter is taken as the double.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import difflib
 import math
 import re
 import textwrap
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 from rcl_interfaces.msg import (
     FloatingPointRange,
@@ -36,9 +36,9 @@ from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValu
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from epw_controller.smc import KINDS, ControllerParams
-from epw_plant.params import EPWParams
-from epw_sil.scenario import Scenario, load_scenario
+from epw_msgs_py.scenario_file import SampleGrid, ScenarioFile, load_file
+
+T = TypeVar("T")
 
 
 class StartupError(ValueError):
@@ -118,87 +118,13 @@ def _within(v: float, lo: float, hi: float) -> bool:
     return lo <= v <= hi or math.isclose(v, lo, rel_tol=1e-6) or math.isclose(v, hi, rel_tol=1e-6)
 
 
-# --- the specs ---------------------------------------------------------------------------
-_TABLE1 = EPWParams()
-
-
-def table1_specs(params: EPWParams, names: Iterable[str] | None = None) -> list[Spec]:
-    """``params.<name>`` for Table 1 (all or ``names``), defaults from ``params``."""
-    wanted = None if names is None else set(names)
-    out = []
-    for name, unit, meaning, rule in EPWParams.describe():
-        if wanted is not None and name not in wanted:
-            continue
-        value = getattr(params, name)
-        ref = getattr(_TABLE1, name)
-        if rule == "integer >= 1":
-            out.append(Spec(f"params.{name}", int(value), unit, meaning, 1, max(64, value)))
-            continue
-        lo = 0.0 if rule == ">= 0" else ref / 1000.0
-        hi = ref * 1000.0 if ref > 0 else 1.0
-        out.append(Spec(f"params.{name}", float(value), unit, meaning,
-                        min(lo, value), max(hi, value)))
-    return out
-
-
-def common_specs(scn: Scenario) -> list[Spec]:
+# --- the specs ----------------------------------------------------------------------------
+def common_specs(grid: SampleGrid) -> list[Spec]:
     """``ts`` and ``duration``: every node needs the sample grid and the run length."""
     return [
-        Spec("ts", float(scn.ts), "s", "sample period of plant, controller and reference",
+        Spec("ts", float(grid.ts), "s", "sample period of plant, controller and reference",
              1e-5, 0.1),
-        Spec("duration", float(scn.duration), "s", "simulated time of the run", 1e-3, 86400.0),
-    ]
-
-
-def plant_specs(scn: Scenario) -> list[Spec]:
-    """The scenario's plant section."""
-    return [
-        Spec("plant.inertia_scale", float(scn.inertia_scale), "1",
-             "scale of Je (a and b) in the plant only", 0.01, 100.0),
-        Spec("plant.v_bus_limit", float(scn.v_bus_limit or 0.0), "V",
-             "inverter |V| limit per motor, 0 = off", 0.0, 10000.0),
-        Spec("plant.substeps", int(scn.substeps), "1", "RK4 sub-steps per sample", 1, 1000),
-    ]
-
-
-def trajectory_specs(scn: Scenario) -> list[Spec]:
-    """The scenario's trajectory and steering sections."""
-    tr, st = scn.trajectory, scn.steering_shaper
-    return [
-        Spec("trajectory.distance", float(tr.distance), "m", "distance of the centre profile",
-             1e-3, 1e4),
-        Spec("trajectory.duration", float(tr.duration), "s", "duration of the centre profile",
-             1e-3, 86400.0),
-        Spec("trajectory.cruise_speed", float(tr.cruise_speed), "m/s", "cruise speed",
-             1e-3, 20.0),
-        Spec("steering.rate_max", float(st.rate_max), "rad/s", "steering rate limit",
-             1e-3, 100.0),
-        Spec("steering.delta_max", float(st.delta_max), "rad",
-             "steering angle limit (also the range accepted on /epw/steering_angle)",
-             1e-3, 1.5),
-        Spec("steering.omega_n", float(st.omega_n), "rad/s", "steering smoother bandwidth",
-             0.1, 1e4),
-    ]
-
-
-def controller_specs(scn: Scenario) -> list[Spec]:
-    """The scenario's controller section (all of it may change at run time)."""
-    cp = scn.controller
-    return [
-        Spec("controller.kind", cp.kind, "", "robust term: fsmc (fuzzy) or smc (sign)",
-             choices=KINDS, dynamic=True),
-        Spec("controller.k_right", float(cp.k_right), "1/s", "surface gain k1, right wheel",
-             1e-3, 1e4, dynamic=True),
-        Spec("controller.k_left", float(cp.k_left), "1/s", "surface gain k2, left wheel",
-             1e-3, 1e4, dynamic=True),
-        Spec("controller.smc_gain", float(cp.smc_gain), "V", "SMC switching gain U",
-             1e-3, 1000.0, dynamic=True),
-        Spec("controller.fuzzy_sigma_max", float(cp.fuzzy_sigma_max), "m/s^2",
-             "fuzzy input universe half-width", 1e-3, 1e4, dynamic=True),
-        Spec("controller.fuzzy_u_max", float(cp.fuzzy_u_max), "V",
-             "fuzzy output universe half-width", 1e-3, 1000.0, dynamic=True),
-        Spec("controller.accel_filter_tau", float(cp.accel_filter_tau), "s",
-             "low-pass on the differentiated speed error, 0 = none", 0.0, 10.0, dynamic=True),
+        Spec("duration", float(grid.duration), "s", "simulated time of the run", 1e-3, 86400.0),
     ]
 
 
@@ -259,11 +185,12 @@ def scenario_spec() -> Spec:
     return Spec("scenario", "", "", "scenario YAML merged over the paper's; empty = the paper's")
 
 
-def declare_scenario(node: Node) -> Scenario:
-    """Declare ``scenario`` (path; empty = paper) and load it."""
+def declare_scenario(node: Node, parse: Callable[[ScenarioFile], T]) -> T:
+    """Declare ``scenario`` (path; empty = paper), load it and ``parse`` the node's part
+    (e.g. ``PlantConfig.from_file``); StartupError naming the parameter if either fails."""
     path = declare(node, [scenario_spec()])["scenario"]
     try:
-        return load_scenario(path or None)
+        return parse(load_file(path or None))
     except ValueError as err:
         raise StartupError(f"parameter scenario={path!r}: {err}") from err
 
@@ -345,55 +272,31 @@ def install_guard(
 
 
 # --- values -> core objects --------------------------------------------------------------
-def _section(values: Mapping[str, Any], prefix: str) -> dict[str, Any]:
+def section(values: Mapping[str, Any], prefix: str) -> dict[str, Any]:
+    """The values named ``prefix.<name>``, keyed by ``<name>``."""
     n = len(prefix) + 1
     return {k[n:]: v for k, v in values.items() if k.startswith(prefix + ".")}
 
 
-def scenario_from(scn: Scenario, values: Mapping[str, Any]) -> Scenario:
-    """``scn`` with the declared parameter ``values`` applied (only those present).
+def grid_from(grid: SampleGrid, values: Mapping[str, Any]) -> tuple[float, float]:
+    """``ts`` and ``duration`` of ``grid`` with the declared ``values`` applied."""
+    ts = values.get("ts", grid.ts)
+    duration = values.get("duration", grid.duration)
+    if "duration" in values and duration < ts:
+        raise StartupError(f"parameter duration={duration!r} s: must be >= ts")
+    return ts, duration
 
-    Raises StartupError with the core's message (which names the field and its rule).
-    """
+
+@contextmanager
+def fitting() -> Iterator[None]:
+    """Re-raise a core's ValueError (naming the field and its rule) as StartupError, for
+    declared values that are each in range but do not fit together."""
     try:
-        changes: dict[str, Any] = {}
-        if "ts" in values:
-            changes["ts"] = values["ts"]
-        if "duration" in values:
-            changes["duration"] = values["duration"]
-            if values["duration"] < changes.get("ts", scn.ts):
-                raise StartupError(
-                    f"parameter duration={values['duration']!r} s: must be >= ts"
-                )
-        plant = _section(values, "plant")
-        if "inertia_scale" in plant:
-            changes["inertia_scale"] = plant["inertia_scale"]
-        if "v_bus_limit" in plant:
-            changes["v_bus_limit"] = plant["v_bus_limit"] or None
-        if "substeps" in plant:
-            changes["substeps"] = plant["substeps"]
-        table1 = _section(values, "params")
-        if table1 and any(getattr(scn.params, k) != v for k, v in table1.items()):
-            changes["params"] = scn.params.replace(**table1)
-        traj = _section(values, "trajectory")
-        if traj:
-            changes["trajectory"] = dataclasses.replace(scn.trajectory, **traj)
-        steer = _section(values, "steering")
-        if steer:
-            changes["steering_shaper"] = dataclasses.replace(scn.steering_shaper, **steer)
-        ctl = _section(values, "controller")
-        if ctl:
-            changes["controller"] = dataclasses.replace(scn.controller, **ctl)
-        return dataclasses.replace(scn, **changes) if changes else scn
+        yield
     except StartupError:
         raise
     except ValueError as err:
         raise StartupError(f"parameters do not fit together: {err}") from err
-
-
-def controller_params(current: ControllerParams, changes: Mapping[str, Any]) -> ControllerParams:
-    """``current`` with ``controller.*`` changes (ControllerError if they do not fit)."""
-    return dataclasses.replace(current, **_section(changes, "controller"))
 
 
 # --- the command line: unknown names, --help ------------------------------------------------
@@ -501,10 +404,10 @@ def rcl_error_text(message: str) -> str:
     return re.sub(r",? at \S+\.c:\d+", "", text).strip()
 
 
-def help_specs(param_specs: Callable[[Scenario], list[Spec]]) -> list[Spec]:
+def help_specs(param_specs: Callable[[ScenarioFile], list[Spec]]) -> list[Spec]:
     """What ``--help`` lists for a node with a scenario: ``scenario`` and ``param_specs`` of
     the paper scenario (the defaults a node started without parameters runs with)."""
-    return [scenario_spec(), *param_specs(load_scenario(None))]
+    return [scenario_spec(), *param_specs(load_file(None))]
 
 
 def _default_text(spec: Spec) -> str:
@@ -548,9 +451,9 @@ def format_help(command: str, about: str, specs: Iterable[Spec], *,
 
 
 __all__ = [
-    "Spec", "StartupError", "declare", "declare_scenario", "install_guard", "scenario_from",
-    "table1_specs", "common_specs", "plant_specs", "trajectory_specs", "controller_specs",
-    "runtime_specs", "controller_params", "scenario_spec", "ROS_OWN_PARAMETERS", "closest_name",
-    "unknown_parameters", "check_overrides", "wants_help", "non_ros_args", "spec_help",
-    "format_help", "params_files", "params_file_problem", "rcl_error_text", "help_specs",
+    "Spec", "StartupError", "declare", "declare_scenario", "install_guard", "common_specs",
+    "runtime_specs", "scenario_spec", "section", "grid_from", "fitting", "ROS_OWN_PARAMETERS",
+    "closest_name", "unknown_parameters", "check_overrides", "wants_help", "non_ros_args",
+    "spec_help", "format_help", "params_files", "params_file_problem", "rcl_error_text",
+    "help_specs",
 ]

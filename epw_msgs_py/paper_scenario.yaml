@@ -1,7 +1,7 @@
 # The paper's section-4 scenario (Mecifi et al. 2021), as corrected in ../shared/paper/NOTES.md.
 # Units: SI unless the key says otherwise (steering_deg points are in degrees).
 ts: 0.001                 # s, controller sample period = plant hold interval
-duration: 11.5            # s, simulated time (default: the trajectory's duration)
+duration: 11.5            # s, simulated time
 trajectory:
   distance: 17.8          # m
   duration: 11.5          # s
