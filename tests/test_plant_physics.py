@@ -144,7 +144,7 @@ def test_voltage_limit_scales_magnitude_and_reports_saturation():
 @pytest.mark.parametrize("bad", [0.0, -1e-3, math.nan, math.inf])
 def test_bad_time_step_is_rejected(bad):
     with pytest.raises(IntegratorError, match="time step"):
-        PlantStepper(PlantModel(), bad)
+        PlantStepper(PlantModel(), bad, 2)
 
 
 def test_pose_turns_with_reps103_sign():
