@@ -35,17 +35,9 @@ from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
 
-ROOT = Path(__file__).resolve().parent.parent
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
-try:
-    import rclpy  # noqa: F401
-except ImportError:  # started with a Python outside the venv: use the project's
-    _venv = ROOT / ".venv" / "bin" / "python"
-    if _venv.exists() and Path(sys.executable).resolve() != _venv.resolve():
-        os.execv(str(_venv), [str(_venv), *sys.argv])
-    raise
+import _epw_venv  # first: the project's venv, this checkout on sys.path
 
+ROOT = _epw_venv.ROOT
 from epw_msgs_py import contract as c  # noqa: E402
 from epw_msgs_py import wire  # noqa: E402
 from epw_msgs_py.runtime import drill  # noqa: E402

@@ -1,17 +1,10 @@
 #!/usr/bin/env python3
-"""Record every contract topic into a rosbag2 MCAP bag: ``scripts/record.py [--ros-args -p
-out:=DIR ...]`` (see :mod:`epw_msgs_py.runtime.recorder`); SIGINT / SIGTERM finish the bag."""
-
-from __future__ import annotations
+"""``epw-record`` from a checkout, no install needed (:mod:`epw_msgs_py.runtime.recorder`)."""
 
 import sys
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
+import _epw_venv  # noqa: F401  (first: the project's venv, this checkout on sys.path)
 
-from epw_msgs_py.runtime.recorder import main  # noqa: E402
+from epw_msgs_py.runtime.recorder import main
 
-if __name__ == "__main__":
-    sys.exit(main(sys.argv[1:]))
+sys.exit(main())

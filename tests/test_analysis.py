@@ -19,12 +19,10 @@ from epw_msgs_py.storage.testdata import ROSBAG2_FIXTURES as FIXTURES
 from epw_msgs_py.storage.writer import Rosbag2Writer
 from epw_sil import analysis as an
 from epw_sil.analysis import STEERING_STATE
+from epw_sil.cli import analyze, simulate
 from epw_sil.metrics import MetricsAccumulator
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT / "scripts"))
-import analyze  # noqa: E402
-import simulate  # noqa: E402
 
 
 @dataclass

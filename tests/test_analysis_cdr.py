@@ -141,11 +141,7 @@ def test_odometry_frames_and_yaw():
 @pytest.fixture(scope="module")
 def short_run_bag(tmp_path_factory):
     """A 0.3 s simulated run with a grade and a steering change inside it."""
-    import sys
-    from pathlib import Path
-
-    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "scripts"))
-    import simulate
+    from epw_sil.cli import simulate
 
     d = tmp_path_factory.mktemp("cdr")
     scn = d / "short.yaml"

@@ -4,7 +4,6 @@ figure) and of bags logged at receive time (samples joined by header stamp)."""
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
 import pytest
@@ -15,10 +14,9 @@ from epw_msgs_py import convert
 from epw_msgs_py.storage.testdata import ENCODERS, sample_values
 from epw_msgs_py.storage.writer import Rosbag2Writer
 from epw_sil import analysis as an
+from epw_sil.cli import analyze
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT / "scripts"))
-import analyze  # noqa: E402
 
 MS = 1_000_000
 STEPS = 400

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import re
 import shutil
 import subprocess
@@ -17,6 +16,7 @@ from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
 from epw_msgs_py import contract
+from epw_msgs_py.storage import tools as bag_tool
 from epw_msgs_py.storage.reader import open_bag
 from epw_msgs_py.storage.testdata import ROSBAG2_FIXTURES as FIXTURES
 from epw_msgs_py.storage.testdata import write_sample_bag
@@ -26,10 +26,6 @@ SCRIPT = ROOT / "scripts" / "bag_tool.py"
 
 _FX = pytest.mark.rosbag2_fixtures
 
-_spec = importlib.util.spec_from_file_location("bag_tool", SCRIPT)
-assert _spec is not None and _spec.loader is not None
-bag_tool = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(bag_tool)
 
 
 def run(capsys: pytest.CaptureFixture[str], *argv: str | Path) -> tuple[int, str, str]:

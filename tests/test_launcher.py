@@ -1,4 +1,4 @@
-"""The launcher (``epw_msgs_py.runtime.launcher``): failure reports, empty bags, signals, NaN."""
+"""The launcher (``epw-sil``): failure reports, empty bags, signals, NaN."""
 
 from __future__ import annotations
 
@@ -24,13 +24,12 @@ from epw_msgs_py.runtime.launcher import (
     failure_text,
     last_error_line,
     next_domain,
-    nonfinite_metrics,
     signal_exit_code,
-    summary,
 )
 from epw_msgs_py.storage.reader import open_bag
 from epw_msgs_py.storage.testdata import ENCODERS, sample_values, write_sample_bag
 from epw_msgs_py.storage.writer import Rosbag2Writer
+from epw_sil.cli.sil import nonfinite_metrics, summary
 
 
 # --- pure parts -----------------------------------------------------------------------------
@@ -120,11 +119,11 @@ def test_summary_refuses_non_finite_values_and_names_the_topic(tmp_path):
 # --- the launcher as a process ------------------------------------------------------------
 def _launcher(tmp_path: Path, *args: str, stderr: object = subprocess.PIPE
               ) -> subprocess.Popen[str]:
-    """``python -m epw_msgs_py.runtime.launcher`` on its own domain, its work folder under
+    """``python -m epw_sil.cli.sil`` (``epw-sil``) on its own domain, its work folder under
     ``tmp_path``."""
     env = dict(os.environ, TMPDIR=str(tmp_path), ROS_DOMAIN_ID=str(next_domain()))
     return subprocess.Popen(
-        [sys.executable, "-m", "epw_msgs_py.runtime.launcher", "--no-pin", *args],
+        [sys.executable, "-m", "epw_sil.cli.sil", "--no-pin", *args],
         env=env, cwd=ROOT,
         stdout=subprocess.PIPE, stderr=stderr, text=True)  # type: ignore[call-overload]
 

@@ -19,16 +19,15 @@ from pathlib import Path
 import pytest
 
 from epw_msgs_py import contract as c
+from epw_msgs_py.runtime import replay as replay_cli
 from epw_msgs_py.runtime.replay import Player, ReplayError, parse_remap
 from epw_msgs_py.storage.reader import open_bag
 from epw_msgs_py.storage.testdata import ROSBAG2_FIXTURES
+from epw_sil.cli import simulate
 
 ROOT = Path(__file__).resolve().parent.parent
 DOMAIN = 100 + os.getpid() % 100
 PREFIX = f"/t{os.getpid()}"
-sys.path.insert(0, str(ROOT / "scripts"))
-import replay as replay_cli  # noqa: E402
-import simulate  # noqa: E402
 
 
 @pytest.fixture(scope="module")

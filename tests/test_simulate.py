@@ -10,12 +10,11 @@ from pathlib import Path
 import pytest
 
 from epw_msgs_py import contract as c
+from epw_sil.cli import simulate
 from epw_sil.offline import run
 from epw_sil.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT / "scripts"))
-import simulate  # noqa: E402
 
 
 @pytest.fixture(scope="module")

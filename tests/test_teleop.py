@@ -1,8 +1,7 @@
-"""Tests of scripts/teleop.py: the pure key logic, and the script driven in a pseudo-terminal."""
+"""Tests of epw-teleop (scripts/teleop.py): the pure key logic, and the script in a pty."""
 
 from __future__ import annotations
 
-import importlib.util
 import math
 import os
 import select
@@ -16,13 +15,10 @@ from pathlib import Path
 
 import pytest
 
+from epw_msgs_py.runtime import teleop
+
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = ROOT / "scripts" / "teleop.py"
-_spec = importlib.util.spec_from_file_location("epw_teleop_script", SCRIPT)
-assert _spec is not None and _spec.loader is not None
-teleop = importlib.util.module_from_spec(_spec)
-sys.modules[_spec.name] = teleop  # dataclasses look their module up there
-_spec.loader.exec_module(teleop)
 
 DEG = math.pi / 180
 L, R, C, Q = teleop.LEFT, teleop.RIGHT, teleop.CENTRE, teleop.QUIT

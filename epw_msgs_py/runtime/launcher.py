@@ -1,8 +1,6 @@
 """Start the SIL as separate processes (plant, trajectory, controller, recorder), wait for the
-end, stop them cleanly; used by ``scripts/run_sil.sh``, ``scripts/bench_sil.py`` and the tests.
-
-    python -m epw_msgs_py.runtime.launcher [--controller {fsmc,smc}] [--inertia-scale X] [--realtime
-                              [--rtf X]] [--out DIR] [--scenario FILE] [--teleop] [--no-pin]
+end, stop them cleanly; used by ``epw-sil`` (:mod:`epw_sil.cli.sil`, ``scripts/run_sil.sh``),
+``scripts/bench_sil.py`` and the tests.
 
 Isolation: every run gets ``ROS_DOMAIN_ID`` (unless set: 10 + PID mod 200) and
 ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, so parallel runs and tests never see each other.
@@ -11,39 +9,34 @@ the latency of the asynchronous mode here) and a Fast DDS profile with a 100 ms 
 plant's wait for the acknowledgement of its last messages is bounded by one heartbeat period,
 3 s by default) and a 10 ms NACK suppression (without it every sample sent to every reliable
 reader restarts a timer and wakes Fast DDS's event thread).  Scheduling: plant and controller
-share one CPU, trajectory and recorder the others (:func:`cpu_plan`, ``--no-pin`` to switch
+share one CPU, trajectory and recorder the others (:func:`cpu_plan`, ``pin=False`` to switch
 off); the recorder, and in lockstep the trajectory, run at SCHED_IDLE (the plant then paces
 itself on the recorder's progress so nothing is lost).  Each setting is left alone if already
 set.
 
-End: the plant exits after its last sample once its messages are acknowledged; then the
-trajectory and controller get SIGINT, then the recorder, which finishes the bag.  The bag
-folder gets ``logs/`` (every node's stderr) and ``report/summary.txt`` (the table of
-``scripts/simulate.py``, computed from the bag by ``epw_sil.analysis``).
+An outside controller (``SilConfig.controller_cmd``) takes the controller's place: its command
+line as given, the run's environment with the command key, the venv's ``bin`` first on
+``PATH``; the plant and the reference node get ``commander:=`` its node name.
 
-Failures: SIGINT, SIGTERM or SIGHUP to the launcher is forwarded to every node (plant,
-trajectory and controller first, then the recorder, which finishes the bag); it exits 128 +
-the signal's number (130 for SIGINT) once all of them are gone.  A node that exits by itself
-with a nonzero code (a bad parameter: 2, a drive fault of the plant: 4), or any node but the
-plant before the plant, fails the run: the others are stopped within one poll (20 ms), each
-failed node is named with its code and the last error line of its log, the summary is still
-printed if the bag is complete, and the exit code is 1.  A failed run leaves no bag without
-a sample: the folder the recorder made is removed.  A summary with a non-finite metric is an
-error naming the metric and its topics.  Children get SIGTERM should the launcher itself die
+End: the plant exits after its last sample once its messages are acknowledged; then the
+trajectory and controller get SIGINT, then the recorder, which finishes the bag.
+
+Failures: a signal to :meth:`SilRun.wait` (``interrupted``) is forwarded to every node (plant,
+trajectory and controller first, then the recorder, which finishes the bag).  A node that
+exits by itself with a nonzero code (a bad parameter: 2, a drive fault of the plant: 4), or
+any node but the plant before the plant, fails the run: the others are stopped within one
+poll (20 ms) and each failed node is named with its code and the last error line of its log
+(:meth:`SilRun.failures`).  Children get SIGTERM should the launcher itself die
 (``PR_SET_PDEATHSIG``).
 """
 
 from __future__ import annotations
 
-import argparse
 import json
-import math
 import os
-import shutil
 import signal
 import subprocess
 import sys
-import tempfile
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -126,13 +119,6 @@ def failure_text(name: str, code: int | None, line: str | None) -> str:
     return f"{name} {how}: {line}" if line else f"{name} {how} (no error line in its log)"
 
 
-def nonfinite_metrics(wheels: Mapping[str, Mapping[str, float | None]]) -> list[str]:
-    """``metric (side)`` of every non-finite value of an analysis summary (None = not
-    computable, not listed)."""
-    return [f"{key} ({side})" for side, row in wheels.items() for key, v in row.items()
-            if v is not None and not math.isfinite(v)]
-
-
 def bag_samples(path: Path) -> int | None:
     """Messages on the contract's data topics in the bag at ``path`` (not ``/diagnostics``,
     which nodes publish before any sample); None if there is no such folder, -1 if it cannot
@@ -151,7 +137,7 @@ def bag_samples(path: Path) -> int | None:
         return 0 if all(f.stat().st_size == 0 for f in files) else -1
 
 
-def _die_with_parent() -> None:
+def die_with_parent() -> None:
     """In a child before exec: get SIGTERM when the launcher dies (Linux; else nothing)."""
     try:
         import ctypes
@@ -223,6 +209,8 @@ class SilConfig:
     bag: Path | None = None
     pin: bool = True
     params: dict[str, dict[str, object]] = field(default_factory=dict)
+    controller_cmd: Sequence[str] | None = None  # an outside controller's command line
+    commander: str | None = None  # node name the plant obeys (parameter commander)
 
 
 def cpu_plan(cpus: set[int] | None = None) -> dict[str, str]:
@@ -254,6 +242,8 @@ def node_args(name: str, cfg: SilConfig, timing: Path | None) -> list[str]:
         p["wait_for_subscribers"] = 1
     if name == "controller" and cfg.controller:
         p["controller.kind"] = cfg.controller
+    if name in ("plant", "trajectory") and cfg.commander:
+        p["commander"] = cfg.commander
     if name == "plant":
         if cfg.inertia_scale is not None:
             p["plant.inertia_scale"] = float(cfg.inertia_scale)
@@ -315,19 +305,28 @@ class SilRun:
 
     def command(self, name: str) -> list[str]:
         """Node ``name``'s command line (a subclass may put it behind a prefix)."""
+        if name == "controller" and self.cfg.controller_cmd:
+            return list(self.cfg.controller_cmd)
         return [self.python, "-m", MODULES[name], *node_args(name, self.cfg, self.timing_file)]
 
     def node_env(self, name: str) -> Mapping[str, str]:
         """Node ``name``'s environment: the run's, the command key only for the plant and
-        the controller (a subclass may vary it further)."""
-        return key_scoped(self.env, name)
+        the controller (a subclass may vary it further); an outside controller also finds
+        this venv's ``python`` first on ``PATH``."""
+        env = key_scoped(self.env, name)
+        if name == "controller" and self.cfg.controller_cmd:
+            path = env.get("PATH", os.defpath)
+            env["PATH"] = os.pathsep.join((str(Path(self.python).parent), path))
+        return env
 
     def _start(self, name: str) -> None:
         cmd = self.command(name)
+        # an outside controller's command is relative to where the run was started
+        cwd = None if name == "controller" and self.cfg.controller_cmd else str(ROOT)
         with open(self.log_dir / f"{name}.log", "ab") as log:  # (a restart appends)
             self.procs[name] = subprocess.Popen(
                 cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                env=self.node_env(name), cwd=str(ROOT), preexec_fn=_die_with_parent,
+                env=self.node_env(name), cwd=cwd, preexec_fn=die_with_parent,
             )
 
     def restart(self, name: str) -> None:
@@ -443,161 +442,3 @@ class SilRun:
 
     def __exit__(self, *exc: object) -> None:
         self.stop()
-
-
-def summary(bag: Path, timing: Mapping[str, float] | None, controller: str) -> str:
-    """simulate.py's summary table, from the bag; SilError if it has no complete sample or
-    a metric is not finite (naming the metric, the wheel and the topics it comes from)."""
-    from epw_sil.analysis import analyze_bag
-    from epw_sil.metrics import format_table
-
-    run = analyze_bag(bag)
-    if not run.wheels or any(v is None for w in run.wheels.values() for v in w.values()):
-        raise SilError("\n  ".join(["summary: no complete samples in the bag", *run.warnings]))
-    bad = nonfinite_metrics(run.wheels)
-    if bad:
-        from epw_sil import analysis
-
-        key, side = bad[0].split(" ", 1)
-        topics = getattr(analysis, "_NEEDS", {}).get(key, ())
-        value = run.wheels[side.strip("()")][key]
-        raise SilError(
-            f"summary: {key} {side} = {value}: the bag holds non-finite values"
-            + (f" on {' or '.join(topics)}" if topics else "")
-            + (f" ({len(bad) - 1} more non-finite metric(s))" if len(bad) > 1 else ""))
-    extra = [("controller", controller), ("samples", str(run.samples))]
-    if timing:
-        extra += [("wall time", f"{timing['wall_s']:.3f} s (x{timing['real_time_factor']:.2f}"
-                   " real time)"), ("step rate", f"{timing['steps_per_s']:.0f} steps/s")]
-        if timing.get("mode") == "realtime":
-            extra.append(("late / missed", f"{timing['late']:.0f} / {timing['missed']:.0f}"))
-    return format_table(run.wheels, extra)  # type: ignore[arg-type]
-
-
-def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
-    ap = argparse.ArgumentParser(prog="run_sil.sh", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--controller", choices=("fsmc", "smc"))
-    ap.add_argument("--inertia-scale", type=float)
-    ap.add_argument("--realtime", action="store_true", help="pace the plant to the wall clock")
-    ap.add_argument("--rtf", type=float, default=1.0, help="real-time factor (with --realtime)")
-    ap.add_argument("--out", type=Path, help="bag folder to create (default bags/sil_<date>)")
-    ap.add_argument("--scenario", type=Path, help="scenario YAML merged over the paper's")
-    ap.add_argument("--teleop", action="store_true",
-                    help="also start scripts/teleop.py on this terminal (use with --realtime)")
-    ap.add_argument("--timeout", type=float, default=3600.0, help="wall-time limit (s)")
-    ap.add_argument("--no-pin", action="store_true",
-                    help="do not pin the nodes to CPUs (see cpu_plan)")
-    return ap.parse_args(argv)
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``run_sil.sh``: start the run, forward stop signals, report; the exit code (0, 1 for
-    a failed run, 2 for bad options, 128 + signal number when stopped by a signal)."""
-    args = parse_args(argv)
-    if args.out is None:
-        args.out = ROOT / "bags" / f"sil_{args.controller or 'scenario'}_" \
-                                   f"{time.strftime('%Y_%m_%d-%H_%M_%S')}"
-    if args.out.exists():
-        print(f"run_sil: error: --out {args.out}: already exists; choose a new folder",
-              file=sys.stderr)
-        return 2
-    if args.scenario is not None and not args.scenario.is_file():
-        print(f"run_sil: error: --scenario {args.scenario}: no such file", file=sys.stderr)
-        return 2
-    caught = {"sig": 0}
-
-    def on_signal(signum: int, _frame: object) -> None:
-        caught["sig"] = caught["sig"] or signum
-
-    previous = {sig: signal.signal(sig, on_signal) for sig in STOP_SIGNALS}
-    try:
-        return _run(args, lambda: caught["sig"])
-    finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
-
-
-def _say(text: str) -> None:
-    print(f"run_sil: {text}", file=sys.stderr, flush=True)
-
-
-def _run(args: argparse.Namespace, caught: Callable[[], int]) -> int:
-    cfg = SilConfig(scenario=args.scenario.resolve() if args.scenario else None,
-                    controller=args.controller, inertia_scale=args.inertia_scale,
-                    realtime=args.realtime, rtf=args.rtf, bag=args.out.resolve(),
-                    pin=not args.no_pin)
-    bag = cfg.bag
-    assert bag is not None
-    work = Path(tempfile.mkdtemp(prefix="epw_sil_"))
-    env = sil_env(work)
-    teleop = None
-    error = ""
-    _say(f"ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}, "
-         f"{'real time x' + format(args.rtf, 'g') if args.realtime else 'lockstep'}; "
-         f"logs in {work}")
-    with SilRun(cfg, work, env) as run:
-        try:
-            _say("pids " + " ".join(f"{n}={p.pid}" for n, p in run.procs.items()))
-            if args.teleop:
-                if not args.realtime:
-                    _say("note: --teleop without --realtime: the lockstep run may end before "
-                         "you steer")
-                teleop = subprocess.Popen([sys.executable, str(ROOT / "scripts" / "teleop.py")],
-                                          env=env, preexec_fn=_die_with_parent)
-            run.wait(args.timeout, interrupted=caught)
-        except SilError as err:
-            error = str(err)
-        finally:
-            if teleop is not None:
-                if teleop.poll() is None:
-                    teleop.send_signal(caught() or signal.SIGINT)
-                try:
-                    teleop.wait(timeout=5)
-                except subprocess.TimeoutExpired:
-                    teleop.kill()
-                    teleop.wait()
-        run.stop()  # (nothing left to stop: every node has been waited for)
-    sig = run.interrupted or caught()
-    failures = run.failures()
-    failed = bool(sig or failures or error)
-    samples = bag_samples(bag)
-    kept = samples is not None and not (failed and samples == 0)
-    if samples is not None and not kept:
-        shutil.rmtree(bag, ignore_errors=True)
-    if kept:
-        shutil.copytree(work, bag / "logs", dirs_exist_ok=True)
-    for name, code, line in failures:
-        _say(f"error: {failure_text(name, code, line)}")
-    if error and not failures:
-        _say(f"error: {error}")
-    if sig:
-        _say(f"stopped by {signal.Signals(sig).name}: every node was signalled and has ended")
-    complete = kept and run.codes.get("recorder") == 0 and (bag / "metadata.yaml").is_file()
-    if complete and not sig:
-        timing = run.timing() if run.timing_file.exists() else None
-        try:
-            text = summary(bag, timing, args.controller or "scenario default")
-        except SilError as err:
-            _say(f"error: {err}")
-            failed = True
-        else:
-            rdir = bag / "report"
-            rdir.mkdir(exist_ok=True)
-            (rdir / "summary.txt").write_text(text + "\n")
-            print(text)
-    if kept:
-        print(f"bag: {bag}" + ("" if complete else " (not finished: see scripts/bag_tool.py "
-                                                  "recover)"))
-    elif samples is not None:
-        _say(f"no bag: the run ended before its first sample; removed {bag}")
-    if sig:
-        return signal_exit_code(sig)
-    if failed:
-        _say(f"the run failed; logs in {work}")
-        return 1
-    shutil.rmtree(work, ignore_errors=True)
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -1,9 +1,21 @@
-"""Bag maintenance: ``ros2 bag info``-style summary, reindex, and crash recovery."""
+"""Bag maintenance: ``ros2 bag info``-style summary, reindex, and crash recovery; the
+``epw-bag`` command:
+
+  epw-bag info BAG                   files, size, duration, start/end, counts per topic
+  epw-bag reindex BAG                rebuild BAG/metadata.yaml from its .mcap files
+  epw-bag recover SRC --out NEW_BAG  salvage every complete message of a bag or lone .mcap
+                                     cut off by a crash into a new valid bag
+
+Exit status: 0 on success, 2 on bad input (one message on stderr).
+"""
 
 from __future__ import annotations
 
+import argparse
 import os
+import sys
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -19,7 +31,7 @@ from epw_msgs_py.storage.writer import (
     write_metadata_file,
 )
 
-__all__ = ["format_info", "reindex", "recover", "RecoverResult"]
+__all__ = ["format_info", "reindex", "recover", "RecoverResult", "main"]
 
 
 def _size(n: int) -> str:
@@ -172,3 +184,53 @@ def _custom_data(bag: Bag) -> dict[str, str] | None:
     if isinstance(custom, dict):
         return {str(k): str(v) for k, v in custom.items()}
     return None
+
+
+def _info(args: argparse.Namespace) -> int:
+    with open_bag(args.bag, tolerant=args.tolerant) as bag:
+        print(format_info(bag))
+    return 0
+
+
+def _reindex(args: argparse.Namespace) -> int:
+    path = reindex(args.bag)
+    with open_bag(args.bag) as bag:
+        print(f"wrote {path}: {bag.message_count} messages on {len(bag.topics)} topics "
+              f"in {len(bag.files)} file(s)")
+    return 0
+
+
+def _recover(args: argparse.Namespace) -> int:
+    result = recover(args.source, args.out)
+    for problem in result.problems:
+        print(f"note: {problem}")
+    print(f"recovered {result.messages} messages on {result.topics} topics into {result.out}")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Command-line entry point; returns the exit status."""
+    parser = argparse.ArgumentParser(prog="bag_tool.py", description=(__doc__ or "").split("\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("info", help="summarize a bag like `ros2 bag info`")
+    p.add_argument("bag", help="bag folder or .mcap file")
+    p.add_argument("--tolerant", action="store_true",
+                   help="report what is readable of a truncated or damaged bag")
+    p.set_defaults(func=_info)
+    p = sub.add_parser("reindex", help="rebuild metadata.yaml from the bag's .mcap files")
+    p.add_argument("bag", help="bag folder")
+    p.set_defaults(func=_reindex)
+    p = sub.add_parser("recover", help="salvage a crashed bag or .mcap into a new bag")
+    p.add_argument("source", help="bag folder or .mcap file (may be truncated)")
+    p.add_argument("--out", required=True, help="new bag folder to create")
+    p.set_defaults(func=_recover)
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args))
+    except BagError as err:
+        print(f"bag_tool.py {args.command}: error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

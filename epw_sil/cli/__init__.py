@@ -1,0 +1,1 @@
+"""Command-line entry points of the composition layer (``[project.scripts]`` in pyproject.toml)."""
