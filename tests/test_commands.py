@@ -15,6 +15,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPTS = ROOT / "scripts"
+PROJECT = ("epw_plant", "epw_trajectory", "epw_controller", "epw_sil", "epw_msgs_py", "rclpy")
 
 
 def entry_points() -> dict[str, str]:
@@ -46,24 +47,31 @@ def test_every_command_of_the_readme_is_an_entry_point():
         assert os.access(ROOT / script, os.X_OK), script
 
 
+def _installed() -> dict[str, str]:
+    """The console scripts installed for epw-sil in this Python's environment."""
+    try:
+        dist = metadata.distribution("epw-sil")
+    except metadata.PackageNotFoundError:
+        return {}
+    return {e.name: e.value for e in dist.entry_points if e.group == "console_scripts"}
+
+
 def test_every_entry_point_resolves_and_answers_help():
-    _helps({name: [sys.executable, "-c", f"import sys; from {target.split(':')[0]} import "
-                   f"{target.split(':')[1]} as f; sys.exit(f(['--help']))"]
+    # the installed console script where there is one, else its module:function directly
+    bindir, installed = Path(sys.executable).parent, _installed()
+    _helps({name: [str(bindir / name)] if installed.get(name) == target
+                  and (bindir / name).exists()
+            else [sys.executable, "-c", f"import sys; from {target.split(':')[0]} import "
+                  f"{target.split(':')[1]} as f; sys.exit(f(['--help']))"]
             for name, target in entry_points().items()})
 
 
 def test_the_installed_console_scripts_are_those_of_pyproject():
-    try:
-        installed = {e.name: e.value for e in metadata.distribution("epw-sil").entry_points
-                     if e.group == "console_scripts"}
-    except metadata.PackageNotFoundError:
-        pytest.skip("epw-sil is not installed in this Python (scripts/_venv.sh installs it)")
+    installed = _installed()
     if not installed:
-        pytest.skip("the venv was installed before the entry points existed; scripts/_venv.sh "
-                    "reinstalls it when pyproject.toml is newer")
+        pytest.skip("epw-sil is not installed here with its entry points: scripts/_venv.sh "
+                    "(re)installs it when pyproject.toml is newer than the venv")
     assert installed == entry_points()
-    bindir = Path(sys.executable).parent
-    _helps({name: [str(bindir / name)] for name in installed if (bindir / name).exists()})
 
 
 def _scripts() -> list[Path]:
@@ -85,8 +93,11 @@ def test_every_script_is_executable_with_one_kind_of_shebang():
                 ln.startswith('source "$(dirname "$0")/_venv.sh"') for ln in rest), p.name
         else:  # the venv first: re-executed under scripts/_venv.sh's venv when needed
             assert first == "#!/usr/bin/env python3", p.name
-            imports = [ln for ln in rest if ln.startswith(("import ", "from "))]
-            assert "import _epw_venv" in imports[:2], p.name
+            imports = [ln.split()[1] for ln in rest if ln.startswith(("import ", "from "))]
+            first_party = [m for m in imports if m.split(".")[0] in PROJECT]
+            assert "_epw_venv" in imports and (
+                not first_party or imports.index("_epw_venv") < imports.index(first_party[0])
+            ), p.name
 
 
 def test_every_script_answers_help():

@@ -111,6 +111,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.controller_cmd is not None and not shlex.split(args.controller_cmd):
         print("run_sil: error: --controller-cmd: empty command", file=sys.stderr)
         return 2
+    if args.commander is not None and args.controller_cmd is None:
+        print("run_sil: error: --commander names an outside controller: give --controller-cmd "
+              "too (the built-in one is epw_controller)", file=sys.stderr)
+        return 2
     if args.out is None:
         kind = args.controller or ("outside" if args.controller_cmd else "scenario")
         args.out = ROOT / "bags" / f"sil_{kind}_" \
