@@ -16,6 +16,7 @@ import struct
 
 import rclpy
 from geometry_msgs.msg import Vector3Stamped
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -106,7 +107,7 @@ def main() -> None:
     rclpy.init()
     try:
         rclpy.spin(PiController())
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+    except (KeyboardInterrupt, ExternalShutdownException):
         pass  # the launcher's SIGINT at the end of the run
     finally:
         rclpy.try_shutdown()

@@ -47,8 +47,6 @@ from epw_msgs_py.runtime.launcher import (
     signal_exit_code,
     sil_env,
 )
-from epw_sil.analysis import _NEEDS, analyze_bag
-from epw_sil.metrics import format_table
 
 
 def nonfinite_metrics(wheels: Mapping[str, Mapping[str, float | None]]) -> list[str]:
@@ -61,6 +59,10 @@ def nonfinite_metrics(wheels: Mapping[str, Mapping[str, float | None]]) -> list[
 def summary(bag: Path, timing: Mapping[str, float] | None, controller: str) -> str:
     """simulate.py's summary table, from the bag; SilError if it has no complete sample or
     a metric is not finite (naming the metric, the wheel and the topics it comes from)."""
+    # (imported here: the nodes start without waiting the second the analysis takes to load)
+    from epw_sil.analysis import _NEEDS, analyze_bag
+    from epw_sil.metrics import format_table
+
     run = analyze_bag(bag)
     if not run.wheels or any(v is None for w in run.wheels.values() for v in w.values()):
         raise SilError("\n  ".join(["summary: no complete samples in the bag", *run.warnings]))
