@@ -1,6 +1,7 @@
 """The plug-in point: ``examples/pi_controller.py`` in place of epw_controller
-(``epw-sil --controller-cmd``), in lockstep: it holds the command authority the run gives it,
-tracks the reference, and the drive stays running; without the key the plant obeys it not."""
+(``epw-sil --controller-cmd``), in lockstep and in real time: it holds the command authority
+the run gives it, tracks the reference, and the drive stays running; without the key the
+plant does not obey it."""
 
 from __future__ import annotations
 
@@ -44,16 +45,16 @@ def test_the_examples_tag_is_the_one_the_plant_verifies():
     assert tag(b"", 0, 0, 1.0, 2.0) == 0.0
 
 
-def _run(tmp_path: Path, controller_cmd: list[str]) -> tuple[subprocess.CompletedProcess[str],
-                                                              Path]:
+def _run(tmp_path: Path, controller_cmd: list[str], *options: str, duration: float = DURATION
+         ) -> tuple[subprocess.CompletedProcess[str], Path]:
     scn = tmp_path / "short.yaml"
-    scn.write_text(f"duration: {DURATION}\n")
+    scn.write_text(f"duration: {duration}\n")
     bag = tmp_path / "bag"
     env = dict(os.environ, TMPDIR=str(tmp_path), ROS_DOMAIN_ID=str(next_domain()))
     p = subprocess.run(
         [sys.executable, "-m", "epw_sil.cli.sil", "--no-pin", "--scenario", str(scn),
          "--out", str(bag), "--controller-cmd", shlex.join(controller_cmd),
-         "--commander", "pi_controller"],
+         "--commander", "pi_controller", *options],
         env=env, cwd=tmp_path, capture_output=True, text=True, timeout=300)
     return p, bag
 
@@ -86,3 +87,22 @@ def test_without_the_run_s_key_the_plant_refuses_the_outside_controller(tmp_path
     assert drive["counters"]["applied"] == 0 and drive["counters"]["refused"] > 0, drive
     assert drive["state"] != "running" and "peer lost" in drive["fault"], drive
     assert "plant exited with code 4" in p.stderr
+
+
+def test_the_example_drives_the_sil_in_real_time(tmp_path):
+    # a quarter of real time: 4 ms of wall time per sample.  Measured on the 2-CPU VM at a
+    # load of 10-17: 0.11-1.06 mm in six of seven runs, 29.6 mm in one; the fresh command at
+    # 736-838 of 1001 samples in three (held commands cost accuracy on the grade, and how
+    # many there are depends on the load).  So in real time this checks the protocol
+    # (commands in time, authenticated, a healthy drive); lockstep above checks the tracking.
+    # At --rtf 1 under that load every command came late (the built-in controller's too).
+    p, bag = _run(tmp_path, [sys.executable, str(EXAMPLE)], "--realtime", "--rtf", "0.25",
+                  duration=1.0)
+    assert p.returncode == 0, p.stderr
+    timing = json.loads((bag / "logs" / "plant_timing.json").read_text())
+    drive = timing["drive"]
+    assert timing["mode"] == "realtime"
+    assert drive["state"] == "running" and not drive["fault"], drive
+    assert drive["counters"]["refused"] == 0
+    assert drive["counters"]["applied"] > 0.1 * timing["steps"], drive["counters"]
+    assert max(w["peak_v_mag_V"] for w in analyze_bag(bag).wheels.values()) > 10
