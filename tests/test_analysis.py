@@ -23,12 +23,10 @@ from epw_sil.analysis.report import metrics_markdown, write_report
 from epw_sil.analysis.result import AnalysisError, RunAnalysis
 from epw_sil.analysis.series import Decimated, Envelope, Intervals
 from epw_sil.analysis.topics import SERIES_INDEX
+from epw_sil.cli import analyze, simulate
 from epw_sil.metrics import MetricsAccumulator
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT / "scripts"))
-import analyze  # noqa: E402
-import simulate  # noqa: E402
 
 
 @dataclass

@@ -4,7 +4,6 @@ figure) and of bags logged at receive time (samples joined by header stamp)."""
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
 import pytest
@@ -17,10 +16,9 @@ from epw_msgs_py.storage.writer import Rosbag2Writer
 from epw_sil.analysis.diagnostics import DiagnosticsLog
 from epw_sil.analysis.load import analyze_bag
 from epw_sil.analysis.report import write_report
+from epw_sil.cli import analyze
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT / "scripts"))
-import analyze  # noqa: E402
 
 MS = 1_000_000
 STEPS = 400

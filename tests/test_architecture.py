@@ -36,11 +36,8 @@ MAX_LINES = 600
 # Temporary: files other helpers are changing right now (the lead removes these after the
 # merge).  The launcher's end-of-run summary imports the analysis (moving out); the others are
 # being split.
-EDGE_ALLOWLIST = {("epw_msgs_py/runtime/launcher.py", "epw_sil")}
+EDGE_ALLOWLIST: set[tuple[str, str]] = set()
 SIZE_ALLOWLIST = {
-    "epw_sil/analysis.py",
-    "epw_msgs_py/storage/mcap.py",
-    "epw_msgs_py/runtime/launcher.py",
     "epw_plant/node.py",
 }
 
