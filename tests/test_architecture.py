@@ -148,6 +148,8 @@ def test_only_the_runtime_and_the_node_modules_use_rclpy():
         unit = _unit(_module_name(path))
         if unit == "epw_msgs_py.runtime" or path.name in NODE_MODULES:
             continue
+        if _rel(path).startswith("epw_sil/cli/"):  # the command lines start nodes and runs
+            continue
         for mod in sorted(_imports(path)):
             if not _is_ros(mod):
                 continue

@@ -7,7 +7,6 @@ import importlib.util
 import inspect
 import math
 import pkgutil
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -128,13 +127,6 @@ def _project_modules() -> list[object]:
         for info in pkgutil.walk_packages(pkg.__path__, prefix=f"{name}."):
             if info.name.rsplit(".", 1)[-1] != "__main__":  # importing it would run the node
                 mods.append(importlib.import_module(info.name))
-    for path in sorted((ROOT / "scripts").glob("*.py")):
-        spec = importlib.util.spec_from_file_location(f"_epw_script_{path.stem}", path)
-        assert spec is not None and spec.loader is not None
-        mod = importlib.util.module_from_spec(spec)
-        sys.modules[spec.name] = mod  # dataclasses look their module up there
-        spec.loader.exec_module(mod)
-        mods.append(mod)
     return mods
 
 
@@ -146,7 +138,7 @@ def test_every_project_exception_is_an_epw_error() -> None:
                     and obj.__module__ == mod.__name__):
                 found[f"{mod.__name__}.{obj.__qualname__}"] = obj
     names = {cls.__name__ for cls in found.values()}
-    # the walk reaches every layer: interface, storage, runtime, cores, composition, scripts
+    # the walk reaches every layer: interface, storage, runtime, cores, composition, command lines
     assert {"ContractError", "BagError", "StartupError", "ParameterError", "TrajectoryError",
             "ControllerError", "ScenarioError", "UsageError"} <= names
     stray = sorted(q for q, cls in found.items()

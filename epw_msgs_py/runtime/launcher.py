@@ -43,6 +43,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from epw_msgs_py.auth import KEY_ENV, new_key
+from epw_msgs_py.errors import EpwError
 
 ROOT = Path(__file__).resolve().parents[2]
 NODES = ("recorder", "controller", "trajectory", "plant")
@@ -61,7 +62,7 @@ FASTDDS_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
 """
 
 
-class SilError(ValueError):
+class SilError(EpwError):
     """A run that could not be started or did not end as it should."""
 
 
