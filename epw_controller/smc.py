@@ -34,10 +34,12 @@ from typing import NamedTuple
 
 from epw_controller.fuzzy import FuzzyMap, FuzzyParams
 from epw_msgs_py.errors import EpwError
+from epw_msgs_py.scenario_file import paper_default
 from epw_msgs_py.validate import choice, non_negative, positive
 from epw_plant.params import EPWParams
 
 KINDS = ("fsmc", "smc")
+_DEFAULTS = paper_default("controller")  # the field defaults' one source
 
 
 class ControllerError(EpwError):
@@ -46,15 +48,15 @@ class ControllerError(EpwError):
 
 @dataclass(frozen=True)
 class ControllerParams:
-    """Tunables of the SMC/FSMC."""
+    """Tunables of the SMC/FSMC (defaults: the paper scenario's ``controller`` section)."""
 
-    kind: str = "fsmc"
-    k_right: float = 20.0  # 1/s, surface gain k1
-    k_left: float = 20.0  # 1/s, surface gain k2
-    smc_gain: float = 3.0  # V, U1 = U2 of eq. (25)
-    fuzzy_sigma_max: float = 2.0  # m/s², input universe half-width
-    fuzzy_u_max: float = 6.0  # V, output universe half-width
-    accel_filter_tau: float = 0.0  # s, low-pass on the differentiated speed error (0: none)
+    kind: str = _DEFAULTS["kind"]  # fsmc | smc
+    k_right: float = _DEFAULTS["k_right"]  # 1/s, surface gain k1
+    k_left: float = _DEFAULTS["k_left"]  # 1/s, surface gain k2
+    smc_gain: float = _DEFAULTS["smc_gain"]  # V, U1 = U2 of eq. (25)
+    fuzzy_sigma_max: float = _DEFAULTS["fuzzy_sigma_max"]  # m/s², input universe half-width
+    fuzzy_u_max: float = _DEFAULTS["fuzzy_u_max"]  # V, output universe half-width
+    accel_filter_tau: float = _DEFAULTS["accel_filter_tau"]  # s, speed-error low-pass (0: none)
 
     def __post_init__(self) -> None:
         choice("controller kind", self.kind, KINDS, error=ControllerError)

@@ -2,7 +2,8 @@
 
 A scenario is YAML; the paper's section-4 scenario, ``paper_scenario.yaml`` next to this
 module, is the base every user file is merged over key by key (so it is the one place the
-defaults are written).  This module reads and merges the mapping and checks its top-level
+defaults are written: the cores' dataclasses take their field defaults from it through
+``paper_default``).  This module reads and merges the mapping and checks its top-level
 keys; each core parses and validates its own sections (``epw_plant.config``,
 ``epw_trajectory.config``, ``epw_controller.config``).  Every problem is a ``ScenarioError``
 naming the key, the value and what is allowed.
@@ -10,6 +11,8 @@ naming the key, the value and what is allowed.
 
 from __future__ import annotations
 
+import copy
+import functools
 from collections.abc import Iterable, Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -118,10 +121,27 @@ class ScenarioFile:
         return ScenarioFile(merge(self.data, over), self.base_dir)
 
 
-def paper_data() -> dict[str, Any]:
-    """The packaged paper scenario as a mapping."""
+@functools.cache
+def _paper() -> dict[str, Any]:
+    """The packaged paper scenario, parsed once (never handed out: callers get copies)."""
     text = resources.files("epw_msgs_py").joinpath(PAPER_SCENARIO).read_text()
     return yaml.safe_load(text)
+
+
+def paper_data() -> dict[str, Any]:
+    """The packaged paper scenario as a mapping (a fresh copy the caller may change)."""
+    return copy.deepcopy(_paper())
+
+
+def paper_default(*keys: str) -> Any:
+    """The paper scenario's value at ``keys``, e.g. ``paper_default("trajectory", "distance")``
+    (17.8): what a core's dataclass field defaults to, so the YAML stays its one source."""
+    val: Any = _paper()
+    for i, key in enumerate(keys):
+        if not isinstance(val, dict) or key not in val:
+            raise ScenarioError(f"paper scenario: no key {'.'.join(keys[:i + 1])!r}")
+        val = val[key]
+    return copy.deepcopy(val)
 
 
 def load_file(path: str | Path | None = None) -> ScenarioFile:

@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 from enum import Enum
 from typing import NamedTuple
 
+from epw_msgs_py.scenario_file import paper_default
 from epw_msgs_py.validate import number, positive
 from epw_plant.params import EPWParams, ParameterError
 
@@ -34,8 +35,9 @@ _TABLE1 = EPWParams()  # the brake is rated from Table 1 (its one source)
 # The inverter: |v_dq| <= V_dc / sqrt(2) in the power-invariant d-q frame (SVPWM, linear
 # range: phase peak V_dc / sqrt(3), times sqrt(3/2)); a 212 V DC link gives 150 V, 25 % above
 # the motor's rated 120 V (Table 1 V_n), and above the paper scenario's peak (120.3 V, SMC).
-DEFAULT_V_LIMIT = 150.0
-"""Inverter voltage limit |v_dq| per motor (V), on by default."""
+DEFAULT_V_LIMIT: float = paper_default("plant", "v_bus_limit")
+"""Inverter voltage limit |v_dq| per motor (V), on by default: the paper scenario's
+``plant.v_bus_limit`` (150 V)."""
 
 
 class DriveState(str, Enum):

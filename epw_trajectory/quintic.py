@@ -16,6 +16,7 @@ from functools import cached_property
 import numpy as np
 
 from epw_msgs_py.errors import EpwError
+from epw_msgs_py.scenario_file import paper_default
 from epw_msgs_py.validate import in_range, positive
 
 
@@ -64,11 +65,14 @@ class Quintic:
 
 @dataclass(frozen=True)
 class CentreProfile:
-    """Rest-to-rest accelerate / cruise / decelerate profile of the chair's centre."""
+    """Rest-to-rest accelerate / cruise / decelerate profile of the chair's centre.
 
-    distance: float = 17.8
-    duration: float = 11.5
-    cruise_speed: float = 2.3
+    Defaults: the paper scenario's ``trajectory`` section.
+    """
+
+    distance: float = paper_default("trajectory", "distance")  # m
+    duration: float = paper_default("trajectory", "duration")  # s
+    cruise_speed: float = paper_default("trajectory", "cruise_speed")  # m/s
 
     def __post_init__(self) -> None:
         D, T, v = self.distance, self.duration, self.cruise_speed

@@ -15,6 +15,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from epw_msgs_py.errors import EpwError
+from epw_msgs_py.scenario_file import paper_default
 from epw_msgs_py.validate import in_range, is_number, positive
 
 
@@ -24,11 +25,11 @@ class SteeringError(EpwError):
 
 @dataclass(frozen=True)
 class SteeringParams:
-    """Limits of the steering shaper."""
+    """Limits of the steering shaper (defaults: the paper scenario's ``steering`` section)."""
 
-    rate_max: float = 0.5  # rad/s
-    delta_max: float = 0.6  # rad
-    omega_n: float = 20.0  # rad/s
+    rate_max: float = paper_default("steering", "rate_max")  # rad/s
+    delta_max: float = paper_default("steering", "delta_max")  # rad
+    omega_n: float = paper_default("steering", "omega_n")  # rad/s, smoother bandwidth
 
     def __post_init__(self) -> None:
         for name, unit in (("rate_max", "rad/s"), ("delta_max", "rad"), ("omega_n", "rad/s")):

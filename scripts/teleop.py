@@ -31,11 +31,13 @@ from dataclasses import dataclass
 from typing import Any, TextIO
 
 from epw_msgs_py.errors import EpwError
+from epw_msgs_py.scenario_file import paper_default
 from epw_msgs_py.validate import is_number
 
 DEFAULT_TOPIC = "/epw/steering_angle"
 DEFAULT_STEP_DEG = 0.5
-DEFAULT_MAX_DEG = math.degrees(0.6)  # = SteeringParams.delta_max; the shaper clamps there too
+# the paper scenario's steering limit: the trajectory node's shaper clamps there too
+DEFAULT_MAX_DEG = math.degrees(paper_default("steering", "delta_max"))
 ESC_TIMEOUT = 0.05  # s to wait for the rest of an escape sequence before taking a lone ESC
 
 LEFT, RIGHT, CENTRE, QUIT = "left", "right", "centre", "quit"

@@ -2,18 +2,25 @@
 
 from __future__ import annotations
 
+import ast
+import dataclasses
 import math
+from pathlib import Path
 
 import pytest
 
 from epw_controller.config import ControllerConfig
+from epw_controller.smc import ControllerParams
 from epw_msgs_py.errors import EpwError
-from epw_msgs_py.scenario_file import ScenarioError, load_file, paper_data
+from epw_msgs_py.scenario_file import ScenarioError, load_file, paper_data, paper_default
 from epw_plant.config import PlantConfig
+from epw_plant.drive import DEFAULT_V_LIMIT, DriveParams
 from epw_plant.integrator import PlantStepper
 from epw_plant.model import PlantModel
 from epw_sil.scenario import load_scenario
 from epw_trajectory.config import TrajectoryConfig
+from epw_trajectory.quintic import CentreProfile
+from epw_trajectory.steering import SteeringParams
 
 USER = """\
 ts: 0.002
@@ -100,3 +107,100 @@ def test_a_part_does_not_read_the_sections_of_the_others(tmp_path):
     path = tmp_path / "s.yaml"
     path.write_text("controller: {gain: 3}\ntrajectory: {distance: -1}\n")
     assert PlantConfig.from_file(load_file(path)).substeps == 2
+
+
+# --- defaults in one place: the paper file -------------------------------------------------
+# Each core dataclass whose fields are a scenario section takes its defaults from that section.
+SECTION_CLASSES = {CentreProfile: "trajectory", SteeringParams: "steering",
+                   ControllerParams: "controller"}
+PARSED_BY_THE_CONFIG = {"steering": {"points_deg"}}  # the command, not shaper limits
+# Names that hold a scenario value under another name (key path in the paper file).
+ALIASES = {"v_limit": ("plant", "v_bus_limit"), "DEFAULT_V_LIMIT": ("plant", "v_bus_limit"),
+           "DEFAULT_MAX_DEG": ("steering", "delta_max")}
+# Literal defaults named like a scenario key that are not the scenario's value (and why).
+NOT_SCENARIO_VALUES = {
+    ("epw_plant/model.py", "inertia_scale"):
+        "the identity scale: PlantModel() is Table 1 on flat ground, not the paper scenario",
+}
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _same(a, b) -> bool:
+    return type(a) is type(b) and a == b
+
+
+def test_the_cores_dataclass_defaults_are_the_paper_files():
+    paper = paper_data()
+    for cls, name in SECTION_CLASSES.items():
+        fields = {f.name: f.default for f in dataclasses.fields(cls)}
+        assert set(fields) == set(paper[name]) - PARSED_BY_THE_CONFIG.get(name, set()), cls
+        for key, default in fields.items():
+            assert _same(default, paper[name][key]), (cls.__name__, key, default)
+        assert cls() == dataclasses.replace(cls(), **{k: paper[name][k] for k in fields})
+    v_bus = paper["plant"]["v_bus_limit"]
+    assert _same(DEFAULT_V_LIMIT, v_bus) and _same(DriveParams().v_limit, v_bus)
+    assert DriveParams().v_fault == 2 * v_bus
+
+
+def _scenario_keys(data: dict, prefix: tuple[str, ...] = ()) -> dict[str, tuple[str, ...]]:
+    """Leaf key name -> its path in the paper file."""
+    out: dict[str, tuple[str, ...]] = {}
+    for key, val in data.items():
+        if isinstance(val, dict):
+            out.update(_scenario_keys(val, (*prefix, key)))
+        else:
+            out[key] = (*prefix, key)
+    return out
+
+
+def _defaults(tree: ast.Module):
+    """(name, default expression) of module- and class-level assignments and of function
+    arguments, anywhere in the module (not local variables)."""
+    bodies = [tree.body] + [n.body for n in ast.walk(tree) if isinstance(n, ast.ClassDef)]
+    for body in bodies:
+        for st in body:
+            if isinstance(st, ast.AnnAssign) and isinstance(st.target, ast.Name) and st.value:
+                yield st.target.id, st.value
+            elif isinstance(st, ast.Assign):
+                yield from ((t.id, st.value) for t in st.targets if isinstance(t, ast.Name))
+    for fn in ast.walk(tree):
+        if isinstance(fn, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            a = fn.args
+            pos = a.posonlyargs + a.args
+            yield from ((p.arg, d) for p, d in zip(pos[len(pos) - len(a.defaults):], a.defaults))
+            yield from ((p.arg, d) for p, d in zip(a.kwonlyargs, a.kw_defaults) if d)
+
+
+def _restates(expr: ast.expr) -> bool:
+    """A literal (not None) or an expression with a number in it (``math.degrees(0.6)``)."""
+    try:
+        return ast.literal_eval(expr) is not None
+    except ValueError:
+        return any(isinstance(n, ast.Constant) and type(n.value) in (int, float)
+                   for n in ast.walk(expr))
+
+
+def test_no_scenario_value_is_restated_as_a_literal_default():
+    names = {**_scenario_keys(paper_data()), **ALIASES}
+    files = sorted(p for d in ("epw_msgs_py", "epw_plant", "epw_trajectory", "epw_controller",
+                               "epw_sil", "scripts", "examples") for p in (ROOT / d).rglob("*.py"))
+    found = []
+    for path in files:
+        rel = path.relative_to(ROOT).as_posix()
+        for name, expr in _defaults(ast.parse(path.read_text(encoding="utf-8"))):
+            if name in names and (rel, name) not in NOT_SCENARIO_VALUES and _restates(expr):
+                found.append(f"{rel}: {name} = {ast.unparse(expr)} (scenario "
+                             f"{'.'.join(names[name])}: use scenario_file.paper_default)")
+    assert not found, "\n".join(found)
+    assert len(files) > 50
+
+
+def test_paper_default_names_a_missing_key():
+    assert paper_default("plant", "substeps") == 2 and paper_default("ts") == 0.001
+    with pytest.raises(ScenarioError, match="no key 'controller.gain'"):
+        paper_default("controller", "gain")
+    with pytest.raises(ScenarioError, match="no key 'ts.x'"):
+        paper_default("ts", "x")
+    paper_default("steering", "points_deg").clear()  # a copy: the next caller sees the file
+    assert paper_data()["steering"]["points_deg"] == paper_default("steering", "points_deg")
+    assert paper_default("steering", "points_deg")
