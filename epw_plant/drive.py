@@ -37,7 +37,7 @@ _TABLE1 = EPWParams()  # the brake is rated from Table 1 (its one source)
 # the motor's rated 120 V (Table 1 V_n), and above the paper scenario's peak (120.3 V, SMC).
 DEFAULT_V_LIMIT: float = paper_default("plant", "v_bus_limit")
 """Inverter voltage limit |v_dq| per motor (V), on by default: the paper scenario's
-``plant.v_bus_limit`` (150 V)."""
+``plant.v_bus_limit``, its one source."""
 
 
 class DriveState(str, Enum):
