@@ -7,10 +7,11 @@ t_k and t_k + Ts); as soon as the four messages of one stamp are there it runs
 ``/epw/sliding_surface``, stamped like its inputs.  Samples are taken in order: a complete
 sample newer than the one awaited (possible in real-time mode) supersedes the older ones.
 
-Messages are refused with a throttled warning (and the node goes on with what it has) when
-they break the contract (NaN/inf, wrong joint names or point count), when their stamp is older
-than the sample awaited (stale), more than ``stamp_window`` samples ahead (future), off the
-sample grid, or a second message for the same stamp.
+The grouping by stamp is ``epw_controller.grouping.StampGrouping``; this node decodes, checks
+plausibility and runs the law.  Messages are refused with a throttled warning (and the node
+goes on with what it has) when they break the contract (NaN/inf, wrong joint names or point
+count), when their stamp is older than the sample awaited (stale), more than ``stamp_window``
+samples ahead (future), off the sample grid, or a second message for the same stamp.
 
 Behind the plant (joining a running SIL after a restart, or lagging in real time): the node
 runs the law on every complete sample in order, so its memory (the differentiated speed
@@ -32,13 +33,14 @@ from __future__ import annotations
 
 from typing import Any
 
+from epw_controller.grouping import StampGrouping
 from epw_controller.inputs import CURRENT, REFERENCE, WHEEL_STATES, implausible
 from epw_controller.smc import ControllerParams, Measurement, SlidingModeController
 from epw_msgs_py import contract as c
 from epw_msgs_py import wire
 from epw_msgs_py.auth import CommandAuth
 from epw_msgs_py.errors import ContractError
-from epw_msgs_py.runtime.nodebase import SilNode, run_node, stop_requested
+from epw_msgs_py.runtime.nodebase import SilNode, run_node
 from epw_msgs_py.runtime.params import (
     Spec,
     StartupError,
@@ -57,7 +59,7 @@ from epw_plant.drive import DriveParams
 from epw_sil.offline import make_parts
 from epw_sil.scenario import Scenario
 
-_WS, _CR, _CL, _REF = range(4)
+_REF = 3  # input index of the reference
 _TOPICS = (c.WHEEL_STATES, c.RIGHT_MOTOR_CURRENT, c.LEFT_MOTOR_CURRENT, c.WHEEL_REFERENCE)
 _KINDS = (WHEEL_STATES, CURRENT, CURRENT, REFERENCE)
 
@@ -97,17 +99,14 @@ class ControllerNode(SilNode):
         self.ctl: SlidingModeController = make_parts(scn)[2]
         self.ts_ns = scn.ts_ns
         self.n = scn.n_steps
-        self.window = values["stamp_window"] * self.ts_ns
+        self.inputs = StampGrouping(self.ts_ns, values["stamp_window"], _TOPICS)
         self.warn_period = values["warn_period"]
         self.others = values["wait_for_subscribers"]
         install_guard(self, specs, self._apply)
 
-        self._ready = False
-        self.k = 0  # next sample to compute
-        self._newest_state = -1  # newest wheel_states stamp taken (ns)
+        self._ready = False  # the subscribers of the commands are there
+        self._held: list[int] | None = None  # complete samples (stamps) awaiting them
         self.n_behind = 0  # samples computed without publishing (behind the plant)
-        # stamp -> [wheel_states, current right, current left, reference] (decoded)
-        self._pending: dict[int, list[Any]] = {}
         decoders = (
             lambda d: wire.decode_wheel_states(d),
             lambda d: wire.decode_vector3_stamped(d),
@@ -128,7 +127,7 @@ class ControllerNode(SilNode):
         self._publish = [p.publish for p in self.pubs]
         self.start_diagnostics(lambda: self.problem_report(
             "running" if self._ready else "waiting for inputs",
-            {"next_sample": self.k, "authenticated": self.auth is not None,
+            {"next_sample": self.inputs.k, "authenticated": self.auth is not None,
              "samples_behind_plant": self.n_behind}))
         self.get_logger().info(f"{scn.controller.kind}: k = ({scn.controller.k_right:g}, "
                                f"{scn.controller.k_left:g}) 1/s, Ts {scn.ts * 1e3:g} ms")
@@ -161,64 +160,48 @@ class ControllerNode(SilNode):
             self.warn(f"dt{i}", f"{topic}: message rejected: point 1 is {msg[1]} ns ahead, "
                       f"the sample period is {self.ts_ns} ns")
             return
-        if stamp % self.ts_ns:
-            self.warn(f"grid{i}", f"{topic}: message rejected: stamp t={stamp * 1e-9:.9f} s "
-                      f"is not on the {self.ts_ns} ns sample grid")
-            return
-        expected = self.k * self.ts_ns
-        if not self._ready:
-            pass  # joining: any stamp (see the module doc)
-        elif stamp < expected:
-            self.warn(f"stale{i}", f"{topic}: message rejected: stale stamp "
-                      f"t={stamp * 1e-9:.6f} s, awaiting t={expected * 1e-9:.6f} s")
-            return
-        if stamp > expected + self.window:
-            self.warn(f"future{i}", f"{topic}: message rejected: future stamp "
-                      f"t={stamp * 1e-9:.6f} s, awaiting t={expected * 1e-9:.6f} s")
-            return
-        slot = self._pending.get(stamp)
-        if slot is None:
-            slot = self._pending[stamp] = [None, None, None, None]
-        elif slot[i] is not None:
-            if slot[i] != msg:  # not a redelivery: another node publishes this input
-                self.warn(f"conflict{i}", f"{topic}: a different message for "
-                          f"t={stamp * 1e-9:.6f} s: another publisher sends this input "
-                          "(inputs are not authenticated); keeping the first")
+        refusal, slot = self.inputs.add(i, msg)
+        if refusal is not None:
+            self.warn(*refusal)
+        elif slot is not None:
+            if self._ready:
+                self._compute(stamp, slot)
             else:
-                self.warn(f"dup{i}", f"{topic}: second message for t={stamp * 1e-9:.6f} s "
-                          "ignored (keeping the first)")
+                self._hold(stamp)
+
+    def _hold(self, stamp: int) -> None:
+        """A complete sample before the commands' subscribers are known: keep it (and the
+        ones completing meanwhile) until they are, without blocking the executor."""
+        if self._held is not None:
+            self._held.append(stamp)
             return
-        slot[i] = msg
-        if i == _WS and stamp > self._newest_state:
-            self._newest_state = stamp
-        if None not in slot:
-            self._compute(stamp, slot)
+        self._held = [stamp]
+        pubs = [(self.pubs[0], c.RIGHT_MOTOR_CMD_VOLTAGE, c.WHEEL_STATES, True),
+                (self.pubs[1], c.LEFT_MOTOR_CMD_VOLTAGE, c.WHEEL_STATES, True),
+                (self.pubs[2], c.SLIDING_SURFACE, None, False)]
+        self.when_subscribers_ready(pubs, self.others, self._on_ready, self.startup_timeout)
+
+    def _on_ready(self, why: str | None) -> None:
+        if why is not None:
+            self.get_logger().warning(f"start-up: going on after {self.startup_timeout:g} "
+                                      f"s without: {why}")
+        self._ready = True
+        held, self._held = self._held or [], None
+        for stamp in held:  # in the order they completed; those passed are gone
+            slot = self.inputs.complete(stamp)
+            if slot is not None:
+                self._compute(stamp, slot)
 
     def _compute(self, stamp: int, slot: list[Any]) -> None:
-        if not self._ready:
-            pubs = [(self.pubs[0], c.RIGHT_MOTOR_CMD_VOLTAGE, c.WHEEL_STATES, True),
-                    (self.pubs[1], c.LEFT_MOTOR_CMD_VOLTAGE, c.WHEEL_STATES, True),
-                    (self.pubs[2], c.SLIDING_SURFACE, None, False)]
-            ready, why = self.wait_subscribers(pubs, self.others, stop_requested,
-                                               self.startup_timeout)
-            if not ready and why is None:
-                return
-            if why is not None:
-                self.get_logger().warning(f"start-up: going on after {self.startup_timeout:g} "
-                                          f"s without: {why}")
-            self._ready = True
         self.set_sim_time(stamp)
         ws, cr, cl, ref = slot
         meas = Measurement(ws[1], ws[2], (cr[1], cl[1]), (cr[2], cl[2]))
         cmd = self.ctl.update(meas, ref[2], ref[3])
-        k = stamp // self.ts_ns
-        if k != self.k and self.k:
-            self.warn("skip", f"samples {self.k}..{k - 1} never completed; went on with {k}")
-        self.k = k + 1
-        pending = self._pending
-        for s in [s for s in pending if s <= stamp]:
-            del pending[s]
-        if stamp < self._newest_state:
+        skipped, behind = self.inputs.take(stamp)
+        if skipped:
+            self.warn("skip", f"samples {skipped.start}..{skipped.stop - 1} never completed; "
+                      f"went on with {skipped.stop}")
+        if behind:
             # behind the plant (real time, or joining): the command would come too late;
             # the law ran to keep its memory exact, the plant needs the newest sample's
             self.n_behind += 1

@@ -30,6 +30,10 @@ Safety (``epw_plant.drive.DriveSupervisor``, the decisions; this node only wires
 - A recorder that stops taking messages holds the plant back (``recorder_window``) for at most
   ``recorder_timeout`` s; then the plant goes on and counts the samples published unwatched.
 
+The decisions live in pure modules this node only feeds: ``epw_plant.schedule`` (real-time
+pacing), ``epw_plant.commands`` (command acceptance), ``epw_plant.drive`` (watchdog, brake),
+``epw_plant.backpressure`` (recorder window) and ``epw_plant.liveness`` (lost peers).
+
 Exit code: 0 after the last sample once its messages are acknowledged (at most
 ``ack_timeout`` s in all, SIGINT ends the wait); 3 if stopped by a signal; 4 if the drive ended
 in its safe state or the plant state became impossible.
@@ -64,13 +68,16 @@ from epw_msgs_py.runtime.params import (
     scenario_from,
     table1_specs,
 )
+from epw_plant.backpressure import RecorderWindow
+from epw_plant.commands import CommandGate
 from epw_plant.drive import BrakeParams, DriveParams, DriveState, DriveSupervisor, check_state
+from epw_plant.liveness import PeerWatch
 from epw_plant.params import ParameterError
+from epw_plant.schedule import IDLE_WAIT, RealTimeSchedule
 from epw_sil.offline import make_parts
 from epw_sil.scenario import Scenario
 
 MODES = ("lockstep", "realtime")
-MAX_CATCHUP = 50  # steps one timer tick may take before the schedule is re-anchored
 FREE_RUN_BATCH = 20  # lockstep after a safe stop: samples per 1 ms timer tick
 EXIT_FAULT = 4
 
@@ -163,22 +170,24 @@ class PlantNode(SilNode):
         except ContractError as err:
             raise StartupError(f"environment {err}") from err
         self._stats_every = max(1, round(values["stats_period"] / scn.ts))
-        self.window = values["recorder_window"] if self.others and self.mode == "lockstep" else 0
-        self.recorded_k = -1  # recorder's progress (sample index)
-        self._blocked = False
-        self._t_blocked = 0.0
-        self.unwatched = 0  # samples published after the recorder was given up
-        self._recorder_lost = False
+        self.recorder = RecorderWindow(
+            values["recorder_window"] if self.others and self.mode == "lockstep" else 0,
+            self.recorder_timeout)
+        self.gate = CommandGate(self.sup.n, self.auth, self.ts_ns,
+                                (c.RIGHT_MOTOR_CMD_VOLTAGE, c.LEFT_MOTOR_CMD_VOLTAGE),
+                                realtime=self.mode == "realtime")
+        self.schedule = RealTimeSchedule()
+        self.watch = PeerWatch(self.peer_timeout, self.startup_timeout)
         install_guard(self, specs, self._apply)
 
         # subscriptions first: a node seen publishing has its subscriptions already
         for side, topic in enumerate((c.RIGHT_MOTOR_CMD_VOLTAGE, c.LEFT_MOTOR_CMD_VOLTAGE)):
             self.create_subscription(
                 c.TOPICS[topic].msg_class, topic,
-                lambda data, s=side, t=topic: self._on_cmd(s, t, data),
+                lambda data, s=side: self._on_cmd(s, data),
                 c.TOPICS[topic].qos, raw=True,
             )
-        if self.window:
+        if self.recorder.window:
             spec = wire.RECORDER_PROGRESS_SPEC
             self.create_subscription(spec.msg_class, spec.name, self._on_progress, spec.qos,
                                      raw=True)
@@ -192,16 +201,12 @@ class PlantNode(SilNode):
         self.create_service(Trigger, c.RELEASE_BRAKE, self._on_release)
         self.create_service(Trigger, c.SAFE_STOP, self._on_safe_stop)
         self.k = 0
-        self.overruns = 0
         self.started = False
         self.free_run = False  # lockstep in a safe stop: step without waiting for commands
         self.state_fault = ""
-        self._probe: Any = None  # a reference subscription while a peer looks lost
-        self._ref_seen = -1  # newest reference stamp it saw (ns)
-        self._ref_rx = 0.0  # when it last received one (perf_counter s)
         self._s_fault = 0.0  # centre position at the fault (m)
-        self._t_start = self._t_end = self._t_progress = 0.0
-        self._timer: Any = None
+        self._t_end = 0.0
+        self._paced = False  # real time: the schedule runs
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._free_timer: Any = None  # made at a safe stop in lockstep (none on the hot path)
         self.create_timer(0.05, self._watch, clock=self._steady)
@@ -224,7 +229,7 @@ class PlantNode(SilNode):
             self._stats_every = max(1, round(changes["stats_period"] / self.scn.ts))
         if "rtf" in changes:
             self.rtf = changes["rtf"]
-            if self._timer is not None:
+            if self._paced:
                 self._start_timer()
         return None
 
@@ -237,10 +242,12 @@ class PlantNode(SilNode):
         needs = {c.CLOCK: (c.WHEEL_REFERENCE, False), c.WHEEL_STATES: (cmd, True),
                  c.RIGHT_MOTOR_CURRENT: (cmd, True), c.LEFT_MOTOR_CURRENT: (cmd, True)}
         pubs = [(pub, t, *needs.get(t, (None, False))) for t, pub in self.pubs.items()]
+        # a blocking wait is right here: start() runs before the executor spins, and nothing
+        # may be served before the subscribers of sample 0 are there
         ready, why = self.wait_subscribers(pubs, self.others, stop, self.startup_timeout)
         if not ready and why is None:
             return  # a signal
-        self._t_start = self._t_progress = time.perf_counter()
+        self.watch.start(time.perf_counter())
         self.started = True
         if why is not None:
             self.get_logger().error(f"start-up: still missing after {self.startup_timeout:g} "
@@ -254,54 +261,39 @@ class PlantNode(SilNode):
 
     def _start_timer(self) -> None:
         """(Re)start the real-time schedule: sample k is now."""
-        period = self.scn.ts / self.rtf
-        self._rate = 1.0 / period
-        self._period = period
-        self._t0 = time.monotonic() - self.k * period
-        self._timer = True
+        self.schedule.anchor(time.monotonic(), self.k, self.scn.ts, self.rtf)
+        self._paced = True
 
     def paced(self) -> bool:
         return self.mode == "realtime"
 
     def spin_timeout(self) -> float:
-        if self._timer is None:
-            return 0.05
-        return max(0.0, min(0.05, self._t0 + (self.k + 1) * self._period - time.monotonic()))
+        if not self._paced:
+            return IDLE_WAIT
+        return self.schedule.wait(time.monotonic(), self.k)
 
     def after_spin(self) -> None:
-        if self._timer is not None and not self.finished:
-            if time.monotonic() >= self._t0 + (self.k + 1) * self._period:
-                self._tick()
+        if self._paced and not self.finished:
+            if time.monotonic() >= self.schedule.next_due(self.k):
+                self.schedule.tick(self.k, time.monotonic, self._step_due)
+
+    def _step_due(self) -> int | None:
+        """One step of the real-time schedule: the new sample, None once the run is over."""
+        self._advance()
+        return None if self.finished else self.k
 
     # --- commands --------------------------------------------------------------------------
-    def _on_cmd(self, side: int, topic: str, data: bytes) -> None:
+    def _on_cmd(self, side: int, data: bytes) -> None:
         if self.finished:
             return
-        n = self.sup.n
         try:
             stamp, v_d, v_q, tag = wire.decode_command(data, side)
         except ContractError as err:
-            n.malformed += 1
-            self.warn(f"bad{side}", f"{topic}: message rejected ({err}); malformed commands: "
-                      f"{n.malformed}")
+            self.warn(*self.gate.malformed(side, err))
             return
-        if self.auth is not None and not self.auth.verify(side, stamp, v_d, v_q, tag):
-            n.refused += 1
-            self.warn(f"auth{side}", f"{topic}: command refused: not from the commander (its "
-                      f"tag does not verify); refused commands: {n.refused}")
-            return
-        expected = self.k * self.ts_ns
-        if stamp != expected:
-            if stamp < expected and self.mode == "realtime":
-                n.late += 1
-                self.warn(f"late{side}", f"{topic}: command for t={stamp * 1e-9:.6f} s came "
-                          f"after its deadline (late commands: {n.late})")
-                return
-            what = "stale" if stamp < expected else "future"
-            setattr(n, what, getattr(n, what) + 1)
-            self.warn(f"{what}{side}", f"{topic}: message rejected: {what} stamp "
-                      f"t={stamp * 1e-9:.9f} s, expected the current sample "
-                      f"t={expected * 1e-9:.9f} s")
+        refusal = self.gate.check(side, self.k, stamp, v_d, v_q, tag)
+        if refusal is not None:
+            self.warn(*refusal)
             return
         running = self.sup.state is DriveState.RUNNING
         both = self.sup.command(self.k, side, v_d, v_q)
@@ -331,7 +323,7 @@ class PlantNode(SilNode):
         else:
             applied = plant.preview(act.v_d, act.v_q)
         stamp = k * self.ts_ns
-        self._t_progress = time.perf_counter()
+        self.watch.t_progress = time.perf_counter()
         bad = check_state(plant.stepper.x, self.dp) if k < self.n else None
         if bad is not None:
             # nothing sensible follows an impossible state: end the run with what is recorded
@@ -343,13 +335,9 @@ class PlantNode(SilNode):
             return
         if k < self.n:
             self.k = k + 1
-            if self.window and self.k - self.recorded_k > self.window:
-                self._blocked = True  # the recorder is behind: publish once it catches up
-                self._t_blocked = time.monotonic()
-            else:
+            # the recorder behind: the state goes out once it catches up (or is given up)
+            if not self.recorder.hold(self.k, time.monotonic()):
                 self._publish_state()
-                if self._recorder_lost:
-                    self.unwatched += 1
         vr, vl = wire.voltage_payloads(applied, stamp)
         self._pub_volt[0](vr)
         self._pub_volt[1](vl)
@@ -363,23 +351,10 @@ class PlantNode(SilNode):
         self._stop_free_run()
         self.end_run()
 
-    def _tick(self) -> None:
-        due = int((time.monotonic() - self._t0) * self._rate)
-        taken = 0
-        while self.k < due and not self.finished:
-            if taken == MAX_CATCHUP:
-                self.overruns += due - self.k
-                self._t0 = time.monotonic() - self.k / self._rate
-                break
-            if taken:
-                self.overruns += 1
-            self._advance()
-            taken += 1
-
     def _free_step(self) -> None:
         """Lockstep in a safe stop: the plant simulates on by itself."""
         for _ in range(FREE_RUN_BATCH):
-            if self.finished or self._blocked or not self.free_run:
+            if self.finished or self.recorder.blocked or not self.free_run:
                 return
             self._advance()
 
@@ -391,7 +366,7 @@ class PlantNode(SilNode):
     def _publish_stats(self, stamp: int, steps: int) -> None:
         n = self.sup.n
         self.pubs[wire.PLANT_STATS].publish(
-            wire.plant_stats(stamp, n.late, n.missed, self.overruns, steps))
+            wire.plant_stats(stamp, n.late, n.missed, self.schedule.overruns, steps))
 
     # --- faults ----------------------------------------------------------------------------
     def _fault(self, why: str) -> None:
@@ -424,93 +399,68 @@ class PlantNode(SilNode):
                 f"{0.5 * (x[0] + x[2]) - self._s_fault:.3f} m after the safe stop began")
 
     def _probe_reference(self) -> None:
-        """Subscribe, for a moment, to the reference (transient local: the newest reference
-        the reference node sent arrives at once), to tell a silent reference node from a
-        silent controller without a subscription on the per-sample path."""
-        if self._probe is None:
-            spec = c.TOPICS[c.WHEEL_REFERENCE]
+        """Subscribe to the reference (transient local: the newest reference the reference
+        node sent arrives at once) for the rest of the run; see ``epw_plant.liveness``."""
+        spec = c.TOPICS[c.WHEEL_REFERENCE]
 
-            def on_ref(data: bytes) -> None:
-                self._ref_rx = time.perf_counter()
-                try:
-                    self._ref_seen = max(self._ref_seen, wire.stamp_ns_of(data))
-                except Exception:  # noqa: BLE001 (a malformed reference says nothing)
-                    pass
-            self._probe = self.create_subscription(spec.msg_class, spec.name, on_ref, spec.qos,
-                                                   raw=True)
+        def on_ref(data: bytes) -> None:
+            try:
+                stamp: int | None = wire.stamp_ns_of(data)
+            except Exception:  # noqa: BLE001 (a malformed reference says nothing)
+                stamp = None
+            self.watch.reference(stamp, time.perf_counter())
+        self.create_subscription(spec.msg_class, spec.name, on_ref, spec.qos, raw=True)
+
+    def _commanding(self) -> set[str]:
+        """Names of the nodes publishing cmd_voltage (from the ROS graph)."""
+        return {n for _, n in self.role_nodes(c.RIGHT_MOTOR_CMD_VOLTAGE)}
 
     def _missing_peer(self) -> str:
-        """Who the lockstep is waiting for, from the ROS graph and the reference probe."""
-        cmd = {n for _, n in self.role_nodes(c.RIGHT_MOTOR_CMD_VOLTAGE)}
-        ours = sorted(cmd & self.commanders) if self.commanders else sorted(cmd)
-        if not ours:
-            names = ",".join(sorted(self.commanders)) or "any"
-            return f"controller ({names}) is gone: no commander publishes cmd_voltage"
-        now = self.k * self.ts_ns
-        if not self.role_nodes(c.WHEEL_REFERENCE) or (self._probe is not None
-                                                      and self._ref_seen < now):
-            last = "none" if self._ref_seen < 0 else f"up to t={self._ref_seen * 1e-9:.3f} s"
-            return (f"reference node lost (references seen: {last}): the controller "
-                    f"{','.join(ours)} has no input for t={now * 1e-9:.3f} s")
-        return (f"controller {','.join(ours)} sent no valid command (it is still in the ROS "
-                "graph; a killed process stays there until its DDS lease ends)")
+        return self.watch.missing(self._commanding(), self.commanders,
+                                  bool(self.role_nodes(c.WHEEL_REFERENCE)), self.k * self.ts_ns)
 
     def _watch(self) -> None:
         """Wall-clock liveness (every 50 ms): a lost peer, a stalled recorder."""
         if self.finished or not self.started:
             return
-        now = time.monotonic()
-        if self._blocked and now - self._t_blocked > self.recorder_timeout:
-            self._recorder_lost = True
-            self._blocked = False
-            self.window = 0
+        rec = self.recorder
+        if rec.expired(time.monotonic()):
             self.get_logger().error(
-                f"recorder stalled: no progress past sample {self.recorded_k} for "
-                f"{self.recorder_timeout:g} s; going on without it (samples it misses are "
+                f"recorder stalled: no progress past sample {rec.recorded_k} for "
+                f"{rec.timeout:g} s; going on without it (samples it misses are "
                 "lost from the bag; counted as unwatched)")
             self._publish_state()
-            self.unwatched += 1
             return
-        if (self.mode == "realtime" and not self.sup.armed and self.sup.state is
-                DriveState.RUNNING and time.perf_counter() - self._t_start > self.startup_timeout):
+        watch = self.watch
+        if (self.mode == "realtime" and self.sup.state is DriveState.RUNNING
+                and watch.no_first_command(time.perf_counter(), self.sup.armed)):
             self._fault(f"no valid command within startup_timeout {self.startup_timeout:g} s "
                         f"of the start: {self._missing_peer()}")
-        if self.mode != "lockstep" or self.free_run or self._blocked:
+        if self.mode != "lockstep" or self.free_run or rec.blocked:
             return
-        waited = time.perf_counter() - self._t_progress
-        if waited > 0.5 * self.peer_timeout:
+        now = time.perf_counter()
+        if watch.wants_probe(now):
             self._probe_reference()
-        if waited > self.peer_timeout and not self._probe_streaming(waited):
+        if watch.peer_lost(now, self.k * self.ts_ns):
             who = self._missing_peer()
             self.get_logger().error(f"lockstep: no command for t={self.k * self.scn.ts:.3f} "
                                     f"s within peer_timeout {self.peer_timeout:g} s: {who}")
             self._fault(f"peer lost: {who}")
 
-    def _probe_streaming(self, waited: float) -> bool:
-        """The reference probe is still receiving the reference node's history (oldest
-        first): wait until it goes quiet (0.2 s) or two timeouts have passed.  A probe that
-        got nothing at all has nothing to wait for: a dead writer keeps no history."""
-        if waited >= 2 * self.peer_timeout or self._ref_seen < 0:
-            return False
-        if self._ref_seen >= self.k * self.ts_ns:
-            return False
-        return time.perf_counter() - self._ref_rx < 0.2
-
     def _on_progress(self, data: bytes) -> None:
         try:
-            self.recorded_k = max(self.recorded_k, wire.decode_clock(data) // self.ts_ns)
+            recorded_k = wire.decode_clock(data) // self.ts_ns
         except ContractError as err:
             self.warn("progress", f"{wire.RECORDER_PROGRESS}: message rejected ({err})")
             return
-        if self._blocked and self.k - self.recorded_k <= self.window // 2:
-            self._blocked = False
+        if self.recorder.progress(recorded_k, self.k):
             self._publish_state()
 
     # --- services --------------------------------------------------------------------------
     def _on_release(self, _req: Any, resp: Any) -> Any:
         alive = None
         if self.mode == "lockstep":
-            cmd = {n for _, n in self.role_nodes(c.RIGHT_MOTOR_CMD_VOLTAGE)}
+            cmd = self._commanding()
             alive = bool(cmd & self.commanders) if self.commanders else bool(cmd)
         ok, text = self.sup.release(self.k, alive)
         resp.success, resp.message = ok, text
@@ -521,7 +471,7 @@ class PlantNode(SilNode):
         if ok and self.free_run:
             self.free_run = False
             self._stop_free_run()
-            self._t_progress = time.perf_counter()
+            self.watch.t_progress = time.perf_counter()
         return resp
 
     def _on_safe_stop(self, _req: Any, resp: Any) -> Any:
@@ -539,13 +489,14 @@ class PlantNode(SilNode):
     def _report(self) -> tuple[int, str, dict[str, Any]]:
         level, text, values = self.sup.report()
         values.update(sample=self.k, t=f"{self.k * self.scn.ts:.3f}", mode=self.mode,
-                      authenticated=self.auth is not None, overrun_steps=self.overruns,
-                      recorder="lost" if self._recorder_lost else "ok",
-                      unwatched_samples=self.unwatched)
+                      authenticated=self.auth is not None,
+                      overrun_steps=self.schedule.overruns,
+                      recorder="lost" if self.recorder.lost else "ok",
+                      unwatched_samples=self.recorder.unwatched)
         if self.state_fault:
             return ERROR, self.state_fault, values
-        if level < WARN and (self.auth is None or self._recorder_lost):
-            return WARN, "running; " + ("recorder lost" if self._recorder_lost
+        if level < WARN and (self.auth is None or self.recorder.lost):
+            return WARN, "running; " + ("recorder lost" if self.recorder.lost
                                         else "commands not authenticated"), values
         return level, text, values
 
@@ -556,12 +507,12 @@ class PlantNode(SilNode):
         return {"state": sup.state.value, "fault": sup.fault_reason or self.state_fault,
                 "fault_t": None if sup.fault_k is None else sup.fault_k * ts,
                 "held_t": None if sup.stopped_k is None else sup.stopped_k * ts,
-                "counters": vars(sup.n), "unwatched": self.unwatched,
+                "counters": vars(sup.n), "unwatched": self.recorder.unwatched,
                 "max_command_gap_s": sup.max_gap,
-                "recorder_lost": self._recorder_lost}
+                "recorder_lost": self.recorder.lost}
 
     def finish(self, executor: Any) -> None:
-        self._timer = None
+        self._paced = False
         self._stop_free_run()
         log = self.get_logger()
         self.publish_diagnostics()
@@ -569,7 +520,7 @@ class PlantNode(SilNode):
             log.warning(f"stopped by a signal at sample {self.k} of {self.n}")
             self.exit_code = 3
             return
-        wall = self._t_end - self._t_start
+        wall = self._t_end - self.watch.t_start
         steps = self.k + 1
         rate = steps / wall if wall > 0 else math.inf
         rtf = steps * self.scn.ts / wall if wall > 0 else math.inf
@@ -583,7 +534,7 @@ class PlantNode(SilNode):
         log.info(
             f"done: {steps} samples in {wall:.3f} s wall ({rate:.0f} steps/s, real-time "
             f"factor {rtf:.2f}); late commands {n.late}, missed samples {n.missed}, overrun "
-            f"steps {self.overruns}, refused {n.refused}, clamped {n.clamped}; drive "
+            f"steps {self.schedule.overruns}, refused {n.refused}, clamped {n.clamped}; drive "
             f"{self.sup.state.value}"
             + ("" if not pending else f"; {len(pending)} topic(s) not acknowledged in time")
         )
@@ -594,7 +545,8 @@ class PlantNode(SilNode):
             with open(self.timing_file, "w") as f:
                 json.dump({"mode": self.mode, "steps": steps, "wall_s": wall,
                            "steps_per_s": rate, "real_time_factor": rtf, "ts_s": self.scn.ts,
-                           "late": n.late, "missed": n.missed, "overruns": self.overruns,
+                           "late": n.late, "missed": n.missed,
+                           "overruns": self.schedule.overruns,
                            "drive": self._drive_outcome()}, f)
 
 

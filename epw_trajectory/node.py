@@ -23,6 +23,8 @@ Modes (parameter ``mode``, fixed at start-up):
   "now"; other stamps must be within ``freedrive.timeout`` of the current sample.
   ``/epw/steering_state`` then carries zeros.
 
+Which clocks are taken and which samples go out: ``epw_trajectory.clock.ClockFollower``.
+
 NaN/inf or out-of-range steering angles, cmd_vel with stale or future stamps or non-finite
 values are refused with a throttled warning; the last valid command stays in force.
 """
@@ -35,7 +37,7 @@ from typing import Any
 from epw_msgs_py import contract as c
 from epw_msgs_py import wire
 from epw_msgs_py.errors import ContractError
-from epw_msgs_py.runtime.nodebase import SilNode, run_node, stop_requested
+from epw_msgs_py.runtime.nodebase import SilNode, run_node
 from epw_msgs_py.runtime.params import (
     Spec,
     StartupError,
@@ -52,6 +54,7 @@ from epw_msgs_py.runtime.params import (
 )
 from epw_sil.offline import make_parts, reference_angles
 from epw_sil.scenario import Scenario
+from epw_trajectory.clock import ClockFollower
 from epw_trajectory.freedrive import FreeDriveGenerator, FreeDriveParams
 
 MODES = ("scenario", "cmd_vel")
@@ -116,11 +119,10 @@ class TrajectoryNode(SilNode):
         self.others = values["wait_for_subscribers"]
         install_guard(self, specs, self._apply)
 
-        self._ready = False
-        self.next = 0  # next sample to compute
-        self.now_ns = -1  # latest clock
-        self.first_k = -1  # sample of the first clock
-        self.clock_jump_ns = round(values["clock_jump_max"] * 1e9)
+        self._ready = False  # the subscribers of the references are there
+        self._waiting = False  # for them (a clock came)
+        self.clock = ClockFollower(self.ts_ns, self.n, self.lead,
+                                   round(values["clock_jump_max"] * 1e9), c.CLOCK)
         self.teleop: float | None = None
         self._cmd_vel_warned = False
         for topic, cb in ((c.CLOCK, self._on_clock), (c.STEERING_ANGLE, self._on_steering),
@@ -136,7 +138,7 @@ class TrajectoryNode(SilNode):
                             c.TOPICS[c.STEERING_STATE].qos)
         self.start_diagnostics(lambda: self.problem_report(
             "running" if self._ready else "waiting for /clock",
-            {"mode": self.mode, "next_sample": self.next,
+            {"mode": self.mode, "next_sample": self.clock.next,
              "steering": "teleop" if self.teleop is not None else "scenario"}))
         self.get_logger().info(f"mode {self.mode}: {self.n + 1} samples")
 
@@ -180,7 +182,7 @@ class TrajectoryNode(SilNode):
             self.warn("vel_bad", f"{c.CMD_VEL}: message rejected ({err}); keeping the last "
                       "valid command")
             return
-        now = max(self.now_ns, 0)
+        now = max(self.clock.now_ns, 0)
         if stamp == 0:
             stamp = now
         age = (now - stamp) * 1e-9
@@ -202,50 +204,35 @@ class TrajectoryNode(SilNode):
         except ContractError as err:
             self.warn("clock_bad", f"{c.CLOCK}: message rejected ({err})")
             return
-        if now % self.ts_ns:
-            self.warn("clock_grid", f"{c.CLOCK}: t={now * 1e-9:.9f} s is not on the "
-                      f"{self.ts_ns} ns sample grid; ignored")
+        refusal = self.clock.take(now)
+        if refusal is not None:
+            self.warn(*refusal)
             return
-        if now < self.now_ns:
-            self.warn("clock_back", f"{c.CLOCK}: time went back to t={now * 1e-9:.6f} s "
-                      f"(was {self.now_ns * 1e-9:.6f} s); ignored (restart this node for a "
-                      "new run)")
-            return
-        end = self.n * self.ts_ns
-        jump = self.clock_jump_ns if self.now_ns >= 0 else end
-        if now > end or now - self.now_ns > jump:
-            # a forged clock must not carry the node past the samples the plant still needs
-            self.warn("clock_future", f"{c.CLOCK}: t={now * 1e-9:.6f} s ignored: beyond "
-                      + (f"the run's end t={end * 1e-9:g} s" if now > end else
-                         f"clock_jump_max ({self.clock_jump_ns * 1e-9:g} s) ahead of "
-                         f"t={self.now_ns * 1e-9:.6f} s"))
-            return
-        self.now_ns = now
         self.set_sim_time(now)
-        if not self._ready:
+        if self._ready:
+            self._publish_due()
+        elif not self._waiting:
+            # clocks taken meanwhile move the clock on; their samples go out once ready
+            self._waiting = True
             pubs = [(self.pub_ref, c.WHEEL_REFERENCE, c.RIGHT_MOTOR_CMD_VOLTAGE, True),
                     (self.pub_state, c.STEERING_STATE, None, False)]
-            ready, why = self.wait_subscribers(pubs, self.others, stop_requested,
-                                               self.startup_timeout)
-            if not ready and why is None:
-                return
-            if why is not None:
-                self.get_logger().warning(f"start-up: going on after {self.startup_timeout:g} "
-                                          f"s without: {why}")
-            self._ready = True
-        k = now // self.ts_ns
-        if self.first_k < 0:
-            self.first_k = k  # (joining a running SIL: nothing older is needed)
-        last = min(k + self.lead, self.n)
-        while self.next <= last:
-            # samples the clock jumped over are published too: after a real-time catch-up
-            # the controller drops them as stale, but a clock that jumped ahead of the plant
-            # (forged) must not leave the plant's next samples without a reference
-            self._sample(self.next, publish=self.next >= self.first_k)
+            self.when_subscribers_ready(pubs, self.others, self._on_ready,
+                                        self.startup_timeout)
+
+    def _on_ready(self, why: str | None) -> None:
+        if why is not None:
+            self.get_logger().warning(f"start-up: going on after {self.startup_timeout:g} "
+                                      f"s without: {why}")
+        self._ready = True
+        self._publish_due()
+
+    def _publish_due(self) -> None:
+        clock = self.clock
+        for j in clock.due():
+            self._sample(j, publish=clock.publishes(j))
 
     # --- one sample ----------------------------------------------------------------------
     def _sample(self, j: int, publish: bool) -> None:
-        self.next = j + 1
         R = self.R
         t = j * self.ts  # as PlantStepper.t
         if self.mode == "cmd_vel":

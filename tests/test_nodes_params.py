@@ -145,7 +145,7 @@ def test_use_sim_time_clock_follows_the_samples_without_a_second_clock_subscript
         node._ready = True  # (no peers in this test)
         node._on_clock(wire.clock(1_234_000_000))
         assert node.get_clock().now().nanoseconds == 1_234_000_000
-        assert node.next == 1234 + node.lead + 1  # references computed lead samples ahead
+        assert node.clock.next == 1234 + node.lead + 1  # references computed lead samples ahead
     finally:
         node.destroy_node()
     plain = TrajectoryNode(context=ctx)  # without use_sim_time: the wall clock, untouched

@@ -252,6 +252,35 @@ class SilNode(Node):
             time.sleep(0.005)
         return False, None
 
+    def when_subscribers_ready(
+        self, pubs: Sequence[tuple[Any, str, str | None, bool]], others: int,
+        then: Callable[[str | None], None], timeout: float = math.inf,
+        report_every: float = 5.0, period: float = 0.005,
+    ) -> None:
+        """:meth:`wait_subscribers` for a callback, without blocking the executor: look now,
+        then every ``period`` s on a steady-clock timer (rclpy has no callback for graph
+        changes), and call ``then(None)`` once ready or ``then(what is missing)`` after
+        ``timeout`` s of wall time.  A signal ends the spin loop, and with it the wait."""
+        why = self.subscribers_ready(pubs, others)
+        if why is None:
+            then(None)
+            return
+        t0 = time.monotonic()
+        t_report = [t0 + report_every]
+        timer: Any = None
+
+        def look() -> None:
+            why = self.subscribers_ready(pubs, others)
+            now = time.monotonic()
+            if why is not None and now - t0 < timeout:
+                if now >= t_report[0]:
+                    self.get_logger().info(f"waiting before the first message: {why}")
+                    t_report[0] += report_every
+                return
+            self.destroy_timer(timer)
+            then(why)
+        timer = self.create_timer(period, look, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
 
 def _threads() -> list[int]:
     try:

@@ -1,0 +1,78 @@
+"""Wall-clock liveness of the plant's peers: in lockstep, no step for ``peer_timeout`` s means
+a lost controller or reference node; in real time, no valid command within
+``startup_timeout`` s of the start.
+
+To tell a silent reference node from a silent controller without a subscription on the
+per-sample path, the node subscribes to the (transient local) reference only while a peer
+looks lost (:meth:`PeerWatch.wants_probe`) and feeds what it receives to
+:meth:`PeerWatch.reference`.  Times are explicit inputs (s of one wall clock), stamps in ns.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+
+PROBE_QUIET = 0.2  # s without a reference after which the probe's history is taken as read
+
+
+class PeerWatch:
+    """When the lockstep has waited too long, and for whom."""
+
+    def __init__(self, peer_timeout: float, startup_timeout: float) -> None:
+        self.peer_timeout = peer_timeout
+        self.startup_timeout = startup_timeout
+        self.t_start = 0.0  # when the run started (s)
+        self.t_progress = 0.0  # when the plant last stepped (s); the node sets it per step
+        self.probing = False  # the reference probe is subscribed
+        self.ref_seen = -1  # newest reference stamp the probe saw (ns)
+        self.ref_rx = 0.0  # when the probe last received one (s)
+
+    def start(self, now: float) -> None:
+        self.t_start = self.t_progress = now
+
+    def reference(self, stamp: int | None, now: float) -> None:
+        """The probe received a reference stamped ``stamp`` ns (None: malformed)."""
+        self.ref_rx = now
+        if stamp is not None:
+            self.ref_seen = max(self.ref_seen, stamp)
+
+    def wants_probe(self, now: float) -> bool:
+        """True (once) when the node should subscribe to the reference: half the peer
+        timeout has passed without a step."""
+        if self.probing or now - self.t_progress <= 0.5 * self.peer_timeout:
+            return False
+        self.probing = True
+        return True
+
+    def peer_lost(self, now: float, now_ns: int) -> bool:
+        """Lockstep: no step for ``peer_timeout`` s at sample time ``now_ns``, and the probe
+        is not still receiving the reference node's history (oldest first; it gets until
+        it goes quiet for PROBE_QUIET s, or two timeouts in all).  A probe that got nothing
+        has nothing to wait for: a dead writer keeps no history."""
+        waited = now - self.t_progress
+        if waited <= self.peer_timeout:
+            return False
+        if waited >= 2 * self.peer_timeout or self.ref_seen < 0 or self.ref_seen >= now_ns:
+            return True
+        return now - self.ref_rx >= PROBE_QUIET
+
+    def no_first_command(self, now: float, armed: bool) -> bool:
+        """Real time: the drive is not ``armed`` (no valid command yet) ``startup_timeout``
+        s after the start."""
+        return not armed and now - self.t_start > self.startup_timeout
+
+    def missing(self, commanding: Iterable[str], commanders: frozenset[str],
+                reference_up: bool, now_ns: int) -> str:
+        """Who the lockstep waits for: ``commanding`` are the nodes publishing cmd_voltage,
+        ``reference_up`` whether any node publishes the reference (both from the graph)."""
+        cmd = set(commanding)
+        ours = sorted(cmd & commanders) if commanders else sorted(cmd)
+        if not ours:
+            names = ",".join(sorted(commanders)) or "any"
+            return f"controller ({names}) is gone: no commander publishes cmd_voltage"
+        if not reference_up or (self.probing and self.ref_seen < now_ns):
+            last = "none" if self.ref_seen < 0 else f"up to t={self.ref_seen * 1e-9:.3f} s"
+            return (f"reference node lost (references seen: {last}): the controller "
+                    f"{','.join(ours)} has no input for t={now_ns * 1e-9:.3f} s")
+        return (f"controller {','.join(ours)} sent no valid command (it is still in the ROS "
+                "graph; a killed process stays there until its DDS lease ends)")

@@ -1,0 +1,89 @@
+"""The plant's peer liveness with explicit wall times: the reference probe, a lost peer, the
+probe's history, the real-time start-up timeout, who is missing."""
+
+from __future__ import annotations
+
+from epw_plant.liveness import PROBE_QUIET, PeerWatch
+
+TS_NS = 1_000_000
+
+
+def watch() -> PeerWatch:
+    w = PeerWatch(peer_timeout=5.0, startup_timeout=20.0)
+    w.start(100.0)
+    return w
+
+
+def test_probe_at_half_the_timeout_once() -> None:
+    w = watch()
+    assert not w.wants_probe(102.5)
+    assert w.wants_probe(102.6)
+    assert not w.wants_probe(103.0)
+    assert w.probing
+
+
+def test_progress_keeps_the_peer_alive() -> None:
+    w = watch()
+    for i in range(1, 10):
+        w.t_progress = 100.0 + 4.0 * i
+        assert not w.peer_lost(100.0 + 4.0 * i + 4.9, 0)
+    assert w.peer_lost(w.t_progress + 5.1, 0)
+
+
+def test_lost_when_the_probe_got_nothing() -> None:
+    w = watch()
+    assert w.wants_probe(103.0)
+    assert not w.peer_lost(105.0, 7 * TS_NS)
+    assert w.peer_lost(105.01, 7 * TS_NS)
+
+
+def test_waits_while_the_probe_streams_history() -> None:
+    w = watch()
+    w.wants_probe(103.0)
+    k_ns = 500 * TS_NS
+    w.reference(100 * TS_NS, 105.05)  # old references still arriving
+    assert not w.peer_lost(105.1, k_ns)
+    w.reference(200 * TS_NS, 105.2)
+    assert not w.peer_lost(105.2 + PROBE_QUIET - 0.01, k_ns)
+    assert w.peer_lost(105.2 + PROBE_QUIET, k_ns)  # quiet: the history is read
+    w.reference(300 * TS_NS, 109.99)
+    assert w.peer_lost(110.0, k_ns)  # two timeouts in all at most
+
+
+def test_reference_up_to_date_means_the_controller_is_silent() -> None:
+    w = watch()
+    w.wants_probe(103.0)
+    w.reference(500 * TS_NS, 105.05)
+    assert w.peer_lost(105.1, 500 * TS_NS)
+    assert w.missing({"epw_controller"}, frozenset(), True, 500 * TS_NS).startswith(
+        "controller epw_controller sent no valid command")
+
+
+def test_malformed_reference_is_only_a_sign_of_life() -> None:
+    w = watch()
+    w.reference(None, 104.0)
+    assert w.ref_seen == -1 and w.ref_rx == 104.0
+
+
+def test_missing_names_the_peer() -> None:
+    w = watch()
+    mine = frozenset({"my_ctl"})
+    assert w.missing(set(), mine, True, 0) == (
+        "controller (my_ctl) is gone: no commander publishes cmd_voltage")
+    assert "controller (any) is gone" in w.missing(set(), frozenset(), True, 0)
+    # an outside publisher of cmd_voltage is not the commander
+    assert "is gone" in w.missing({"intruder"}, mine, True, 0)
+    text = w.missing({"my_ctl", "intruder"}, mine, False, 7 * TS_NS)
+    assert text.startswith("reference node lost (references seen: none)")
+    assert "controller my_ctl has no input for t=0.007 s" in text
+    w.wants_probe(103.0)
+    w.reference(5 * TS_NS, 103.1)
+    assert "references seen: up to t=0.005 s" in w.missing({"my_ctl"}, mine, True, 7 * TS_NS)
+    assert "sent no valid command" in w.missing({"my_ctl"}, mine, True, 5 * TS_NS)
+
+
+def test_no_first_command_in_real_time() -> None:
+    w = watch()
+    assert not w.no_first_command(120.0, armed=False)
+    assert w.no_first_command(120.01, armed=False)
+    assert not w.no_first_command(500.0, armed=True)
