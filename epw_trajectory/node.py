@@ -7,8 +7,8 @@ arrives: the per-sample critical path is one plant <-> controller round trip, an
 reference node never has to be scheduled within a sample period.  References are computed
 sample by sample in order, exactly as ``epw_sil.offline.run`` does
 (``ReferenceGenerator.step(delta_cmd)``, wheel angles in rad); when the clock jumps ahead
-(real-time catch-up) the samples in between are computed but only those from t_k on are
-published.
+(real-time catch-up) the samples in between are computed and published too; only samples
+before the first clock (joining a running SIL) are computed without being published.
 
 Modes (parameter ``mode``, fixed at start-up):
 
