@@ -37,9 +37,7 @@ MAX_LINES = 600
 # merge).  The launcher's end-of-run summary imports the analysis (moving out); the others are
 # being split.
 EDGE_ALLOWLIST: set[tuple[str, str]] = set()
-SIZE_ALLOWLIST = {
-    "epw_plant/node.py",
-}
+SIZE_ALLOWLIST: set[str] = set()
 
 # The interface and storage speak ROS's wire vocabulary (QoS profiles, CDR serialization,
 # message classes) but never make nodes; node code lives in the runtime and the node modules.
