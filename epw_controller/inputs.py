@@ -17,7 +17,7 @@ ACCEL_MAX = 100.0  # m/s^2: no wheelchair reference asks for 10 g
 
 
 def implausible(kind: str, msg: Any, p: DriveParams, wheel_radius: float) -> str | None:
-    """Why decoded input ``msg`` (the ``epw_msgs_py.wire`` decoder's tuple) cannot be, or
+    """Why decoded input ``msg`` (the ``epw_msgs_py.codec`` decoder's tuple) cannot be, or
     None.  Positions are bounded by what ``speed_max`` allows since t = 0 (plus 1 m)."""
     R = wheel_radius
     t = msg[0] * 1e-9

@@ -34,8 +34,8 @@ from typing import Any
 
 from epw_controller.inputs import CURRENT, REFERENCE, WHEEL_STATES, implausible
 from epw_controller.smc import ControllerParams, Measurement, SlidingModeController
+from epw_msgs_py import codec
 from epw_msgs_py import contract as c
-from epw_msgs_py import wire
 from epw_msgs_py.auth import CommandAuth
 from epw_msgs_py.errors import ContractError
 from epw_msgs_py.runtime.nodebase import SilNode, run_node, stop_requested
@@ -109,10 +109,10 @@ class ControllerNode(SilNode):
         # stamp -> [wheel_states, current right, current left, reference] (decoded)
         self._pending: dict[int, list[Any]] = {}
         decoders = (
-            lambda d: wire.decode_wheel_states(d),
-            lambda d: wire.decode_vector3_stamped(d),
-            lambda d: wire.decode_vector3_stamped(d),
-            lambda d: wire.decode_wheel_reference(d, self.ts_ns),
+            lambda d: codec.decode_wheel_states(d),
+            lambda d: codec.decode_vector3_stamped(d),
+            lambda d: codec.decode_vector3_stamped(d),
+            lambda d: codec.decode_wheel_reference(d, self.ts_ns),
         )
         for i, topic in enumerate(_TOPICS):
             self.create_subscription(
@@ -226,7 +226,7 @@ class ControllerNode(SilNode):
         auth = self.auth
         tags = (0.0, 0.0) if auth is None else (
             auth.tag(0, stamp, cmd.v_d[0], cmd.v_q[0]), auth.tag(1, stamp, cmd.v_d[1], cmd.v_q[1]))
-        for publish, data in zip(self._publish, wire.command_payloads(cmd, stamp, tags)):
+        for publish, data in zip(self._publish, codec.command_payloads(cmd, stamp, tags)):
             publish(data)
 
 

@@ -7,7 +7,8 @@ joint *name*.  A value that breaks the contract raises :class:`ContractError` na
 the value and the rule.
 
 Message objects are the reference form (tests, tools); the nodes' per-sample path encodes
-CDR bytes directly (:mod:`epw_msgs_py.wire`, checked against these).
+CDR bytes directly (:mod:`epw_msgs_py.codec`, checked against these), which also serializes
+these objects (:func:`epw_msgs_py.codec.serialize`).
 """
 
 from __future__ import annotations
@@ -32,13 +33,12 @@ from geometry_msgs.msg import (
     Vector3Stamped,
 )
 from nav_msgs.msg import Odometry
-from rclpy.serialization import deserialize_message, serialize_message
+from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Header
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from epw_msgs_py._cdr import exact_length
 from epw_msgs_py.contract import BASE_FRAME, MOTOR_JOINTS, ODOM_FRAME, WHEEL_JOINTS
 from epw_msgs_py.errors import ContractError, DefinitionError
 from epw_msgs_py.msgdefs import split_type_name
@@ -48,8 +48,7 @@ __all__ = [
     "wheel_reference", "float64", "odometry", "twist_stamped",
     "from_clock", "from_joint_state", "from_wheel_states", "from_motor_states",
     "from_vector3_stamped", "from_wheel_reference", "from_float64", "from_float64_steering",
-    "from_odometry", "from_twist_stamped", "stamp_ns_of",
-    "serialize", "deserialize", "message_class",
+    "from_odometry", "from_twist_stamped", "stamp_ns_of", "deserialize", "message_class",
 ]
 
 NS_PER_S = 1_000_000_000
@@ -57,75 +56,6 @@ MAX_STAMP_NS = (2**31 - 1) * NS_PER_S + NS_PER_S - 1
 """Largest stamp a builtin_interfaces/Time (int32 sec) holds."""
 
 Pair = tuple[float, float]
-
-# --- message construction ---------------------------------------------------------------
-class _B:
-    """Builders of the contract's messages through the generated constructors."""
-
-    @staticmethod
-    def time(sec: int, nanosec: int) -> Time:
-        return Time(sec=sec, nanosec=nanosec)
-
-    @staticmethod
-    def duration(sec: int, nanosec: int) -> Duration:
-        return Duration(sec=sec, nanosec=nanosec)
-
-    @staticmethod
-    def header(sec: int, nanosec: int, frame_id: str) -> Header:
-        return Header(stamp=Time(sec=sec, nanosec=nanosec), frame_id=frame_id)
-
-    @staticmethod
-    def clock(sec: int, nanosec: int) -> Clock:
-        return Clock(clock=Time(sec=sec, nanosec=nanosec))
-
-    @staticmethod
-    def joint_state(header: Header, names: list[str], p: Sequence[float],
-                    v: Sequence[float], e: Sequence[float]) -> JointState:
-        return JointState(header=header, name=names, position=p, velocity=v, effort=e)
-
-    @staticmethod
-    def vector3(x: float, y: float, z: float) -> Vector3:
-        return Vector3(x=x, y=y, z=z)
-
-    @staticmethod
-    def vector3_stamped(header: Header, vector: Vector3) -> Vector3Stamped:
-        return Vector3Stamped(header=header, vector=vector)
-
-    @staticmethod
-    def trajectory_point(p: Sequence[float], v: Sequence[float], a: Sequence[float],
-                         t: Duration) -> JointTrajectoryPoint:
-        return JointTrajectoryPoint(
-            positions=p, velocities=v, accelerations=a, time_from_start=t
-        )
-
-    @staticmethod
-    def joint_trajectory(header: Header, names: list[str],
-                         points: list[JointTrajectoryPoint]) -> JointTrajectory:
-        return JointTrajectory(header=header, joint_names=names, points=points)
-
-    @staticmethod
-    def float64(value: float) -> Float64:
-        return Float64(data=value)
-
-    @staticmethod
-    def odometry(header: Header, child: str, x: float, y: float, qz: float, qw: float,
-                 v: float, yaw_rate: float) -> Odometry:
-        pose = Pose(position=Point(x=x, y=y, z=0.0), orientation=Quaternion(z=qz, w=qw))
-        return Odometry(
-            header=header, child_frame_id=child,
-            pose=PoseWithCovariance(pose=pose),
-            twist=TwistWithCovariance(twist=_B.twist(v, yaw_rate)),
-        )
-
-    @staticmethod
-    def twist(v: float, yaw_rate: float) -> Twist:
-        return Twist(linear=Vector3(x=v), angular=Vector3(z=yaw_rate))
-
-    @staticmethod
-    def twist_stamped(header: Header, twist: Twist) -> TwistStamped:
-        return TwistStamped(header=header, twist=twist)
-
-
 
 # --- validation -------------------------------------------------------------------------
 
@@ -197,9 +127,18 @@ def _names(names: Sequence[str], field: str) -> list[str]:
 # --- encoders ---------------------------------------------------------------------------
 
 
+def _header(sec: int, nanosec: int, frame_id: str) -> Header:
+    return Header(stamp=Time(sec=sec, nanosec=nanosec), frame_id=frame_id)
+
+
+def _twist(v: float, yaw_rate: float) -> Twist:
+    return Twist(linear=Vector3(x=v), angular=Vector3(z=yaw_rate))
+
+
 def clock(stamp_ns: int) -> Clock:
     """rosgraph_msgs/Clock at simulation time ``stamp_ns`` (ns)."""
-    return _B.clock(*_stamp(stamp_ns))
+    sec, nsec = _stamp(stamp_ns)
+    return Clock(clock=Time(sec=sec, nanosec=nsec))
 
 
 def joint_state(
@@ -213,11 +152,11 @@ def joint_state(
     sec, nsec = _stamp(stamp_ns)
     nm = _names(names, "name")
     n = len(nm)
-    return _B.joint_state(
-        _B.header(sec, nsec, ""), nm,
-        _floats(position, n, "position"),
-        _floats(velocity, n, "velocity"),
-        _floats(effort, n, "effort"),
+    return JointState(
+        header=_header(sec, nsec, ""), name=nm,
+        position=_floats(position, n, "position"),
+        velocity=_floats(velocity, n, "velocity"),
+        effort=_floats(effort, n, "effort"),
     )
 
 
@@ -225,10 +164,10 @@ def _pair_state(
     stamp_ns: int, joints: tuple[str, str], position: Pair, velocity: Pair, effort: Pair
 ) -> JointState:
     sec, nsec = _stamp(stamp_ns)
-    return _B.joint_state(
-        _B.header(sec, nsec, ""), list(joints),
-        _pair_in(position, "position"), _pair_in(velocity, "velocity"),
-        _pair_in(effort, "effort"),
+    return JointState(
+        header=_header(sec, nsec, ""), name=list(joints),
+        position=_pair_in(position, "position"), velocity=_pair_in(velocity, "velocity"),
+        effort=_pair_in(effort, "effort"),
     )
 
 
@@ -247,9 +186,9 @@ def vector3_stamped(
 ) -> Vector3Stamped:
     """geometry_msgs/Vector3Stamped (currents in A, voltages in V, sigma in m/s^2)."""
     sec, nsec = _stamp(stamp_ns)
-    return _B.vector3_stamped(
-        _B.header(sec, nsec, str(frame_id)),
-        _B.vector3(_float(x, "x"), _float(y, "y"), _float(z, "z")),
+    return Vector3Stamped(
+        header=_header(sec, nsec, str(frame_id)),
+        vector=Vector3(x=_float(x, "x"), y=_float(y, "y"), z=_float(z, "z")),
     )
 
 
@@ -263,17 +202,18 @@ def wheel_reference(
     dsec, dnsec = _stamp(dt_ns, "dt_ns")
     if dsec == 0 and dnsec == 0:
         raise ContractError("dt_ns", dt_ns, "must be a positive number of nanoseconds")
-    return _B.joint_trajectory(
-        _B.header(sec, nsec, ""),
-        list(WHEEL_JOINTS),
-        [
-            _B.trajectory_point(
-                _pair_in(p0, "p0"), _pair_in(v0, "v0"), _pair_in(a0, "a0"),
-                _B.duration(0, 0),
+    return JointTrajectory(
+        header=_header(sec, nsec, ""),
+        joint_names=list(WHEEL_JOINTS),
+        points=[
+            JointTrajectoryPoint(
+                positions=_pair_in(p0, "p0"), velocities=_pair_in(v0, "v0"),
+                accelerations=_pair_in(a0, "a0"), time_from_start=Duration(sec=0, nanosec=0),
             ),
-            _B.trajectory_point(
-                _pair_in(p1, "p1"), _pair_in(v1, "v1"), _pair_in(a1, "a1"),
-                _B.duration(dsec, dnsec),
+            JointTrajectoryPoint(
+                positions=_pair_in(p1, "p1"), velocities=_pair_in(v1, "v1"),
+                accelerations=_pair_in(a1, "a1"),
+                time_from_start=Duration(sec=dsec, nanosec=dnsec),
             ),
         ],
     )
@@ -281,7 +221,7 @@ def wheel_reference(
 
 def float64(value: float) -> Float64:
     """std_msgs/Float64 (steering angle delta in rad, grade tan(psi))."""
-    return _B.float64(_float(value, "data"))
+    return Float64(data=_float(value, "data"))
 
 
 def odometry(
@@ -291,19 +231,21 @@ def odometry(
     about z, twist linear.x = v (m/s), angular.z = yaw rate (rad/s); covariances zero."""
     sec, nsec = _stamp(stamp_ns)
     half = 0.5 * _float(yaw, "yaw")
-    return _B.odometry(
-        _B.header(sec, nsec, ODOM_FRAME), BASE_FRAME,
-        _float(x, "x"), _float(y, "y"), math.sin(half), math.cos(half),
-        _float(v, "v"), _float(yaw_rate, "yaw_rate"),
+    pose = Pose(position=Point(x=_float(x, "x"), y=_float(y, "y"), z=0.0),
+                orientation=Quaternion(z=math.sin(half), w=math.cos(half)))
+    return Odometry(
+        header=_header(sec, nsec, ODOM_FRAME), child_frame_id=BASE_FRAME,
+        pose=PoseWithCovariance(pose=pose),
+        twist=TwistWithCovariance(twist=_twist(_float(v, "v"), _float(yaw_rate, "yaw_rate"))),
     )
 
 
 def twist_stamped(stamp_ns: int, v: float, yaw_rate: float) -> TwistStamped:
     """geometry_msgs/TwistStamped in base_link: linear.x = v (m/s), angular.z (rad/s)."""
     sec, nsec = _stamp(stamp_ns)
-    return _B.twist_stamped(
-        _B.header(sec, nsec, BASE_FRAME),
-        _B.twist(_float(v, "linear.x"), _float(yaw_rate, "angular.z")),
+    return TwistStamped(
+        header=_header(sec, nsec, BASE_FRAME),
+        twist=_twist(_float(v, "linear.x"), _float(yaw_rate, "angular.z")),
     )
 
 
@@ -430,14 +372,6 @@ def from_odometry(msg: Odometry) -> tuple[int, float, float, float, float, float
 
 
 # --- serialization ----------------------------------------------------------------------
-
-
-def serialize(msg: Any) -> bytes:
-    """CDR bytes of ``msg`` (rclpy's serializer; no rclpy.init needed), cut to the message's
-    exact length where rclpy returns trailing estimate bytes (see :mod:`epw_msgs_py._cdr`)."""
-    data = serialize_message(msg)
-    n = exact_length(msg, data)
-    return data if n is None else data[:n]
 
 
 def deserialize(data: bytes, type_name: str) -> Any:

@@ -46,8 +46,8 @@ from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from std_srvs.srv import Trigger
 
+from epw_msgs_py import codec
 from epw_msgs_py import contract as c
-from epw_msgs_py import wire
 from epw_msgs_py.auth import KEY_ENV, CommandAuth
 from epw_msgs_py.errors import ContractError
 from epw_msgs_py.runtime.nodebase import ERROR, WARN, SilNode, run_node, stop_requested
@@ -74,8 +74,8 @@ MAX_CATCHUP = 50  # steps one timer tick may take before the schedule is re-anch
 FREE_RUN_BATCH = 20  # lockstep after a safe stop: samples per 1 ms timer tick
 EXIT_FAULT = 4
 
-# wire.plant_payloads order, and the publishing order of one sample (controller inputs first)
-_STATE_TOPICS = wire.PLANT_PAYLOAD_TOPICS
+# codec.plant_payloads order, and the publishing order of one sample (controller inputs first)
+_STATE_TOPICS = codec.PLANT_PAYLOAD_TOPICS
 _ORDER = (1, 3, 4, 0, 2, 5, 6)
 _SIDES = ("right", "left")
 
@@ -179,13 +179,13 @@ class PlantNode(SilNode):
                 c.TOPICS[topic].qos, raw=True,
             )
         if self.window:
-            spec = wire.RECORDER_PROGRESS_SPEC
+            spec = codec.RECORDER_PROGRESS_SPEC
             self.create_subscription(spec.msg_class, spec.name, self._on_progress, spec.qos,
                                      raw=True)
         self.pubs = {t: self.create_publisher(c.TOPICS[t].msg_class, t, c.TOPICS[t].qos)
                      for t in (*_STATE_TOPICS, c.RIGHT_MOTOR_VOLTAGE, c.LEFT_MOTOR_VOLTAGE)}
-        self.pubs[wire.PLANT_STATS] = self.create_publisher(
-            wire.PLANT_STATS_SPEC.msg_class, wire.PLANT_STATS, wire.PLANT_STATS_SPEC.qos)
+        self.pubs[codec.PLANT_STATS] = self.create_publisher(
+            codec.PLANT_STATS_SPEC.msg_class, codec.PLANT_STATS, codec.PLANT_STATS_SPEC.qos)
         p = self.pubs
         self._pub_state = [(i, p[_STATE_TOPICS[i]].publish) for i in _ORDER]
         self._pub_volt = (p[c.RIGHT_MOTOR_VOLTAGE].publish, p[c.LEFT_MOTOR_VOLTAGE].publish)
@@ -279,7 +279,7 @@ class PlantNode(SilNode):
             return
         n = self.sup.n
         try:
-            stamp, v_d, v_q, tag = wire.decode_command(data, side)
+            stamp, v_d, v_q, tag = codec.decode_command(data, side)
         except ContractError as err:
             n.malformed += 1
             self.warn(f"bad{side}", f"{topic}: message rejected ({err}); malformed commands: "
@@ -312,7 +312,7 @@ class PlantNode(SilNode):
 
     # --- one sample ----------------------------------------------------------------------
     def _publish_state(self) -> None:
-        data = wire.plant_payloads(self.plant.output(), self.k * self.ts_ns)
+        data = codec.plant_payloads(self.plant.output(), self.k * self.ts_ns)
         for i, publish in self._pub_state:
             publish(data[i])
 
@@ -350,7 +350,7 @@ class PlantNode(SilNode):
                 self._publish_state()
                 if self._recorder_lost:
                     self.unwatched += 1
-        vr, vl = wire.voltage_payloads(applied, stamp)
+        vr, vl = codec.voltage_payloads(applied, stamp)
         self._pub_volt[0](vr)
         self._pub_volt[1](vl)
         if k == self.n or k % self._stats_every == 0:
@@ -390,8 +390,8 @@ class PlantNode(SilNode):
 
     def _publish_stats(self, stamp: int, steps: int) -> None:
         n = self.sup.n
-        self.pubs[wire.PLANT_STATS].publish(
-            wire.plant_stats(stamp, n.late, n.missed, self.overruns, steps))
+        self.pubs[codec.PLANT_STATS].publish(
+            codec.plant_stats(stamp, n.late, n.missed, self.overruns, steps))
 
     # --- faults ----------------------------------------------------------------------------
     def _fault(self, why: str) -> None:
@@ -433,7 +433,7 @@ class PlantNode(SilNode):
             def on_ref(data: bytes) -> None:
                 self._ref_rx = time.perf_counter()
                 try:
-                    self._ref_seen = max(self._ref_seen, wire.stamp_ns_of(data))
+                    self._ref_seen = max(self._ref_seen, codec.stamp_ns(data))
                 except Exception:  # noqa: BLE001 (a malformed reference says nothing)
                     pass
             self._probe = self.create_subscription(spec.msg_class, spec.name, on_ref, spec.qos,
@@ -498,9 +498,9 @@ class PlantNode(SilNode):
 
     def _on_progress(self, data: bytes) -> None:
         try:
-            self.recorded_k = max(self.recorded_k, wire.decode_clock(data) // self.ts_ns)
+            self.recorded_k = max(self.recorded_k, codec.decode_clock(data) // self.ts_ns)
         except ContractError as err:
-            self.warn("progress", f"{wire.RECORDER_PROGRESS}: message rejected ({err})")
+            self.warn("progress", f"{codec.RECORDER_PROGRESS}: message rejected ({err})")
             return
         if self._blocked and self.k - self.recorded_k <= self.window // 2:
             self._blocked = False

@@ -45,7 +45,7 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from epw_msgs_py import analysis_cdr as cdr
+from epw_msgs_py import codec as cdr
 from epw_msgs_py import contract as c
 from epw_msgs_py.errors import BagError
 from epw_msgs_py.storage.reader import Bag, open_bag
@@ -545,7 +545,7 @@ def _handlers(types: dict[str, str]) -> dict[str, tuple[Handler | None, Callable
 
     def v3(col: int, n: int) -> Handler:
         def h(b: bytes) -> tuple[int, int, Sequence[float]]:
-            t, x, y, z = cdr.vector3_stamped(b)
+            t, x, y, z = cdr.read_vector3_stamped(b)
             return t, col, (x, y, z)[:n]
         return h
 
@@ -579,27 +579,27 @@ def _handlers(types: dict[str, str]) -> dict[str, tuple[Handler | None, Callable
                 return t, RP_R, (p[i], p[j], v[i], v[j], a[i], a[j])
             out[topic] = (h_ref, dec_ref)
         elif topic == c.RIGHT_MOTOR_VOLTAGE:
-            out[topic] = (v3(VD_R, 3), cdr.vector3_stamped)
+            out[topic] = (v3(VD_R, 3), cdr.read_vector3_stamped)
         elif topic == c.LEFT_MOTOR_VOLTAGE:
-            out[topic] = (v3(VD_L, 3), cdr.vector3_stamped)
+            out[topic] = (v3(VD_L, 3), cdr.read_vector3_stamped)
         elif topic == c.RIGHT_MOTOR_CURRENT:
-            out[topic] = (v3(ID_R, 2), cdr.vector3_stamped)
+            out[topic] = (v3(ID_R, 2), cdr.read_vector3_stamped)
         elif topic == c.LEFT_MOTOR_CURRENT:
-            out[topic] = (v3(ID_L, 2), cdr.vector3_stamped)
+            out[topic] = (v3(ID_L, 2), cdr.read_vector3_stamped)
         elif topic == STEERING_STATE:
-            out[topic] = (v3(DCMD, 3), cdr.vector3_stamped)
+            out[topic] = (v3(DCMD, 3), cdr.read_vector3_stamped)
         elif topic == c.GRADE:
             if typ == V3S:
-                out[topic] = (v3(GRADE_C, 1), cdr.vector3_stamped)
+                out[topic] = (v3(GRADE_C, 1), cdr.read_vector3_stamped)
             else:
-                out[topic] = (None, cdr.float64)
+                out[topic] = (None, cdr.read_float64)
         elif topic == c.STEERING_ANGLE:
-            out[topic] = (None, cdr.float64)
+            out[topic] = (None, cdr.read_float64)
         elif topic == c.ODOM:
             def h_odom(b: bytes) -> tuple[int, int, Sequence[float]]:
-                t, x, y, yaw, _v, _w = cdr.odometry(b)
+                t, x, y, yaw, _v, _w = cdr.read_odometry(b)
                 return t, OX, (x, y, yaw)
-            out[topic] = (h_odom, cdr.odometry)
+            out[topic] = (h_odom, cdr.read_odometry)
     return out
 
 

@@ -3,7 +3,7 @@
 The translation between the physics core (``PlantOutput``, ``AppliedVoltage``, ``Command``,
 wheel references in rad) and the topics, written with the validating converters of
 :mod:`epw_msgs_py.convert`. The nodes and ``scripts/simulate.py`` send the same content as
-zero-padded CDR bytes from :mod:`epw_msgs_py.wire` (fast, reproducible bytes);
+zero-padded CDR bytes from :mod:`epw_msgs_py.codec` (fast, reproducible bytes);
 ``tests/test_nodes_wire.py`` holds those encoders to these functions field by field.
 """
 
@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from epw_controller.smc import Command, Measurement
+from epw_controller.smc import Command
 from epw_msgs_py import contract as c
 from epw_msgs_py import convert as cv
 from epw_plant.plant import AppliedVoltage, PlantOutput
@@ -75,33 +75,3 @@ def reference_messages(
         (c.WHEEL_REFERENCE, cv.wheel_reference(stamp_ns, dt_ns, *ref0, *ref1)),
         (c.STEERING_STATE, cv.vector3_stamped(stamp_ns, delta_cmd, delta, delta_rate)),
     ]
-
-
-def measurement_from(wheel_states: Any, current_r: Any, current_l: Any) -> tuple[int, Measurement]:
-    """``(stamp_ns, Measurement)`` from the plant's messages of one sample.
-
-    Raises ``ContractError`` if the three stamps differ or a field breaks the contract.
-    """
-    stamp, alpha, omega, _ = cv.from_wheel_states(wheel_states)
-    s_r, i_dr, i_qr, _ = cv.from_vector3_stamped(current_r)
-    s_l, i_dl, i_ql, _ = cv.from_vector3_stamped(current_l)
-    if not stamp == s_r == s_l:
-        raise cv.ContractError(
-            "header.stamp", (stamp, s_r, s_l), "wheel states and currents must share a stamp"
-        )
-    return stamp, Measurement(alpha, omega, (i_dr, i_dl), (i_qr, i_ql))
-
-
-def reference_from(msg: Any) -> tuple[int, int, Ref, Ref]:
-    """``(stamp_ns, dt_ns, ref0, ref1)`` of a ``/epw/wheel_reference`` message."""
-    stamp, dt, p0, v0, a0, p1, v1, a1 = cv.from_wheel_reference(msg)
-    return stamp, dt, (p0, v0, a0), (p1, v1, a1)
-
-
-def command_from(cmd_r: Any, cmd_l: Any) -> tuple[int, tuple[float, float], tuple[float, float]]:
-    """``(stamp_ns, (v_d_r, v_d_l), (v_q_r, v_q_l))`` of the two cmd_voltage messages."""
-    s_r, v_dr, v_qr, _ = cv.from_vector3_stamped(cmd_r)
-    s_l, v_dl, v_ql, _ = cv.from_vector3_stamped(cmd_l)
-    if s_r != s_l:
-        raise cv.ContractError("header.stamp", (s_r, s_l), "both commands must share a stamp")
-    return s_r, (v_dr, v_dl), (v_qr, v_ql)

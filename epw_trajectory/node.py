@@ -32,8 +32,8 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
+from epw_msgs_py import codec
 from epw_msgs_py import contract as c
-from epw_msgs_py import wire
 from epw_msgs_py.errors import ContractError
 from epw_msgs_py.runtime.nodebase import SilNode, run_node, stop_requested
 from epw_msgs_py.runtime.params import (
@@ -148,7 +148,7 @@ class TrajectoryNode(SilNode):
     # --- inputs --------------------------------------------------------------------------
     def _on_steering(self, data: bytes) -> None:
         try:
-            delta = wire.decode_float64(data, "steering_angle")
+            delta = codec.decode_float64(data, "steering_angle")
         except ContractError as err:
             self.warn("steer_bad", f"{c.STEERING_ANGLE}: message rejected ({err}); keeping "
                       f"{self._command_text()}")
@@ -175,7 +175,7 @@ class TrajectoryNode(SilNode):
                                           "with -p mode:=cmd_vel for free driving)")
             return
         try:
-            stamp, v, w = wire.decode_twist_stamped(data)
+            stamp, v, w = codec.decode_twist_stamped(data)
         except ContractError as err:
             self.warn("vel_bad", f"{c.CMD_VEL}: message rejected ({err}); keeping the last "
                       "valid command")
@@ -198,7 +198,7 @@ class TrajectoryNode(SilNode):
 
     def _on_clock(self, data: bytes) -> None:
         try:
-            now = wire.decode_clock(data)
+            now = codec.decode_clock(data)
         except ContractError as err:
             self.warn("clock_bad", f"{c.CLOCK}: message rejected ({err})")
             return
@@ -257,7 +257,7 @@ class TrajectoryNode(SilNode):
             delta, rate = gen.delta, gen.delta_rate
             r0, r1 = gen.step(delta_cmd)
         if publish:
-            ref, state = wire.reference_payloads(
+            ref, state = codec.reference_payloads(
                 reference_angles(r0, R), reference_angles(r1, R), j * self.ts_ns, self.ts_ns,
                 delta_cmd, delta, rate,
             )

@@ -25,7 +25,7 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from epw_msgs_py.analysis_cdr import message_end  # noqa: E402
+from epw_msgs_py.codec import message_end  # noqa: E402
 from epw_msgs_py.storage.reader import open_bag  # noqa: E402
 from epw_sil import analysis as an  # noqa: E402
 
@@ -67,7 +67,7 @@ def make_bag(tmp: Path) -> Path:
 
 def readable_by_rosbags(bag: Path, tmp: Path) -> Path:
     """``bag`` itself, or a copy with payloads cut to their CDR length if rosbags rejects
-    trailing bytes in it (bags written before convert.serialize trimmed them)."""
+    trailing bytes in it (bags written before codec.serialize trimmed them)."""
     try:
         rosbags_read(bag)
         return bag

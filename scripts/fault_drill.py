@@ -46,8 +46,8 @@ except ImportError:  # started with a Python outside the venv: use the project's
         os.execv(str(_venv), [str(_venv), *sys.argv])
     raise
 
+from epw_msgs_py import codec  # noqa: E402
 from epw_msgs_py import contract as c  # noqa: E402
-from epw_msgs_py import wire  # noqa: E402
 from epw_msgs_py.runtime import drill  # noqa: E402
 from epw_msgs_py.runtime.launcher import SilConfig, SilRun, next_domain, ros_context, sil_env  # noqa: E402
 
@@ -142,7 +142,7 @@ def _wheels(payloads: list[bytes]) -> tuple[dict[int, tuple], list[str]]:
     undecodable = [0]
     for data in payloads:
         try:
-            st, pos, vel = wire.decode_wheel_states(data)
+            st, pos, vel = codec.decode_wheel_states(data)
         except Exception:  # noqa: BLE001 (the plant never sends one: an outsider's)
             undecodable[0] += 1
             continue
@@ -248,7 +248,7 @@ class Outsider:
 
     def k(self, topic: str = c.MOTOR_STATES) -> int:
         data = self.last.get(topic)
-        return -1 if data is None else wire.stamp_ns_of(data) // TS
+        return -1 if data is None else codec.stamp_ns(data) // TS
 
     def spin(self, t: float = 0.001) -> None:
         self.ex.spin_once(timeout_sec=t)
@@ -338,7 +338,7 @@ def f_rogue_1e9V(d: Path, quick: bool) -> dict[str, Any]:
                 if k < 1 or k > n - 100 or time.monotonic() < next_t:
                     continue
                 next_t = time.monotonic() + 0.003
-                data = wire.command(k * TS, 0, 0.0, 1e9)
+                data = codec.command(k * TS, 0, 0.0, 1e9)
                 pub.publish(data)
                 sent.add(data)
                 count += 1
@@ -362,15 +362,15 @@ def _payloads_at(stamp: int) -> dict[str, bytes]:
     out = SimpleNamespace(wheel_angle=z2, wheel_speed=z2, wheel_torque=z2, rotor_angle=z2,
                           rotor_speed=z2, cem=z2, i_d=z2, i_q=z2, pose=(0.0, 0.0, 0.0),
                           speed=0.0, yaw_rate=0.0, grade=0.0)
-    p = dict(zip(wire.PLANT_PAYLOAD_TOPICS, wire.plant_payloads(out, stamp)))
+    p = dict(zip(codec.PLANT_PAYLOAD_TOPICS, codec.plant_payloads(out, stamp)))
     applied = SimpleNamespace(v_d=z2, v_q=z2, magnitude=z2)
-    p.update(zip(wire.VOLTAGE_PAYLOAD_TOPICS, wire.voltage_payloads(applied, stamp)))
+    p.update(zip(codec.VOLTAGE_PAYLOAD_TOPICS, codec.voltage_payloads(applied, stamp)))
     cmd = SimpleNamespace(v_d=z2, v_q=z2, sigma=z2)
-    p.update(zip(wire.COMMAND_PAYLOAD_TOPICS, wire.command_payloads(cmd, stamp)))
+    p.update(zip(codec.COMMAND_PAYLOAD_TOPICS, codec.command_payloads(cmd, stamp)))
     ref = (z2, z2, z2)
-    p.update(zip(wire.REFERENCE_PAYLOAD_TOPICS,
-                 wire.reference_payloads(ref, ref, stamp, TS, 0.0, 0.0, 0.0)))
-    p[c.CMD_VEL] = wire.twist_stamped(stamp, 0.0, 0.0)
+    p.update(zip(codec.REFERENCE_PAYLOAD_TOPICS,
+                 codec.reference_payloads(ref, ref, stamp, TS, 0.0, 0.0, 0.0)))
+    p[c.CMD_VEL] = codec.twist_stamped(stamp, 0.0, 0.0)
     return p
 
 
@@ -763,34 +763,34 @@ class Hostile:
                                       "other_motor_frame", "replay", *common])
             if kind == "replay" and topic in self.genuine:
                 return self.genuine[topic], False
-            base = wire.command(stamps.get(kind, now), side, 1.0, 2.0,
+            base = codec.command(stamps.get(kind, now), side, 1.0, 2.0,
                                 float(rng.getrandbits(48)))
             return {
-                "nan": wire.command(now, side, math.nan, 0.0),
-                "inf": wire.command(now, side, math.inf, -math.inf),
-                "huge": wire.command(now, side, 0.0, 1e9),
-                "wrong_frame": wire.vector3_stamped(now, 0.0, 1e9),
-                "other_motor_frame": wire.command(now, 1 - side, 0.0, 1e9),
+                "nan": codec.command(now, side, math.nan, 0.0),
+                "inf": codec.command(now, side, math.inf, -math.inf),
+                "huge": codec.command(now, side, 0.0, 1e9),
+                "wrong_frame": codec.vector3_stamped(now, 0.0, 1e9),
+                "other_motor_frame": codec.command(now, 1 - side, 0.0, 1e9),
                 "truncated": base[:17], "garbage": _garbage(rng), "bad_nsec": _bad_nsec(base),
             }.get(kind, base), True
         if topic == c.STEERING_ANGLE:
             kind = self._pick(topic, ["nan", "inf", "-inf", "huge", "out_of_range",
                                       "truncated", "garbage"])
-            return {"nan": wire.float64(math.nan), "inf": wire.float64(math.inf),
-                    "-inf": wire.float64(-math.inf), "huge": wire.float64(1e308),
-                    "out_of_range": wire.float64(9.0), "truncated": wire.float64(0.1)[:9],
+            return {"nan": codec.float64(math.nan), "inf": codec.float64(math.inf),
+                    "-inf": codec.float64(-math.inf), "huge": codec.float64(1e308),
+                    "out_of_range": codec.float64(9.0), "truncated": codec.float64(0.1)[:9],
                     "garbage": _garbage(rng, fixed=True)}[kind], True
         if topic == c.CMD_VEL:
             kind = self._pick(topic, ["nan", "inf", "huge", *common])
-            base = wire.twist_stamped(stamps.get(kind, now), 0.5, 0.1)
-            return {"nan": wire.twist_stamped(now, math.nan, 0.0),
-                    "inf": wire.twist_stamped(now, 0.0, math.inf),
-                    "huge": wire.twist_stamped(now, 1e9, 1e9), "truncated": base[:15],
+            base = codec.twist_stamped(stamps.get(kind, now), 0.5, 0.1)
+            return {"nan": codec.twist_stamped(now, math.nan, 0.0),
+                    "inf": codec.twist_stamped(now, 0.0, math.inf),
+                    "huge": codec.twist_stamped(now, 1e9, 1e9), "truncated": base[:15],
                     "garbage": _garbage(rng), "bad_nsec": _bad_nsec(base)}.get(kind, base), True
         if topic == c.CLOCK:
             kind = self._pick(topic, common if self.clock_jumps else [
                 k for k in common if k not in ("future", "huge_stamp")])
-            base = wire.clock(stamps.get(kind, now))
+            base = codec.clock(stamps.get(kind, now))
             return {"truncated": base[:10], "garbage": _garbage(rng, fixed=True),
                     "bad_nsec": _bad_nsec(base)}.get(kind, base), True
         # controller inputs
@@ -805,11 +805,11 @@ class Hostile:
             if kind == "wrong_names":
                 return self._trajectory(now + 20 * TS), True
             r = ((val, val), (val, val), (val, val))
-            base = wire.reference_payloads(r, r, st, TS, 0.0, 0.0, 0.0)[0]
+            base = codec.reference_payloads(r, r, st, TS, 0.0, 0.0, 0.0)[0]
         else:
             side = 0 if topic == c.RIGHT_MOTOR_CURRENT else 1
             if kind == "wrong_names":  # (the other motor's frame)
-                return _plant_like(now, 0.5)[wire.PLANT_PAYLOAD_TOPICS[4 - side]], True
+                return _plant_like(now, 0.5)[codec.PLANT_PAYLOAD_TOPICS[4 - side]], True
             base = _plant_like(st, val)[topic]
         return {"truncated": base[:20], "garbage": _garbage(rng),
                 "bad_nsec": _bad_nsec(base)}.get(kind, base), True
@@ -820,10 +820,10 @@ class Hostile:
         del kind
         ahead = (k + self.rng.randint(2, 6)) * TS
         if topic == c.CLOCK:  # (the very bytes of a later genuine /clock: not excludable)
-            return wire.clock((k + self.rng.randint(3, 8)) * TS), False
+            return codec.clock((k + self.rng.randint(3, 8)) * TS), False
         if topic == c.WHEEL_REFERENCE:  # past the trajectory node's lead (25 samples)
             r = ((1.0, 1.0), (2.0, 2.0), (0.0, 0.0))
-            return wire.reference_payloads(r, r, (k + 40) * TS, TS, 0.0, 0.0, 0.0)[0], True
+            return codec.reference_payloads(r, r, (k + 40) * TS, TS, 0.0, 0.0, 0.0)[0], True
         return _plant_like(ahead, 0.5)[topic], True
 
     def _joint_state(self, stamp: int, names: list[str]) -> bytes:
@@ -849,7 +849,7 @@ def _plant_like(stamp: int, v: float) -> dict[str, bytes]:
     out = SimpleNamespace(wheel_angle=p2, wheel_speed=p2, wheel_torque=p2, rotor_angle=p2,
                           rotor_speed=p2, cem=p2, i_d=p2, i_q=p2, pose=(0.0, 0.0, 0.0),
                           speed=0.0, yaw_rate=0.0, grade=0.0)
-    return dict(zip(wire.PLANT_PAYLOAD_TOPICS, wire.plant_payloads(out, stamp)))
+    return dict(zip(codec.PLANT_PAYLOAD_TOPICS, codec.plant_payloads(out, stamp)))
 
 
 def _flood(d: Path, quick: bool, forged: bool, clock_jumps: bool = True) -> dict[str, Any]:
@@ -873,10 +873,10 @@ def _flood(d: Path, quick: bool, forged: bool, clock_jumps: bool = True) -> dict
     k_lo, k_hi = 100, n - 250
     try:
         out.be_a_peer()
-        prog = wire.RECORDER_PROGRESS_SPEC
+        prog = codec.RECORDER_PROGRESS_SPEC
         out.node.create_subscription(
             prog.msg_class, prog.name,
-            lambda data: rec_k.__setitem__(0, max(rec_k[0], wire.decode_clock(data) // TS)),
+            lambda data: rec_k.__setitem__(0, max(rec_k[0], codec.decode_clock(data) // TS)),
             prog.qos, raw=True)
         for t in c.COMMAND_TOPICS:
             spec = c.TOPICS[t]

@@ -61,28 +61,28 @@ def default_out(scn: Scenario) -> Path:
 class BagSink:
     """Writes every sample's messages; created only once the input is known to be good.
 
-    Payloads come from ``epw_msgs_py.wire``, the encoders the nodes publish with (zeroed CDR
+    Payloads come from ``epw_msgs_py.codec``, the encoders the nodes publish with (zeroed CDR
     padding), so an offline bag and a lockstep SIL bag hold the same bytes.
     """
 
     def __init__(self, out: Path, compression: str) -> None:
+        from epw_msgs_py import codec
         from epw_msgs_py import contract as c
-        from epw_msgs_py import wire
         from epw_msgs_py.storage.writer import Rosbag2Writer
 
-        self.wire = wire
+        self.codec = codec
         self.writer = Rosbag2Writer(out, compression=compression, discard_on_error=True)
         self.steering = c.STEERING_ANGLE
         self.topics = [
-            *wire.PLANT_PAYLOAD_TOPICS, c.STEERING_ANGLE, *wire.REFERENCE_PAYLOAD_TOPICS,
-            *wire.COMMAND_PAYLOAD_TOPICS, *wire.VOLTAGE_PAYLOAD_TOPICS,
+            *codec.PLANT_PAYLOAD_TOPICS, c.STEERING_ANGLE, *codec.REFERENCE_PAYLOAD_TOPICS,
+            *codec.COMMAND_PAYLOAD_TOPICS, *codec.VOLTAGE_PAYLOAD_TOPICS,
         ]
         for name in self.topics:
             spec = c.topic(name)
             self.writer.add_topic(name, spec.type_name, spec.offered_qos_profiles)
 
     def __call__(self, rec: StepRecord, ts_ns: int) -> None:
-        w, t = self.wire, rec.t_ns
+        w, t = self.codec, rec.t_ns
         write = self.writer.write
         for topic, data in zip(w.PLANT_PAYLOAD_TOPICS, w.plant_payloads(rec.out, t)):
             write(topic, data, t)

@@ -213,8 +213,8 @@ def _copy(src: Path, dst: Path, *, drop: Iterable[str] = (), end_ns: int = 300_0
     ``retype`` declared as another type, every 10th message of ``corrupt`` cut short, only
     every n-th message of the topics of ``every``, and ``/epw/grade`` as the former
     std_msgs/Float64 if ``grade_float``."""
-    from epw_msgs_py.analysis_cdr import vector3_stamped
-    from epw_msgs_py.convert import float64, serialize
+    from epw_msgs_py.codec import read_vector3_stamped, serialize
+    from epw_msgs_py.convert import float64
 
     retype, every, drop = retype or {}, every or {}, set(drop)
     if grade_float:
@@ -228,7 +228,7 @@ def _copy(src: Path, dst: Path, *, drop: Iterable[str] = (), end_ns: int = 300_0
                                           start_ns=start_ns, end_ns=end_ns):
             k[topic] = k.get(topic, 0) + 1
             if topic == c.GRADE and grade_float:
-                data = serialize(float64(vector3_stamped(data)[1]))
+                data = serialize(float64(read_vector3_stamped(data)[1]))
             elif topic in retype:
                 data = b"\x00\x01\x00\x00\x02\x00\x00\x00a\x00\x00\x00"  # a String "a"
             elif topic == corrupt and k[topic] % 10 == 0:
@@ -310,7 +310,7 @@ def test_realtime_counters_from_a_stats_topic(fsmc, fsmc_run, tmp_path):
     the plant node's message here."""
     from sensor_msgs.msg import JointState
 
-    from epw_msgs_py.convert import serialize
+    from epw_msgs_py.codec import serialize
 
     dst = tmp_path / "rt"
     with open_bag(fsmc.path) as b, Rosbag2Writer(dst) as w:

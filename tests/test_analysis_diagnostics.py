@@ -10,8 +10,8 @@ from pathlib import Path
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
+from epw_msgs_py import codec
 from epw_msgs_py import contract as c
-from epw_msgs_py import convert
 from epw_msgs_py.storage.testdata import ENCODERS, sample_values
 from epw_msgs_py.storage.writer import Rosbag2Writer
 from epw_sil import analysis as an
@@ -63,7 +63,7 @@ def write_bag(path: Path, *, receive_time: bool = False, diagnostics: bool = Tru
                     lt = t + 120 * MS if 100 <= k < 150 else max(0, t - 25 * MS)
                 elif topic != c.CLOCK:
                     lt = t + MS
-            entries.append((lt, n, topic, convert.serialize(ENCODERS[topic](*values))))
+            entries.append((lt, n, topic, codec.serialize(ENCODERS[topic](*values))))
             n += 1
         if diagnostics and k % 50 == 0:
             msg = DiagnosticArray()
@@ -72,7 +72,7 @@ def write_bag(path: Path, *, receive_time: bool = False, diagnostics: bool = Tru
             msg.status = [ctrl] if k == 350 else [_plant(k)] if k == 0 else [_plant(k), ctrl]
             if not drive:
                 msg.status = [ctrl]
-            entries.append((t, n, c.DIAGNOSTICS, convert.serialize(msg)))
+            entries.append((t, n, c.DIAGNOSTICS, codec.serialize(msg)))
             n += 1
     if garbage:
         entries.append((STEPS * MS, n, c.DIAGNOSTICS, b"\x00\x01\x00\x00\x05"))

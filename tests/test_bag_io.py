@@ -17,7 +17,7 @@ from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
-from epw_msgs_py import contract, convert, msgdefs
+from epw_msgs_py import codec, contract, convert, msgdefs
 from epw_msgs_py.errors import BagError
 from epw_msgs_py.storage.reader import open_bag
 from epw_msgs_py.storage.testdata import ENCODERS, write_sample_bag
@@ -254,16 +254,16 @@ def test_writer_errors_and_lifecycle(tmp_path: Path) -> None:
     with pytest.raises(BagError, match="must be serialized bytes"):
         w.write(contract.CLOCK, "text", 0)  # type: ignore[arg-type]
     with pytest.raises(BagError, match="log_time_ns=-1"):
-        w.write(contract.CLOCK, convert.serialize(convert.clock(0)), -1)
+        w.write(contract.CLOCK, codec.serialize(convert.clock(0)), -1)
     with pytest.raises(BagError, match="is rosgraph_msgs/msg/Clock, got a std_msgs"):
         w.write_msg(contract.CLOCK, convert.float64(1.0), 0)
     w.add_topic(contract.GRADE, "std_msgs/msg/Float64")
     with pytest.raises(BagError, match=r"12 CDR bytes\) but got 44 bytes"):
-        w.write(contract.GRADE, convert.serialize(convert.vector3_stamped(0, 0.1, 0.0)), 0)
-    w.write(contract.CLOCK, bytearray(convert.serialize(convert.clock(0))), 0)
+        w.write(contract.GRADE, codec.serialize(convert.vector3_stamped(0, 0.1, 0.0)), 0)
+    w.write(contract.CLOCK, bytearray(codec.serialize(convert.clock(0))), 0)
     assert w.close() == path and w.close() == path
     with pytest.raises(BagError, match="already closed"):
-        w.write(contract.CLOCK, convert.serialize(convert.clock(1)), 1)
+        w.write(contract.CLOCK, codec.serialize(convert.clock(1)), 1)
     with open_bag(path) as b:
         assert b.message_count == 1
         assert [e["message_count"] for e in b.metadata["topics_with_message_count"]] == [1, 0]
@@ -278,12 +278,12 @@ def test_abort_and_discard_on_error_leave_nothing(tmp_path: Path) -> None:
     path = tmp_path / "deep" / "run"
     w = Rosbag2Writer(path)
     w.add_contract_topics()
-    w.write(contract.CLOCK, convert.serialize(convert.clock(1)), 1)
+    w.write(contract.CLOCK, codec.serialize(convert.clock(1)), 1)
     w.abort()
     assert not path.exists()
     with pytest.raises(RuntimeError), Rosbag2Writer(path, discard_on_error=True) as w:
         w.add_contract_topics()
-        w.write(contract.CLOCK, convert.serialize(convert.clock(1)), 1)
+        w.write(contract.CLOCK, codec.serialize(convert.clock(1)), 1)
         raise RuntimeError("simulation failed")
     assert not path.exists()
     # an existing empty folder stays, only the writer's files go
@@ -294,7 +294,7 @@ def test_abort_and_discard_on_error_leave_nothing(tmp_path: Path) -> None:
     path.rmdir()
     with pytest.raises(RuntimeError), Rosbag2Writer(path) as w:
         w.add_contract_topics([contract.CLOCK])
-        w.write(contract.CLOCK, convert.serialize(convert.clock(1)), 1)
+        w.write(contract.CLOCK, codec.serialize(convert.clock(1)), 1)
         raise RuntimeError("stop")
     with open_bag(path) as b:
         assert b.message_count == 1
@@ -409,7 +409,7 @@ def test_partial_last_chunk_is_salvaged(tmp_path: Path, compression: str) -> Non
 def test_write_throughput_smoke(tmp_path: Path) -> None:
     """Writing is linear and cheap (no timing assertion, just a larger bag read back)."""
     n = 20_000
-    payload = convert.serialize(convert.vector3_stamped(1, 1.0, 2.0))
+    payload = codec.serialize(convert.vector3_stamped(1, 1.0, 2.0))
     with Rosbag2Writer(tmp_path / "big") as w:
         w.add_contract_topics([contract.SLIDING_SURFACE, contract.CLOCK])
         for i in range(n):

@@ -221,13 +221,13 @@ def test_recover_after_a_real_crash(tmp_path: Path, capsys: pytest.CaptureFixtur
         import os
         from epw_msgs_py.storage.writer import Rosbag2Writer
         from epw_msgs_py import contract
-        from epw_msgs_py import convert
+        from epw_msgs_py import codec, convert
         w = Rosbag2Writer({str(bag)!r}, chunk_size=8192)
         w.add_contract_topics([contract.CLOCK, contract.ODOM])
         for i in range(3000):
             t = i * 1_000_000
-            w.write(contract.CLOCK, convert.serialize(convert.clock(t)), t)
-            w.write(contract.ODOM, convert.serialize(convert.odometry(t, i, 0, 0, 1, 0)), t)
+            w.write(contract.CLOCK, codec.serialize(convert.clock(t)), t)
+            w.write(contract.ODOM, codec.serialize(convert.odometry(t, i, 0, 0, 1, 0)), t)
         os._exit(3)
     """)
     proc = subprocess.run([sys.executable, "-c", code], timeout=120, cwd=tmp_path)

@@ -14,8 +14,8 @@ from pathlib import Path
 
 import pytest
 
+from epw_msgs_py import codec
 from epw_msgs_py import contract as c
-from epw_msgs_py import convert
 from epw_msgs_py.runtime.launcher import (
     ROOT,
     SilError,
@@ -100,10 +100,10 @@ def _bag_with_nan(path: Path, steps: int = 60, bad_step: int = 30) -> None:
         for step in range(steps):
             t = step * 1_000_000
             for topic, values in sample_values(step).items():
-                data = convert.serialize(ENCODERS[topic](*values))
+                data = codec.serialize(ENCODERS[topic](*values))
                 if topic == c.WHEEL_STATES and step >= bad_step:  # (the encoder refuses NaN)
                     marker = (1234.5, 1234.5)
-                    data = convert.serialize(ENCODERS[topic](values[0], marker, *values[2:]))
+                    data = codec.serialize(ENCODERS[topic](values[0], marker, *values[2:]))
                     data = data.replace(struct.pack("<d", 1234.5), struct.pack("<d", math.nan))
                 bag.write(topic, data, t)
 

@@ -11,7 +11,7 @@ import pytest
 import yaml
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from epw_msgs_py import contract, convert, msgdefs
+from epw_msgs_py import codec, contract, convert, msgdefs
 from epw_msgs_py.errors import ContractError, DefinitionError
 from epw_msgs_py.storage import metadata_yaml as _yaml
 from epw_msgs_py.storage.testdata import ENCODERS, sample_values
@@ -125,7 +125,7 @@ def test_every_converter_round_trips_through_cdr(topic: str) -> None:
         values = sample_values(step)[topic]
         msg = ENCODERS[topic](*values)
         assert isinstance(msg, spec.msg_class)
-        back = convert.deserialize(convert.serialize(msg), spec.type_name)
+        back = convert.deserialize(codec.serialize(msg), spec.type_name)
         assert back == msg
         if topic in DECODERS:
             decoded = DECODERS[topic](back)
@@ -231,7 +231,7 @@ def test_decoder_validation() -> None:
 def test_numpy_inputs_are_accepted() -> None:
     np = pytest.importorskip("numpy")
     m = convert.wheel_states(np.int64(7), np.array([1.0, 2.0]), (np.float32(3.0), 4), [5, 6])
-    back = convert.deserialize(convert.serialize(m), "sensor_msgs/msg/JointState")
+    back = convert.deserialize(codec.serialize(m), "sensor_msgs/msg/JointState")
     assert convert.from_wheel_states(back) == (7, (1.0, 2.0), (3.0, 4.0), (5.0, 6.0))
 
 
@@ -244,7 +244,7 @@ def test_message_class_and_serialization_helpers() -> None:
         convert.message_class("std_msgs/msg/Nope")
     with pytest.raises(DefinitionError, match="not of the form"):
         convert.message_class("Float64")
-    data = convert.serialize(Float64(data=2.5))
+    data = codec.serialize(Float64(data=2.5))
     assert convert.deserialize(data, "std_msgs/msg/Float64").data == 2.5
 
 

@@ -109,7 +109,7 @@ def test_a_reader_matched_after_the_first_sample_still_gets_it():
     from rclpy.experimental.events_executor import EventsExecutor
     from rclpy.node import Node
 
-    from epw_msgs_py import wire
+    from epw_msgs_py import codec
     from epw_msgs_py.runtime.launcher import next_domain, ros_context
 
     ctx = ros_context(next_domain())
@@ -119,7 +119,7 @@ def test_a_reader_matched_after_the_first_sample_still_gets_it():
         ex.add_node(node)
         current = c.RIGHT_MOTOR_CURRENT
         got: dict[str, list[bytes]] = {current: [], c.STEERING_ANGLE: []}
-        data = {current: wire.vector3_stamped(0, 0.1, 2.2), c.STEERING_ANGLE: wire.float64(0.1)}
+        data = {current: codec.vector3_stamped(0, 0.1, 2.2), c.STEERING_ANGLE: codec.float64(0.1)}
         for topic in got:  # publish first, subscribe afterwards
             spec = c.topic(topic)
             node.create_publisher(spec.msg_class, topic, spec.qos).publish(data[topic])

@@ -135,7 +135,7 @@ def test_set_parameters_over_ros_keeps_the_old_value(ctx):
 
 
 def test_use_sim_time_clock_follows_the_samples_without_a_second_clock_subscription(ctx):
-    from epw_msgs_py import wire
+    from epw_msgs_py import codec
 
     node = TrajectoryNode(context=ctx, cli_args=["--ros-args", "-p", "use_sim_time:=true"])
     try:
@@ -143,7 +143,7 @@ def test_use_sim_time_clock_follows_the_samples_without_a_second_clock_subscript
         assert len(clock_subs) == 1 and clock_subs[0].raw  # ours; rclpy's TimeSource's is gone
         assert node.get_clock().ros_time_is_active
         node._ready = True  # (no peers in this test)
-        node._on_clock(wire.clock(1_234_000_000))
+        node._on_clock(codec.clock(1_234_000_000))
         assert node.get_clock().now().nanoseconds == 1_234_000_000
         assert node.next == 1234 + node.lead + 1  # references computed lead samples ahead
     finally:

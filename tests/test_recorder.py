@@ -18,8 +18,8 @@ from rclpy.parameter import Parameter
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
+from epw_msgs_py import codec
 from epw_msgs_py import contract as c
-from epw_msgs_py import wire
 from epw_msgs_py.runtime.launcher import ROOT, next_domain, ros_context, sil_env
 from epw_msgs_py.runtime.nodebase import OK, WARN
 from epw_msgs_py.runtime.recorder import (
@@ -47,8 +47,8 @@ HUGE_STAMP = (2**31 - 1) * S  # made a bag 68 years long
 
 # --- pure rules ----------------------------------------------------------------------------
 def test_read_stamp_takes_plain_cdr_only():
-    assert read_stamp(wire.clock(1_500_000_123)) == 1_500_000_123
-    assert read_stamp(wire.vector3_stamped(BAD_CMD_STAMP, 1.0, 2.0)) == BAD_CMD_STAMP
+    assert read_stamp(codec.clock(1_500_000_123)) == 1_500_000_123
+    assert read_stamp(codec.vector3_stamped(BAD_CMD_STAMP, 1.0, 2.0)) == BAD_CMD_STAMP
     assert read_stamp(b"\x00\x00\x00\x00" + struct.pack(">iI", 3, 7)) == 3 * S + 7  # big endian
     assert read_stamp(b"\x00\x01\x00\x00" + b"\x00" * 7) is None  # too short
     assert read_stamp(b"\x00\x07\x00\x00" + b"\x00" * 8) is None  # not plain CDR
@@ -79,11 +79,11 @@ def test_system_clock_never_goes_back():
 def test_stamp_audit_kinds_counts_and_metadata():
     audit = StampAudit(tolerance_ns=10 * S)
     at = 20 * S
-    assert audit.problem(wire.vector3_stamped(25 * S, 0, 0), at) is None
-    assert audit.problem(wire.vector3_stamped(31 * S, 0, 0), at) == ABSURD
-    assert audit.problem(wire.vector3_stamped(31 * S, 0, 0), at, compare=False) is None
-    assert audit.problem(wire.vector3_stamped(9 * S, 0, 0), at) == ABSURD
-    assert audit.problem(wire.vector3_stamped(BAD_CMD_STAMP, 0, 0), at) == NEGATIVE
+    assert audit.problem(codec.vector3_stamped(25 * S, 0, 0), at) is None
+    assert audit.problem(codec.vector3_stamped(31 * S, 0, 0), at) == ABSURD
+    assert audit.problem(codec.vector3_stamped(31 * S, 0, 0), at, compare=False) is None
+    assert audit.problem(codec.vector3_stamped(9 * S, 0, 0), at) == ABSURD
+    assert audit.problem(codec.vector3_stamped(BAD_CMD_STAMP, 0, 0), at) == NEGATIVE
     assert audit.problem(b"\x00\x01\x00\x00", at) == MALFORMED
     audit.count("/a", NEGATIVE)
     audit.count("/a", NEGATIVE)
@@ -120,16 +120,16 @@ def test_callbacks_record_everything_and_never_raise(tmp_path):
         cmd = node._callback(c.RIGHT_MOTOR_CMD_VOLTAGE, spec[c.RIGHT_MOTOR_CMD_VOLTAGE])
         steer = node._callback(c.STEERING_ANGLE, spec[c.STEERING_ANGLE])
         assert node.report()[0] == OK
-        clock(wire.clock(1 * S))
-        cmd(wire.vector3_stamped(BAD_CMD_STAMP, 1.0, 2.0))
-        cmd(wire.vector3_stamped(HUGE_STAMP, 1.0, 2.0))
+        clock(codec.clock(1 * S))
+        cmd(codec.vector3_stamped(BAD_CMD_STAMP, 1.0, 2.0))
+        cmd(codec.vector3_stamped(HUGE_STAMP, 1.0, 2.0))
         cmd(b"\x00\x01\x00\x00")
-        clock(wire.clock(1000 * S))  # jump: ignored
+        clock(codec.clock(1000 * S))  # jump: ignored
         clock(b"\x00\x01\x00")  # malformed (and of the wrong size for a Clock)
-        clock(wire.clock(2 * S))
-        cmd(wire.vector3_stamped(2 * S, 1.0, 2.0))
+        clock(codec.clock(2 * S))
+        cmd(codec.vector3_stamped(2 * S, 1.0, 2.0))
         steer(b"\x00\x01\x00\x00\x01")  # a Float64 cut short
-        steer(wire.float64(0.1))
+        steer(codec.float64(0.1))
         level, text, values = node.report()
         assert level == WARN and "6 stamp anomalies" in text
         assert values["anomalies"] == 6 and values["callback_errors"] == 0
@@ -137,7 +137,7 @@ def test_callbacks_record_everything_and_never_raise(tmp_path):
             c.RIGHT_MOTOR_CMD_VOLTAGE: {NEGATIVE: 1, ABSURD: 1, MALFORMED: 1},
             c.CLOCK: {CLOCK_JUMP: 1, MALFORMED: 1}, c.STEERING_ANGLE: {MALFORMED: 1}}
         node.finish(SingleThreadedExecutor(context=ctx))
-        cmd(wire.vector3_stamped(2 * S, 1.0, 2.0))  # the bag is closed: counted, not raised
+        cmd(codec.vector3_stamped(2 * S, 1.0, 2.0))  # the bag is closed: counted, not raised
         assert node.audit.errors == {c.RIGHT_MOTOR_CMD_VOLTAGE: 1}
         assert node.report()[0] == WARN
     finally:
@@ -184,9 +184,9 @@ def test_recorder_process_survives_bad_stamps_and_leaves_a_readable_bag(tmp_path
         for s in msg.status:
             status[s.name] = {"level": s.level[0], **{kv.key: kv.value for kv in s.values}}
 
-    prog = wire.RECORDER_PROGRESS_SPEC
+    prog = codec.RECORDER_PROGRESS_SPEC
     node.create_subscription(prog.msg_class, prog.name,
-                             lambda d: progress.append(wire.stamp_ns_of(d)), prog.qos, raw=True)
+                             lambda d: progress.append(codec.stamp_ns(d)), prog.qos, raw=True)
     diag = c.AUXILIARY_TOPICS[c.DIAGNOSTICS]
     node.create_subscription(DiagnosticArray, diag.name, on_diag, diag.qos)
 
@@ -206,19 +206,19 @@ def test_recorder_process_survives_bad_stamps_and_leaves_a_readable_bag(tmp_path
         _wait(lambda: all(p.get_subscription_count() >= 1 for p in pubs.values()),
               "the recorder's subscriptions", spin)
         for k in range(20):
-            send(c.CLOCK, wire.clock(k * MS))
+            send(c.CLOCK, codec.clock(k * MS))
         _wait(lambda: progress, "the recorder's progress", spin)
         assert progress == [19 * MS]
-        send(c.RIGHT_MOTOR_CMD_VOLTAGE, wire.vector3_stamped(BAD_CMD_STAMP, 1.0, 2.0))
-        send(c.RIGHT_MOTOR_CMD_VOLTAGE, wire.vector3_stamped(HUGE_STAMP, 1.0, 2.0))
+        send(c.RIGHT_MOTOR_CMD_VOLTAGE, codec.vector3_stamped(BAD_CMD_STAMP, 1.0, 2.0))
+        send(c.RIGHT_MOTOR_CMD_VOLTAGE, codec.vector3_stamped(HUGE_STAMP, 1.0, 2.0))
         send(c.LEFT_MOTOR_CMD_VOLTAGE, b"\x00\x01\x00\x00")
-        send(c.LEFT_MOTOR_CMD_VOLTAGE, wire.vector3_stamped(19 * MS, 1.0, 2.0))
-        send(c.STEERING_ANGLE, wire.float64(0.1))
-        for data in (wire.clock(1000 * S), b"\x00\x01\x00\x00\x01", wire.clock(-S),
-                     wire.clock(10 * MS)):
+        send(c.LEFT_MOTOR_CMD_VOLTAGE, codec.vector3_stamped(19 * MS, 1.0, 2.0))
+        send(c.STEERING_ANGLE, codec.float64(0.1))
+        for data in (codec.clock(1000 * S), b"\x00\x01\x00\x00\x01", codec.clock(-S),
+                     codec.clock(10 * MS)):
             send(c.CLOCK, data)
         for k in range(20, 40):
-            send(c.CLOCK, wire.clock(k * MS))
+            send(c.CLOCK, codec.clock(k * MS))
         me = "epw_recorder"
         _wait(lambda: status.get(me, {}).get("receive_time_ns") == str(39 * MS)
               and status[me].get("anomalies") == "7", "the recorder's report", spin)
@@ -271,12 +271,12 @@ def test_bag_writer_metadata_record(tmp_path):
 
     with Rosbag2Writer(tmp_path / "b") as w:
         w.add_topic(c.CLOCK, "rosgraph_msgs/msg/Clock")
-        w.write(c.CLOCK, wire.clock(5), 5)
+        w.write(c.CLOCK, codec.clock(5), 5)
         with pytest.raises(BagError, match="wrong size|another type"):
             w.write(c.CLOCK, b"\x00\x01\x00\x00", 6)
         w.write(c.CLOCK, b"\x00\x01\x00\x00", 6, strict=False)
         with pytest.raises(BagError, match="times must be integers"):
-            w.write(c.CLOCK, wire.clock(5), -1, strict=False)
+            w.write(c.CLOCK, codec.clock(5), -1, strict=False)
         w.add_metadata("epw_test", {"a": "1"})
         with pytest.raises(BagError, match="'rosbag2'"):
             w.add_metadata("rosbag2", {})

@@ -12,8 +12,8 @@ from rclpy.node import Node
 from std_msgs.msg import Float64
 from trajectory_msgs.msg import JointTrajectory
 
+from epw_msgs_py import codec
 from epw_msgs_py import contract as c
-from epw_msgs_py import wire
 from epw_msgs_py.runtime.launcher import SilConfig, SilRun, next_domain, ros_context, sil_env
 from epw_sil.offline import run
 from epw_sil.scenario import load_scenario
@@ -40,7 +40,7 @@ def test_bad_messages_are_refused_and_the_run_goes_on(tmp_path):
         return lambda data: last.__setitem__(topic, data)
 
     for spec in [*(c.TOPICS[t] for t in (*PLANT_TOPICS, c.WHEEL_REFERENCE)),
-                 wire.PLANT_STATS_SPEC]:
+                 codec.PLANT_STATS_SPEC]:
         node.create_subscription(spec.msg_class, spec.name, keep(spec.name), spec.qos,
                                  raw=True)
     # publishing references makes this node a peer of the reference node's start-up
@@ -69,7 +69,7 @@ def test_bad_messages_are_refused_and_the_run_goes_on(tmp_path):
             next_burst = 0.0
             while plant.poll() is None and time.monotonic() < deadline:
                 ex.spin_once(timeout_sec=0.001)
-                now = wire.stamp_ns_of(last[c.WHEEL_STATES]) if c.WHEEL_STATES in last else 0
+                now = codec.stamp_ns(last[c.WHEEL_STATES]) if c.WHEEL_STATES in last else 0
                 if (now < 300 * TS or now > 4500 * TS or time.monotonic() < next_burst
                         or pubs[c.RIGHT_MOTOR_CMD_VOLTAGE].get_subscription_count() < 1):
                     continue
@@ -79,12 +79,12 @@ def test_bad_messages_are_refused_and_the_run_goes_on(tmp_path):
                 for bad in (math.nan, math.inf, -math.inf, 9.0):
                     steer.publish(Float64(data=bad))
                 cmd = pubs[c.RIGHT_MOTOR_CMD_VOLTAGE]
-                cmd.publish(wire.command(now - 200 * TS, 0, 1.0, 2.0))  # stale
-                cmd.publish(wire.command(now + 10_000 * TS, 0, 1.0, 2.0))  # future
-                cmd.publish(wire.command(now, 0, math.nan, 0.0))  # NaN
-                cmd.publish(wire.command(now, 0, 0.0, 1e9))  # 1e9 V, the current sample
-                cmd.publish(wire.command(now, 0, 0.0, 1e9, 12345.0))  # a forged tag
-                cmd.publish(wire.vector3_stamped(now, 0.0, 1e9))  # wrong frame id
+                cmd.publish(codec.command(now - 200 * TS, 0, 1.0, 2.0))  # stale
+                cmd.publish(codec.command(now + 10_000 * TS, 0, 1.0, 2.0))  # future
+                cmd.publish(codec.command(now, 0, math.nan, 0.0))  # NaN
+                cmd.publish(codec.command(now, 0, 0.0, 1e9))  # 1e9 V, the current sample
+                cmd.publish(codec.command(now, 0, 0.0, 1e9, 12345.0))  # a forged tag
+                cmd.publish(codec.vector3_stamped(now, 0.0, 1e9))  # wrong frame id
                 wrong_names.header.stamp.sec, wrong_names.header.stamp.nanosec = divmod(
                     now + 20 * TS, 1_000_000_000)
                 pubs[c.WHEEL_REFERENCE].publish(wrong_names)
@@ -93,12 +93,12 @@ def test_bad_messages_are_refused_and_the_run_goes_on(tmp_path):
             t_end = time.monotonic() + 2.0
             while time.monotonic() < t_end and (
                     c.WHEEL_STATES not in last
-                    or wire.stamp_ns_of(last[c.WHEEL_STATES]) < 6000 * TS):
+                    or codec.stamp_ns(last[c.WHEEL_STATES]) < 6000 * TS):
                 ex.spin_once(timeout_sec=0.01)
     finally:
         node.destroy_node()
         ctx.try_shutdown()
-    assert sent >= 3, ({k: wire.stamp_ns_of(v) for k, v in last.items()}, codes)
+    assert sent >= 3, ({k: codec.stamp_ns(v) for k, v in last.items()}, codes)
     assert codes == {"plant": 0, "trajectory": 0, "controller": 0}, logs_text
     assert not any("Traceback" in t for t in logs_text.values()), logs_text
     plant, traj, ctl = logs_text["plant"], logs_text["trajectory"], logs_text["controller"]
@@ -120,5 +120,5 @@ def test_bad_messages_are_refused_and_the_run_goes_on(tmp_path):
     # nothing bad got through: the last state is the offline run's, bit for bit
     recs = []
     run(load_scenario(scenario), recs.append)
-    got = wire.decode_wheel_states(last[c.WHEEL_STATES])
+    got = codec.decode_wheel_states(last[c.WHEEL_STATES])
     assert got == (6000 * TS, recs[-1].out.wheel_angle, recs[-1].out.wheel_speed)

@@ -8,8 +8,8 @@ from geometry_msgs.msg import TwistStamped
 from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.node import Node
 
+from epw_msgs_py import codec
 from epw_msgs_py import contract as c
-from epw_msgs_py import wire
 from epw_msgs_py.runtime.launcher import SilConfig, SilRun, next_domain, ros_context, sil_env
 from epw_plant.params import EPWParams
 
@@ -28,11 +28,11 @@ def test_cmd_vel_drives_the_chair_on_a_smooth_limited_reference(tmp_path):
     states: dict[int, tuple] = {}
 
     def on_ref(data: bytes) -> None:
-        msg = wire.decode_wheel_reference(data, 1_000_000)
+        msg = codec.decode_wheel_reference(data, 1_000_000)
         refs[msg[0]] = msg
 
     def on_ws(data: bytes) -> None:
-        msg = wire.decode_wheel_states(data)
+        msg = codec.decode_wheel_states(data)
         states[msg[0]] = msg
 
     for topic, cb in ((c.WHEEL_REFERENCE, on_ref), (c.WHEEL_STATES, on_ws)):

@@ -7,8 +7,8 @@ from pathlib import Path
 import pytest
 from offline_ref import flat, offline_messages
 
+from epw_msgs_py import codec
 from epw_msgs_py import contract as c
-from epw_msgs_py import wire
 from epw_msgs_py.runtime.launcher import SilConfig, SilRun, next_domain, sil_env
 from epw_msgs_py.storage.reader import open_bag
 from epw_sil.scenario import load_scenario
@@ -57,7 +57,7 @@ def test_bag_matches_the_offline_run(paper_8s):
     worst = 0.0
     for topic in PER_SAMPLE:
         assert len(got.get(topic, ())) == n, topic
-        stamps = [wire.stamp_ns_of(sm_bytes) for _, sm_bytes in raw[topic]]
+        stamps = [codec.stamp_ns(sm_bytes) for _, sm_bytes in raw[topic]]
         assert stamps == [k * scn.ts_ns for k in range(n)], topic
         exp = [flat(m) for m in expected[topic]]
         ranges = {
@@ -96,7 +96,7 @@ def test_log_time_is_the_receive_time(paper_8s):
             assert m.log_time >= last, (ch.topic, m.log_time, last)
             last = m.log_time
             if ch.topic in PER_SAMPLE:
-                lag.setdefault(ch.topic, []).append(m.log_time - wire.stamp_ns_of(m.data))
+                lag.setdefault(ch.topic, []).append(m.log_time - codec.stamp_ns(m.data))
         meta = {r.name: r.metadata for r in reader.iter_metadata()}
     assert last == scn.n_steps * ts
     for topic in PER_SAMPLE:
@@ -152,7 +152,7 @@ def test_tracking_bounds_and_counts(paper_8s):
     n = scn.n_steps + 1
     assert all(counts[t] == n for t in PER_SAMPLE), counts
     assert counts[c.STEERING_ANGLE] == 0 and counts[c.CMD_VEL] == 0
-    assert counts[wire.PLANT_STATS] >= 1
+    assert counts[codec.PLANT_STATS] >= 1
     assert sil.timing()["steps"] == n
     assert "Traceback" not in "".join(sil.log(x) for x in ("plant", "controller",
                                                             "trajectory", "recorder"))

@@ -9,8 +9,8 @@ from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.node import Node
 from std_msgs.msg import Float64
 
+from epw_msgs_py import codec
 from epw_msgs_py import contract as c
-from epw_msgs_py import wire
 from epw_msgs_py.runtime.launcher import SilConfig, SilRun, next_domain, ros_context, sil_env
 
 
@@ -31,9 +31,9 @@ def test_teleop_steering_turns_the_chair_the_right_way(tmp_path):
         return lambda data: seen[key].__setitem__(decode(data)[0], decode(data))
 
     for topic, key, dec in (
-        (c.WHEEL_REFERENCE, "ref", lambda d: wire.decode_wheel_reference(d, 1_000_000)),
-        (c.WHEEL_STATES, "ws", wire.decode_wheel_states),
-        (c.STEERING_STATE, "state", wire.decode_vector3_stamped),
+        (c.WHEEL_REFERENCE, "ref", lambda d: codec.decode_wheel_reference(d, 1_000_000)),
+        (c.WHEEL_STATES, "ws", codec.decode_wheel_states),
+        (c.STEERING_STATE, "state", codec.decode_vector3_stamped),
     ):
         spec = c.TOPICS[topic]
         node.create_subscription(spec.msg_class, topic, keep(key, dec), spec.qos, raw=True)

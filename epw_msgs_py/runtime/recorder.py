@@ -26,14 +26,13 @@ Exit code 0, or 2 for a bad parameter / existing folder.
 from __future__ import annotations
 
 import json
-import struct
 import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from epw_msgs_py import codec
 from epw_msgs_py import contract as c
-from epw_msgs_py import wire
 from epw_msgs_py.errors import BagError
 from epw_msgs_py.runtime.nodebase import OK, WARN, Report, SilNode, run_node
 from epw_msgs_py.runtime.params import Spec, StartupError, affinity_spec, declare, idle_spec
@@ -55,16 +54,14 @@ CLOCK_BACK = "clock_backward"  # a /clock before the recorder's clock: ignored
 CLOCK_JUMP = "clock_jump"  # a /clock more than max_clock_jump ahead: ignored
 KINDS = (MALFORMED, NEGATIVE, ABSURD, CLOCK_BACK, CLOCK_JUMP)
 
-_LE, _BE = struct.Struct("<iI"), struct.Struct(">iI")
-
-
 def read_stamp(data: bytes) -> int | None:
     """Header stamp (ns) of CDR bytes of a stamped type or a rosgraph_msgs/Clock (the
     builtin_interfaces/Time right after the 4-byte encapsulation header); None if the bytes
     are too short, not plain CDR (big or little endian) or the nanoseconds are >= 1e9."""
-    if len(data) < 12 or data[0] != 0 or data[1] > 1:
+    try:
+        sec, nsec = codec.stamp_parts(data)
+    except codec.CdrError:
         return None
-    sec, nsec = (_LE if data[1] else _BE).unpack_from(data, 4)
     if nsec >= NS:
         return None
     return sec * NS + nsec
@@ -187,7 +184,7 @@ def recorder_metadata(audit: StampAudit, counts: dict[str, int], clock: str,
 
 def all_topics() -> dict[str, c.TopicSpec]:
     """What is recorded by default: the contract's topics, the plant's stats, diagnostics."""
-    return {**c.TOPICS, wire.PLANT_STATS: wire.PLANT_STATS_SPEC,
+    return {**c.TOPICS, codec.PLANT_STATS: codec.PLANT_STATS_SPEC,
             c.DIAGNOSTICS: c.AUXILIARY_TOPICS[c.DIAGNOSTICS]}
 
 
@@ -240,7 +237,7 @@ class RecorderNode(SilNode):
         except BagError as err:
             raise StartupError(f"parameter out={out!r}: {err}") from err
         self.path = self.writer.path
-        prog = wire.RECORDER_PROGRESS_SPEC
+        prog = codec.RECORDER_PROGRESS_SPEC
         self._progress = self.create_publisher(prog.msg_class, prog.name, prog.qos).publish
         self.counts = dict.fromkeys(names, 0)
         subscribe = list(names)
@@ -290,7 +287,7 @@ class RecorderNode(SilNode):
         problem = self.audit.problem
         anomaly, error = self._anomaly, self._error
         if name == c.CLOCK and isinstance(clock, ReceiveClock):
-            every = wire.RECORDER_PROGRESS_EVERY
+            every = codec.RECORDER_PROGRESS_EVERY
             progress = self._progress
             set_sim_time = self.set_sim_time
             advance = clock.advance
@@ -309,13 +306,13 @@ class RecorderNode(SilNode):
                     if kind is not None:
                         anomaly(name, kind, data, t)
                     if n % every == 0:
-                        progress(wire.clock(t))  # the latest clock written
+                        progress(codec.clock(t))  # the latest clock written
                         set_sim_time(t)  # (the recorder's own clock needs no finer grain)
                 except Exception as err:
                     error(name, err)
             return on_clock
         if name == c.CLOCK:  # system clock: /clock is data; progress = the latest one
-            every = wire.RECORDER_PROGRESS_EVERY
+            every = codec.RECORDER_PROGRESS_EVERY
             progress = self._progress
 
             def on_clock_data(data: bytes) -> None:

@@ -7,7 +7,7 @@ import os
 from pathlib import Path
 from typing import Any
 
-from epw_msgs_py import contract, convert
+from epw_msgs_py import codec, contract, convert
 from epw_msgs_py.storage.writer import Rosbag2Writer
 
 Sample = dict[str, tuple[Any, ...]]
@@ -86,6 +86,6 @@ def write_sample_bag(
         for step in range(steps):
             t = step * dt_ns
             for topic, values in sample_values(step, dt_ns).items():
-                bag.write(topic, convert.serialize(ENCODERS[topic](*values)), t)
+                bag.write(topic, codec.serialize(ENCODERS[topic](*values)), t)
                 written.append((topic, t, values))
     return written

@@ -27,9 +27,9 @@ from typing import Any
 from rclpy.qos import QoSProfile
 
 from epw_msgs_py import msgdefs
-from epw_msgs_py._cdr import fixed_length
+from epw_msgs_py.codec import fixed_length, serialize
 from epw_msgs_py.contract import TOPICS, offered_qos_profiles
-from epw_msgs_py.convert import message_class, serialize
+from epw_msgs_py.convert import message_class
 from epw_msgs_py.errors import BagError, ContractError, DefinitionError
 from epw_msgs_py.storage import metadata_yaml as _yaml
 from epw_msgs_py.storage.mcap import McapWriter

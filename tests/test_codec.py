@@ -1,4 +1,5 @@
-"""The analysis' CDR fast decoders agree with rclpy's deserializer, byte layout by layout."""
+"""The codec's readers (the analysis' decoders) and lengths agree with rclpy, byte layout by
+layout."""
 
 from __future__ import annotations
 
@@ -14,7 +15,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Header
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from epw_msgs_py import analysis_cdr as cdr
+from epw_msgs_py import codec as cdr
 from epw_msgs_py import convert as cv
 from epw_msgs_py.storage.testdata import ENCODERS, sample_values
 
@@ -29,7 +30,7 @@ def test_decoders_match_rclpy_on_every_contract_topic():
     for step in (0, 1, 7, 1234):
         for topic, values in sample_values(step).items():
             msg = ENCODERS[topic](*values)
-            data = cv.serialize(msg)
+            data = cdr.serialize(msg)
             type_name = f"{type(msg).__module__.split('.')[0]}/msg/{type(msg).__name__}"
             dec = cdr.decoder_for(type_name)
             if dec is None:
@@ -64,7 +65,7 @@ def test_vector3_stamped_alignment_for_every_frame_length(frame):
     msg = Vector3Stamped(header=Header(stamp=Time(sec=3, nanosec=999_999_999), frame_id=frame),
                          vector=Vector3(x=1.5, y=-2.25, z=math.pi))
     data = serialize_message(msg)
-    assert cdr.vector3_stamped(data) == (3_999_999_999, 1.5, -2.25, math.pi)
+    assert cdr.read_vector3_stamped(data) == (3_999_999_999, 1.5, -2.25, math.pi)
     assert cdr.message_end(data, "geometry_msgs/msg/Vector3Stamped") == len(data)
 
 
@@ -85,10 +86,10 @@ def test_joint_state_shapes_and_cache():
             want = (10**9 + 5, tuple(names), tuple(p), tuple(v), tuple(e))
             assert dec(data) == want
             assert dec(data) == want  # the cached shape
-            assert cdr.joint_state(data) == want
+            assert cdr.read_joint_state(data) == want
             # rclpy may leave estimate bytes after an empty float64[]; the end is exact
             end = cdr.message_end(data, "sensor_msgs/msg/JointState")
-            assert end == len(cv.serialize(msg)) <= len(data)
+            assert end == len(cdr.serialize(msg)) <= len(data)
             assert deserialize_message(data[:end], JointState) == msg
 
 
@@ -96,7 +97,7 @@ def test_joint_state_same_names_other_values_use_cache():
     dec = cdr.JointStateDecoder()
     for k in range(5):
         msg = cv.wheel_states(k * 1000, (k, -k), (0.5 * k, 1.0), (k * 1e-3, 2.0))
-        got = dec(cv.serialize(msg))
+        got = dec(cdr.serialize(msg))
         assert got == (k * 1000, ("right_wheel", "left_wheel"), (k, -k), (0.5 * k, 1.0),
                        (k * 1e-3, 2.0))
 
@@ -121,7 +122,7 @@ def test_joint_trajectory_points_and_durations():
             assert dec(data) == want
             assert dec(data) == want
             end = cdr.message_end(data, "trajectory_msgs/msg/JointTrajectory")
-            assert end == len(cv.serialize(msg)) <= len(data)
+            assert end == len(cdr.serialize(msg)) <= len(data)
             assert deserialize_message(data[:end], JointTrajectory) == back
 
 
@@ -132,7 +133,7 @@ def test_odometry_frames_and_yaw():
             msg.header.frame_id = frame
             msg.child_frame_id = child
             data = serialize_message(msg)
-            t, x, y, yaw, v, w = cdr.odometry(data)
+            t, x, y, yaw, v, w = cdr.read_odometry(data)
             assert (t, x, y, v, w) == (123, 1.25, -0.5, 2.3, 0.01)
             assert yaw == pytest.approx(-2.5, abs=1e-12)
             assert cdr.message_end(data, "nav_msgs/msg/Odometry") == len(data)
@@ -186,20 +187,20 @@ def test_big_endian_vector3_stamped():
     body = struct.pack(">iII", 5, 6, len(frame)) + frame
     body += b"\x00" * (-len(body) % 8) + struct.pack(">3d", 1.0, 2.0, 3.0)
     data = b"\x00\x00\x00\x00" + body
-    assert cdr.vector3_stamped(data) == (5 * 10**9 + 6, 1.0, 2.0, 3.0)
-    assert cdr.float64(b"\x00\x00\x00\x00" + struct.pack(">d", 2.5)) == 2.5
+    assert cdr.read_vector3_stamped(data) == (5 * 10**9 + 6, 1.0, 2.0, 3.0)
+    assert cdr.read_float64(b"\x00\x00\x00\x00" + struct.pack(">d", 2.5)) == 2.5
 
 
 def test_bad_buffers_raise_cdr_error():
-    data = cv.serialize(cv.wheel_states(1, (1.0, 2.0), (3.0, 4.0), (5.0, 6.0)))
+    data = cdr.serialize(cv.wheel_states(1, (1.0, 2.0), (3.0, 4.0), (5.0, 6.0)))
     for bad in (b"", b"\x00\x01", data[:20], data[: len(data) - 9]):
         with pytest.raises(cdr.CdrError):
             cdr.JointStateDecoder()(bad)
     with pytest.raises(cdr.CdrError, match="not plain CDR"):
-        cdr.vector3_stamped(b"\x00\x03\x00\x00" + bytes(40))
+        cdr.read_vector3_stamped(b"\x00\x03\x00\x00" + bytes(40))
     with pytest.raises(cdr.CdrError):
-        cdr.vector3_stamped(cv.serialize(cv.vector3_stamped(1, 1.0, 2.0))[:30])
-    ref = cv.serialize(cv.wheel_reference(1, 10, *[(1.0, 2.0)] * 6))
+        cdr.read_vector3_stamped(cdr.serialize(cv.vector3_stamped(1, 1.0, 2.0))[:30])
+    ref = cdr.serialize(cv.wheel_reference(1, 10, *[(1.0, 2.0)] * 6))
     with pytest.raises(cdr.CdrError):
         cdr.JointTrajectoryDecoder()(ref[:60])
     # a cached shape does not accept a shorter buffer of the same prefix

@@ -1,0 +1,833 @@
+"""The one CDR codec: the contract's messages as bytes, and the exact length of any message.
+
+Classic (XCDR1) CDR as ROS 2 writes it: a 4-byte encapsulation header (``00 01`` little
+endian, ``00 00`` big endian), then the payload; every primitive is aligned to its own size
+*relative to the payload start* (byte 4); a string is a uint32 length (with the NUL) and its
+bytes; a sequence is a uint32 count and its elements (no padding when it is empty); fixed arrays
+have no count; nested structs add no alignment of their own.
+
+One :class:`Layout` (a message shape as a single :class:`struct.Struct`) serves three uses:
+
+- **encoders** (``clock``, ``plant_payloads``, ``command`` ...), which the nodes and
+  ``scripts/simulate.py`` publish: about 1 µs a message against 10-60 µs for rclpy's message
+  objects, and zero padding where rclpy leaves it uninitialized, so that lockstep runs give
+  bit-identical bags.  The content mirrors :mod:`epw_sil.step_msgs` (``tests/test_nodes_wire.py``).
+- **contract decoders** (``decode_*``): any valid CDR of the topic's type; bytes in the layout
+  the encoders write are unpacked at once, anything else (another frame id, joint order, rclpy's
+  padding) goes through rclpy and :mod:`epw_msgs_py.convert`.  They raise
+  :class:`~epw_msgs_py.errors.ContractError` naming the field and the rule.
+- **readers** (``read_*``, :class:`JointStateDecoder`, :class:`JointTrajectoryDecoder`) for the
+  analysis: any frame, names, array lengths and byte order; a decoder learns a topic's layout
+  from its first message.  They raise :class:`CdrError`.
+
+rclpy's ``serialize_message`` returns a buffer of the *estimated* size, which counts 8-byte
+alignment for empty sequences of 8-byte values: :func:`serialize` cuts what follows the message
+(strict readers such as rosbags reject it), :func:`message_end` finds a message's end in bytes.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from collections.abc import Callable, Sequence
+from functools import cache
+from typing import Any
+
+from rclpy.serialization import deserialize_message, serialize_message
+from rosidl_parser import definition as d
+
+from epw_msgs_py import contract as c
+from epw_msgs_py import convert as cv
+from epw_msgs_py.errors import ContractError, EpwError
+
+NS = 1_000_000_000
+ENCAPSULATION = b"\x00\x01\x00\x00"  # CDR little endian, no options
+Pair = tuple[float, float]
+Ref = tuple[Pair, Pair, Pair]
+Point = tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...], tuple[float, ...], int]
+
+# Auxiliary topics of the contract (timing counters, recorder flow control).
+PLANT_STATS = c.PLANT_STATS
+PLANT_STATS_NAMES = c.PLANT_STATS_NAMES
+PLANT_STATS_SPEC = c.AUXILIARY_TOPICS[c.PLANT_STATS]
+RECORDER_PROGRESS = c.RECORDER_PROGRESS
+RECORDER_PROGRESS_EVERY = 20  # samples between two progress messages of a recorder
+RECORDER_PROGRESS_SPEC = c.AUXILIARY_TOPICS[c.RECORDER_PROGRESS]
+
+
+class CdrError(EpwError):
+    """A buffer that is not plain CDR of the expected layout (too short or wrong kind)."""
+
+
+def _pad(o: int, n: int) -> int:
+    """Padding before an ``n``-byte primitive at buffer offset ``o`` (payload at byte 4)."""
+    return -(o - 4) % n
+
+
+_U32 = {1: struct.Struct("<I"), 0: struct.Struct(">I")}  # by encapsulation byte 1
+_TIME = {1: struct.Struct("<iI"), 0: struct.Struct(">iI")}
+_HEADER = {1: struct.Struct("<iII"), 0: struct.Struct(">iII")}  # stamp, frame_id length
+_D = {1: struct.Struct("<d"), 0: struct.Struct(">d")}
+_3D = {1: struct.Struct("<3d"), 0: struct.Struct(">3d")}
+_6D = {1: struct.Struct("<6d"), 0: struct.Struct(">6d")}
+_7D = {1: struct.Struct("<7d"), 0: struct.Struct(">7d")}
+_LE_HEADER, _LE_3D = _HEADER[1], _3D[1]
+
+
+def _kind(b: bytes) -> int:
+    """Byte order of ``b`` (1 little, 0 big endian), or CdrError if it is not plain CDR."""
+    if len(b) < 4:
+        raise CdrError(f"CDR buffer of {len(b)} bytes has no encapsulation header")
+    if b[0] != 0 or b[1] > 1:
+        raise CdrError(f"CDR encapsulation {b[:2].hex()} is not plain CDR (00 00 / 00 01); "
+                       "XCDR2 and parameter-list encodings are not supported")
+    return b[1]
+
+
+def stamp_parts(b: bytes) -> tuple[int, int]:
+    """(sec, nanosec) of the builtin_interfaces/Time first in the payload (a header stamp, or
+    a rosgraph_msgs/Clock)."""
+    try:
+        return _TIME[_kind(b)].unpack_from(b, 4)
+    except struct.error as err:
+        raise CdrError(f"stamp: truncated CDR buffer of {len(b)} bytes") from err
+
+
+def stamp_ns(b: bytes) -> int:
+    """Header stamp (ns) of CDR bytes of any stamped type or a rosgraph_msgs/Clock."""
+    sec, nsec = stamp_parts(b)
+    return sec * NS + nsec
+
+
+# --- layouts -----------------------------------------------------------------------------
+class _Builder:
+    """Lays out one message shape: constant bytes, value slots (``struct`` codes) and padding.
+
+    Padding is zero, or for a shape learned from a message (``template``) that message's own
+    padding bytes, so that its later messages match even where rclpy leaves padding random."""
+
+    def __init__(self, big: bool = False, template: bytes | None = None) -> None:
+        self.order = ">" if big else "<"
+        self.template = template
+        self.size = 4
+        self.parts: list[tuple[str, Any]] = [("c", b"\x00\x00\x00\x00" if big else ENCAPSULATION)]
+
+    def _put(self, data: bytes) -> None:
+        self.size += len(data)
+        if self.parts[-1][0] == "c":
+            self.parts[-1] = ("c", self.parts[-1][1] + data)
+        else:
+            self.parts.append(("c", data))
+
+    def _align(self, n: int) -> None:
+        pad = _pad(self.size, n)
+        if pad:
+            t = self.template
+            self._put(bytes(pad) if t is None else t[self.size:self.size + pad])
+
+    def value(self, code: str) -> _Builder:
+        size = struct.calcsize("<" + code)
+        self._align(size)
+        self.size += size
+        self.parts.append(("v", code))
+        return self
+
+    def u32(self, n: int) -> _Builder:
+        self._align(4)
+        self._put(struct.pack(self.order + "I", n))
+        return self
+
+    def string(self, s: str) -> _Builder:
+        data = s.encode() + b"\0"
+        self.u32(len(data))
+        self._put(data)
+        return self
+
+    def header(self, frame: str) -> _Builder:
+        return self.value("i").value("I").string(frame)
+
+    def strings(self, names: Sequence[str]) -> _Builder:
+        self.u32(len(names))
+        for n in names:
+            self.string(n)
+        return self
+
+    def doubles(self, n: int) -> _Builder:
+        self.u32(n)
+        for _ in range(n):
+            self.value("d")
+        return self
+
+    def zeros(self, n: int) -> _Builder:
+        """``n`` doubles that are always 0.0 (covariances)."""
+        self._align(8)
+        self._put(bytes(8 * n))
+        return self
+
+    def build(self) -> Layout:
+        return Layout(self.order, self.parts)
+
+
+class Layout:
+    """One message shape as a single :class:`struct.Struct` (constants as ``Ns`` fields).
+
+    ``pack(v0, v1, ...)`` gives the bytes with the slot values in order; ``match(data)`` the
+    slot values as a tuple if ``data`` starts with this shape (bytes after it are ignored, as
+    rclpy's deserializer ignores them), else None.  Both are generated once, as one C call."""
+
+    def __init__(self, order: str, parts: list[tuple[str, Any]]) -> None:
+        fmt, env, slots, consts = order, {}, [], []
+        for i, (kind, x) in enumerate(parts):
+            if kind == "c":
+                fmt += f"{len(x)}s"
+                env[f"c{i}"] = x
+                consts.append(i)
+            else:
+                fmt += x
+                slots.append(i)
+        self.struct = struct.Struct(fmt)
+        self.size = self.struct.size
+        env |= {"_pack": self.struct.pack, "_unpack_from": self.struct.unpack_from}
+        names = [f"v{i}" for i in slots]
+        args = ", ".join(f"c{i}" if kind == "c" else f"v{i}" for i, (kind, _) in enumerate(parts))
+        differs = " or ".join(f"t[{i}] != c{i}" for i in consts)
+        values = "".join(f"t[{i}], " for i in slots)
+        src = (f"def pack({', '.join(names)}):\n    return _pack({args})\n"
+               f"def match(data):\n    if len(data) < {self.size}:\n        return None\n"
+               f"    t = _unpack_from(data)\n    if {differs}:\n        return None\n"
+               f"    return ({values})\n")
+        exec(src, env)  # noqa: S102 (generated from this module's own layouts)
+        self.pack: Callable[..., bytes] = env["pack"]
+        self.match: Callable[[bytes], tuple[Any, ...] | None] = env["match"]
+
+
+def _joint_state(names: Sequence[str]) -> Layout:
+    return _Builder().header("").strings(names).doubles(2).doubles(2).doubles(2).build()
+
+
+def _vector3_stamped(frame: str) -> Layout:
+    return _Builder().header(frame).value("d").value("d").value("d").build()
+
+
+@cache
+def _trajectory(dt_ns: int) -> Layout:
+    b = _Builder().header("").strings(c.WHEEL_JOINTS).u32(2)
+    for sec, nsec in ((0, 0), divmod(dt_ns, NS)):
+        b.doubles(2).doubles(2).doubles(2).u32(0)  # positions, velocities, accelerations, effort
+        b.u32(sec).u32(nsec)  # time_from_start
+    return b.build()
+
+
+def _odometry() -> Layout:
+    b = _Builder().header(c.ODOM_FRAME).string(c.BASE_FRAME)
+    b.value("d").value("d").zeros(1)  # position x, y, z = 0
+    b.zeros(2).value("d").value("d")  # orientation x = y = 0, z, w
+    b.zeros(36)  # pose covariance
+    b.value("d").zeros(2)  # linear x, y = z = 0
+    b.zeros(2).value("d")  # angular x = y = 0, z
+    b.zeros(36)  # twist covariance
+    return b.build()
+
+
+_CLOCK = _Builder().value("i").value("I").build()
+_WHEELS = _joint_state(c.WHEEL_JOINTS)
+_MOTORS = _joint_state(c.MOTOR_JOINTS)
+_V3_SIDE = (_vector3_stamped(c.RIGHT_MOTOR), _vector3_stamped(c.LEFT_MOTOR))
+_V3 = _vector3_stamped("")
+_ODOM = _odometry()
+_STATS = _Builder().header("").strings(PLANT_STATS_NAMES).doubles(4).u32(0).u32(0).build()
+_F64 = _Builder().value("d").build()
+_TWIST = _Builder().header(c.BASE_FRAME).value("d").zeros(2).zeros(2).value("d").build()
+
+
+# --- encoders (content as epw_sil.step_msgs) -----------------------------------------------
+def clock(stamp_ns: int) -> bytes:
+    """rosgraph_msgs/Clock at ``stamp_ns``."""
+    return _CLOCK.pack(*divmod(stamp_ns, NS))
+
+
+PLANT_PAYLOAD_TOPICS = (
+    c.CLOCK, c.WHEEL_STATES, c.MOTOR_STATES, c.RIGHT_MOTOR_CURRENT, c.LEFT_MOTOR_CURRENT,
+    c.ODOM, c.GRADE,
+)
+"""The topics of :func:`plant_payloads`, in its order."""
+VOLTAGE_PAYLOAD_TOPICS = (c.RIGHT_MOTOR_VOLTAGE, c.LEFT_MOTOR_VOLTAGE)
+COMMAND_PAYLOAD_TOPICS = (c.RIGHT_MOTOR_CMD_VOLTAGE, c.LEFT_MOTOR_CMD_VOLTAGE, c.SLIDING_SURFACE)
+REFERENCE_PAYLOAD_TOPICS = (c.WHEEL_REFERENCE, c.STEERING_STATE)
+_V3_RIGHT, _V3_LEFT = _V3_SIDE
+
+
+def plant_payloads(out: Any, stamp_ns: int) -> tuple[bytes, ...]:
+    """``step_msgs.plant_messages`` as bytes: (clock, wheel_states, motor_states,
+    right current, left current, odom, grade)."""
+    sec, nsec = divmod(stamp_ns, NS)
+    wa, ws, wt = out.wheel_angle, out.wheel_speed, out.wheel_torque
+    ra, rs, cem = out.rotor_angle, out.rotor_speed, out.cem
+    i_d, i_q = out.i_d, out.i_q
+    px, py, yaw = out.pose
+    half = 0.5 * yaw
+    grade = out.grade
+    return (
+        _CLOCK.pack(sec, nsec),
+        _WHEELS.pack(sec, nsec, wa[0], wa[1], ws[0], ws[1], wt[0], wt[1]),
+        _MOTORS.pack(sec, nsec, ra[0], ra[1], rs[0], rs[1], cem[0], cem[1]),
+        _V3_RIGHT.pack(sec, nsec, i_d[0], i_q[0], 0.0),
+        _V3_LEFT.pack(sec, nsec, i_d[1], i_q[1], 0.0),
+        _ODOM.pack(sec, nsec, px, py, math.sin(half), math.cos(half), out.speed, out.yaw_rate),
+        _V3.pack(sec, nsec, grade, math.atan(grade), 0.0),
+    )
+
+
+def voltage_payloads(applied: Any, stamp_ns: int) -> tuple[bytes, bytes]:
+    """``step_msgs.voltage_messages`` as bytes: (right, left) applied voltage."""
+    sec, nsec = divmod(stamp_ns, NS)
+    vd, vq, mag = applied.v_d, applied.v_q, applied.magnitude
+    return (
+        _V3_RIGHT.pack(sec, nsec, vd[0], vq[0], mag[0]),
+        _V3_LEFT.pack(sec, nsec, vd[1], vq[1], mag[1]),
+    )
+
+
+def command_payloads(cmd: Any, stamp_ns: int, tags: tuple[float, float] = (0.0, 0.0)
+                     ) -> tuple[bytes, bytes, bytes]:
+    """``step_msgs.command_messages`` as bytes: (right cmd, left cmd, sliding surface); the
+    commands carry ``tags`` in ``vector.z`` (:mod:`epw_msgs_py.auth`)."""
+    sec, nsec = divmod(stamp_ns, NS)
+    vd, vq, sg = cmd.v_d, cmd.v_q, cmd.sigma
+    return (
+        _V3_RIGHT.pack(sec, nsec, vd[0], vq[0], tags[0]),
+        _V3_LEFT.pack(sec, nsec, vd[1], vq[1], tags[1]),
+        _V3.pack(sec, nsec, sg[0], sg[1], 0.0),
+    )
+
+
+def reference_payloads(
+    ref0: Ref, ref1: Ref, stamp_ns: int, dt_ns: int, delta_cmd: float, delta: float,
+    delta_rate: float,
+) -> tuple[bytes, bytes]:
+    """``step_msgs.reference_messages`` as bytes: (wheel_reference, steering_state)."""
+    sec, nsec = divmod(stamp_ns, NS)
+    (p0, v0, a0), (p1, v1, a1) = ref0, ref1
+    return (
+        _trajectory(dt_ns).pack(
+            sec, nsec, p0[0], p0[1], v0[0], v0[1], a0[0], a0[1],
+            p1[0], p1[1], v1[0], v1[1], a1[0], a1[1],
+        ),
+        _V3.pack(sec, nsec, delta_cmd, delta, delta_rate),
+    )
+
+
+def command(stamp_ns: int, side: int, v_d: float, v_q: float, tag: float = 0.0) -> bytes:
+    """One cmd_voltage of motor ``side`` (0 right, 1 left), as the controller sends it."""
+    sec, nsec = divmod(stamp_ns, NS)
+    return _V3_SIDE[side].pack(sec, nsec, v_d, v_q, tag)
+
+
+def vector3_stamped(stamp_ns: int, x: float, y: float, z: float = 0.0) -> bytes:
+    """geometry_msgs/Vector3Stamped with an empty frame id."""
+    sec, nsec = divmod(stamp_ns, NS)
+    return _V3.pack(sec, nsec, x, y, z)
+
+
+def plant_stats(stamp_ns: int, late: int, missed: int, overruns: int, steps: int) -> bytes:
+    """``/epw/plant/stats`` (JointState, names :data:`PLANT_STATS_NAMES`, position = counts)."""
+    sec, nsec = divmod(stamp_ns, NS)
+    return _STATS.pack(sec, nsec, float(late), float(missed), float(overruns), float(steps))
+
+
+def float64(value: float) -> bytes:
+    """std_msgs/Float64."""
+    return _F64.pack(value)
+
+
+def twist_stamped(stamp_ns: int, v: float, yaw_rate: float) -> bytes:
+    """geometry_msgs/TwistStamped in base_link (linear.x, angular.z)."""
+    sec, nsec = divmod(stamp_ns, NS)
+    return _TWIST.pack(sec, nsec, v, yaw_rate)
+
+
+# --- readers (any shape; CdrError) ---------------------------------------------------------
+def _vector3(b: bytes) -> tuple[int, int, float, float, float]:
+    """(sec, nanosec, x, y, z) of a geometry_msgs/Vector3Stamped of any frame id."""
+    try:
+        if b[:2] == b"\x00\x01":  # the common little-endian case, inlined
+            sec, nsec, n = _LE_HEADER.unpack_from(b, 4)
+            o = 16 + n
+            if n:
+                return (sec, nsec, *_LE_3D.unpack_from(b, o + (-(o - 4) & 7)))
+        else:
+            k = _kind(b)
+            sec, nsec, n = _HEADER[k].unpack_from(b, 4)
+            o = 16 + n
+            if n:
+                return (sec, nsec, *_3D[k].unpack_from(b, o + _pad(o, 8)))
+    except struct.error as err:
+        raise CdrError(f"vector3_stamped: truncated CDR buffer of {len(b)} bytes") from err
+    raise CdrError("vector3_stamped: frame_id of length 0 (a CDR string holds its NUL)")
+
+
+def read_vector3_stamped(b: bytes) -> tuple[int, float, float, float]:
+    """geometry_msgs/Vector3Stamped -> ``(stamp_ns, x, y, z)``."""
+    sec, nsec, x, y, z = _vector3(b)
+    return sec * NS + nsec, x, y, z
+
+
+def read_float64(b: bytes) -> float:
+    """std_msgs/Float64 -> data (the double is at payload offset 0)."""
+    try:
+        return _D[_kind(b)].unpack_from(b, 4)[0]
+    except struct.error as err:
+        raise CdrError(f"float64: truncated CDR buffer of {len(b)} bytes") from err
+
+
+class _Cursor:
+    """Field-by-field reading of one buffer (the first message of a shape)."""
+
+    def __init__(self, b: bytes) -> None:
+        self.b, self.k, self.o = b, _kind(b), 4
+
+    def u32(self) -> int:
+        self.o += _pad(self.o, 4)
+        (n,) = _U32[self.k].unpack_from(self.b, self.o)
+        self.o += 4
+        return n
+
+    def time(self) -> int:
+        self.o += _pad(self.o, 4)
+        sec, nsec = _TIME[self.k].unpack_from(self.b, self.o)
+        self.o += 8
+        return sec * NS + nsec
+
+    def string(self) -> str:
+        n, o = self.u32(), self.o
+        if n == 0 or o + n > len(self.b):
+            raise CdrError(f"string of {n} bytes at offset {o} overruns a {len(self.b)}-byte "
+                           "buffer")
+        self.o = o + n
+        return self.b[o:o + n - 1].decode("utf-8", "replace")
+
+    def strings(self) -> tuple[str, ...]:
+        n = self.u32()
+        if n > len(self.b):
+            raise CdrError(f"string sequence of {n} at offset {self.o} is longer than the buffer")
+        return tuple(self.string() for _ in range(n))
+
+    def doubles(self, n: int | None = None) -> tuple[float, ...]:
+        """A float64 sequence, or ``n`` doubles of a fixed array."""
+        if n is None:
+            n = self.u32()
+            if n == 0:
+                return ()
+        self.o += _pad(self.o, 8)
+        end = self.o + 8 * n
+        if end > len(self.b):
+            raise CdrError(f"float64 sequence of {n} at offset {self.o} overruns {len(self.b)} "
+                           "bytes")
+        vals = struct.unpack_from(("<" if self.k else ">") + f"{n}d", self.b, self.o)
+        self.o = end
+        return vals
+
+
+def _truncated(name: str, b: bytes, err: Exception) -> CdrError:
+    return CdrError(f"{name}: truncated CDR buffer of {len(b)} bytes ({err})")
+
+
+def read_odometry(b: bytes) -> tuple[int, float, float, float, float, float]:
+    """nav_msgs/Odometry -> ``(stamp_ns, x, y, yaw, v, yaw_rate)`` (m, m, rad, m/s, rad/s);
+    yaw from the quaternion, v = twist.linear.x, yaw_rate = twist.angular.z."""
+    k = _kind(b)
+    try:
+        sec, nsec, n = _HEADER[k].unpack_from(b, 4)
+        o = 16 + n
+        o += _pad(o, 4)
+        (n,) = _U32[k].unpack_from(b, o)  # child_frame_id
+        o += 4 + n
+        o += _pad(o, 8)
+        x, y, _z, qx, qy, qz, qw = _7D[k].unpack_from(b, o)
+        vx, _vy, _vz, _wx, _wy, wz = _6D[k].unpack_from(b, o + (7 + 36) * 8)  # after pose cov.
+    except struct.error as err:
+        raise _truncated("odometry", b, err) from err
+    yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+    return sec * NS + nsec, x, y, yaw, vx, wz
+
+
+class JointStateDecoder:
+    """sensor_msgs/JointState -> ``(stamp_ns, names, position, velocity, effort)``.
+
+    Keeps the layout of the last message: use one instance per topic.  The first message of
+    a shape (frame_id, names, array lengths) is read field by field, later ones of the same
+    shape with one ``unpack_from``.
+    """
+
+    def __init__(self) -> None:
+        self.layout: Layout | None = None
+        self.names: tuple[str, ...] = ()
+        self.p = self.e = 0  # value index where velocity and effort start
+
+    def __call__(
+        self, b: bytes,
+    ) -> tuple[int, tuple[str, ...], tuple[float, ...], tuple[float, ...], tuple[float, ...]]:
+        v = None if self.layout is None else self.layout.match(b)
+        if v is not None:
+            p, e = self.p, self.e
+            return v[0] * NS + v[1], self.names, v[2:p], v[p:e], v[e:]
+        try:
+            r = _Cursor(b)
+            t = r.time()
+            frame, names = r.string(), r.strings()
+            pos, vel, eff = r.doubles(), r.doubles(), r.doubles()
+        except struct.error as err:
+            raise _truncated("joint_state", b, err) from err
+        lay = _Builder(b[1] == 0, b).header(frame).strings(names)
+        self.layout = lay.doubles(len(pos)).doubles(len(vel)).doubles(len(eff)).build()
+        self.names, self.p, self.e = names, 2 + len(pos), 2 + len(pos) + len(vel)
+        return t, names, pos, vel, eff
+
+
+class JointTrajectoryDecoder:
+    """trajectory_msgs/JointTrajectory -> ``(stamp_ns, joint_names, points)``, each point
+    ``(positions, velocities, accelerations, effort, time_from_start_ns)``.  One instance per
+    topic (see :class:`JointStateDecoder`)."""
+
+    def __init__(self) -> None:
+        self.layout: Layout | None = None
+        self.names: tuple[str, ...] = ()
+        self.spans: list[tuple[int, int, int, int, int]] = []
+
+    def __call__(self, b: bytes) -> tuple[int, tuple[str, ...], list[Point]]:
+        v = None if self.layout is None else self.layout.match(b)
+        if v is not None:
+            pts: list[Point] = []
+            for i, j, k, m, s in self.spans:  # value index of each array and the time
+                pts.append((v[i:j], v[j:k], v[k:m], v[m:s], v[s] * NS + v[s + 1]))
+            return v[0] * NS + v[1], self.names, pts
+        try:
+            r = _Cursor(b)
+            t = r.time()
+            frame, names = r.string(), r.strings()
+            count = r.u32()
+            if count > len(b):
+                raise CdrError(f"joint_trajectory: {count} points cannot fit in {len(b)} bytes")
+            points: list[Point] = []
+            for _ in range(count):
+                p, v, a, e = r.doubles(), r.doubles(), r.doubles(), r.doubles()
+                points.append((p, v, a, e, r.time()))
+        except struct.error as err:
+            raise _truncated("joint_trajectory", b, err) from err
+        lay = _Builder(b[1] == 0, b).header(frame).strings(names).u32(count)
+        spans, i = [], 2
+        for pt in points:
+            for arr in pt[:4]:
+                lay.doubles(len(arr))
+            lay.value("i").value("I")
+            n = [len(arr) for arr in pt[:4]]
+            spans.append((i, i + n[0], i + sum(n[:2]), i + sum(n[:3]), i + sum(n)))
+            i += sum(n) + 2
+        self.layout, self.names, self.spans = lay.build(), names, spans
+        return t, names, points
+
+
+def read_joint_state(
+    b: bytes,
+) -> tuple[int, tuple[str, ...], tuple[float, ...], tuple[float, ...], tuple[float, ...]]:
+    """sensor_msgs/JointState -> ``(stamp_ns, names, position, velocity, effort)``."""
+    return JointStateDecoder()(b)
+
+
+def read_joint_trajectory(b: bytes) -> tuple[int, tuple[str, ...], list[Point]]:
+    """trajectory_msgs/JointTrajectory -> ``(stamp_ns, joint_names, points)``."""
+    return JointTrajectoryDecoder()(b)
+
+
+_READERS: dict[str, Callable[[bytes], object]] = {
+    "rosgraph_msgs/msg/Clock": stamp_ns,
+    "std_msgs/msg/Float64": read_float64,
+    "geometry_msgs/msg/Vector3Stamped": read_vector3_stamped,
+    "nav_msgs/msg/Odometry": read_odometry,
+    "sensor_msgs/msg/JointState": JointStateDecoder,
+    "trajectory_msgs/msg/JointTrajectory": JointTrajectoryDecoder,
+}
+
+
+def decoder_for(type_name: str) -> Callable[[bytes], object] | None:
+    """A reader for one topic of ``type_name`` (a fresh caching decoder where there is one),
+    or None for a type this module does not read."""
+    r = _READERS.get(type_name)
+    return r() if isinstance(r, type) else r
+
+
+# --- contract decoders (ContractError) -----------------------------------------------------
+def _finite(vals: Sequence[float], field: str) -> None:
+    s = sum(vals)
+    if s - s != 0.0:
+        for v in vals:
+            if v - v != 0.0:
+                raise ContractError(field, v, "must be finite (no NaN or inf)")
+        raise ContractError(field, list(vals), "values too large (sum overflows)")
+
+
+def _slow(data: bytes, topic: str) -> Any:
+    cls = c.TOPICS[topic].msg_class
+    try:
+        return deserialize_message(data, cls)
+    except Exception as err:  # rclpy raises plain exceptions for bad CDR
+        raise ContractError("payload", f"{len(data)} bytes", f"not a valid {cls.__name__} "
+                            f"({err})") from err
+
+
+def _check_stamp(sec: int, nsec: int) -> int:
+    if sec < 0 or nsec >= NS:
+        raise ContractError("header.stamp", (sec, nsec), "must be sec >= 0, nanosec < 1e9")
+    return sec * NS + nsec
+
+
+def decode_clock(data: bytes) -> int:
+    """/clock -> simulation time (ns)."""
+    v = _CLOCK.match(data)
+    if v is None:
+        return cv.from_clock(_slow(data, c.CLOCK))
+    return _check_stamp(v[0], v[1])
+
+
+def decode_wheel_states(data: bytes) -> tuple[int, Pair, Pair]:
+    """/epw/wheel_states -> (stamp_ns, (α_r, α_l) rad, (ω_r, ω_l) rad/s)."""
+    v = _WHEELS.match(data)
+    if v is None:
+        stamp, pos, vel, _ = cv.from_wheel_states(_slow(data, c.WHEEL_STATES))
+        return stamp, pos, vel
+    _finite(v[2:], "wheel_states")
+    return _check_stamp(v[0], v[1]), (v[2], v[3]), (v[4], v[5])
+
+
+def decode_vector3_stamped(data: bytes) -> tuple[int, float, float, float]:
+    """Any Vector3Stamped -> (stamp_ns, x, y, z), finite."""
+    try:
+        v = _vector3(data)
+    except CdrError:
+        stamp, x, y, z = cv.from_vector3_stamped(_slow(data, c.RIGHT_MOTOR_CURRENT))
+        return stamp, x, y, z
+    _finite(v[2:], "vector")
+    return _check_stamp(v[0], v[1]), v[2], v[3], v[4]
+
+
+def decode_command(data: bytes, side: int) -> tuple[int, float, float, float]:
+    """A cmd_voltage of motor ``side`` (0 right, 1 left) -> (stamp_ns, v_d, v_q, tag).  The
+    frame id must be that motor's; the values are *not* checked for finiteness (a NaN from the
+    commander is a controller fault for the drive to act on, not a message to drop)."""
+    v = _V3_SIDE[side].match(data)
+    if v is None:
+        frame = c.MOTOR_JOINTS[side]
+        msg = _slow(data, c.RIGHT_MOTOR_CMD_VOLTAGE)
+        if msg.header.frame_id != frame:
+            raise ContractError("header.frame_id", msg.header.frame_id, f"must be {frame!r}")
+        st, vec = msg.header.stamp, msg.vector
+        v = (st.sec, st.nanosec, vec.x, vec.y, vec.z)
+    return _check_stamp(v[0], v[1]), v[2], v[3], v[4]
+
+
+def decode_wheel_reference(data: bytes, dt_ns: int) -> tuple[int, int, Ref, Ref]:
+    """/epw/wheel_reference -> (stamp_ns, dt_ns, ref0, ref1) in rad, rad/s, rad/s²."""
+    v = _trajectory(dt_ns).match(data)
+    if v is None:
+        stamp, dt, p0, v0, a0, p1, v1, a1 = cv.from_wheel_reference(
+            _slow(data, c.WHEEL_REFERENCE))
+        return stamp, dt, (p0, v0, a0), (p1, v1, a1)
+    _finite(v[2:], "points")
+    return (
+        _check_stamp(v[0], v[1]), dt_ns,
+        ((v[2], v[3]), (v[4], v[5]), (v[6], v[7])),
+        ((v[8], v[9]), (v[10], v[11]), (v[12], v[13])),
+    )
+
+
+def decode_float64(data: bytes, field: str = "data") -> float:
+    """std_msgs/Float64 -> its finite value."""
+    v = _F64.match(data)
+    if v is None:
+        return cv.from_float64(_slow(data, c.STEERING_ANGLE), field)
+    if v[0] - v[0] != 0.0:
+        raise ContractError(field, v[0], "must be finite (no NaN or inf)")
+    return v[0]
+
+
+def decode_twist_stamped(data: bytes) -> tuple[int, float, float]:
+    """/epw/cmd_vel -> (stamp_ns, v m/s, yaw rate rad/s)."""
+    v = _TWIST.match(data)
+    if v is None:
+        return cv.from_twist_stamped(_slow(data, c.CMD_VEL))
+    _finite(v[2:], "twist")
+    return _check_stamp(v[0], v[1]), v[2], v[3]
+
+
+# --- lengths by a type's structure ---------------------------------------------------------
+_SIZES = {
+    "boolean": 1, "octet": 1, "char": 1, "uint8": 1, "int8": 1,
+    "uint16": 2, "int16": 2, "wchar": 2,
+    "uint32": 4, "int32": 4, "float": 4,
+    "uint64": 8, "int64": 8, "double": 8, "long double": 16,
+}
+# ops: ("p", size, count) primitives; ("s", count) strings; ("m", ops, count) messages;
+# ("ps", size) / ("ss",) / ("ms", ops) sequences of those.
+Ops = tuple[tuple[Any, ...], ...]
+
+
+class _UnsupportedError(Exception):
+    pass
+
+
+def _class_of(t: d.NamespacedType) -> type:
+    return cv.message_class("/".join((*t.namespaces, t.name)))
+
+
+@cache
+def _compile(cls: type) -> tuple[Ops, bool]:
+    """Ops for ``cls`` and whether it contains a sequence of 8-byte values.  Single nested
+    messages are inlined and runs of equal-size primitives merged, to walk fast."""
+    ops: list[tuple[Any, ...]] = []
+    risky = False
+
+    def add(op: tuple[Any, ...]) -> None:
+        last = ops[-1] if ops else None
+        if op[0] == "p" and last is not None and last[0] == "p" and last[1] == op[1]:
+            ops[-1] = ("p", op[1], last[2] + op[2])
+        else:
+            ops.append(op)
+
+    for t in cls.SLOT_TYPES:
+        count, seq = 1, isinstance(t, d.AbstractSequence)
+        if isinstance(t, d.Array | d.AbstractSequence):
+            count, t = (0 if seq else t.size), t.value_type
+        if isinstance(t, d.BasicType):
+            size = _SIZES[t.typename]
+            risky |= seq and size > 4
+            add(("ps", size) if seq else ("p", size, count))
+        elif isinstance(t, d.AbstractString) and not isinstance(t, d.AbstractWString):
+            add(("ss",) if seq else ("s", count))
+        elif isinstance(t, d.NamespacedType):
+            sub, r = _compile(_class_of(t))
+            risky |= r
+            if seq:
+                add(("ms", sub))
+            elif count == 1:
+                for op in sub:
+                    add(op)
+            else:
+                add(("m", sub, count))
+        else:
+            raise _UnsupportedError(repr(t))
+    return tuple(ops), risky
+
+
+def _walk(buf: bytes, pos: int, ops: Ops, u32: struct.Struct) -> int:
+    for op in ops:
+        kind = op[0]
+        if kind == "p":
+            pos += _pad(pos, op[1]) + op[1] * op[2]
+            continue
+        if kind == "m":
+            for _ in range(op[2]):
+                pos = _walk(buf, pos, op[1], u32)
+            continue
+        if kind == "s":
+            count = op[1]
+        else:  # a sequence: its count first
+            pos += _pad(pos, 4)
+            (count,) = u32.unpack_from(buf, pos)
+            pos += 4
+        if kind == "ps":
+            if count:
+                pos += _pad(pos, op[1]) + op[1] * count
+        elif kind == "ms":
+            for _ in range(count):
+                pos = _walk(buf, pos, op[1], u32)
+        else:  # strings
+            for _ in range(count):
+                pos += _pad(pos, 4)
+                (n,) = u32.unpack_from(buf, pos)
+                pos += 4 + n
+    return pos
+
+
+@cache
+def _ops(cls: type) -> Ops | None:
+    try:
+        return _compile(cls)[0]
+    except (_UnsupportedError, AttributeError, EpwError, KeyError):
+        return None
+
+
+def message_end(b: bytes, type_name: str) -> int | None:
+    """Length in bytes of the CDR message of ``type_name`` in ``b`` (the encapsulation header
+    included), or None for a type this module cannot walk.  Bytes past it are not part of the
+    message."""
+    try:
+        ops = _ops(cv.message_class(type_name))
+    except EpwError:  # no Python class for the type
+        return None
+    if ops is None:
+        return None
+    try:
+        end = _walk(b, 4, ops, _U32[_kind(b)])
+    except struct.error as err:
+        raise _truncated(type_name, b, err) from err
+    if end > len(b):
+        raise CdrError(f"{type_name}: truncated CDR buffer of {len(b)} bytes (needs {end})")
+    return end
+
+
+@cache
+def _trimmed(cls: type) -> tuple[Ops, list[str]] | None:
+    """What :func:`serialize` needs to cut rclpy's bytes of ``cls``: its ops and its direct
+    8-byte sequence fields (ops None: only those fields, none empty means exact), or None if
+    ``cls`` has no 8-byte sequence anywhere (rclpy's size is exact)."""
+    ops = _ops(cls)
+    if ops is None or not _compile(cls)[1]:
+        return None
+    top, nested = [], False
+    for name, t in zip(cls.get_fields_and_field_types(), cls.SLOT_TYPES, strict=True):
+        v = t.value_type if isinstance(t, d.Array | d.AbstractSequence) else t
+        if isinstance(v, d.NamespacedType):
+            nested |= _compile(_class_of(v))[1]
+        elif isinstance(t, d.AbstractSequence) and isinstance(v, d.BasicType):
+            if _SIZES[v.typename] > 4:
+                top.append(name)
+    return (ops, [] if nested else top)
+
+
+def serialize(msg: Any) -> bytes:
+    """CDR bytes of ``msg`` (rclpy's serializer; no rclpy.init needed), cut to the message's
+    exact length where rclpy returns trailing estimate bytes."""
+    data = serialize_message(msg)
+    plan = _trimmed(type(msg))
+    if plan is None or data[:2] != b"\x00\x01":  # rclpy writes little endian
+        return data
+    ops, top = plan
+    if top and all(len(getattr(msg, name)) for name in top):
+        return data  # the estimate counted no empty 8-byte sequence
+    try:
+        end = _walk(data, 4, ops, _U32[1])
+    except struct.error:
+        return data
+    return data[:end] if end < len(data) else data
+
+
+@cache
+def fixed_length(cls: type) -> int | None:
+    """CDR length (with the 4-byte encapsulation header) of every message of type ``cls`` if
+    the type has no strings or sequences, else None."""
+    ops = _ops(cls)
+
+    def end(ops: Ops, pos: int) -> int | None:
+        for op in ops:
+            if op[0] == "p":
+                pos += _pad(pos, op[1]) + op[1] * op[2]
+            elif op[0] == "m":
+                for _ in range(op[2]):
+                    pos = end(op[1], pos)
+                    if pos is None:
+                        return None
+            else:
+                return None
+        return pos
+
+    return None if ops is None else end(ops, 4)
