@@ -3,26 +3,22 @@
 Classic (XCDR1) CDR as ROS 2 writes it: a 4-byte encapsulation header (``00 01`` little
 endian, ``00 00`` big endian), then the payload; every primitive is aligned to its own size
 *relative to the payload start* (byte 4); a string is a uint32 length (with the NUL) and its
-bytes; a sequence is a uint32 count and its elements (no padding when it is empty); fixed arrays
-have no count; nested structs add no alignment of their own.
+bytes; a sequence is a uint32 count and its elements; fixed arrays have no count; nested
+structs add no alignment of their own.  One :class:`Layout` (a message shape as one
+:class:`struct.Struct`) serves
 
-One :class:`Layout` (a message shape as a single :class:`struct.Struct`) serves three uses:
+- the **encoders** the nodes and ``scripts/simulate.py`` publish with (``clock``,
+  ``plant_payloads`` ...): ~1 µs against 10-60 µs for rclpy's message objects, and zero padding
+  where rclpy leaves it uninitialized, so lockstep runs give bit-identical bags; the content is
+  :mod:`epw_sil.step_msgs`' (``tests/test_nodes_wire.py``);
+- the **contract decoders** (``decode_*``): bytes in the encoders' layout are unpacked at once,
+  any other valid CDR goes through rclpy and :mod:`epw_msgs_py.convert`; ContractError;
+- the analysis' **readers** (``read_*``, the ``*Decoder`` classes): any frame, names, array
+  lengths and byte order, a topic's layout learned from its first message; CdrError.
 
-- **encoders** (``clock``, ``plant_payloads``, ``command`` ...), which the nodes and
-  ``scripts/simulate.py`` publish: about 1 µs a message against 10-60 µs for rclpy's message
-  objects, and zero padding where rclpy leaves it uninitialized, so that lockstep runs give
-  bit-identical bags.  The content mirrors :mod:`epw_sil.step_msgs` (``tests/test_nodes_wire.py``).
-- **contract decoders** (``decode_*``): any valid CDR of the topic's type; bytes in the layout
-  the encoders write are unpacked at once, anything else (another frame id, joint order, rclpy's
-  padding) goes through rclpy and :mod:`epw_msgs_py.convert`.  They raise
-  :class:`~epw_msgs_py.errors.ContractError` naming the field and the rule.
-- **readers** (``read_*``, :class:`JointStateDecoder`, :class:`JointTrajectoryDecoder`) for the
-  analysis: any frame, names, array lengths and byte order; a decoder learns a topic's layout
-  from its first message.  They raise :class:`CdrError`.
-
-rclpy's ``serialize_message`` returns a buffer of the *estimated* size, which counts 8-byte
-alignment for empty sequences of 8-byte values: :func:`serialize` cuts what follows the message
-(strict readers such as rosbags reject it), :func:`message_end` finds a message's end in bytes.
+rclpy's ``serialize_message`` returns a buffer of the *estimated* size (it counts alignment for
+empty sequences of 8-byte values): :func:`serialize` cuts the bytes after the message, which
+strict readers (rosbags) reject; :func:`message_end` finds where a message ends.
 """
 
 from __future__ import annotations
@@ -46,14 +42,6 @@ Pair = tuple[float, float]
 Ref = tuple[Pair, Pair, Pair]
 Point = tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...], tuple[float, ...], int]
 
-# Auxiliary topics of the contract (timing counters, recorder flow control).
-PLANT_STATS = c.PLANT_STATS
-PLANT_STATS_NAMES = c.PLANT_STATS_NAMES
-PLANT_STATS_SPEC = c.AUXILIARY_TOPICS[c.PLANT_STATS]
-RECORDER_PROGRESS = c.RECORDER_PROGRESS
-RECORDER_PROGRESS_EVERY = 20  # samples between two progress messages of a recorder
-RECORDER_PROGRESS_SPEC = c.AUXILIARY_TOPICS[c.RECORDER_PROGRESS]
-
 
 class CdrError(EpwError):
     """A buffer that is not plain CDR of the expected layout (too short or wrong kind)."""
@@ -64,14 +52,11 @@ def _pad(o: int, n: int) -> int:
     return -(o - 4) % n
 
 
-_U32 = {1: struct.Struct("<I"), 0: struct.Struct(">I")}  # by encapsulation byte 1
-_TIME = {1: struct.Struct("<iI"), 0: struct.Struct(">iI")}
-_HEADER = {1: struct.Struct("<iII"), 0: struct.Struct(">iII")}  # stamp, frame_id length
-_D = {1: struct.Struct("<d"), 0: struct.Struct(">d")}
-_3D = {1: struct.Struct("<3d"), 0: struct.Struct(">3d")}
-_6D = {1: struct.Struct("<6d"), 0: struct.Struct(">6d")}
-_7D = {1: struct.Struct("<7d"), 0: struct.Struct(">7d")}
-_LE_HEADER, _LE_3D = _HEADER[1], _3D[1]
+_ST = {k: {f: struct.Struct(order + f) for f in ("I", "iI", "iII", "d", "3d", "6d", "7d")}
+       for k, order in ((1, "<"), (0, ">"))}  # by encapsulation byte 1 (1 little endian)
+_U32 = {k: st["I"] for k, st in _ST.items()}
+_LE_HEADER, _LE_3D = _ST[1]["iII"], _ST[1]["3d"]  # stamp and frame_id length; a vector
+_LE_TIME, _BE_TIME = _ST[1]["iI"], _ST[0]["iI"]
 
 
 def _kind(b: bytes) -> int:
@@ -87,15 +72,18 @@ def _kind(b: bytes) -> int:
 def stamp_parts(b: bytes) -> tuple[int, int]:
     """(sec, nanosec) of the builtin_interfaces/Time first in the payload (a header stamp, or
     a rosgraph_msgs/Clock)."""
-    try:
-        return _TIME[_kind(b)].unpack_from(b, 4)
-    except struct.error as err:
-        raise CdrError(f"stamp: truncated CDR buffer of {len(b)} bytes") from err
+    if len(b) >= 12 and b[0] == 0 and b[1] < 2:
+        return (_LE_TIME if b[1] else _BE_TIME).unpack_from(b, 4)
+    _kind(b)  # raises for what is not plain CDR
+    raise CdrError(f"stamp: truncated CDR buffer of {len(b)} bytes")
 
 
 def stamp_ns(b: bytes) -> int:
     """Header stamp (ns) of CDR bytes of any stamped type or a rosgraph_msgs/Clock."""
-    sec, nsec = stamp_parts(b)
+    if len(b) >= 12 and b[0] == 0 and b[1] < 2:
+        sec, nsec = (_LE_TIME if b[1] else _BE_TIME).unpack_from(b, 4)
+        return sec * NS + nsec
+    sec, nsec = stamp_parts(b)  # raises
     return sec * NS + nsec
 
 
@@ -125,11 +113,12 @@ class _Builder:
             t = self.template
             self._put(bytes(pad) if t is None else t[self.size:self.size + pad])
 
-    def value(self, code: str) -> _Builder:
-        size = struct.calcsize("<" + code)
-        self._align(size)
-        self.size += size
-        self.parts.append(("v", code))
+    def value(self, *codes: str) -> _Builder:
+        for code in codes:
+            size = struct.calcsize("<" + code)
+            self._align(size)
+            self.size += size
+            self.parts.append(("v", code))
         return self
 
     def u32(self, n: int) -> _Builder:
@@ -144,7 +133,7 @@ class _Builder:
         return self
 
     def header(self, frame: str) -> _Builder:
-        return self.value("i").value("I").string(frame)
+        return self.value("i", "I").string(frame)
 
     def strings(self, names: Sequence[str]) -> _Builder:
         self.u32(len(names))
@@ -153,10 +142,7 @@ class _Builder:
         return self
 
     def doubles(self, n: int) -> _Builder:
-        self.u32(n)
-        for _ in range(n):
-            self.value("d")
-        return self
+        return self.u32(n).value(*"d" * n)
 
     def zeros(self, n: int) -> _Builder:
         """``n`` doubles that are always 0.0 (covariances)."""
@@ -206,7 +192,7 @@ def _joint_state(names: Sequence[str]) -> Layout:
 
 
 def _vector3_stamped(frame: str) -> Layout:
-    return _Builder().header(frame).value("d").value("d").value("d").build()
+    return _Builder().header(frame).value("d", "d", "d").build()
 
 
 @cache
@@ -220,8 +206,8 @@ def _trajectory(dt_ns: int) -> Layout:
 
 def _odometry() -> Layout:
     b = _Builder().header(c.ODOM_FRAME).string(c.BASE_FRAME)
-    b.value("d").value("d").zeros(1)  # position x, y, z = 0
-    b.zeros(2).value("d").value("d")  # orientation x = y = 0, z, w
+    b.value("d", "d").zeros(1)  # position x, y, z = 0
+    b.zeros(2).value("d", "d")  # orientation x = y = 0, z, w
     b.zeros(36)  # pose covariance
     b.value("d").zeros(2)  # linear x, y = z = 0
     b.zeros(2).value("d")  # angular x = y = 0, z
@@ -229,13 +215,13 @@ def _odometry() -> Layout:
     return b.build()
 
 
-_CLOCK = _Builder().value("i").value("I").build()
+_CLOCK = _Builder().value("i", "I").build()
 _WHEELS = _joint_state(c.WHEEL_JOINTS)
 _MOTORS = _joint_state(c.MOTOR_JOINTS)
 _V3_SIDE = (_vector3_stamped(c.RIGHT_MOTOR), _vector3_stamped(c.LEFT_MOTOR))
 _V3 = _vector3_stamped("")
 _ODOM = _odometry()
-_STATS = _Builder().header("").strings(PLANT_STATS_NAMES).doubles(4).u32(0).u32(0).build()
+_STATS = _Builder().header("").strings(c.PLANT_STATS_NAMES).doubles(4).u32(0).u32(0).build()
 _F64 = _Builder().value("d").build()
 _TWIST = _Builder().header(c.BASE_FRAME).value("d").zeros(2).zeros(2).value("d").build()
 
@@ -330,7 +316,8 @@ def vector3_stamped(stamp_ns: int, x: float, y: float, z: float = 0.0) -> bytes:
 
 
 def plant_stats(stamp_ns: int, late: int, missed: int, overruns: int, steps: int) -> bytes:
-    """``/epw/plant/stats`` (JointState, names :data:`PLANT_STATS_NAMES`, position = counts)."""
+    """``/epw/plant/stats``: JointState, names ``contract.PLANT_STATS_NAMES``, positions the
+    counts."""
     sec, nsec = divmod(stamp_ns, NS)
     return _STATS.pack(sec, nsec, float(late), float(missed), float(overruns), float(steps))
 
@@ -347,85 +334,84 @@ def twist_stamped(stamp_ns: int, v: float, yaw_rate: float) -> bytes:
 
 
 # --- readers (any shape; CdrError) ---------------------------------------------------------
-def _vector3(b: bytes) -> tuple[int, int, float, float, float]:
-    """(sec, nanosec, x, y, z) of a geometry_msgs/Vector3Stamped of any frame id."""
+def read_vector3_stamped(b: bytes) -> tuple[int, float, float, float]:
+    """geometry_msgs/Vector3Stamped of any frame id -> ``(stamp_ns, x, y, z)``."""
     try:
         if b[:2] == b"\x00\x01":  # the common little-endian case, inlined
             sec, nsec, n = _LE_HEADER.unpack_from(b, 4)
             o = 16 + n
             if n:
-                return (sec, nsec, *_LE_3D.unpack_from(b, o + (-(o - 4) & 7)))
+                return (sec * NS + nsec, *_LE_3D.unpack_from(b, o + (-(o - 4) & 7)))
         else:
             k = _kind(b)
-            sec, nsec, n = _HEADER[k].unpack_from(b, 4)
+            sec, nsec, n = _ST[k]["iII"].unpack_from(b, 4)
             o = 16 + n
             if n:
-                return (sec, nsec, *_3D[k].unpack_from(b, o + _pad(o, 8)))
+                return (sec * NS + nsec, *_ST[k]["3d"].unpack_from(b, o + _pad(o, 8)))
     except struct.error as err:
         raise CdrError(f"vector3_stamped: truncated CDR buffer of {len(b)} bytes") from err
     raise CdrError("vector3_stamped: frame_id of length 0 (a CDR string holds its NUL)")
 
 
-def read_vector3_stamped(b: bytes) -> tuple[int, float, float, float]:
-    """geometry_msgs/Vector3Stamped -> ``(stamp_ns, x, y, z)``."""
-    sec, nsec, x, y, z = _vector3(b)
-    return sec * NS + nsec, x, y, z
-
-
 def read_float64(b: bytes) -> float:
     """std_msgs/Float64 -> data (the double is at payload offset 0)."""
     try:
-        return _D[_kind(b)].unpack_from(b, 4)[0]
+        return _ST[_kind(b)]["d"].unpack_from(b, 4)[0]
     except struct.error as err:
         raise CdrError(f"float64: truncated CDR buffer of {len(b)} bytes") from err
 
 
-class _Cursor:
-    """Field-by-field reading of one buffer (the first message of a shape)."""
+class _Learner(_Builder):
+    """Reads a message field by field and lays out its shape as it goes (the shape's
+    constants and padding are the message's own bytes)."""
 
     def __init__(self, b: bytes) -> None:
-        self.b, self.k, self.o = b, _kind(b), 4
+        self.b, self.k = b, _kind(b)
+        super().__init__(self.k == 0, b)
+        self.parts = [("c", b[:4])]  # its encapsulation options too
 
-    def u32(self) -> int:
-        self.o += _pad(self.o, 4)
-        (n,) = _U32[self.k].unpack_from(self.b, self.o)
-        self.o += 4
+    def count(self) -> int:
+        self._align(4)
+        (n,) = _U32[self.k].unpack_from(self.b, self.size)
+        self._put(self.b[self.size:self.size + 4])
         return n
 
     def time(self) -> int:
-        self.o += _pad(self.o, 4)
-        sec, nsec = _TIME[self.k].unpack_from(self.b, self.o)
-        self.o += 8
+        self._align(4)
+        sec, nsec = _ST[self.k]["iI"].unpack_from(self.b, self.size)
+        self.value("i", "I")
         return sec * NS + nsec
 
-    def string(self) -> str:
-        n, o = self.u32(), self.o
-        if n == 0 or o + n > len(self.b):
-            raise CdrError(f"string of {n} bytes at offset {o} overruns a {len(self.b)}-byte "
-                           "buffer")
-        self.o = o + n
-        return self.b[o:o + n - 1].decode("utf-8", "replace")
+    def text(self) -> None:
+        """A string (frame_id), kept as a constant."""
+        n = self.count()
+        if n == 0 or self.size + n > len(self.b):
+            raise CdrError(f"string of {n} bytes at offset {self.size} overruns a "
+                           f"{len(self.b)}-byte buffer")
+        self._put(self.b[self.size:self.size + n])
 
-    def strings(self) -> tuple[str, ...]:
-        n = self.u32()
+    def texts(self) -> tuple[str, ...]:
+        n = self.count()
         if n > len(self.b):
-            raise CdrError(f"string sequence of {n} at offset {self.o} is longer than the buffer")
-        return tuple(self.string() for _ in range(n))
+            raise CdrError(f"string sequence of {n} at offset {self.size} is longer than the "
+                           "buffer")
+        out = []
+        for _ in range(n):
+            start = self.size + 4 + _pad(self.size, 4)
+            self.text()
+            out.append(self.b[start:self.size - 1].decode("utf-8", "replace"))
+        return tuple(out)
 
-    def doubles(self, n: int | None = None) -> tuple[float, ...]:
-        """A float64 sequence, or ``n`` doubles of a fixed array."""
-        if n is None:
-            n = self.u32()
-            if n == 0:
-                return ()
-        self.o += _pad(self.o, 8)
-        end = self.o + 8 * n
-        if end > len(self.b):
-            raise CdrError(f"float64 sequence of {n} at offset {self.o} overruns {len(self.b)} "
-                           "bytes")
-        vals = struct.unpack_from(("<" if self.k else ">") + f"{n}d", self.b, self.o)
-        self.o = end
-        return vals
+    def floats(self) -> tuple[float, ...]:
+        """A float64 sequence, its values as slots."""
+        n = self.count()
+        if n == 0:
+            return ()
+        o = self.size + _pad(self.size, 8)
+        if o + 8 * n > len(self.b):
+            raise CdrError(f"float64 sequence of {n} at offset {o} overruns {len(self.b)} bytes")
+        self.value(*"d" * n)
+        return struct.unpack_from(f"{self.order}{n}d", self.b, o)
 
 
 def _truncated(name: str, b: bytes, err: Exception) -> CdrError:
@@ -437,14 +423,15 @@ def read_odometry(b: bytes) -> tuple[int, float, float, float, float, float]:
     yaw from the quaternion, v = twist.linear.x, yaw_rate = twist.angular.z."""
     k = _kind(b)
     try:
-        sec, nsec, n = _HEADER[k].unpack_from(b, 4)
+        sec, nsec, n = _ST[k]["iII"].unpack_from(b, 4)
         o = 16 + n
         o += _pad(o, 4)
         (n,) = _U32[k].unpack_from(b, o)  # child_frame_id
         o += 4 + n
         o += _pad(o, 8)
-        x, y, _z, qx, qy, qz, qw = _7D[k].unpack_from(b, o)
-        vx, _vy, _vz, _wx, _wy, wz = _6D[k].unpack_from(b, o + (7 + 36) * 8)  # after pose cov.
+        x, y, _z, qx, qy, qz, qw = _ST[k]["7d"].unpack_from(b, o)
+        # the twist after the pose and its covariance
+        vx, _vy, _vz, _wx, _wy, wz = _ST[k]["6d"].unpack_from(b, o + (7 + 36) * 8)
     except struct.error as err:
         raise _truncated("odometry", b, err) from err
     yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
@@ -472,15 +459,15 @@ class JointStateDecoder:
             p, e = self.p, self.e
             return v[0] * NS + v[1], self.names, v[2:p], v[p:e], v[e:]
         try:
-            r = _Cursor(b)
+            r = _Learner(b)
             t = r.time()
-            frame, names = r.string(), r.strings()
-            pos, vel, eff = r.doubles(), r.doubles(), r.doubles()
+            r.text()  # frame_id
+            names = r.texts()
+            pos, vel, eff = r.floats(), r.floats(), r.floats()
         except struct.error as err:
             raise _truncated("joint_state", b, err) from err
-        lay = _Builder(b[1] == 0, b).header(frame).strings(names)
-        self.layout = lay.doubles(len(pos)).doubles(len(vel)).doubles(len(eff)).build()
-        self.names, self.p, self.e = names, 2 + len(pos), 2 + len(pos) + len(vel)
+        self.layout, self.names = r.build(), names
+        self.p, self.e = 2 + len(pos), 2 + len(pos) + len(vel)
         return t, names, pos, vel, eff
 
 
@@ -502,58 +489,25 @@ class JointTrajectoryDecoder:
                 pts.append((v[i:j], v[j:k], v[k:m], v[m:s], v[s] * NS + v[s + 1]))
             return v[0] * NS + v[1], self.names, pts
         try:
-            r = _Cursor(b)
+            r = _Learner(b)
             t = r.time()
-            frame, names = r.string(), r.strings()
-            count = r.u32()
+            r.text()  # frame_id
+            names = r.texts()
+            count = r.count()
             if count > len(b):
                 raise CdrError(f"joint_trajectory: {count} points cannot fit in {len(b)} bytes")
             points: list[Point] = []
+            spans, i = [], 2
             for _ in range(count):
-                p, v, a, e = r.doubles(), r.doubles(), r.doubles(), r.doubles()
+                p, v, a, e = r.floats(), r.floats(), r.floats(), r.floats()
                 points.append((p, v, a, e, r.time()))
+                j, k, m = i + len(p), i + len(p) + len(v), i + len(p) + len(v) + len(a)
+                spans.append((i, j, k, m, m + len(e)))
+                i = m + len(e) + 2
         except struct.error as err:
             raise _truncated("joint_trajectory", b, err) from err
-        lay = _Builder(b[1] == 0, b).header(frame).strings(names).u32(count)
-        spans, i = [], 2
-        for pt in points:
-            for arr in pt[:4]:
-                lay.doubles(len(arr))
-            lay.value("i").value("I")
-            n = [len(arr) for arr in pt[:4]]
-            spans.append((i, i + n[0], i + sum(n[:2]), i + sum(n[:3]), i + sum(n)))
-            i += sum(n) + 2
-        self.layout, self.names, self.spans = lay.build(), names, spans
+        self.layout, self.names, self.spans = r.build(), names, spans
         return t, names, points
-
-
-def read_joint_state(
-    b: bytes,
-) -> tuple[int, tuple[str, ...], tuple[float, ...], tuple[float, ...], tuple[float, ...]]:
-    """sensor_msgs/JointState -> ``(stamp_ns, names, position, velocity, effort)``."""
-    return JointStateDecoder()(b)
-
-
-def read_joint_trajectory(b: bytes) -> tuple[int, tuple[str, ...], list[Point]]:
-    """trajectory_msgs/JointTrajectory -> ``(stamp_ns, joint_names, points)``."""
-    return JointTrajectoryDecoder()(b)
-
-
-_READERS: dict[str, Callable[[bytes], object]] = {
-    "rosgraph_msgs/msg/Clock": stamp_ns,
-    "std_msgs/msg/Float64": read_float64,
-    "geometry_msgs/msg/Vector3Stamped": read_vector3_stamped,
-    "nav_msgs/msg/Odometry": read_odometry,
-    "sensor_msgs/msg/JointState": JointStateDecoder,
-    "trajectory_msgs/msg/JointTrajectory": JointTrajectoryDecoder,
-}
-
-
-def decoder_for(type_name: str) -> Callable[[bytes], object] | None:
-    """A reader for one topic of ``type_name`` (a fresh caching decoder where there is one),
-    or None for a type this module does not read."""
-    r = _READERS.get(type_name)
-    return r() if isinstance(r, type) else r
 
 
 # --- contract decoders (ContractError) -----------------------------------------------------
@@ -602,12 +556,12 @@ def decode_wheel_states(data: bytes) -> tuple[int, Pair, Pair]:
 def decode_vector3_stamped(data: bytes) -> tuple[int, float, float, float]:
     """Any Vector3Stamped -> (stamp_ns, x, y, z), finite."""
     try:
-        v = _vector3(data)
+        v = read_vector3_stamped(data)
     except CdrError:
-        stamp, x, y, z = cv.from_vector3_stamped(_slow(data, c.RIGHT_MOTOR_CURRENT))
-        return stamp, x, y, z
-    _finite(v[2:], "vector")
-    return _check_stamp(v[0], v[1]), v[2], v[3], v[4]
+        return cv.from_vector3_stamped(_slow(data, c.RIGHT_MOTOR_CURRENT))
+    _finite(v[1:], "vector")
+    _check_stamp(*stamp_parts(data))
+    return v
 
 
 def decode_command(data: bytes, side: int) -> tuple[int, float, float, float]:
@@ -666,85 +620,61 @@ _SIZES = {
     "uint32": 4, "int32": 4, "float": 4,
     "uint64": 8, "int64": 8, "double": 8, "long double": 16,
 }
-# ops: ("p", size, count) primitives; ("s", count) strings; ("m", ops, count) messages;
-# ("ps", size) / ("ss",) / ("ms", ops) sequences of those.
-Ops = tuple[tuple[Any, ...], ...]
+# ops: (element, count) with element a primitive's size, "s" (a string) or the ops of a
+# message, and count None for a sequence (its count is in the bytes)
+Ops = tuple[tuple[Any, int | None], ...]
 
 
 class _UnsupportedError(Exception):
     pass
 
 
-def _class_of(t: d.NamespacedType) -> type:
-    return cv.message_class("/".join((*t.namespaces, t.name)))
-
-
 @cache
 def _compile(cls: type) -> tuple[Ops, bool]:
     """Ops for ``cls`` and whether it contains a sequence of 8-byte values.  Single nested
     messages are inlined and runs of equal-size primitives merged, to walk fast."""
-    ops: list[tuple[Any, ...]] = []
+    ops: list[tuple[Any, int | None]] = []
     risky = False
-
-    def add(op: tuple[Any, ...]) -> None:
-        last = ops[-1] if ops else None
-        if op[0] == "p" and last is not None and last[0] == "p" and last[1] == op[1]:
-            ops[-1] = ("p", op[1], last[2] + op[2])
-        else:
-            ops.append(op)
-
     for t in cls.SLOT_TYPES:
-        count, seq = 1, isinstance(t, d.AbstractSequence)
+        n: int | None = 1
         if isinstance(t, d.Array | d.AbstractSequence):
-            count, t = (0 if seq else t.size), t.value_type
+            n, t = (t.size if isinstance(t, d.Array) else None), t.value_type
         if isinstance(t, d.BasicType):
-            size = _SIZES[t.typename]
-            risky |= seq and size > 4
-            add(("ps", size) if seq else ("p", size, count))
+            elem: Any = _SIZES[t.typename]
+            risky |= n is None and elem > 4
         elif isinstance(t, d.AbstractString) and not isinstance(t, d.AbstractWString):
-            add(("ss",) if seq else ("s", count))
+            elem = "s"
         elif isinstance(t, d.NamespacedType):
-            sub, r = _compile(_class_of(t))
+            elem, r = _compile(cv.message_class("/".join((*t.namespaces, t.name))))
             risky |= r
-            if seq:
-                add(("ms", sub))
-            elif count == 1:
-                for op in sub:
-                    add(op)
-            else:
-                add(("m", sub, count))
         else:
             raise _UnsupportedError(repr(t))
+        for op in (elem if n == 1 and isinstance(elem, tuple) else ((elem, n),)):
+            last = ops[-1] if ops else (None, None)
+            if isinstance(op[0], int) and op[0] == last[0] and None not in (op[1], last[1]):
+                ops[-1] = (op[0], last[1] + op[1])
+            else:
+                ops.append(op)
     return tuple(ops), risky
 
 
 def _walk(buf: bytes, pos: int, ops: Ops, u32: struct.Struct) -> int:
-    for op in ops:
-        kind = op[0]
-        if kind == "p":
-            pos += _pad(pos, op[1]) + op[1] * op[2]
-            continue
-        if kind == "m":
-            for _ in range(op[2]):
-                pos = _walk(buf, pos, op[1], u32)
-            continue
-        if kind == "s":
-            count = op[1]
-        else:  # a sequence: its count first
+    for elem, n in ops:
+        if n is None:  # a sequence: its count first
             pos += _pad(pos, 4)
-            (count,) = u32.unpack_from(buf, pos)
+            (n,) = u32.unpack_from(buf, pos)
             pos += 4
-        if kind == "ps":
-            if count:
-                pos += _pad(pos, op[1]) + op[1] * count
-        elif kind == "ms":
-            for _ in range(count):
-                pos = _walk(buf, pos, op[1], u32)
-        else:  # strings
-            for _ in range(count):
+        if elem.__class__ is int:
+            if n:
+                pos += _pad(pos, elem) + elem * n
+        elif elem == "s":
+            for _ in range(n):
                 pos += _pad(pos, 4)
-                (n,) = u32.unpack_from(buf, pos)
-                pos += 4 + n
+                (k,) = u32.unpack_from(buf, pos)
+                pos += 4 + k
+        else:
+            for _ in range(n):
+                pos = _walk(buf, pos, elem, u32)
     return pos
 
 
@@ -776,36 +706,35 @@ def message_end(b: bytes, type_name: str) -> int | None:
 
 
 @cache
-def _trimmed(cls: type) -> tuple[Ops, list[str]] | None:
-    """What :func:`serialize` needs to cut rclpy's bytes of ``cls``: its ops and its direct
-    8-byte sequence fields (ops None: only those fields, none empty means exact), or None if
-    ``cls`` has no 8-byte sequence anywhere (rclpy's size is exact)."""
+def _plan(cls: type) -> tuple[Ops, tuple[str, ...]] | None:
+    """How :func:`serialize` cuts rclpy's bytes of ``cls``: None if no 8-byte sequence is in
+    it (rclpy's size is exact), else its ops and, if all such sequences are direct fields,
+    their names (when none is empty, the size is exact too)."""
     ops = _ops(cls)
     if ops is None or not _compile(cls)[1]:
         return None
-    top, nested = [], False
+    top = []
     for name, t in zip(cls.get_fields_and_field_types(), cls.SLOT_TYPES, strict=True):
         v = t.value_type if isinstance(t, d.Array | d.AbstractSequence) else t
-        if isinstance(v, d.NamespacedType):
-            nested |= _compile(_class_of(v))[1]
-        elif isinstance(t, d.AbstractSequence) and isinstance(v, d.BasicType):
-            if _SIZES[v.typename] > 4:
-                top.append(name)
-    return (ops, [] if nested else top)
+        if isinstance(v, d.NamespacedType) and _compile(cv.message_class(
+                "/".join((*v.namespaces, v.name))))[1]:
+            return ops, ()
+        if isinstance(t, d.AbstractSequence) and isinstance(v, d.BasicType):
+            top += [name] if _SIZES[v.typename] > 4 else []
+    return ops, tuple(top)
 
 
 def serialize(msg: Any) -> bytes:
     """CDR bytes of ``msg`` (rclpy's serializer; no rclpy.init needed), cut to the message's
     exact length where rclpy returns trailing estimate bytes."""
     data = serialize_message(msg)
-    plan = _trimmed(type(msg))
+    plan = _plan(type(msg))
     if plan is None or data[:2] != b"\x00\x01":  # rclpy writes little endian
         return data
-    ops, top = plan
-    if top and all(len(getattr(msg, name)) for name in top):
-        return data  # the estimate counted no empty 8-byte sequence
+    if plan[1] and all(len(getattr(msg, name)) for name in plan[1]):
+        return data
     try:
-        end = _walk(data, 4, ops, _U32[1])
+        end = _walk(data, 4, plan[0], _U32[1])
     except struct.error:
         return data
     return data[:end] if end < len(data) else data
@@ -816,18 +745,7 @@ def fixed_length(cls: type) -> int | None:
     """CDR length (with the 4-byte encapsulation header) of every message of type ``cls`` if
     the type has no strings or sequences, else None."""
     ops = _ops(cls)
-
-    def end(ops: Ops, pos: int) -> int | None:
-        for op in ops:
-            if op[0] == "p":
-                pos += _pad(pos, op[1]) + op[1] * op[2]
-            elif op[0] == "m":
-                for _ in range(op[2]):
-                    pos = end(op[1], pos)
-                    if pos is None:
-                        return None
-            else:
-                return None
-        return pos
-
-    return None if ops is None else end(ops, 4)
+    try:
+        return None if ops is None else _walk(b"", 4, ops, _U32[1])  # reads no count
+    except struct.error:  # it had to read one
+        return None

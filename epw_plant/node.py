@@ -179,13 +179,13 @@ class PlantNode(SilNode):
                 c.TOPICS[topic].qos, raw=True,
             )
         if self.window:
-            spec = codec.RECORDER_PROGRESS_SPEC
+            spec = c.topic(c.RECORDER_PROGRESS)
             self.create_subscription(spec.msg_class, spec.name, self._on_progress, spec.qos,
                                      raw=True)
         self.pubs = {t: self.create_publisher(c.TOPICS[t].msg_class, t, c.TOPICS[t].qos)
                      for t in (*_STATE_TOPICS, c.RIGHT_MOTOR_VOLTAGE, c.LEFT_MOTOR_VOLTAGE)}
-        self.pubs[codec.PLANT_STATS] = self.create_publisher(
-            codec.PLANT_STATS_SPEC.msg_class, codec.PLANT_STATS, codec.PLANT_STATS_SPEC.qos)
+        self.pubs[c.PLANT_STATS] = self.create_publisher(
+            c.topic(c.PLANT_STATS).msg_class, c.PLANT_STATS, c.topic(c.PLANT_STATS).qos)
         p = self.pubs
         self._pub_state = [(i, p[_STATE_TOPICS[i]].publish) for i in _ORDER]
         self._pub_volt = (p[c.RIGHT_MOTOR_VOLTAGE].publish, p[c.LEFT_MOTOR_VOLTAGE].publish)
@@ -390,7 +390,7 @@ class PlantNode(SilNode):
 
     def _publish_stats(self, stamp: int, steps: int) -> None:
         n = self.sup.n
-        self.pubs[codec.PLANT_STATS].publish(
+        self.pubs[c.PLANT_STATS].publish(
             codec.plant_stats(stamp, n.late, n.missed, self.overruns, steps))
 
     # --- faults ----------------------------------------------------------------------------
@@ -500,7 +500,7 @@ class PlantNode(SilNode):
         try:
             self.recorded_k = max(self.recorded_k, codec.decode_clock(data) // self.ts_ns)
         except ContractError as err:
-            self.warn("progress", f"{codec.RECORDER_PROGRESS}: message rejected ({err})")
+            self.warn("progress", f"{c.RECORDER_PROGRESS}: message rejected ({err})")
             return
         if self._blocked and self.k - self.recorded_k <= self.window // 2:
             self._blocked = False

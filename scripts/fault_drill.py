@@ -873,7 +873,7 @@ def _flood(d: Path, quick: bool, forged: bool, clock_jumps: bool = True) -> dict
     k_lo, k_hi = 100, n - 250
     try:
         out.be_a_peer()
-        prog = codec.RECORDER_PROGRESS_SPEC
+        prog = c.topic(c.RECORDER_PROGRESS)
         out.node.create_subscription(
             prog.msg_class, prog.name,
             lambda data: rec_k.__setitem__(0, max(rec_k[0], codec.decode_clock(data) // TS)),

@@ -26,13 +26,25 @@ def _stamp(msg) -> int:
     return cv.stamp_ns_of(msg)
 
 
+def _reader_for(type_name: str):
+    """The codec's reader of ``type_name`` (a fresh decoder where it keeps a layout)."""
+    return {
+        "rosgraph_msgs/msg/Clock": cdr.stamp_ns,
+        "std_msgs/msg/Float64": cdr.read_float64,
+        "geometry_msgs/msg/Vector3Stamped": cdr.read_vector3_stamped,
+        "nav_msgs/msg/Odometry": cdr.read_odometry,
+        "sensor_msgs/msg/JointState": cdr.JointStateDecoder(),
+        "trajectory_msgs/msg/JointTrajectory": cdr.JointTrajectoryDecoder(),
+    }.get(type_name)
+
+
 def test_decoders_match_rclpy_on_every_contract_topic():
     for step in (0, 1, 7, 1234):
         for topic, values in sample_values(step).items():
             msg = ENCODERS[topic](*values)
             data = cdr.serialize(msg)
             type_name = f"{type(msg).__module__.split('.')[0]}/msg/{type(msg).__name__}"
-            dec = cdr.decoder_for(type_name)
+            dec = _reader_for(type_name)
             if dec is None:
                 continue
             back = deserialize_message(data, type(msg))
@@ -86,7 +98,7 @@ def test_joint_state_shapes_and_cache():
             want = (10**9 + 5, tuple(names), tuple(p), tuple(v), tuple(e))
             assert dec(data) == want
             assert dec(data) == want  # the cached shape
-            assert cdr.read_joint_state(data) == want
+            assert cdr.JointStateDecoder()(data) == want
             # rclpy may leave estimate bytes after an empty float64[]; the end is exact
             end = cdr.message_end(data, "sensor_msgs/msg/JointState")
             assert end == len(cdr.serialize(msg)) <= len(data)
@@ -161,7 +173,7 @@ def test_real_bag_messages(short_run_bag):
     from epw_msgs_py.storage.reader import open_bag
 
     with open_bag(short_run_bag) as bag:
-        decs = {n: cdr.decoder_for(t.type) for n, t in bag.topics.items()}
+        decs = {n: _reader_for(t.type) for n, t in bag.topics.items()}
         checked = 0
         for topic, _lt, data in bag.messages():
             dec = decs[topic]
@@ -209,3 +221,53 @@ def test_bad_buffers_raise_cdr_error():
     with pytest.raises(cdr.CdrError):
         dec(data[:-8])
     assert issubclass(cdr.CdrError, ValueError)
+
+
+def test_serialize_cuts_rclpy_trailing_bytes_exactly():
+    """rclpy's estimate counts alignment for an empty float64[]: the bytes after the message
+    are cut, and only there; the structure walk agrees with rclpy on the rest."""
+    msg = JointState(header=Header(stamp=Time(sec=1, nanosec=2), frame_id="a"), name=["j"],
+                     position=[1.0], velocity=[], effort=[])
+    raw = serialize_message(msg)
+    data = cdr.serialize(msg)
+    assert len(data) < len(raw) and raw.startswith(data)
+    assert cdr.message_end(raw, "sensor_msgs/msg/JointState") == len(data)
+    assert deserialize_message(data, JointState) == msg
+    full = cv.wheel_states(1, (1.0, 2.0), (3.0, 4.0), (5.0, 6.0))
+    assert cdr.serialize(full) == serialize_message(full)  # nothing to cut
+    traj = cv.wheel_reference(1, 10, *[(1.0, 2.0)] * 6)  # empty effort in both points
+    data = cdr.serialize(traj)
+    assert len(data) < len(serialize_message(traj))
+    assert deserialize_message(data, JointTrajectory) == traj
+
+
+def test_fixed_length_and_unknown_types():
+    from rosgraph_msgs.msg import Clock
+
+    assert cdr.fixed_length(Float64) == 12 == len(cdr.float64(1.0))
+    assert cdr.fixed_length(Clock) == 12 == len(cdr.clock(5))
+    for variable in (Vector3Stamped, JointState, Odometry):
+        assert cdr.fixed_length(variable) is None
+    assert cdr.message_end(cdr.clock(5), "no_such_pkg/msg/Thing") is None
+    with pytest.raises(cdr.CdrError):
+        cdr.message_end(cdr.vector3_stamped(1, 1.0, 2.0)[:30], "geometry_msgs/msg/Vector3Stamped")
+
+
+def test_stamp_reader_and_layout_tolerance():
+    """One stamp reader for every stamped type (either byte order); the contract decoders'
+    layouts ignore bytes after the message, as rclpy's deserializer does."""
+    assert cdr.stamp_ns(cdr.clock(3_000_000_001)) == 3_000_000_001
+    assert cdr.stamp_parts(cdr.vector3_stamped(2_000_000_005, 0.0, 0.0)) == (2, 5)
+    assert cdr.stamp_ns(b"\x00\x00\x00\x00" + struct.pack(">iI", 7, 8)) == 7 * 10**9 + 8
+    for bad in (b"", b"\x00\x01\x00\x00\x01", b"\x00\x03\x00\x00" + bytes(8)):
+        with pytest.raises(cdr.CdrError):
+            cdr.stamp_ns(bad)
+    data = cdr.plant_payloads(type("O", (), {
+        "wheel_angle": (1.0, 2.0), "wheel_speed": (3.0, 4.0), "wheel_torque": (5.0, 6.0),
+        "rotor_angle": (0.0, 0.0), "rotor_speed": (0.0, 0.0), "cem": (0.0, 0.0),
+        "i_d": (0.0, 0.0), "i_q": (0.0, 0.0), "pose": (0.0, 0.0, 0.0), "speed": 0.0,
+        "yaw_rate": 0.0, "grade": 0.0})(), 7)[1]
+    want = (7, (1.0, 2.0), (3.0, 4.0))
+    assert cdr.decode_wheel_states(data) == cdr.decode_wheel_states(data + bytes(4)) == want
+    assert cdr.decode_vector3_stamped(cdr.vector3_stamped(9, 1.0, 2.0) + b"\x07") == (
+        9, 1.0, 2.0, 0.0)

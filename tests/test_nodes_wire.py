@@ -57,9 +57,9 @@ def test_small_encoders_match_convert():
     _same(codec.clock(3_000_000_001), c.CLOCK, cv.clock(3_000_000_001))
     _same(codec.float64(-0.25), c.STEERING_ANGLE, cv.float64(-0.25))
     _same(codec.twist_stamped(5, 1.5, -0.5), c.CMD_VEL, cv.twist_stamped(5, 1.5, -0.5))
-    stats = JointState(name=list(codec.PLANT_STATS_NAMES), position=[1.0, 2.0, 3.0, 4.0])
+    stats = JointState(name=list(c.PLANT_STATS_NAMES), position=[1.0, 2.0, 3.0, 4.0])
     stats.header.stamp.nanosec = 9
-    _same(codec.plant_stats(9, 1, 2, 3, 4), codec.PLANT_STATS, stats)
+    _same(codec.plant_stats(9, 1, 2, 3, 4), c.PLANT_STATS, stats)
     assert codec.stamp_ns(codec.clock(3_000_000_001)) == 3_000_000_001
 
 

@@ -184,7 +184,7 @@ def test_recorder_process_survives_bad_stamps_and_leaves_a_readable_bag(tmp_path
         for s in msg.status:
             status[s.name] = {"level": s.level[0], **{kv.key: kv.value for kv in s.values}}
 
-    prog = codec.RECORDER_PROGRESS_SPEC
+    prog = c.topic(c.RECORDER_PROGRESS)
     node.create_subscription(prog.msg_class, prog.name,
                              lambda d: progress.append(codec.stamp_ns(d)), prog.qos, raw=True)
     diag = c.AUXILIARY_TOPICS[c.DIAGNOSTICS]

@@ -259,10 +259,10 @@ def test_recorded_reference_drives_a_fresh_plant_and_controller(bag, ros, tmp_pa
             player.play()
         want = {}
         with open_bag(bag) as b:
-            from epw_msgs_py.codec import read_joint_state
+            from epw_msgs_py.codec import JointStateDecoder
 
             for _t, _lt, data in b.messages([c.WHEEL_STATES]):
-                t, _n, pos, _v, _e = read_joint_state(data)
+                t, _n, pos, _v, _e = JointStateDecoder()(data)
                 want[t] = pos
         last = max(want)
         wait_for(lambda: any(t >= last for t, _p in got), 30.0, "the replayed run's end")

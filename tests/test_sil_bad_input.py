@@ -40,7 +40,7 @@ def test_bad_messages_are_refused_and_the_run_goes_on(tmp_path):
         return lambda data: last.__setitem__(topic, data)
 
     for spec in [*(c.TOPICS[t] for t in (*PLANT_TOPICS, c.WHEEL_REFERENCE)),
-                 codec.PLANT_STATS_SPEC]:
+                 c.topic(c.PLANT_STATS)]:
         node.create_subscription(spec.msg_class, spec.name, keep(spec.name), spec.qos,
                                  raw=True)
     # publishing references makes this node a peer of the reference node's start-up

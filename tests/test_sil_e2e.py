@@ -152,7 +152,7 @@ def test_tracking_bounds_and_counts(paper_8s):
     n = scn.n_steps + 1
     assert all(counts[t] == n for t in PER_SAMPLE), counts
     assert counts[c.STEERING_ANGLE] == 0 and counts[c.CMD_VEL] == 0
-    assert counts[codec.PLANT_STATS] >= 1
+    assert counts[c.PLANT_STATS] >= 1
     assert sil.timing()["steps"] == n
     assert "Traceback" not in "".join(sil.log(x) for x in ("plant", "controller",
                                                             "trajectory", "recorder"))

@@ -45,6 +45,7 @@ FOREIGN_CLOCK = {c.DIAGNOSTICS}
 """Topics whose stamps may come from another clock (a node's wall clock): not compared with
 the receive time (malformed and negative stamps still count)."""
 NS = 1_000_000_000
+PROGRESS_EVERY = 20  # samples between two progress messages (the plant's flow control)
 
 # anomaly kinds
 MALFORMED = "malformed"  # too short for a header, unknown encapsulation, nanosec >= 1e9
@@ -184,7 +185,7 @@ def recorder_metadata(audit: StampAudit, counts: dict[str, int], clock: str,
 
 def all_topics() -> dict[str, c.TopicSpec]:
     """What is recorded by default: the contract's topics, the plant's stats, diagnostics."""
-    return {**c.TOPICS, codec.PLANT_STATS: codec.PLANT_STATS_SPEC,
+    return {**c.TOPICS, c.PLANT_STATS: c.topic(c.PLANT_STATS),
             c.DIAGNOSTICS: c.AUXILIARY_TOPICS[c.DIAGNOSTICS]}
 
 
@@ -237,7 +238,7 @@ class RecorderNode(SilNode):
         except BagError as err:
             raise StartupError(f"parameter out={out!r}: {err}") from err
         self.path = self.writer.path
-        prog = codec.RECORDER_PROGRESS_SPEC
+        prog = c.topic(c.RECORDER_PROGRESS)
         self._progress = self.create_publisher(prog.msg_class, prog.name, prog.qos).publish
         self.counts = dict.fromkeys(names, 0)
         subscribe = list(names)
@@ -287,7 +288,7 @@ class RecorderNode(SilNode):
         problem = self.audit.problem
         anomaly, error = self._anomaly, self._error
         if name == c.CLOCK and isinstance(clock, ReceiveClock):
-            every = codec.RECORDER_PROGRESS_EVERY
+            every = PROGRESS_EVERY
             progress = self._progress
             set_sim_time = self.set_sim_time
             advance = clock.advance
@@ -312,7 +313,7 @@ class RecorderNode(SilNode):
                     error(name, err)
             return on_clock
         if name == c.CLOCK:  # system clock: /clock is data; progress = the latest one
-            every = codec.RECORDER_PROGRESS_EVERY
+            every = PROGRESS_EVERY
             progress = self._progress
 
             def on_clock_data(data: bytes) -> None:
