@@ -91,12 +91,12 @@ def stamp_ns(b: bytes) -> int:
 class _Builder:
     """Lays out one message shape: constant bytes, value slots (``struct`` codes) and padding.
 
-    Padding is zero, or for a shape learned from a message (``template``) that message's own
-    padding bytes, so that its later messages match even where rclpy leaves padding random."""
+    Padding is zero bytes, or (``skip_padding``, a shape learned from a message) ignored, so
+    that later messages match even where rclpy leaves padding random."""
 
-    def __init__(self, big: bool = False, template: bytes | None = None) -> None:
+    def __init__(self, big: bool = False, skip_padding: bool = False) -> None:
         self.order = ">" if big else "<"
-        self.template = template
+        self.skip_padding = skip_padding
         self.size = 4
         self.parts: list[tuple[str, Any]] = [("c", b"\x00\x00\x00\x00" if big else ENCAPSULATION)]
 
@@ -109,9 +109,11 @@ class _Builder:
 
     def _align(self, n: int) -> None:
         pad = _pad(self.size, n)
-        if pad:
-            t = self.template
-            self._put(bytes(pad) if t is None else t[self.size:self.size + pad])
+        if pad and not self.skip_padding:
+            self._put(bytes(pad))
+        elif pad:
+            self.size += pad
+            self.parts.append(("x", pad))
 
     def value(self, *codes: str) -> _Builder:
         for code in codes:
@@ -163,7 +165,11 @@ class Layout:
 
     def __init__(self, order: str, parts: list[tuple[str, Any]]) -> None:
         fmt, env, slots, consts = order, {}, [], []
-        for i, (kind, x) in enumerate(parts):
+        for kind, x in parts:
+            if kind == "x":  # padding: no field
+                fmt += f"{x}x"
+                continue
+            i = len(slots) + len(consts)  # the field's index in the unpacked tuple
             if kind == "c":
                 fmt += f"{len(x)}s"
                 env[f"c{i}"] = x
@@ -175,7 +181,7 @@ class Layout:
         self.size = self.struct.size
         env |= {"_pack": self.struct.pack, "_unpack_from": self.struct.unpack_from}
         names = [f"v{i}" for i in slots]
-        args = ", ".join(f"c{i}" if kind == "c" else f"v{i}" for i, (kind, _) in enumerate(parts))
+        args = ", ".join(f"c{i}" if i in consts else f"v{i}" for i in sorted(consts + slots))
         differs = " or ".join(f"t[{i}] != c{i}" for i in consts)
         values = "".join(f"t[{i}], " for i in slots)
         src = (f"def pack({', '.join(names)}):\n    return _pack({args})\n"
@@ -362,12 +368,12 @@ def read_float64(b: bytes) -> float:
 
 
 class _Learner(_Builder):
-    """Reads a message field by field and lays out its shape as it goes (the shape's
-    constants and padding are the message's own bytes)."""
+    """Reads a message field by field and lays out its shape as it goes (its constants are
+    the message's own bytes)."""
 
     def __init__(self, b: bytes) -> None:
         self.b, self.k = b, _kind(b)
-        super().__init__(self.k == 0, b)
+        super().__init__(self.k == 0, skip_padding=True)
         self.parts = [("c", b[:4])]  # its encapsulation options too
 
     def count(self) -> int:

@@ -271,3 +271,22 @@ def test_stamp_reader_and_layout_tolerance():
     assert cdr.decode_wheel_states(data) == cdr.decode_wheel_states(data + bytes(4)) == want
     assert cdr.decode_vector3_stamped(cdr.vector3_stamped(9, 1.0, 2.0) + b"\x07") == (
         9, 1.0, 2.0, 0.0)
+
+
+def test_learned_shape_ignores_padding_bytes():
+    """rclpy leaves padding uninitialized: a later message of the same shape with other
+    padding bytes takes the learned layout, without learning it again."""
+    msg = JointState(header=Header(stamp=Time(sec=1, nanosec=5), frame_id=""),
+                     name=["a", "bcd"], position=[1.0, 2.0], velocity=[3.0], effort=[])
+    data = cdr.serialize(msg)
+    dec = cdr.JointStateDecoder()
+    want = (10**9 + 5, ("a", "bcd"), (1.0, 2.0), (3.0,), ())
+    assert dec(data) == want
+    layout = dec.layout
+    # the 3 bytes after frame_id's NUL (offset 17) and the 2 after "a\0" are padding
+    other = bytearray(data)
+    other[17:20] = b"\xff\xfe\xfd"
+    other[30:32] = b"\xaa\xbb"
+    assert layout.match(bytes(other)) is not None
+    assert dec(bytes(other)) == want and dec.layout is layout
+    assert deserialize_message(bytes(other), JointState) == msg
