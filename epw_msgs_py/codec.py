@@ -346,16 +346,16 @@ def read_vector3_stamped(b: bytes) -> tuple[int, float, float, float]:
         if b[:2] == b"\x00\x01":  # the common little-endian case, inlined
             sec, nsec, n = _LE_HEADER.unpack_from(b, 4)
             o = 16 + n
-            if n:
-                return (sec * NS + nsec, *_LE_3D.unpack_from(b, o + (-(o - 4) & 7)))
+            x, y, z = _LE_3D.unpack_from(b, o + (-(o - 4) & 7))
         else:
             k = _kind(b)
             sec, nsec, n = _ST[k]["iII"].unpack_from(b, 4)
             o = 16 + n
-            if n:
-                return (sec * NS + nsec, *_ST[k]["3d"].unpack_from(b, o + _pad(o, 8)))
+            x, y, z = _ST[k]["3d"].unpack_from(b, o + _pad(o, 8))
     except struct.error as err:
         raise CdrError(f"vector3_stamped: truncated CDR buffer of {len(b)} bytes") from err
+    if n:
+        return sec * NS + nsec, x, y, z
     raise CdrError("vector3_stamped: frame_id of length 0 (a CDR string holds its NUL)")
 
 
