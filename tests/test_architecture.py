@@ -176,7 +176,7 @@ def test_no_module_is_over_600_lines():
 @pytest.mark.parametrize("text, unit", [
     ("epw_msgs_py.runtime.params", "epw_msgs_py.runtime"),
     ("epw_msgs_py.storage", "epw_msgs_py.storage"),
-    ("epw_msgs_py.wire", "epw_msgs_py"),
+    ("epw_msgs_py.codec", "epw_msgs_py"),
     ("epw_plant.config", "epw_plant"),
     ("numpy", None),
 ])

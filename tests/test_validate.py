@@ -20,7 +20,7 @@ PACKAGES = ("epw_msgs_py", "epw_plant", "epw_trajectory", "epw_controller", "epw
 
 NOT_EPW_ERRORS = {
     "NetnsError": "a RuntimeError: an `ip` command failed (privileges, kernel), not bad input",
-    "_UnsupportedError": "private signal of _cdr.py (no fast path: fall back), never raised out",
+    "_UnsupportedError": "private signal of codec.py (no fast path: fall back), never raised out",
     "FuzzyParamError": "test_fuzzy pins fuzzy.py's imports to the standard library and numpy, "
                        "so it cannot import epw_msgs_py.errors; its checks are the same rule",
 }

@@ -10,7 +10,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from epw_msgs_py import analysis_cdr as cdr
+from epw_msgs_py import codec
 from epw_msgs_py import contract as c
 from epw_sil.analysis.topics import (
     DCMD,
@@ -26,7 +26,7 @@ from epw_sil.analysis.topics import (
     VD_R,
 )
 
-DECODE_ERRORS = (cdr.CdrError, IndexError, ValueError)
+DECODE_ERRORS = (codec.CdrError, IndexError, ValueError)
 """What a handler raises on bytes it cannot decode."""
 
 
@@ -44,7 +44,7 @@ class _Order:
         try:
             idx = (names.index(self.joints[0]), names.index(self.joints[1]))
         except ValueError:
-            raise cdr.CdrError(
+            raise codec.CdrError(
                 f"joint names {list(names)}: expected {list(self.joints)}"
             ) from None
         self.names, self.idx = names, idx
@@ -62,13 +62,13 @@ def handlers(types: dict[str, str]) -> dict[str, tuple[Handler | None, Callable[
 
     def v3(col: int, n: int) -> Handler:
         def h(b: bytes) -> tuple[int, int, Sequence[float]]:
-            t, x, y, z = cdr.vector3_stamped(b)
+            t, x, y, z = codec.read_vector3_stamped(b)
             return t, col, (x, y, z)[:n]
         return h
 
     for topic, typ in types.items():
         if topic == c.WHEEL_STATES:
-            dec_ws = cdr.JointStateDecoder()
+            dec_ws = codec.JointStateDecoder()
             order_ws = _Order(c.WHEEL_JOINTS)
 
             def h_ws(b: bytes, dec=dec_ws, order=order_ws) -> tuple[int, int, Sequence[float]]:
@@ -77,7 +77,7 @@ def handlers(types: dict[str, str]) -> dict[str, tuple[Handler | None, Callable[
                 return t, POS_R, (p[i], p[j], v[i], v[j])
             out[topic] = (h_ws, dec_ws)
         elif topic == c.MOTOR_STATES:
-            dec_ms = cdr.JointStateDecoder()
+            dec_ms = codec.JointStateDecoder()
             order_ms = _Order(c.MOTOR_JOINTS)
 
             def h_ms(b: bytes, dec=dec_ms, order=order_ms) -> tuple[int, int, Sequence[float]]:
@@ -86,7 +86,7 @@ def handlers(types: dict[str, str]) -> dict[str, tuple[Handler | None, Callable[
                 return t, OM_R, (v[i], v[j], e[i], e[j])
             out[topic] = (h_ms, dec_ms)
         elif topic == c.WHEEL_REFERENCE:
-            dec_ref = cdr.JointTrajectoryDecoder()
+            dec_ref = codec.JointTrajectoryDecoder()
             order_ref = _Order(c.WHEEL_JOINTS)
 
             def h_ref(b: bytes, dec=dec_ref, order=order_ref) -> tuple[int, int, Sequence[float]]:
@@ -96,26 +96,26 @@ def handlers(types: dict[str, str]) -> dict[str, tuple[Handler | None, Callable[
                 return t, RP_R, (p[i], p[j], v[i], v[j], a[i], a[j])
             out[topic] = (h_ref, dec_ref)
         elif topic == c.RIGHT_MOTOR_VOLTAGE:
-            out[topic] = (v3(VD_R, 3), cdr.vector3_stamped)
+            out[topic] = (v3(VD_R, 3), codec.read_vector3_stamped)
         elif topic == c.LEFT_MOTOR_VOLTAGE:
-            out[topic] = (v3(VD_L, 3), cdr.vector3_stamped)
+            out[topic] = (v3(VD_L, 3), codec.read_vector3_stamped)
         elif topic == c.RIGHT_MOTOR_CURRENT:
-            out[topic] = (v3(ID_R, 2), cdr.vector3_stamped)
+            out[topic] = (v3(ID_R, 2), codec.read_vector3_stamped)
         elif topic == c.LEFT_MOTOR_CURRENT:
-            out[topic] = (v3(ID_L, 2), cdr.vector3_stamped)
+            out[topic] = (v3(ID_L, 2), codec.read_vector3_stamped)
         elif topic == c.STEERING_STATE:
-            out[topic] = (v3(DCMD, 3), cdr.vector3_stamped)
+            out[topic] = (v3(DCMD, 3), codec.read_vector3_stamped)
         elif topic == c.GRADE:
             if typ == V3S:
-                out[topic] = (v3(GRADE_C, 1), cdr.vector3_stamped)
+                out[topic] = (v3(GRADE_C, 1), codec.read_vector3_stamped)
             else:
-                out[topic] = (None, cdr.float64)
+                out[topic] = (None, codec.read_float64)
         elif topic == c.STEERING_ANGLE:
-            out[topic] = (None, cdr.float64)
+            out[topic] = (None, codec.read_float64)
         elif topic == c.ODOM:
             def h_odom(b: bytes) -> tuple[int, int, Sequence[float]]:
-                t, x, y, yaw, _v, _w = cdr.odometry(b)
+                t, x, y, yaw, _v, _w = codec.read_odometry(b)
                 return t, OX, (x, y, yaw)
-            out[topic] = (h_odom, cdr.odometry)
+            out[topic] = (h_odom, codec.read_odometry)
     return out
 

@@ -20,7 +20,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from epw_msgs_py.analysis_cdr import message_end
+from epw_msgs_py.codec import message_end
 from epw_msgs_py.storage.reader import open_bag
 from epw_sil.analysis.load import analyze_bag
 from epw_sil.analysis.report import write_report
