@@ -1,14 +1,15 @@
 """Fixed-step integration of the plant under zero-order-hold voltages.
 
-Integrator: classical 4th-order Runge-Kutta with ``substeps`` equal sub-steps per sample period
-``ts``. It is explicit, fixed-step and deterministic (the same inputs give bit-identical
-states), which lockstep SIL and golden runs need. Accuracy: with the default 4 sub-steps at
-``ts`` = 1 ms the wheel positions of the paper scenario stay within 1e-6 m of scipy's DOP853 at
-rtol 1e-10 on the same held voltages (``tests/test_plant_accuracy.py``); the d-q coupling
-oscillates at P Ω ≈ 1800 rad/s at cruise, hence the sub-steps.
+Integrator: classical 4th-order Runge-Kutta (:func:`rk4`, over the right-hand side it is
+given) with ``substeps`` equal sub-steps per sample period ``ts``. It is explicit, fixed-step
+and deterministic (the same inputs give bit-identical states), which lockstep SIL and golden
+runs need. Accuracy: with 2 sub-steps at ``ts`` = 1 ms the wheel positions of the paper
+scenario stay within 1e-6 m of scipy's DOP853 at rtol 1e-10 on the same held voltages
+(``tests/test_plant_physics.py``); the d-q coupling oscillates at P Ω ≈ 1800 rad/s at cruise,
+hence the sub-steps.
 
 The energy audit integrals are quadrature states of the same RK4 (Simpson weights on the stage
-powers), so the audit closes to the integrator's accuracy.
+powers of the model's parts), so the audit closes to the integrator's accuracy.
 """
 
 from __future__ import annotations
@@ -16,19 +17,16 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
-from epw_plant.model import (
-    N_POSE,
-    N_STATE,
-    PlantModel,
-    kinetic_energy,
-    magnetic_energy,
-    rates,
-    rhs,
-)
+from epw_plant.model import N_POSE, N_STATE, BrakeForce, PlantModel, stage_rates, stored_energy
 
-BrakeForce = Callable[[float, float, float, float], tuple[float, float]]
-"""(S_r, S_r', S_l, S_l') -> brake forces (N) on the wheels (see drive.ParkingBrake.force)."""
+StageRhs = Callable[[float, Sequence[float], "Sequence[float] | None", float, Any],
+                    Sequence[float]]
+"""``f(t, y, dy, c, args) -> y'``: the derivatives at time t (s) and the stage state
+``y + c dy`` (``dy`` None: at ``y``), ``args`` passed through (one object, so a call builds no
+tuple). f forms only the entries of the stage state it reads, so a stage builds no vector;
+entries it never reads are quadratures (the energy audit)."""
 
 DEFAULT_SUBSTEPS = 4
 """RK4 sub-steps per sample period when neither caller nor scenario says otherwise."""
@@ -75,6 +73,22 @@ def limit_voltage(
     return v_d * k, v_q * k, v_max, True
 
 
+def rk4(f: StageRhs, t0: float, y: list[float], h: float, n: int, args: object = None
+        ) -> list[float]:
+    """``n`` classical RK4 steps of size ``h`` (s) from ``(t0, y)`` of ``y' = f(t, y, args)``
+    (in the stage form of :data:`StageRhs`)."""
+    h2 = 0.5 * h
+    h6 = h / 6.0
+    for j in range(n):
+        t = t0 + j * h
+        k1 = f(t, y, None, 0.0, args)
+        k2 = f(t + h2, y, k1, h2, args)
+        k3 = f(t + h2, y, k2, h2, args)
+        k4 = f(t + h, y, k3, h, args)
+        y = [yi + h6 * (a + 2.0 * (b + c) + d) for yi, a, b, c, d in zip(y, k1, k2, k3, k4)]
+    return y
+
+
 class PlantStepper:
     """Advances the plant by one sample period under held voltages.
 
@@ -106,8 +120,7 @@ class PlantStepper:
         self.y: list[float] = x0 + [0.0] * N_POSE
         self.k = 0
         self._energy = [0.0, 0.0, 0.0, 0.0, 0.0]
-        self._k0 = kinetic_energy(model, x0)
-        self._w0 = magnetic_energy(model.params, x0)
+        self._k0, self._w0 = stored_energy(model, x0)
 
     @property
     def t(self) -> float:
@@ -126,17 +139,9 @@ class PlantStepper:
 
     def audit(self) -> EnergyAudit:
         """The energy balance since the start."""
-        x = self.x
         e_in, e_cu, e_fr, w_g, e_br = self._energy
-        return EnergyAudit(
-            e_in,
-            e_cu,
-            e_fr,
-            w_g,
-            kinetic_energy(self.model, x) - self._k0,
-            magnetic_energy(self.model.params, x) - self._w0,
-            e_br,
-        )
+        e_kin, e_mag = stored_energy(self.model, self.x)
+        return EnergyAudit(e_in, e_cu, e_fr, w_g, e_kin - self._k0, e_mag - self._w0, e_br)
 
     def apply_limit(self, u_cmd: Sequence[float]) -> tuple[list[float], tuple[float, float], bool]:
         """Applied voltages, their magnitudes (right, left) and whether either saturated."""
@@ -149,57 +154,11 @@ class PlantStepper:
         """Integrate one sample period under ``u_cmd`` (and the parking brakes' ``brake``
         forces, evaluated at every stage); returns ``apply_limit(u_cmd)``."""
         applied = self.apply_limit(u_cmd)
-        if brake is not None:
-            self._step_braked(applied[0], brake)
-            return applied
-        u = applied[0]
-        m = self.model
-        n = self.substeps
-        h = self.ts / n
-        h2 = 0.5 * h
-        h6 = h / 6.0
-        t0 = self.t
-        # state + pose + the four audit integrals: one vector, so RK4 treats them alike
-        y = self.y + self._energy
-        for j in range(n):
-            t = t0 + j * h
-            # stages need only the states the right-hand side reads (speeds, currents, θ)
-            _, vr, _, vl, idr, idl, iqr, iql, _, _, th = y[:11]
-            k1 = rhs(t, vr, vl, idr, idl, iqr, iql, th, u, m)
-            k2 = rhs(t + h2, vr + h2 * k1[1], vl + h2 * k1[3], idr + h2 * k1[4],
-                     idl + h2 * k1[5], iqr + h2 * k1[6], iql + h2 * k1[7], th + h2 * k1[10], u, m)
-            k3 = rhs(t + h2, vr + h2 * k2[1], vl + h2 * k2[3], idr + h2 * k2[4],
-                     idl + h2 * k2[5], iqr + h2 * k2[6], iql + h2 * k2[7], th + h2 * k2[10], u, m)
-            k4 = rhs(t + h, vr + h * k3[1], vl + h * k3[3], idr + h * k3[4],
-                     idl + h * k3[5], iqr + h * k3[6], iql + h * k3[7], th + h * k3[10], u, m)
-            y = [yi + h6 * (a + 2.0 * (b + c) + d) for yi, a, b, c, d in zip(y, k1, k2, k3, k4)]
+        # state + pose + the audit integrals: one vector, so RK4 treats them alike
+        y = rk4(stage_rates, self.t, self.y + self._energy, self.ts / self.substeps,
+                self.substeps, (applied[0], self.model, brake))
         ny = N_STATE + N_POSE
         self.y = y[:ny]
         self._energy = y[ny:]
         self.k += 1
         return applied
-
-    def _step_braked(self, u: Sequence[float], brake: BrakeForce) -> None:
-        """RK4 as in :meth:`step` on the whole vector, with the brake forces of each stage
-        (only while a brake holds: the unbraked path stays lean)."""
-        m = self.model
-        n = self.substeps
-        h = self.ts / n
-        t0 = self.t
-        y = self.y + self._energy
-
-        def f(t: float, z: list[float]) -> tuple[float, ...]:
-            return rates(t, z, u, m, brake(z[0], z[1], z[2], z[3]))
-
-        for j in range(n):
-            t = t0 + j * h
-            k1 = f(t, y)
-            k2 = f(t + 0.5 * h, [a + 0.5 * h * b for a, b in zip(y, k1)])
-            k3 = f(t + 0.5 * h, [a + 0.5 * h * b for a, b in zip(y, k2)])
-            k4 = f(t + h, [a + h * b for a, b in zip(y, k3)])
-            y = [yi + h / 6.0 * (a + 2.0 * (b + c) + d)
-                 for yi, a, b, c, d in zip(y, k1, k2, k3, k4)]
-        ny = N_STATE + N_POSE
-        self.y = y[:ny]
-        self._energy = y[ny:]
-        self.k += 1

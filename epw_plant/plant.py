@@ -9,8 +9,10 @@ import math
 from collections.abc import Sequence
 from typing import NamedTuple
 
-from epw_plant.integrator import DEFAULT_SUBSTEPS, BrakeForce, EnergyAudit, PlantStepper
-from epw_plant.model import PlantModel, electromagnetic_torque, wheel_torques
+from epw_plant.integrator import DEFAULT_SUBSTEPS, EnergyAudit, PlantStepper
+from epw_plant.model import BrakeForce, PlantModel, wheel_torques
+from epw_plant.pmsm import torque
+from epw_plant.pose import twist
 
 
 class PlantOutput(NamedTuple):
@@ -63,30 +65,29 @@ class Plant:
     def output(self) -> PlantOutput:
         """The measured state at the current sample."""
         st = self.stepper
-        p = self.model.params
+        m = self.model
         x = st.x
         t = st.t
-        R = p.R
-        sr = p.gear_ratio * R
-        tq = wheel_torques(t, x, self.model)
+        R = m.params.R
+        sr = m.chassis.gear_radius
         px, py, th = st.pose
+        speed, yaw_rate = twist(x[1], x[3], m.chassis.inv_track)
+        cem = (torque(m.motor, x[4], x[6]), torque(m.motor, x[5], x[7]))
+        grade = m.grade(t)
         return PlantOutput(
             t=t,
             wheel_angle=(x[0] / R, x[2] / R),
             wheel_speed=(x[1] / R, x[3] / R),
-            wheel_torque=tq,
+            wheel_torque=wheel_torques(x, m, cem, grade),
             rotor_angle=(x[0] / sr, x[2] / sr),
             rotor_speed=(x[1] / sr, x[3] / sr),
-            cem=(
-                electromagnetic_torque(p, x[4], x[6]),
-                electromagnetic_torque(p, x[5], x[7]),
-            ),
+            cem=cem,
             i_d=(x[4], x[5]),
             i_q=(x[6], x[7]),
             pose=(px, py, math.atan2(math.sin(th), math.cos(th))),
-            speed=0.5 * (x[1] + x[3]),
-            yaw_rate=(x[1] - x[3]) / p.L,
-            grade=self.model.grade(t),
+            speed=speed,
+            yaw_rate=yaw_rate,
+            grade=grade,
         )
 
     def step(self, v_d: Sequence[float], v_q: Sequence[float],

@@ -10,8 +10,9 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from epw_plant.integrator import IntegratorError, PlantStepper, limit_voltage
-from epw_plant.model import PlantModel, dynamics, electromagnetic_torque, rates
+from epw_plant.model import PlantModel, dynamics, rates
 from epw_plant.params import EPWParams, ParameterError
+from epw_plant.pmsm import PMSM, torque
 from epw_plant.signals import PiecewiseLinear
 
 
@@ -78,7 +79,7 @@ def test_holding_on_ten_percent_grade_needs_the_analytic_current():
 def test_torque_is_power_invariant_dq():
     p = EPWParams()
     # no 3/2 factor: Cem·Ω equals the electrical power converted, P Ω (φ_f i_q + ΔL i_d i_q)
-    assert electromagnetic_torque(p, 0.0, 2.0) == pytest.approx(p.P * p.phi_f * 2.0)
+    assert torque(PMSM.from_params(p), 0.0, 2.0) == pytest.approx(p.P * p.phi_f * 2.0)
 
 
 def test_energy_balance_on_the_paper_scenario(paper_run):

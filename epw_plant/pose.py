@@ -1,0 +1,27 @@
+"""Planar pose of a differential drive: x, y (m) and heading θ (rad), REP-103 (x forward,
+y left, θ counter-clockwise) from the two wheel rim speeds.
+
+    v = (S_r' + S_l') / 2,    θ' = (S_r' - S_l') / L,    x' = v cos θ,    y' = v sin θ
+
+(no wheel slip). ``inv_track`` is 1/L (1/m), L the track width between the driving wheels.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TypeVar
+
+F = TypeVar("F")  # float, or a numpy array of samples
+
+
+def twist(v_r: F, v_l: F, inv_track: float) -> tuple[F, F]:
+    """Forward speed (m/s) and yaw rate (rad/s) from the wheel speeds ``v`` (m/s); floats or
+    numpy arrays."""
+    return 0.5 * (v_r + v_l), (v_r - v_l) * inv_track
+
+
+def pose_rates(v_r: float, v_l: float, heading: float, inv_track: float
+               ) -> tuple[float, float, float]:
+    """``(x', y', θ')`` (m/s, m/s, rad/s) at wheel speeds ``v`` (m/s) and ``heading`` (rad)."""
+    v, yaw_rate = twist(v_r, v_l, inv_track)
+    return v * math.cos(heading), v * math.sin(heading), yaw_rate
