@@ -3,8 +3,9 @@
 Electrical input, copper loss, mechanical output, friction loss and work against gravity are
 integrated interval by interval (:data:`ENERGY_METHOD`); the magnetic energy change is taken
 from the first and last samples, and the residuals close the electrical and mechanical
-balances.  Every physical term the analysis computes is in :meth:`EnergyBalance.feed` and
-:meth:`EnergyBalance.result`.  Energies J, from columns in SI units (see :mod:`.topics`).
+balances.  The physical terms are the model's own (:mod:`epw_plant.pmsm`,
+:mod:`epw_plant.chassis`: the functions the plant's energy audit integrates), evaluated on the
+recorded samples.  Energies J, from columns in SI units (see :mod:`.topics`).
 """
 
 from __future__ import annotations
@@ -12,7 +13,9 @@ from __future__ import annotations
 import numpy as np
 
 from epw_msgs_py import contract as c
+from epw_plant.chassis import Chassis, friction_power, gravity_power, slope_sine
 from epw_plant.params import EPWParams
+from epw_plant.pmsm import PMSM, copper_loss, input_power, magnetic_energy
 from epw_sil.analysis.topics import (
     CEM_L,
     CEM_R,
@@ -64,7 +67,8 @@ class EnergyBalance:
     """
 
     def __init__(self, params: EPWParams, wheel_radius: float) -> None:
-        self.params = params
+        self.motor = PMSM.from_params(params)
+        self.chassis = Chassis.from_params(params)
         self.R = wheel_radius
         self.sums = dict.fromkeys(
             ("input_J", "input_right_J", "input_left_J", "copper_J", "mechanical_J",
@@ -73,13 +77,14 @@ class EnergyBalance:
     def feed(self, a2: np.ndarray, dt: np.ndarray) -> None:
         """Add the intervals between consecutive rows of ``a2`` (samples x columns), ``dt``
         their lengths (s)."""
-        p = self.params
         k0, k1 = a2[:-1], a2[1:]
         e = self.sums
+        mo, ch = self.motor, self.chassis
         for side, (vd, vq, i_d, i_q) in (("right", (VD_R, VQ_R, ID_R, IQ_R)),
                                          ("left", (VD_L, VQ_L, ID_L, IQ_L))):
-            pin = k0[:, vd] * 0.5 * (k0[:, i_d] + k1[:, i_d]) \
-                + k0[:, vq] * 0.5 * (k0[:, i_q] + k1[:, i_q])
+            # zero-order-hold voltage of t_k times the interval's mean current
+            pin = input_power(k0[:, vd], k0[:, vq], 0.5 * (k0[:, i_d] + k1[:, i_d]),
+                              0.5 * (k0[:, i_q] + k1[:, i_q]))
             ein = float(np.dot(dt, pin))
             e[f"input_{side}_J"] += ein
             e["input_J"] += ein
@@ -87,17 +92,14 @@ class EnergyBalance:
         def trap(x: np.ndarray) -> float:
             return float(np.dot(dt, 0.5 * (x[:-1] + x[1:])))
 
-        cu = p.R_s * (a2[:, ID_R] ** 2 + a2[:, IQ_R] ** 2 + a2[:, ID_L] ** 2
-                      + a2[:, IQ_L] ** 2)
+        cu = (copper_loss(mo, a2[:, ID_R], a2[:, IQ_R])
+              + copper_loss(mo, a2[:, ID_L], a2[:, IQ_L]))
         e["copper_J"] += trap(cu)
         e["mechanical_J"] += trap(a2[:, CEM_R] * a2[:, OM_R] + a2[:, CEM_L] * a2[:, OM_L])
-        vv = a2[:, [VEL_R, VEL_L]] * self.R
-        k_fr = p.c / (p.gear_ratio * p.R * p.R)
-        e["friction_J"] += trap(k_fr * (vv[:, 0] ** 2 + vv[:, 1] ** 2))
-        gg = a2[:, GRADE_C]
-        sin_psi = gg / np.sqrt(1.0 + gg * gg)
-        e["gravity_work_J"] += trap(p.grade_force_mass * p.g * sin_psi
-                                    * (vv[:, 0] + vv[:, 1]))
+        v_r = a2[:, VEL_R] * self.R
+        v_l = a2[:, VEL_L] * self.R
+        e["friction_J"] += trap(friction_power(ch, v_r, v_l))
+        e["gravity_work_J"] += trap(gravity_power(ch, slope_sine(a2[:, GRADE_C]), v_r, v_l))
 
     def result(self, first: np.ndarray, last: np.ndarray,
                has: set[str]) -> dict[str, float | None] | None:
@@ -106,12 +108,12 @@ class EnergyBalance:
         :data:`NEEDED_TOPICS`."""
         if not NEEDED_TOPICS <= has:
             return None
-        p = self.params
+        mo = self.motor
         e: dict[str, float | None] = dict(self.sums)
 
         def w_mag(r: np.ndarray) -> float:
-            return 0.5 * (p.L_d * (r[ID_R] ** 2 + r[ID_L] ** 2) + p.L_q * (r[IQ_R] ** 2
-                                                                            + r[IQ_L] ** 2))
+            return float(magnetic_energy(mo, r[ID_R], r[IQ_R]) + magnetic_energy(mo, r[ID_L],
+                                                                                 r[IQ_L]))
 
         e["magnetic_change_J"] = w_mag(last) - w_mag(first)
         if c.MOTOR_STATES in has:
