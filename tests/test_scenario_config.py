@@ -121,6 +121,8 @@ ALIASES = {"v_limit": ("plant", "v_bus_limit"), "DEFAULT_V_LIMIT": ("plant", "v_
 NOT_SCENARIO_VALUES = {
     ("epw_plant/model.py", "inertia_scale"):
         "the identity scale: PlantModel() is Table 1 on flat ground, not the paper scenario",
+    ("epw_plant/chassis.py", "inertia_scale"):
+        "the identity scale: Chassis.from_params(p) is Table 1's chassis, as PlantModel()",
 }
 ROOT = Path(__file__).resolve().parent.parent
 

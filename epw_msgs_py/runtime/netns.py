@@ -23,6 +23,7 @@ import json
 import os
 import shutil
 import subprocess
+import time
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -97,10 +98,35 @@ def create(tag: str | None = None, subnet: int | None = None) -> NetnsPair:
             _ip("-n", ns, "addr", "add", f"{addr}/{pair.prefix_len}", "dev", dev)
             _ip("-n", ns, "link", "set", "lo", "up")
             _ip("-n", ns, "link", "set", dev, "up")
+        _wait_carrier(pair)
     except BaseException:
         destroy(pair)
         raise
     return pair
+
+
+def _wait_carrier(pair: NetnsPair, timeout: float = 5.0) -> None:
+    """Return once both veth ends are operationally up.  A DDS participant lists the host's
+    interfaces when it starts: one started while its end had no carrier yet announced only
+    127.0.0.1, so the other side never reached it (the flaky first run after ``create``)."""
+    deadline = time.monotonic() + timeout
+    while True:
+        states = [_operstate(ns, dev) for ns, dev in ((pair.a, pair.dev_a), (pair.b, pair.dev_b))]
+        if states == ["UP", "UP"]:
+            return
+        if time.monotonic() > deadline:
+            raise NetnsError(f"veth {pair.dev_a}/{pair.dev_b} not up after {timeout:g} s "
+                             f"(operstate {states[0]} / {states[1]})")
+        time.sleep(0.02)  # the kernel offers no wait for a link state here
+
+
+def _operstate(ns: str, dev: str) -> str:
+    r = subprocess.run([IP, "-n", ns, "-j", "link", "show", "dev", dev], capture_output=True,
+                       text=True, timeout=30)
+    try:
+        return str(json.loads(r.stdout)[0].get("operstate", "?"))
+    except (ValueError, IndexError, KeyError):
+        return "?"
 
 
 def existing() -> set[str]:
