@@ -56,7 +56,7 @@ MAX_PENDING = 4096
 can be received (so logged) hundreds of samples after another."""
 
 # metrics of MetricsAccumulator.summary() -> topics they need
-_NEEDS: dict[str, tuple[str, ...]] = {
+METRIC_TOPICS: dict[str, tuple[str, ...]] = {
     "max_pos_error_m": (c.WHEEL_STATES, c.WHEEL_REFERENCE),
     "rms_pos_error_m": (c.WHEEL_STATES, c.WHEEL_REFERENCE),
     "max_vel_error_mps": (c.WHEEL_STATES, c.WHEEL_REFERENCE),
@@ -313,7 +313,7 @@ def _conclude(
     if acc is not None and acc.n:
         run.t_start_s, run.t_end_s = acc.t_first, acc.t_last
         summary = acc.summary()
-        for key, needs in _NEEDS.items():
+        for key, needs in METRIC_TOPICS.items():
             lack = [t for t in needs if t not in has]
             if lack:
                 for side in summary:

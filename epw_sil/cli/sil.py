@@ -60,7 +60,7 @@ def summary(bag: Path, timing: Mapping[str, float] | None, controller: str) -> s
     """simulate.py's summary table, from the bag; SilError if it has no complete sample or
     a metric is not finite (naming the metric, the wheel and the topics it comes from)."""
     # (imported here: the nodes start without waiting the second the analysis takes to load)
-    from epw_sil.analysis.load import _NEEDS, analyze_bag
+    from epw_sil.analysis.load import METRIC_TOPICS, analyze_bag
     from epw_sil.metrics import format_table
 
     run = analyze_bag(bag)
@@ -69,7 +69,7 @@ def summary(bag: Path, timing: Mapping[str, float] | None, controller: str) -> s
     bad = nonfinite_metrics(run.wheels)
     if bad:
         key, side = bad[0].split(" ", 1)
-        topics = _NEEDS.get(key, ())
+        topics = METRIC_TOPICS.get(key, ())
         value = run.wheels[side.strip("()")][key]
         raise SilError(
             f"summary: {key} {side} = {value}: the bag holds non-finite values"
