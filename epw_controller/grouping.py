@@ -43,7 +43,9 @@ class StampGrouping:
         if self.joined and stamp < expected:
             return (f"stale{i}", f"{topic}: message rejected: stale stamp "
                     f"t={stamp * 1e-9:.6f} s, awaiting t={expected * 1e-9:.6f} s"), None
-        if stamp > expected + self.window_ns:
+        if self.joined and stamp > expected + self.window_ns:
+            # (not while joining: a controller that waited long for its subscribers must
+            # still take the plant's newest sample, however far it is from t = 0)
             return (f"future{i}", f"{topic}: message rejected: future stamp "
                     f"t={stamp * 1e-9:.6f} s, awaiting t={expected * 1e-9:.6f} s"), None
         slot = self.pending.get(stamp)

@@ -55,8 +55,11 @@ def test_stale_refused_once_joined() -> None:
 
 def test_future_and_grid() -> None:
     g = StampGrouping(TS, 10, TOPICS)
-    assert g.add(0, msg(0, 10)) == (None, None)  # exactly the window ahead
-    refusal, _ = g.add(0, msg(0, 11))
+    assert g.add(0, msg(0, 5000)) == (None, None)  # joining: any stamp, however far
+    feed(g, 0)
+    g.take(0)
+    assert g.add(0, msg(0, 11)) == (None, None)  # exactly the window ahead of sample 1
+    refusal, _ = g.add(0, msg(0, 12))
     assert refusal[0] == "future0"
     refusal, _ = g.add(2, msg(2, 4, ns=1))
     assert refusal[0] == "grid2" and "not on the 1000000 ns sample grid" in refusal[1]
