@@ -95,6 +95,7 @@ class FileInfo:
     end_time: int | None = None
     metadata: list[tuple[str, dict[str, str]]] = field(default_factory=list)
     has_summary: bool = False
+    has_statistics: bool = False  # the counts and time range come from a Statistics record
     complete: bool = True  # False: truncated or corrupt; only readable parts are listed
     problem: str = ""
     blocks: list[_Block] = field(default_factory=list)
@@ -213,9 +214,27 @@ class McapFile:
             self._fail(info, f"corrupt summary section ({err})")
             self._scan(info, summary_start)
             return info
-        if info.message_count and not info.blocks:  # messages outside chunks: find them
-            self._scan(info, summary_start, keep_counts=False)
+        # Statistics, repeated channels and schemas and chunk indexes are all optional in a
+        # summary (rosbag2's noStatistics / noRepeatedChannels, other writers): what the
+        # summary lacks comes from the data section
+        gaps = self._summary_gaps(info)
+        if gaps or (info.message_count and not info.blocks):
+            self._scan(info, summary_start, keep_counts=not info.has_statistics)
         return info
+
+    @staticmethod
+    def _summary_gaps(info: FileInfo) -> bool:
+        """True if the summary leaves out something the data section must give: the
+        statistics, or a channel (or its schema) that the statistics or chunk indexes name."""
+        if not info.has_statistics:
+            return True
+        named = set(info.channel_counts)
+        for blk in info.blocks:
+            named |= set(blk.index or ())
+        if named - set(info.channels):
+            return True
+        return any(ch.schema_id and ch.schema_id not in info.schemas
+                   for ch in info.channels.values())
 
     def _has_end_magic(self, size: int) -> bool:
         if size < 8 + 9 + 8:
@@ -284,10 +303,9 @@ class McapFile:
             elif op == OP_SUMMARY_OFFSET:
                 break
         info.has_summary = True
+        info.has_statistics = stats_seen
         chunks.sort(key=lambda b: (b.start, b.offset))
         info.blocks = chunks
-        if not stats_seen:
-            raise ValueError("summary has no statistics record")
 
     def _scan(self, info: FileInfo, stop: int, keep_counts: bool = True) -> None:
         """Walk the data section record by record, collecting schemas, channels, metadata,
