@@ -210,6 +210,18 @@ def test_recover_truncated_mcap(
     assert code == 2 and "already exists" in err
 
 
+def test_recover_with_nothing_to_salvage_fails_and_leaves_no_bag(
+    sample: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    data = (sample / "sim_0.mcap").read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[:64])  # the header record, not one complete message
+    out_bag = tmp_path / "saved"
+    code, out, err = run(capsys, "recover", cut, "--out", out_bag)
+    assert code == 2 and "no complete message to salvage" in err, (out, err)
+    assert not out_bag.exists()
+
+
 def test_recover_after_a_real_crash(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """A writer process that dies without closing leaves complete chunks and no metadata."""
     bag = tmp_path / "crash"

@@ -146,7 +146,8 @@ def recover(
 ) -> RecoverResult:
     """Copy every complete message of ``source`` (a bag folder or a lone ``.mcap``, possibly
     cut off by a crash: no footer, no summary, a partial last chunk) into the new valid bag
-    ``out``, keeping topics, stored definitions, QoS, type hashes and both timestamps."""
+    ``out``, keeping topics, stored definitions, QoS, type hashes and both timestamps.
+    BagError (and no ``out``) when not one message could be kept."""
     src = Path(source)
     dst = Path(out)
     if dst.exists():
@@ -176,6 +177,9 @@ def recover(
                 if topic in kept:
                     w.write(topic, data, lt, pt)
                     n += 1
+            if not n:  # (raised inside the writer's block: it discards the empty bag)
+                raise BagError(f"{src}: no complete message to salvage"
+                               + (f" ({'; '.join(problems)})" if problems else ""))
         return RecoverResult(dst, n, len(kept), tuple(problems))
 
 
