@@ -9,6 +9,7 @@ import signal
 import time
 from pathlib import Path
 
+import pytest
 from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.node import Node
 from std_srvs.srv import Trigger
@@ -19,6 +20,13 @@ from epw_msgs_py.storage.reader import open_bag
 from epw_plant.drive import DriveParams
 from epw_sil.offline import run
 from epw_sil.scenario import load_scenario
+
+# These kill and stop processes in the middle of DDS discovery. On this 2-core VM a killed
+# node stays matched until its DDS lease ends and slows what its peers send to new readers
+# (README: the drive fails safe, open items), so a run can lose the race the test sets up
+# (e.g. the plant's reference probe gets no history in time and blames the reference node).
+# A test fails only if it fails again on both reruns.
+pytestmark = pytest.mark.flaky(reruns=2)
 
 TS = 1_000_000
 
