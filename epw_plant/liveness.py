@@ -2,6 +2,12 @@
 a lost controller or reference node; in real time, no valid command within
 ``startup_timeout`` s of the start.
 
+The first sample is still start-up: its commands need every discovery link of the graph
+(reference node -> controller -> plant), and the plant sees only its own, so before the
+first step the lockstep waits ``max(peer_timeout, startup_timeout)``.  (A DDS participant
+that misses its peers' first announcements finds them at the next periodic one: seconds
+later, on a loaded machine more than ``peer_timeout``.)
+
 To tell a silent reference node from a silent controller without a subscription on the
 per-sample path, the node subscribes to the (transient local) reference only while a peer
 looks lost (:meth:`PeerWatch.wants_probe`) and feeds what it receives to
@@ -22,13 +28,26 @@ class PeerWatch:
         self.peer_timeout = peer_timeout
         self.startup_timeout = startup_timeout
         self.t_start = 0.0  # when the run started (s)
-        self.t_progress = 0.0  # when the plant last stepped (s); the node sets it per step
+        self.t_progress = 0.0  # when the plant last stepped (s)
+        self.has_stepped = False  # a first step was made: start-up is over
         self.probing = False  # the reference probe is subscribed
         self.ref_seen = -1  # newest reference stamp the probe saw (ns)
         self.ref_rx = 0.0  # when the probe last received one (s)
 
     def start(self, now: float) -> None:
         self.t_start = self.t_progress = now
+
+    def stepped(self, now: float) -> None:
+        """The plant made a step (or was released to go on) at ``now``."""
+        self.t_progress = now
+        self.has_stepped = True
+
+    @property
+    def timeout(self) -> float:
+        """The lockstep's wait for the commands of the current sample (s)."""
+        if self.has_stepped:
+            return self.peer_timeout
+        return max(self.peer_timeout, self.startup_timeout)
 
     def reference(self, stamp: int | None, now: float) -> None:
         """The probe received a reference stamped ``stamp`` ns (None: malformed)."""
@@ -37,22 +56,23 @@ class PeerWatch:
             self.ref_seen = max(self.ref_seen, stamp)
 
     def wants_probe(self, now: float) -> bool:
-        """True (once) when the node should subscribe to the reference: half the peer
-        timeout has passed without a step."""
-        if self.probing or now - self.t_progress <= 0.5 * self.peer_timeout:
+        """True (once) when the node should subscribe to the reference: half the
+        :attr:`timeout` has passed without a step."""
+        if self.probing or now - self.t_progress <= 0.5 * self.timeout:
             return False
         self.probing = True
         return True
 
     def peer_lost(self, now: float, now_ns: int) -> bool:
-        """Lockstep: no step for ``peer_timeout`` s at sample time ``now_ns``, and the probe
+        """Lockstep: no step for :attr:`timeout` s at sample time ``now_ns``, and the probe
         is not still receiving the reference node's history (oldest first; it gets until
         it goes quiet for PROBE_QUIET s, or two timeouts in all).  A probe that got nothing
         has nothing to wait for: a dead writer keeps no history."""
         waited = now - self.t_progress
-        if waited <= self.peer_timeout:
+        timeout = self.timeout
+        if waited <= timeout:
             return False
-        if waited >= 2 * self.peer_timeout or self.ref_seen < 0 or self.ref_seen >= now_ns:
+        if waited >= 2 * timeout or self.ref_seen < 0 or self.ref_seen >= now_ns:
             return True
         return now - self.ref_rx >= PROBE_QUIET
 

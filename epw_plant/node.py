@@ -21,7 +21,8 @@ Safety (``epw_plant.drive.DriveSupervisor``, the decisions; this node only wires
   named by ``commander``.
 - *Watchdog*: no valid command for ``command_timeout`` (real time), a command that is not
   finite or beyond ``drive.v_fault``, an impossible plant state, a lost peer (lockstep: no
-  command for ``peer_timeout`` s of wall time; the log names the missing node) or a call of
+  command for ``peer_timeout`` s of wall time, for sample 0 ``startup_timeout``; the log
+  names the missing node) or a call of
   ``/epw/plant/safe_stop`` put the drive in its safe state: active short circuit, then the
   parking brake.  Only ``/epw/plant/release_brake`` (std_srvs/Trigger) ends it.
 - In lockstep a safe stop no longer waits for commands: the plant simulates the rest of the
@@ -73,6 +74,7 @@ from epw_plant.node_params import drive_params, node_specs, plant_config_from
 from epw_plant.schedule import IDLE_WAIT, RealTimeSchedule
 
 FREE_RUN_BATCH = 20  # lockstep after a safe stop: samples per 1 ms timer tick
+FIRST_STEP = "first step"  # log mark: the graph is up end to end (drills wait for it)
 EXIT_FAULT = 4
 
 # codec.plant_payloads order, and the publishing order of one sample (controller inputs first)
@@ -268,7 +270,12 @@ class PlantNode(SilNode):
         else:
             applied = plant.preview(act.v_d, act.v_q)
         stamp = k * self.ts_ns
-        self.watch.t_progress = time.perf_counter()
+        watch = self.watch
+        now = time.perf_counter()
+        if not watch.has_stepped:
+            self.get_logger().info(f"{FIRST_STEP}: the commands of sample 0 came "
+                                   f"{now - watch.t_start:.3f} s after step 0 was served")
+        watch.stepped(now)
         bad = check_state(plant.stepper.x, self.dp) if k < self.n else None
         if bad is not None:
             # nothing sensible follows an impossible state: end the run with what is recorded
@@ -388,8 +395,9 @@ class PlantNode(SilNode):
             self._probe_reference()
         if watch.peer_lost(now, self.k * self.ts_ns):
             who = self._missing_peer()
+            which = "peer_timeout" if watch.has_stepped else "startup_timeout"
             self.get_logger().error(f"lockstep: no command for t={self.k * self.scn.ts:.3f} "
-                                    f"s within peer_timeout {self.peer_timeout:g} s: {who}")
+                                    f"s within {which} {watch.timeout:g} s: {who}")
             self._fault(f"peer lost: {who}")
 
     def _on_progress(self, data: bytes) -> None:
@@ -416,7 +424,7 @@ class PlantNode(SilNode):
         if ok and self.free_run:
             self.free_run = False
             self._stop_free_run()
-            self.watch.t_progress = time.perf_counter()
+            self.watch.stepped(time.perf_counter())
         return resp
 
     def _on_safe_stop(self, _req: Any, resp: Any) -> Any:

@@ -90,7 +90,8 @@ def own_specs() -> list[Spec]:
         Spec("command_timeout", dp.command_timeout, "s", "real time: no valid command for "
              "this long (simulated time) -> safe stop", 0.002, 10.0),
         Spec("peer_timeout", 5.0, "s", "lockstep: wall time without the commands of a sample "
-             "before the controller (or its input) counts as lost -> safe stop", 0.1, 3600.0),
+             "before the controller (or its input) counts as lost -> safe stop (sample 0, "
+             "which waits for the whole graph's discovery: startup_timeout)", 0.1, 3600.0),
         Spec("drive.v_fault", dp.v_fault, "V", "a command with |v_dq| above this is a "
              "controller fault -> safe stop (between plant.v_bus_limit and this it is "
              "clamped and counted)", 1.0, 1e5),

@@ -501,7 +501,7 @@ def _lockstep_kill(d: Path, who: str) -> dict[str, Any]:
     params = {"plant": {"peer_timeout": peer, "recorder_timeout": 2.0}}
     fig: dict[str, Any] = {"n": n, "killed": who, "peer_timeout": peer, "recorder_timeout": 2.0}
     with _start(d, scn, params=params) as sil:
-        _until(lambda: "step 0" in sil.log("plant"), 90, "the plant did not start")
+        _until(lambda: "first step" in sil.log("plant"), 90, "the plant did not start")
         time.sleep(0.3)
         t_kill = _kill(sil, who)
         fig["exit"] = _end(sil, timeout=120)
@@ -549,7 +549,7 @@ def f_controller_restart(d: Path, quick: bool) -> dict[str, Any]:
     n = _n_of(scn)
     fig: dict[str, Any] = {"n": n, "peer_timeout": 5.0}
     with _start(d, scn) as sil:
-        _until(lambda: "step 0" in sil.log("plant"), 90, "the plant did not start")
+        _until(lambda: "first step" in sil.log("plant"), 90, "the plant did not start")
         time.sleep(0.3)
         t = time.monotonic()
         sil.procs["controller"].send_signal(signal.SIGKILL)

@@ -8,9 +8,12 @@ from epw_plant.liveness import PROBE_QUIET, PeerWatch
 TS_NS = 1_000_000
 
 
-def watch() -> PeerWatch:
+def watch(stepped: bool = True) -> PeerWatch:
+    """Started at 100 s; ``stepped``: sample 0 is done (start-up over)."""
     w = PeerWatch(peer_timeout=5.0, startup_timeout=20.0)
     w.start(100.0)
+    if stepped:
+        w.stepped(100.0)
     return w
 
 
@@ -25,7 +28,7 @@ def test_probe_at_half_the_timeout_once() -> None:
 def test_progress_keeps_the_peer_alive() -> None:
     w = watch()
     for i in range(1, 10):
-        w.t_progress = 100.0 + 4.0 * i
+        w.stepped(100.0 + 4.0 * i)
         assert not w.peer_lost(100.0 + 4.0 * i + 4.9, 0)
     assert w.peer_lost(w.t_progress + 5.1, 0)
 
@@ -83,7 +86,21 @@ def test_missing_names_the_peer() -> None:
 
 
 def test_no_first_command_in_real_time() -> None:
-    w = watch()
+    w = watch(stepped=False)
     assert not w.no_first_command(120.0, armed=False)
     assert w.no_first_command(120.01, armed=False)
     assert not w.no_first_command(500.0, armed=True)
+
+
+def test_sample_zero_waits_the_startup_timeout() -> None:
+    # discovery of reference node -> controller can take a periodic announcement (seconds);
+    # before the first step only startup_timeout means the peer is lost
+    w = watch(stepped=False)
+    assert not w.wants_probe(102.6) and w.timeout == 20.0
+    assert not w.peer_lost(119.9, 0)
+    assert w.wants_probe(110.1)
+    assert w.peer_lost(120.01, 0)  # the probe got nothing
+    w.stepped(121.0)
+    assert w.timeout == 5.0
+    assert not w.peer_lost(126.0, TS_NS)
+    assert w.peer_lost(126.01, TS_NS)

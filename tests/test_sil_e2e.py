@@ -29,8 +29,9 @@ def run_sil(tmp: Path, scenario: Path, **cfg_kw) -> tuple[Path, SilRun]:
     cfg = SilConfig(scenario=scenario, bag=bag, **cfg_kw)
     with SilRun(cfg, logs, sil_env(logs, next_domain())) as sil:
         codes = sil.wait(timeout=120)
-        assert codes == {"plant": 0, "trajectory": 0, "controller": 0, "recorder": 0}, (
-            {n: sil.log(n)[-2000:] for n in codes})
+        if codes != {"plant": 0, "trajectory": 0, "controller": 0, "recorder": 0}:
+            pytest.fail(f"exit codes {codes}\n" + "\n".join(
+                f"--- {n}.log (end)\n{sil.log(n)[-2000:]}" for n in codes), pytrace=False)
     return bag, sil
 
 

@@ -53,7 +53,7 @@ def _until(pred, timeout: float, what: str) -> None:
 def _kill_after(sil: SilRun, name: str, delay: float) -> float:
     """SIGKILL node ``name`` ``delay`` s of wall time after the plant's first step; returns
     the wall time from that step to the kill (s)."""
-    _until(lambda: "step 0" in sil.log("plant"), 60, "the plant did not start")
+    _until(lambda: "first step" in sil.log("plant"), 60, "the plant did not start")
     t0 = time.monotonic()
     time.sleep(delay)
     sil.procs[name].send_signal(signal.SIGKILL)
