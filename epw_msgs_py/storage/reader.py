@@ -26,7 +26,10 @@ from epw_msgs_py.errors import BagError, DefinitionError
 from epw_msgs_py.storage.mcap_reader import McapFile
 from epw_msgs_py.storage.writer import METADATA_FILE
 
-__all__ = ["Bag", "TopicInfo", "open_bag", "topics_from_mcaps", "ros_distro_of"]
+__all__ = [
+    "Bag", "TopicInfo", "open_bag", "topics_from_mcaps", "ros_distro_of", "metadata_topics",
+    "metadata_files", "open_mcaps_with_metadata",
+]
 
 
 @dataclass(frozen=True)
@@ -200,7 +203,8 @@ def _stream(
 
 def open_bag(path: str | os.PathLike[str], *, tolerant: bool = False) -> Bag:
     """Open a rosbag2 folder (``metadata.yaml`` v1..v9 plus ``.mcap`` files, or only
-    ``.mcap`` files) or a lone ``.mcap`` file.  See the module doc for ``tolerant``."""
+    ``.mcap`` files) or a lone ``.mcap`` file; sqlite3 and zstd-compressed bags go to
+    :mod:`~epw_msgs_py.storage.rosbags_source`.  See the module doc for ``tolerant``."""
     p = Path(path)
     if not p.exists():
         raise BagError(f"{p}: no such bag folder or file")
@@ -210,10 +214,14 @@ def open_bag(path: str | os.PathLike[str], *, tolerant: bool = False) -> Bag:
             return _open_with_metadata(p, meta_path, tolerant)
         files = sorted(p.glob("*.mcap"), key=natural_key)
         if not files:
+            if any(p.glob("*.db3")):  # sqlite3 files without metadata.yaml
+                from epw_msgs_py.storage.rosbags_source import open_other_files
+                return open_other_files(p, tolerant)
             raise BagError(f"{p}: not a bag (no {METADATA_FILE} and no .mcap files)")
         return _open_files(p, files, tolerant)
     if p.suffix != ".mcap":
-        raise BagError(f"{p}: not a bag (expected a folder or a .mcap file)")
+        from epw_msgs_py.storage.rosbags_source import open_other_files
+        return open_other_files(p, tolerant)  # .db3, .mcap.zstd, .db3.zstd, or a clear error
     return _open_files(p, [p], tolerant, lone=True)
 
 
@@ -343,19 +351,24 @@ def _open_with_metadata(p: Path, meta_path: Path, tolerant: bool) -> Bag:
     info = doc.get("rosbag2_bagfile_information") if isinstance(doc, dict) else None
     if not isinstance(info, dict):
         raise BagError(f"{where}: no 'rosbag2_bagfile_information' mapping")
-    version = _ns(info, "version", where)
+    _ns(info, "version", where)
     storage = str(info.get("storage_identifier", ""))
-    if storage != "mcap":
-        raise BagError(f"{where}: storage {storage!r} is not supported (only 'mcap')")
-    if info.get("compression_mode"):
-        raise BagError(
-            f"{where}: file/message compression {info.get('compression_format')!r} "
-            f"({info['compression_mode']}) is not supported"
-        )
+    if storage != "mcap" or info.get("compression_mode"):
+        from epw_msgs_py.storage.rosbags_source import open_other_storage
+        return open_other_storage(p, info, tolerant)  # sqlite3, compression, or a clear error
+    return open_mcaps_with_metadata(p, info, metadata_files(p, info), tolerant)
+
+
+def metadata_files(p: Path, info: Mapping[str, Any]) -> list[Path]:
+    """The storage files ``relative_file_paths`` of metadata ``info`` lists, in bag ``p``."""
     rel = info.get("relative_file_paths") or []
     if not isinstance(rel, list) or not rel:
-        raise BagError(f"{where}: no relative_file_paths")
-    files = [p / str(r) for r in rel]
+        raise BagError(f"{p / METADATA_FILE}: no relative_file_paths")
+    return [p / str(r) for r in rel]
+
+
+def metadata_topics(info: Mapping[str, Any], where: str) -> dict[str, TopicInfo]:
+    """The topics of metadata ``info`` (``topics_with_message_count``, any version)."""
     topics: dict[str, TopicInfo] = {}
     for entry in info.get("topics_with_message_count") or []:
         try:
@@ -372,6 +385,17 @@ def _open_with_metadata(p: Path, meta_path: Path, tolerant: bool) -> Bag:
             )
         except (KeyError, TypeError, ValueError) as err:
             raise BagError(f"{where}: malformed topics_with_message_count entry ({err})") from err
+    return topics
+
+
+def open_mcaps_with_metadata(
+    p: Path, info: dict[str, Any], files: list[Path], tolerant: bool
+) -> Bag:
+    """The bag ``p`` whose metadata is ``info``, read from the plain MCAP ``files``."""
+    where = str(p / METADATA_FILE)
+    version = _ns(info, "version", where)
+    storage = str(info.get("storage_identifier", ""))
+    topics = metadata_topics(info, where)
     meta_count = _ns(info, "message_count", where)
     meta_start = _ns(info.get("starting_time"), "nanoseconds_since_epoch", where)
     meta_duration = _ns(info.get("duration"), "nanoseconds", where)

@@ -89,3 +89,35 @@ def write_sample_bag(
                 bag.write(topic, codec.serialize(ENCODERS[topic](*values)), t)
                 written.append((topic, t, values))
     return written
+
+
+def rosbags_copy(
+    src: str | os.PathLike[str], out: str | os.PathLike[str], *, storage: str = "sqlite3",
+    compression: str = "", version: int = 9,
+) -> Path:
+    """Copy the bag ``src`` with rosbags' writer (an independent one) into the new bag
+    ``out``: ``storage`` 'sqlite3' or 'mcap', ``compression`` '', 'file' or 'message' (zstd),
+    metadata ``version`` 8 or 9.  Every message keeps its topic, log time, bytes and order;
+    topics keep type, QoS, type hash and stored definition."""
+    from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
+    from rosbags.rosbag2.metadata import parse_qos
+
+    from epw_msgs_py.storage.reader import open_bag
+
+    dst = Path(out)
+    w = Writer(dst, version=version, storage_plugin=StoragePlugin[storage.upper()])
+    if compression:
+        w.set_compression(CompressionMode[compression.upper()], CompressionFormat.ZSTD)
+    with open_bag(src) as bag, w:
+        defs = bag.definitions()
+        conns = {}
+        for name, t in bag.topics.items():
+            conns[name] = w.add_connection(
+                name, t.type, msgdef=defs.get(t.type, ("", ""))[1],
+                rihs01=t.type_description_hash or "RIHS01_" + "0" * 64,
+                serialization_format=t.serialization_format,
+                offered_qos_profiles=parse_qos([dict(q) for q in t.offered_qos_profiles]),
+            )
+        for topic, lt, data in bag.messages():
+            w.write(conns[topic], lt, data)
+    return dst

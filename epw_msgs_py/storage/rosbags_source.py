@@ -1,0 +1,405 @@
+"""The bags :mod:`~epw_msgs_py.storage.reader` does not read itself: sqlite3 storage
+(``.db3``, rosbag2's default before Iron; metadata v1..v9, db schema 1..4) and rosbag2's zstd
+compression, FILE (``.mcap.zstd`` / ``.db3.zstd``) or MESSAGE (each payload a zstd frame).
+
+- **sqlite3** is read by rosbags (``rosbags.rosbag2.storage_sqlite3.Sqlite3Reader``, one per
+  file); :class:`RosbagsBag` only merges the files in log-time order and gives the
+  :class:`~epw_msgs_py.storage.reader.Bag` interface.  The topics, QoS and hashes come from
+  ``metadata.yaml`` (parsed as for MCAP bags), the message counts and time range from the
+  files (the truth, as for MCAP; where the metadata disagrees it is a note).
+- **FILE-compressed MCAP** is decompressed into a temporary folder and read by the project's
+  MCAP reader (chunk indexes, tolerant mode, metadata records all kept).  A temporary file,
+  not memory: a bag can be larger than RAM, and the decompressed copy costs about 1 s a GB
+  (zstd streams at ~1 GB/s), removed on :meth:`close`.
+- **MESSAGE compression** (either storage): every payload is decompressed as it is read, as
+  rosbags' own ``DirectoryReader`` does.
+
+rosbags' ``DirectoryReader`` is not used whole: it would read split files one after another
+(not merged by log time), fail on a missing file even in tolerant mode, and its metadata
+parsing would be a second one beside the project's.
+"""
+
+from __future__ import annotations
+
+import heapq
+import shutil
+import tempfile
+from collections.abc import Iterable, Iterator, Mapping
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import yaml
+import zstandard
+
+from epw_msgs_py.contract import normalize_profile
+from epw_msgs_py.errors import BagError
+from epw_msgs_py.storage.reader import (
+    Bag,
+    TopicInfo,
+    metadata_files,
+    metadata_topics,
+    natural_key,
+    open_mcaps_with_metadata,
+)
+from epw_msgs_py.storage.writer import METADATA_FILE
+
+__all__ = ["RosbagsBag", "open_other_storage", "open_other_files", "STORAGES"]
+
+STORAGES = ("mcap", "sqlite3")
+"""Storage identifiers a bag may name."""
+_MODES = ("file", "message")
+
+
+def _compression(info: Mapping[str, Any], where: str) -> str:
+    """``''``, ``'file'`` or ``'message'``; a clear error for anything else."""
+    mode = str(info.get("compression_mode") or "").strip().lower()
+    if mode in ("", "none"):
+        return ""
+    fmt = str(info.get("compression_format") or "").strip().lower()
+    if mode not in _MODES:
+        raise BagError(f"{where}: compression_mode {info.get('compression_mode')!r} is not "
+                       f"supported (rosbag2 writes '', 'FILE' or 'MESSAGE')")
+    if fmt != "zstd":
+        raise BagError(f"{where}: compression_format {info.get('compression_format')!r} "
+                       f"({mode} compression) is not supported (only 'zstd')")
+    return mode
+
+
+def _decompress_file(src: Path, dst: Path) -> None:
+    """``src`` (one or more zstd frames) -> ``dst``, streamed in bounded memory."""
+    try:
+        with open(src, "rb") as fin, open(dst, "wb") as fout:
+            reader = zstandard.ZstdDecompressor().stream_reader(fin, read_across_frames=True)
+            shutil.copyfileobj(reader, fout, 1 << 20)
+    except OSError as err:
+        raise BagError(f"{src}: cannot decompress ({err.strerror or err})") from err
+    except zstandard.ZstdError as err:
+        raise BagError(f"{src}: not a zstd-compressed file ({err})") from err
+
+
+def _decompress_files(
+    files: list[Path], tmp: Path, tolerant: bool, problems: list[str]
+) -> dict[Path, Path]:
+    """Decompress each file into ``tmp`` (named without its ``.zstd``): original -> copy.
+    In tolerant mode a missing or undecodable file is listed in ``problems`` and left out."""
+    out: dict[Path, Path] = {}
+    for f in files:
+        if not f.is_file():
+            msg = f"{f}: listed in the bag but missing"
+            if not tolerant:
+                raise BagError(msg)
+            problems.append(msg)
+            continue
+        name = f.name[: -len(".zstd")] if f.name.endswith(".zstd") else f.name
+        dst = tmp / f"{len(out)}_{name}"
+        try:
+            _decompress_file(f, dst)
+        except BagError as err:
+            if not tolerant:
+                raise
+            problems.append(str(err))
+            continue
+        out[f] = dst
+    return out
+
+
+@dataclass
+class _Compressed(Bag):
+    """An MCAP :class:`Bag` read from decompressed copies and/or with zstd payloads."""
+
+    message_zstd: bool = False
+    tmp: Any = field(default=None, repr=False)
+
+    def records(
+        self, topics: Iterable[str] | None = None, *, start_ns: int | None = None,
+        end_ns: int | None = None,
+    ) -> Iterator[tuple[str, int, int, bytes]]:
+        inner = super().records(topics, start_ns=start_ns, end_ns=end_ns)
+        if not self.message_zstd:
+            yield from inner
+            return
+        dec = _MessageDecompressor(str(self.path))
+        for topic, lt, pt, data in inner:
+            yield topic, lt, pt, dec(topic, data)
+
+    def close(self) -> None:
+        super().close()
+        if self.tmp is not None:
+            self.tmp.cleanup()
+            self.tmp = None
+
+
+class _MessageDecompressor:
+    """One message payload of a MESSAGE-compressed bag -> its CDR bytes."""
+
+    def __init__(self, where: str) -> None:
+        self.where = where
+        self.dctx = zstandard.ZstdDecompressor()
+
+    def __call__(self, topic: str, data: bytes) -> bytes:
+        try:
+            # decompressobj: a frame need not state its content size
+            return self.dctx.decompressobj().decompress(data)
+        except zstandard.ZstdError as err:
+            raise BagError(f"{self.where}: a message on {topic} is not a zstd frame "
+                           f"({err}; the bag says MESSAGE compression)") from err
+
+
+def _wrap(bag: Bag, **extra: Any) -> _Compressed:
+    return _Compressed(**{f.name: getattr(bag, f.name) for f in fields(Bag)}, **extra)
+
+
+def open_other_storage(p: Path, info: dict[str, Any], tolerant: bool) -> Bag:
+    """Bag folder ``p`` whose ``metadata.yaml`` (the mapping ``info``) names sqlite3
+    storage or zstd compression."""
+    where = str(p / METADATA_FILE)
+    storage = str(info.get("storage_identifier", ""))
+    if storage not in STORAGES:
+        raise BagError(f"{where}: storage {storage!r} is not supported "
+                       f"(one of {', '.join(STORAGES)})")
+    mode = _compression(info, where)
+    files = metadata_files(p, info)
+    if storage == "mcap":
+        if mode != "file":
+            return _wrap(open_mcaps_with_metadata(p, info, files, tolerant),
+                         message_zstd=mode == "message")
+        tmp = tempfile.TemporaryDirectory(prefix="epw_bag_")
+        try:
+            problems: list[str] = []
+            copies = _decompress_files(files, Path(tmp.name), tolerant, problems)
+            if not copies:
+                raise BagError(f"{p}: no readable file ({'; '.join(problems)})")
+            bag = open_mcaps_with_metadata(p, info, list(copies.values()), tolerant)
+            bag.files = list(copies)  # the bag's own files (name and size), not the copies
+            bag.problems[:0] = problems
+            return _wrap(bag, tmp=tmp)
+        except BaseException:
+            tmp.cleanup()
+            raise
+    topics = metadata_topics(info, where)
+    return RosbagsBag.open(p, files, tolerant, mode, topics=topics, info=info)
+
+
+def open_other_files(p: Path, tolerant: bool) -> Bag:
+    """A lone ``.db3``, ``.db3.zstd`` or ``.mcap.zstd`` file, or a folder of ``.db3`` files
+    without ``metadata.yaml``."""
+    if p.is_dir():
+        return RosbagsBag.open(p, sorted(p.glob("*.db3"), key=natural_key), tolerant, "")
+    name = p.name
+    if name.endswith(".db3"):
+        return RosbagsBag.open(p, [p], tolerant, "")
+    if name.endswith(".db3.zstd"):
+        return RosbagsBag.open(p, [p], tolerant, "file")
+    if name.endswith(".mcap.zstd"):
+        tmp = tempfile.TemporaryDirectory(prefix="epw_bag_")
+        try:
+            copy = _decompress_files([p], Path(tmp.name), False, [])[p]
+            from epw_msgs_py.storage.reader import open_bag
+
+            bag = open_bag(copy, tolerant=tolerant)
+            bag.path, bag.files = p, [p]
+            bag.problems = [s.replace(str(copy), str(p)) for s in bag.problems]
+            return _wrap(bag, tmp=tmp)
+        except BaseException:
+            tmp.cleanup()
+            raise
+    raise BagError(f"{p}: not a bag (expected a folder, or a .mcap, .db3, .mcap.zstd or "
+                   ".db3.zstd file)")
+
+
+def _qos_of(conn: Any) -> tuple[Mapping[str, Any], ...]:
+    """A rosbags connection's QoS as v9 profile maps (for a file without metadata.yaml)."""
+    from rosbags.rosbag2.metadata import dump_qos_v9
+
+    profiles = list(getattr(conn.ext, "offered_qos_profiles", None) or [])
+    if not profiles:
+        return ()
+    dumped = dump_qos_v9(profiles)
+    if isinstance(dumped, str):
+        dumped = yaml.safe_load(dumped) or []
+    return tuple(normalize_profile(q) for q in dumped)
+
+
+@dataclass
+class RosbagsBag(Bag):
+    """A sqlite3 bag (any schema rosbag2 wrote) read through rosbags, as a :class:`Bag`;
+    ``messages`` merge the files in log-time order.  No publish times are stored in sqlite3:
+    :meth:`records` gives the log time for both."""
+
+    message_zstd: bool = False
+    tmp: Any = field(default=None, repr=False)
+    _readers: list[Any] = field(default_factory=list, repr=False)
+
+    @classmethod
+    def open(
+        cls, p: Path, files: list[Path], tolerant: bool, mode: str, *,
+        topics: dict[str, TopicInfo] | None = None, info: dict[str, Any] | None = None,
+    ) -> RosbagsBag:
+        """Open the sqlite3 ``files`` of bag ``p`` (``mode``: '', 'file' or 'message';
+        ``topics``/``info``: its parsed metadata, if it has one)."""
+        if not files:
+            raise BagError(f"{p}: not a bag (no storage files)")
+        problems: list[str] = []
+        tmp = tempfile.TemporaryDirectory(prefix="epw_bag_") if mode == "file" else None
+        readers: list[Any] = []
+        try:
+            paths = files
+            if tmp is not None:
+                copies = _decompress_files(files, Path(tmp.name), tolerant, problems)
+                paths = list(copies.values())
+                files = list(copies)
+            kept: list[Path] = []
+            for f, path in zip(files, paths):
+                try:
+                    readers.append(_open_sqlite(f, path))
+                    kept.append(f)
+                except BagError as err:
+                    if not tolerant:
+                        raise
+                    problems.append(str(err))
+            if not readers:  # (tolerant or not: nothing at all can be read)
+                raise BagError("; ".join(problems) or f"{p}: no readable file")
+            bag = cls(path=p, files=kept, topics={}, message_count=0, start_ns=None,
+                      end_ns=None, storage_identifier="sqlite3", tolerant=tolerant,
+                      problems=problems, message_zstd=mode == "message", tmp=tmp,
+                      _readers=readers)
+            bag._summarize(topics, info)
+            return bag
+        except BaseException:
+            for r in readers:
+                r.close()
+            if tmp is not None:
+                tmp.cleanup()
+            raise
+
+    def _summarize(self, meta: dict[str, TopicInfo] | None, info: dict[str, Any] | None
+                   ) -> None:
+        counts: dict[str, int] = {}
+        found: dict[str, TopicInfo] = {}
+        starts, ends, total = [], [], 0
+        for r in self._readers:
+            md = r.metadata
+            total += md.message_count
+            if md.message_count:
+                starts.append(md.start_time)
+                ends.append(md.end_time - 1)  # rosbags: one past the last log time
+            for conn in r.connections:
+                counts[conn.topic] = counts.get(conn.topic, 0) + conn.msgcount
+                found.setdefault(conn.topic, TopicInfo(
+                    conn.topic, conn.msgtype, 0, conn.ext.serialization_format,
+                    _qos_of(conn), conn.digest or ""))
+        base = meta if meta is not None else found
+        merged = {n: t for n, t in base.items()} | {
+            n: t for n, t in found.items() if n not in base}
+        self.topics = {
+            n: TopicInfo(t.name, t.type, counts.get(n, 0), t.serialization_format,
+                         t.offered_qos_profiles,
+                         t.type_description_hash or found.get(n, t).type_description_hash)
+            for n, t in merged.items()
+        }
+        self.message_count = total
+        self.start_ns = min(starts) if starts else None
+        self.end_ns = max(ends) if ends else None
+        if info is None:
+            return
+        self.metadata = info
+        self.version = int(info.get("version", 0)) or None
+        self.ros_distro = str(info.get("ros_distro", "") or "")
+        where = METADATA_FILE
+        try:
+            meta_count = int(info["message_count"])
+            meta_start = int(info["starting_time"]["nanoseconds_since_epoch"])
+            meta_duration = int(info["duration"]["nanoseconds"])
+        except (KeyError, TypeError, ValueError) as err:
+            raise BagError(f"{self.path / where}: missing or invalid {err}") from err
+        if meta_count != total:
+            self.notes.append(f"{where} says {meta_count} messages, the files hold {total}")
+        if total and (meta_start, meta_duration) != (
+                self.start_ns, (self.end_ns or 0) - (self.start_ns or 0)):
+            self.notes.append(f"{where} says start {meta_start} ns, duration {meta_duration} "
+                              f"ns; the files span {self.start_ns}..{self.end_ns} ns")
+
+    def records(
+        self, topics: Iterable[str] | None = None, *, start_ns: int | None = None,
+        end_ns: int | None = None,
+    ) -> Iterator[tuple[str, int, int, bytes]]:
+        wanted = None if topics is None else set(topics)
+        if wanted is not None and not self.tolerant and (unknown := wanted - set(self.topics)):
+            raise BagError(f"{self.path}: no topic {sorted(unknown)} in bag "
+                           f"(has {sorted(self.topics)})")
+        stop = None if end_ns is None else end_ns + 1  # rosbags: stop is exclusive
+        streams = []
+        for i, r in enumerate(self._readers):
+            conns = [c for c in r.connections if wanted is None or c.topic in wanted]
+            if conns:
+                streams.append(self._stream(i, r, conns, start_ns, stop))
+        merged = streams[0] if len(streams) == 1 else heapq.merge(*streams)
+        if self.message_zstd:
+            dec = _MessageDecompressor(str(self.path))
+            for lt, _i, _n, topic, data in merged:
+                yield topic, lt, lt, dec(topic, data)
+        else:
+            for lt, _i, _n, topic, data in merged:
+                yield topic, lt, lt, data
+
+    def _stream(self, i: int, reader: Any, conns: list[Any], start: int | None,
+                stop: int | None) -> Iterator[tuple[int, int, int, str, bytes]]:
+        import apsw
+
+        n = 0
+        try:
+            for conn, lt, data in reader.messages(conns, start, stop):
+                yield lt, i, n, conn.topic, data
+                n += 1
+        except apsw.Error as err:
+            msg = f"{self.files[i]}: cannot read message {n} ({err})"
+            if not self.tolerant:
+                raise BagError(msg) from err
+            self.problems.append(msg)
+
+    def definitions(self) -> dict[str, tuple[str, str]]:
+        from rosbags.interfaces import MessageDefinitionFormat as F
+
+        out: dict[str, tuple[str, str]] = {}
+        for r in self._readers:
+            for conn in r.connections:
+                d = conn.msgdef
+                if d.format != F.NONE and d.data:
+                    out.setdefault(conn.msgtype, ("ros2msg" if d.format == F.MSG
+                                                  else "ros2idl", d.data))
+        return out
+
+    def metadata_records(self) -> list[tuple[str, dict[str, str]]]:
+        return []  # sqlite3 has no MCAP metadata records
+
+    def close(self) -> None:
+        for r in self._readers:
+            r.close()
+        self._readers.clear()
+        if self.tmp is not None:
+            self.tmp.cleanup()
+            self.tmp = None
+
+
+def _open_sqlite(f: Path, path: Path) -> Any:
+    """rosbags' reader of the sqlite3 file ``path`` (the bag's file ``f``, or its
+    decompressed copy), opened; BagError with one clear line if it is not one."""
+    import apsw
+    from rosbags.rosbag2.errors import ReaderError
+    from rosbags.rosbag2.storage_sqlite3 import Sqlite3Reader
+
+    if not path.is_file():
+        raise BagError(f"{f}: listed in the bag but missing")
+    if path.stat().st_size == 0:
+        raise BagError(f"{f}: empty file (not a rosbag2 sqlite3 database)")
+    reader = Sqlite3Reader(path)
+    try:
+        reader.open()
+    except (ReaderError, apsw.Error) as err:
+        why = str(err).replace(str(path), str(f))
+        raise BagError(f"{f}: not a rosbag2 sqlite3 database ({why})") from err
+    except (KeyError, TypeError, ValueError) as err:  # e.g. an unknown definition encoding
+        raise BagError(f"{f}: unreadable rosbag2 sqlite3 database ({err!r})") from err
+    return reader
+
