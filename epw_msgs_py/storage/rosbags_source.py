@@ -119,9 +119,11 @@ class _Compressed(Bag):
         if not self.message_zstd:
             yield from inner
             return
-        dec = _MessageDecompressor(str(self.path))
+        dec = _MessageDecompressor(self)
         for topic, lt, pt, data in inner:
-            yield topic, lt, pt, dec(topic, data)
+            raw = dec(topic, data)
+            if raw is not None:
+                yield topic, lt, pt, raw
 
     def close(self) -> None:
         super().close()
@@ -131,19 +133,27 @@ class _Compressed(Bag):
 
 
 class _MessageDecompressor:
-    """One message payload of a MESSAGE-compressed bag -> its CDR bytes."""
+    """One message payload of a MESSAGE-compressed bag -> its CDR bytes, or None for one
+    that is not a zstd frame (tolerant: counted in ``problems``; strict: BagError)."""
 
-    def __init__(self, where: str) -> None:
-        self.where = where
+    def __init__(self, bag: Bag) -> None:
+        self.bag = bag
         self.dctx = zstandard.ZstdDecompressor()
+        self.bad: dict[str, int] = {}
 
-    def __call__(self, topic: str, data: bytes) -> bytes:
+    def __call__(self, topic: str, data: bytes) -> bytes | None:
         try:
             # decompressobj: a frame need not state its content size
             return self.dctx.decompressobj().decompress(data)
         except zstandard.ZstdError as err:
-            raise BagError(f"{self.where}: a message on {topic} is not a zstd frame "
-                           f"({err}; the bag says MESSAGE compression)") from err
+            msg = (f"{self.bag.path}: a message on {topic} is not a zstd frame ({err}; the "
+                   "bag says MESSAGE compression)")
+            if not self.bag.tolerant:
+                raise BagError(msg) from err
+            if topic not in self.bad:
+                self.bag.problems.append(msg + " -- such messages are skipped")
+            self.bad[topic] = self.bad.get(topic, 0) + 1
+            return None
 
 
 def _wrap(bag: Bag, **extra: Any) -> _Compressed:
@@ -336,9 +346,11 @@ class RosbagsBag(Bag):
                 streams.append(self._stream(i, r, conns, start_ns, stop))
         merged = streams[0] if len(streams) == 1 else heapq.merge(*streams)
         if self.message_zstd:
-            dec = _MessageDecompressor(str(self.path))
+            dec = _MessageDecompressor(self)
             for lt, _i, _n, topic, data in merged:
-                yield topic, lt, lt, dec(topic, data)
+                raw = dec(topic, data)
+                if raw is not None:
+                    yield topic, lt, lt, raw
         else:
             for lt, _i, _n, topic, data in merged:
                 yield topic, lt, lt, data
