@@ -21,7 +21,6 @@ from typing import Any
 
 import pytest
 import yaml
-import zstandard
 
 from epw_msgs_py.runtime import replay as replay_cli
 from epw_msgs_py.storage import tools
