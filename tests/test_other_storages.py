@@ -444,3 +444,23 @@ def test_replay_of_a_sqlite3_bag_publishes_the_recorded_messages(
         node.destroy_node()
         rclpy.shutdown(context=ctx)
         th.join(timeout=5)
+
+
+def test_truncated_mcap_zstd_is_an_error_or_read_tolerantly(
+    original: Path, variants: dict[str, Path], tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    d = tmp_path / "cut"
+    d.mkdir()
+    src = variants["mcap-file"]
+    (d / "metadata.yaml").write_bytes((src / "metadata.yaml").read_bytes())
+    data = (src / "mcap_file.mcap.zstd").read_bytes()
+    (d / "mcap_file.mcap.zstd").write_bytes(data[: len(data) * 2 // 3])
+    assert tools.main(["info", str(d)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "zstd stream cut off" in err and "/tmp/epw_bag_" not in err
+    with open_bag(d, tolerant=True) as b, open_bag(original) as ref:
+        got = list(b.messages())
+        assert 0 < len(got) < ref.message_count
+        assert got == list(ref.messages())[: len(got)]
+        assert any("cut off" in p for p in b.problems)

@@ -9,8 +9,9 @@ compression, FILE (``.mcap.zstd`` / ``.db3.zstd``) or MESSAGE (each payload a zs
   files (the truth, as for MCAP; where the metadata disagrees it is a note).
 - **FILE-compressed MCAP** is decompressed into a temporary folder and read by the project's
   MCAP reader (chunk indexes, tolerant mode, metadata records all kept).  A temporary file,
-  not memory: a bag can be larger than RAM, and the decompressed copy costs about 1 s a GB
-  (zstd streams at ~1 GB/s), removed on :meth:`close`.
+  not a stream or memory: the MCAP reader seeks (summary, chunk indexes), and a bag can be
+  larger than RAM.  The copy costs 1.4 s of CPU a GB (437 MB decompressed in 0.59 s CPU,
+  2 s wall on a loaded 2-core machine) and is removed on :meth:`close`.
 - **MESSAGE compression** (either storage): every payload is decompressed as it is read, as
   rosbags' own ``DirectoryReader`` does.
 
@@ -22,9 +23,9 @@ parsing would be a second one beside the project's.
 from __future__ import annotations
 
 import heapq
-import shutil
 import tempfile
 from collections.abc import Iterable, Iterator, Mapping
+from contextlib import contextmanager
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -66,16 +67,29 @@ def _compression(info: Mapping[str, Any], where: str) -> str:
     return mode
 
 
-def _decompress_file(src: Path, dst: Path) -> None:
-    """``src`` (one or more zstd frames) -> ``dst``, streamed in bounded memory."""
+def _decompress_file(src: Path, dst: Path, problems: list[str] | None) -> None:
+    """``src`` (one or more zstd frames) -> ``dst``, in bounded memory.  A stream cut off
+    inside a frame raises BagError, or with ``problems`` (tolerant) keeps what it held."""
+    dctx = zstandard.ZstdDecompressor()
     try:
         with open(src, "rb") as fin, open(dst, "wb") as fout:
-            reader = zstandard.ZstdDecompressor().stream_reader(fin, read_across_frames=True)
-            shutil.copyfileobj(reader, fout, 1 << 20)
+            dobj, pending = dctx.decompressobj(), False
+            while block := fin.read(1 << 20):
+                while block:
+                    fout.write(dobj.decompress(block))
+                    pending = not dobj.eof
+                    block = b""
+                    if dobj.eof:  # next frame, if any
+                        block, dobj = dobj.unused_data, dctx.decompressobj()
     except OSError as err:
         raise BagError(f"{src}: cannot decompress ({err.strerror or err})") from err
     except zstandard.ZstdError as err:
         raise BagError(f"{src}: not a zstd-compressed file ({err})") from err
+    if pending:
+        msg = f"{src}: zstd stream cut off inside a frame (the file is truncated)"
+        if problems is None:
+            raise BagError(msg)
+        problems.append(msg + "; reading what it held")
 
 
 def _decompress_files(
@@ -94,7 +108,7 @@ def _decompress_files(
         name = f.name[: -len(".zstd")] if f.name.endswith(".zstd") else f.name
         dst = tmp / f"{len(out)}_{name}"
         try:
-            _decompress_file(f, dst)
+            _decompress_file(f, dst, problems if tolerant else None)
         except BagError as err:
             if not tolerant:
                 raise
@@ -102,6 +116,22 @@ def _decompress_files(
             continue
         out[f] = dst
     return out
+
+
+def _rename(text: str, copies: Mapping[Path, Path]) -> str:
+    """``text`` naming each decompressed copy by its original file instead."""
+    for orig, copy in copies.items():
+        text = text.replace(str(copy), f"{orig} (decompressed)")
+    return text
+
+
+@contextmanager
+def _named_as(copies: Mapping[Path, Path]) -> Iterator[None]:
+    """BagErrors raised inside name the original files, not the temporary copies."""
+    try:
+        yield
+    except BagError as err:
+        raise BagError(_rename(str(err), copies)) from err
 
 
 @dataclass
@@ -180,9 +210,10 @@ def open_other_storage(p: Path, info: dict[str, Any], tolerant: bool) -> Bag:
             copies = _decompress_files(files, Path(tmp.name), tolerant, problems)
             if not copies:
                 raise BagError(f"{p}: no readable file ({'; '.join(problems)})")
-            bag = open_mcaps_with_metadata(p, info, list(copies.values()), tolerant)
+            with _named_as(copies):
+                bag = open_mcaps_with_metadata(p, info, list(copies.values()), tolerant)
             bag.files = list(copies)  # the bag's own files (name and size), not the copies
-            bag.problems[:0] = problems
+            bag.problems = problems + [_rename(s, copies) for s in bag.problems]
             return _wrap(bag, tmp=tmp)
         except BaseException:
             tmp.cleanup()
@@ -204,12 +235,16 @@ def open_other_files(p: Path, tolerant: bool) -> Bag:
     if name.endswith(".mcap.zstd"):
         tmp = tempfile.TemporaryDirectory(prefix="epw_bag_")
         try:
-            copy = _decompress_files([p], Path(tmp.name), False, [])[p]
+            problems: list[str] = []
+            copies = _decompress_files([p], Path(tmp.name), tolerant, problems)
+            if not copies:
+                raise BagError("; ".join(problems))
             from epw_msgs_py.storage.reader import open_bag
 
-            bag = open_bag(copy, tolerant=tolerant)
+            with _named_as(copies):
+                bag = open_bag(copies[p], tolerant=tolerant)
             bag.path, bag.files = p, [p]
-            bag.problems = [s.replace(str(copy), str(p)) for s in bag.problems]
+            bag.problems = problems + [_rename(s, copies) for s in bag.problems]
             return _wrap(bag, tmp=tmp)
         except BaseException:
             tmp.cleanup()

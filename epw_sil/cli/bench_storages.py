@@ -5,8 +5,9 @@
 The bag (default: the paper scenario simulated into a temporary folder, MCAP as the project
 writes it) is copied by rosbags' writer into sqlite3, sqlite3 with MESSAGE zstd compression
 and FILE-compressed ``.mcap.zstd``.  Per round, in an order that rotates, each copy is
-analysed by ``epw_sil.analysis.load.analyze_bag``; the medians are printed with their ratio
-to the MCAP original, and every copy's result must equal the original's (exit 1 if not).
+analysed by ``epw_sil.analysis.load.analyze_bag``; the medians of wall and CPU time (the
+latter less disturbed by other load) are printed with their ratio to the MCAP original,
+and every copy's result must equal the original's (exit 1 if not).
 """
 
 from __future__ import annotations
@@ -59,16 +60,20 @@ def main(argv: list[str] | None = None) -> int:
         want = _result(bag)
         same = {k: _result(v) == want for k, v in bags.items()}
         times: dict[str, list[float]] = {k: [] for k in bags}
+        cpu: dict[str, list[float]] = {k: [] for k in bags}
         names = list(bags)
         for r in range(max(1, args.rounds)):
             for name in names[r % len(names):] + names[:r % len(names)]:
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.process_time()
                 analyze_bag(bags[name])
                 times[name].append(time.perf_counter() - t0)
+                cpu[name].append(time.process_time() - c0)
         med = {k: statistics.median(v) for k, v in times.items()}
+        mcpu = {k: statistics.median(v) for k, v in cpu.items()}
         for k in names:
-            print(f"{k:<22} {sizes[k] / 1e6:6.1f} MB  analysis median {med[k]:.3f} s  "
-                  f"x{med[k] / med['mcap']:.2f} of mcap  "
+            print(f"{k:<21} {sizes[k] / 1e6:5.1f} MB  analysis median {med[k]:.3f} s wall "
+                  f"(x{med[k] / med['mcap']:.2f} of mcap), {mcpu[k]:.3f} s CPU "
+                  f"(x{mcpu[k] / mcpu['mcap']:.2f})  "
                   f"{'same result' if same[k] else 'RESULT DIFFERS'}")
     return 0 if all(same.values()) else 1
 
