@@ -1,6 +1,7 @@
 """The bags :mod:`~epw_msgs_py.storage.reader` does not read itself: sqlite3 storage
-(``.db3``, rosbag2's default before Iron; metadata v1..v9, db schema 1..4) and rosbag2's zstd
-compression, FILE (``.mcap.zstd`` / ``.db3.zstd``) or MESSAGE (each payload a zstd frame).
+(``.db3``, rosbag2's default before Iron; metadata v1..v9, v4..v9 tested; db schema 1..4) and
+rosbag2's zstd compression, FILE (``.mcap.zstd`` / ``.db3.zstd``) or MESSAGE (each payload a
+zstd frame).
 
 - **sqlite3** is read by rosbags (``rosbags.rosbag2.storage_sqlite3.Sqlite3Reader``, one per
   file); :class:`RosbagsBag` only merges the files in log-time order and gives the
@@ -218,6 +219,8 @@ def open_other_storage(p: Path, info: dict[str, Any], tolerant: bool) -> Bag:
         except BaseException:
             tmp.cleanup()
             raise
+    # metadata v1..v3 listed the files under the bag folder's name ("bag/bag_0.db3")
+    files = [f if f.exists() or not (p / f.name).exists() else p / f.name for f in files]
     topics = metadata_topics(info, where)
     return RosbagsBag.open(p, files, tolerant, mode, topics=topics, info=info)
 
