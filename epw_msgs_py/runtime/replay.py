@@ -9,6 +9,12 @@ offered profile, else depth 10 reliable volatile.  With ``clock_hz`` it also pub
 ``/clock`` with the bag's time (log time) at that rate of bag time, and the bag's own
 ``/clock`` is not replayed.
 
+Before the first message :meth:`Player.wait_for_matches` holds the publishers until each has
+matched every subscription the graph shows for its topic (and at least ``--wait-for-subscribers
+N``), watching the graph for a discovery window first; the decision is
+:class:`~epw_msgs_py.runtime.match_gate.MatchGate`'s.  At the end the player waits until
+reliable subscribers acknowledged everything (:meth:`Player.drain`).
+
 The player never spins the node: it only publishes, so it can share a node whose executor
 runs elsewhere.  Isolate test runs with ``ROS_DOMAIN_ID`` and
 ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``.
@@ -16,10 +22,11 @@ runs elsewhere.  Isolate test runs with ``ROS_DOMAIN_ID`` and
 The command (:func:`main`; ``--help`` for the options):
 
     epw-replay BAG [--rate R] [--clock [HZ]] [--topics T [T ...]] [--remap OLD:=NEW ...]
-               [--loop] [--start-offset S] [--wait-subscribers S] [--delay S]
+               [--loop] [--start-offset S] [--wait-for-subscribers N] [--match-timeout S]
+               [--discovery S] [-d/--delay S]
 
-Exit status: 0 played, 2 bad arguments or unreadable bag, 4 ``--wait-subscribers`` timed out
-(nothing played).
+Exit status: 0 played, 2 bad arguments or unreadable bag, 4 fewer than
+``--wait-for-subscribers`` subscribers matched within ``--match-timeout`` (nothing played).
 """
 
 from __future__ import annotations
@@ -40,6 +47,7 @@ from rclpy.qos import QoSProfile
 from epw_msgs_py import contract as c
 from epw_msgs_py.convert import message_class
 from epw_msgs_py.errors import BagError, DefinitionError, EpwError
+from epw_msgs_py.runtime.match_gate import GateError, GateResult, MatchGate
 from epw_msgs_py.storage.reader import Bag, open_bag
 from epw_msgs_py.validate import (
     non_negative,  # noqa: E402
@@ -159,6 +167,8 @@ class Player:
         self.problems = list(self.bag.problems)
         self._pubs: dict[str, Any] = {}
         self._clock_pub: Any = None
+        self._node: Any = None
+        self._attached_at = 0.0
 
     # -- planning
     def _plan(self, topics: Sequence[str] | None, remap: dict[str, str]) -> list[TopicPlan]:
@@ -196,6 +206,8 @@ class Player:
     # -- ROS
     def attach(self, node: Any) -> None:
         """Create the publishers on ``node`` (an rclpy Node)."""
+        self._node = node
+        self._attached_at = time.monotonic()
         for plan in self.plans:
             try:
                 cls = message_class(plan.type)
@@ -222,6 +234,67 @@ class Player:
                 return False
             time.sleep(0.01)
 
+    def _endpoints(self) -> list[tuple[str, Any, QoSProfile, str]]:
+        """(published name, publisher, its QoS, type) of every publisher, /clock included."""
+        out = []
+        seen: set[str] = set()
+        for p in self.plans:
+            if p.published not in seen:
+                seen.add(p.published)
+                out.append((p.published, self._pubs[p.published], p.qos, p.type))
+        if self._clock_pub is not None:
+            out.append((c.CLOCK, self._clock_pub, c.topic(c.CLOCK).qos,
+                        c.topic(c.CLOCK).type_name))
+        return out
+
+    def _offered_qos(self, topic: str, fallback: QoSProfile) -> QoSProfile:
+        """Our publisher's QoS as the graph shows it (rmw's actual values: a default
+        deadline reads ``Infinite`` there, 0 in the requested profile, and rclpy's
+        compatibility check would call the two incompatible); ``fallback`` if not found."""
+        name, ns = self._node.get_name(), self._node.get_namespace()
+        for info in self._node.get_publishers_info_by_topic(topic):
+            if info.node_name == name and info.node_namespace == ns:
+                return info.qos_profile
+        return fallback
+
+    def _graph_counts(self, topic: str, qos: QoSProfile, type_name: str) -> tuple[int, int]:
+        """Subscriptions of ``topic`` in the graph that can match a publisher of ``type_name``
+        with ``qos``, and those that cannot (other type, incompatible QoS)."""
+        from rclpy.qos import QoSCompatibility, qos_check_compatible
+
+        ok = bad = 0
+        for info in self._node.get_subscriptions_info_by_topic(topic):
+            compatible = qos_check_compatible(qos, info.qos_profile)[0]
+            if info.topic_type == type_name and compatible != QoSCompatibility.ERROR:
+                ok += 1
+            else:
+                bad += 1
+        return ok, bad
+
+    def wait_for_matches(self, *, min_subscribers: int = 0, timeout: float = 10.0,
+                         discovery: float = 3.0, stop: threading.Event | None = None,
+                         poll: float = 0.01) -> GateResult:
+        """Hold until every publisher matched the subscriptions the graph shows for its
+        topic and at least ``min_subscribers``, the graph watched ``discovery`` s since
+        :meth:`attach`; gives up after ``timeout`` s (see :mod:`.match_gate`)."""
+        if self._node is None:
+            raise ReplayError("attach(node) must be called before wait_for_matches()")
+        eps = [(t, pub, self._offered_qos(t, qos), ty) for t, pub, qos, ty in self._endpoints()]
+        gate = MatchGate([e[0] for e in eps], min_subscribers=min_subscribers,
+                         timeout=timeout, discovery=discovery)
+        stop = stop or threading.Event()
+        while True:
+            now = time.monotonic() - self._attached_at
+            for topic, pub, qos, type_name in eps:
+                ok, bad = self._graph_counts(topic, qos, type_name)
+                gate.observe(topic, now, pub.get_subscription_count(), ok, bad)
+            result = gate.decide(now)
+            if result is not None:
+                return result
+            if stop.is_set():
+                return gate.result(now)
+            stop.wait(poll)
+
     def _publish_clock(self, t_ns: int) -> None:
         from builtin_interfaces.msg import Time
         from rosgraph_msgs.msg import Clock
@@ -229,9 +302,10 @@ class Player:
         self._clock_pub.publish(Clock(clock=Time(sec=t_ns // NS_PER_S,
                                                  nanosec=t_ns % NS_PER_S)))
 
-    def play(self, stop: threading.Event | None = None) -> PlayStats:
+    def play(self, stop: threading.Event | None = None, delay: float = 0.0) -> PlayStats:
         """Publish the planned topics at their recorded timing until the end (or forever
-        with ``loop``) or until ``stop`` is set; call :meth:`attach` first."""
+        with ``loop``) or until ``stop`` is set, sleeping ``delay`` wall seconds before each
+        loop (as ``ros2 bag play --delay``); call :meth:`attach` first."""
         if not self._pubs and self.plans:
             raise ReplayError("attach(node) must be called before play()")
         stop = stop or threading.Event()
@@ -245,6 +319,9 @@ class Player:
         first = start + round(self.start_offset * NS_PER_S)
         clock_step = round(NS_PER_S / self.clock_hz) if self.clock_hz else 0
         while not stop.is_set():
+            if delay and not self._wait(stop, time.monotonic() + delay):
+                stats.stopped = True
+                break
             t0 = time.monotonic()
             next_clock = first
             last = first
@@ -308,10 +385,19 @@ class Player:
 
 # --- the epw-replay command ---------------------------------------------------------
 EXIT_OK, EXIT_USAGE, EXIT_NO_SUBSCRIBERS = 0, 2, 4
+PROG = "replay.py"
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse whose errors are one line (and exit 2), not usage + error."""
+
+    def error(self, message: str) -> Any:  # type: ignore[override]
+        self.exit(EXIT_USAGE, f"{PROG}: error: {message} (--help lists the options)\n")
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
-    ap = argparse.ArgumentParser(
+    ap = _Parser(
+        prog=PROG,
         description="Republish a bag's topics at their recorded timing (like ros2 bag play).")
     ap.add_argument("bag", type=Path, help="rosbag2 folder or .mcap file")
     ap.add_argument("--rate", type=float, default=1.0, help="time scale (default 1.0)")
@@ -324,27 +410,81 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--loop", action="store_true", help="start over at the end")
     ap.add_argument("--start-offset", type=float, default=0.0, metavar="S",
                     help="skip the first S seconds of the bag")
-    ap.add_argument("--wait-subscribers", type=float, default=0.0, metavar="S",
-                    help="wait up to S s until every topic has a subscriber (0: do not wait)")
-    ap.add_argument("--delay", type=float, default=0.0, metavar="S",
-                    help="sleep S s after creating the publishers (discovery)")
+    ap.add_argument("--wait-for-subscribers", type=int, default=0, metavar="N",
+                    help="before the first message, also wait until every publisher has at "
+                         "least N matched subscriptions (default 0); fewer after "
+                         "--match-timeout: exit 4, nothing played")
+    ap.add_argument("--match-timeout", type=float, default=10.0, metavar="S",
+                    help="wait at most S s before the first message for every publisher to "
+                         "match the subscriptions the ROS graph shows for its topic (default "
+                         "10; 0: publish at once, a subscriber not yet matched loses the "
+                         "first messages)")
+    ap.add_argument("--discovery", type=float, default=3.0, metavar="S",
+                    help="watch the graph at least S s before trusting it (default 3, Fast "
+                         "DDS's announcement period: a running participant that missed ours "
+                         "is heard from within it); 0 with --wait-for-subscribers N starts "
+                         "as soon as N matched")
+    ap.add_argument("-d", "--delay", type=float, default=0.0, metavar="S",
+                    help="sleep S wall seconds after the publishers are ready, before play "
+                         "(each loop), as ros2 bag play --delay")
+    ap.add_argument("--wait-subscribers", type=float, default=None, metavar="S",
+                    help="deprecated: the same as --wait-for-subscribers 1 --match-timeout S")
     ap.add_argument("--node-name", default="epw_replay")
-    ap.add_argument("--quiet", action="store_true")
+    ap.add_argument("--quiet", action="store_true",
+                    help="print only warnings and errors")
     return ap.parse_args(argv)
+
+
+def _check_options(args: argparse.Namespace) -> None:
+    """Bad option values -> ReplayError naming the option (before the bag is opened)."""
+    if args.wait_subscribers is not None:
+        non_negative("--wait-subscribers", args.wait_subscribers, unit="s", error=ReplayError)
+        print(f"{PROG}: warning: --wait-subscribers is deprecated: use --wait-for-subscribers "
+              f"1 --match-timeout {args.wait_subscribers:g}", file=sys.stderr)
+        if args.wait_subscribers > 0:
+            args.wait_for_subscribers = max(args.wait_for_subscribers, 1)
+            args.match_timeout = args.wait_subscribers
+    try:
+        MatchGate([], min_subscribers=args.wait_for_subscribers, timeout=args.match_timeout,
+                  discovery=args.discovery)
+    except GateError as err:
+        raise ReplayError(str(err)) from err
+    non_negative("--delay", args.delay, unit="s", error=ReplayError)
+
+
+def _report(result: GateResult, quiet: bool) -> bool:
+    """Print the gate's outcome; False when --wait-for-subscribers was not met."""
+    short = result.short_of_minimum
+    for t in result.topics:
+        if t in short:
+            print(f"{PROG}: error: {t.describe()}", file=sys.stderr)
+        elif not t.satisfied:
+            print(f"{PROG}: warning: {t.describe()}: its first messages may be lost",
+                  file=sys.stderr)
+        elif not quiet:
+            print(t.describe())
+    if short:
+        print(f"{PROG}: error: fewer than --wait-for-subscribers "
+              f"{short[0].min_subscribers} matched on {len(short)} topic(s) after "
+              f"{result.waited_s:.3f} s; nothing played", file=sys.stderr)
+        return False
+    if not quiet:
+        state = "ready" if result.opened else "not all matched"
+        print(f"publishers {state} after {result.waited_s:.3f} s")
+    return True
 
 
 def main(argv: list[str] | None = None) -> int:
     """``epw-replay BAG [options]`` (see the module doc); the exit status."""
     args = parse_args(argv)
     try:
-        non_negative("--delay", args.delay, unit="s", error=ReplayError)
-        non_negative("--wait-subscribers", args.wait_subscribers, unit="s", error=ReplayError)
+        _check_options(args)
         player = Player(
             args.bag, rate=args.rate, topics=args.topics, remap=parse_remap(args.remap),
             loop=args.loop, start_offset=args.start_offset, clock_hz=args.clock,
         )
     except ReplayError as exc:
-        print(f"replay.py: error: {exc}", file=sys.stderr)
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     import rclpy
     from rclpy.node import Node
@@ -357,7 +497,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         with player:
             for p in player.problems:
-                print(f"replay.py: warning: {p}", file=sys.stderr)
+                print(f"{PROG}: warning: {p}", file=sys.stderr)
             node = Node(args.node_name)
             player.attach(node)
             if not args.quiet:
@@ -365,16 +505,15 @@ def main(argv: list[str] | None = None) -> int:
                     arrow = p.recorded if p.published == p.recorded else \
                         f"{p.recorded} -> {p.published}"
                     print(f"{arrow} ({p.type}, {p.messages} msgs, QoS from {p.qos_source})")
-            if args.wait_subscribers and not player.wait_for_subscribers(args.wait_subscribers):
-                print(f"replay.py: no subscriber on some topic after {args.wait_subscribers} s",
-                      file=sys.stderr)
+            result = player.wait_for_matches(
+                min_subscribers=args.wait_for_subscribers, timeout=args.match_timeout,
+                discovery=args.discovery, stop=stop)
+            if not _report(result, args.quiet):
                 return EXIT_NO_SUBSCRIBERS
-            if args.delay:
-                stop.wait(args.delay)
-            stats = player.play(stop)
+            stats = player.play(stop, delay=args.delay)
             node.destroy_node()
     except ReplayError as exc:
-        print(f"replay.py: error: {exc}", file=sys.stderr)
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     finally:
         rclpy.try_shutdown()
