@@ -220,6 +220,10 @@ def test_cli_replays_into_a_live_subscriber(bag, ros):
     )
     assert p.returncode == 0, p.stderr
     assert f"{topic} -> {target}" in p.stdout and "published 101 messages" in p.stdout
+    # the old option still works, as --wait-for-subscribers 1 --match-timeout 20, and says so
+    assert "--wait-subscribers is deprecated: use --wait-for-subscribers 1 --match-timeout 20" \
+        in p.stderr
+    assert f"{target}: matched " in p.stdout and "(at least 1 wanted)" in p.stdout
     want = recorded(bag, topic)
     wait_for(lambda: col.count(target) >= len(want), 10.0, target)
     assert col.got[target] == want

@@ -132,3 +132,22 @@ def test_values_argparse_cannot_read_give_one_line_and_exit_2(bag):
     lines = p.stderr.strip().splitlines()
     assert lines == ["replay.py: error: argument --wait-for-subscribers: invalid int value: "
                      "'two' (--help lists the options)"], p.stderr
+
+
+def test_too_few_subscribers_within_the_timeout_exit_4_and_nothing_is_played(bag):
+    lonely = f"/t{os.getpid()}/nobody_listens"
+    env = dict(os.environ, ROS_DOMAIN_ID=str(next_domain()),
+               ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    p = subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / "replay.py"), str(bag), "--topics", "/epw/grade",
+         "--remap", f"/epw/grade:={lonely}", "--wait-for-subscribers", "1",
+         "--match-timeout", "0.5", "--discovery", "0"],
+        capture_output=True, text=True, timeout=60, env=env)
+    assert p.returncode == replay_cli.EXIT_NO_SUBSCRIBERS, p.stderr
+    assert "published" not in p.stdout
+    first, second = p.stderr.splitlines()
+    assert first == (f"replay.py: error: {lonely}: matched 0 of 0 subscription(s) seen in the "
+                     "graph (at least 1 wanted): timed out"), p.stderr
+    waited = re.fullmatch(r"replay\.py: error: fewer than --wait-for-subscribers 1 matched on "
+                          r"1 topic\(s\) after ([0-9.]+) s; nothing played", second)
+    assert waited and float(waited.group(1)) >= 0.5, p.stderr
