@@ -15,7 +15,8 @@ subscriptions that can match it (same type, compatible QoS) and those that canno
 
 - a topic is *satisfied* when ``matched >= max(in_graph, min_subscribers)``;
 - the gate *opens* when every topic is satisfied, ``now >= min(discovery, timeout)`` and no
-  count has changed for ``settle`` s (one participant's endpoints arrive in a burst);
+  count has changed for ``settle`` s (one participant's endpoints arrive in a burst, and the
+  matched count is the writer's side only: the reader's side of the match follows);
 - it *gives up* at ``now >= timeout``: the unsatisfied topics are reported as timed out.
 
 ``timeout = 0`` opens at once (no wait: the behaviour before this gate).
