@@ -19,6 +19,14 @@ plant:
   substeps: 2             # RK4 sub-steps per ts
   params: {}              # Table 1 overrides, e.g. {R_s: 2.7}
   params_file: null       # YAML file of Table 1 overrides (applied before params)
+sensors:                  # what the drive measures and how late it acts (epw_plant/sensors.py); all off
+  encoder_lines: 0        # lines per motor revolution, quadrature x4 (2500 -> 10000 counts); 0 = exact
+  current_noise: 0.0      # A, Gaussian sigma of each phase current sensor
+  current_offset_a: 0.0   # A, offset of the phase-a sensor (both motors)
+  current_offset_b: 0.0   # A
+  current_offset_c: 0.0   # A
+  delay_samples: 0        # computation delay: the command from sample k is applied at k + d
+  seed: 0                 # of the sensor noise
 controller:
   kind: fsmc              # fsmc | smc
   k_right: 20.0           # 1/s
@@ -27,3 +35,4 @@ controller:
   fuzzy_sigma_max: 2.0    # m/s^2
   fuzzy_u_max: 6.0        # V
   accel_filter_tau: 0.0   # s
+  model: {}               # the controller's nominal Table 1: overrides of the paper's (plant.params is the truth)

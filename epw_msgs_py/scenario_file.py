@@ -27,8 +27,9 @@ from epw_msgs_py.errors import EpwError
 
 PAPER_SCENARIO = "paper_scenario.yaml"
 TOP_LEVEL = frozenset({"ts", "duration", "trajectory", "steering", "grade", "plant",
-                       "controller"})
-_WHOLE = frozenset({"params"})  # mappings replaced as a whole, not merged (Table 1 overrides)
+                       "sensors", "controller"})
+# mappings replaced as a whole, not merged (Table 1 overrides: plant.params, controller.model)
+_WHOLE = frozenset({"params", "model"})
 
 
 class ScenarioError(EpwError):
@@ -36,7 +37,8 @@ class ScenarioError(EpwError):
 
 
 def merge(base: Mapping[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
-    """``over`` merged into ``base`` key by key (nested mappings too, except ``params``)."""
+    """``over`` merged into ``base`` key by key (nested mappings too, except ``params`` and
+    ``model``)."""
     out = dict(base)
     for key, val in over.items():
         if isinstance(val, dict) and isinstance(out.get(key), dict) and key not in _WHOLE:

@@ -1,4 +1,4 @@
-"""The plant's part of a scenario: sample grid, grade, plant section and Table 1.
+"""The plant's part of a scenario: sample grid, grade, plant and sensors sections, Table 1.
 
 Parsed from the merged scenario mapping (``epw_msgs_py.scenario_file``, whose packaged paper
 file holds every default); ``build`` makes the plant and its drive supervisor.  Pure: no
@@ -7,6 +7,7 @@ middleware.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
@@ -16,20 +17,43 @@ from epw_plant.drive import DriveParams, DriveSupervisor
 from epw_plant.model import PlantModel
 from epw_plant.params import EPWParams
 from epw_plant.plant import Plant
+from epw_plant.sensors import SensorParams
 from epw_plant.signals import PiecewiseLinear
 
 PLANT_KEYS = frozenset({"inertia_scale", "v_bus_limit", "substeps", "params", "params_file"})
+SENSOR_KEYS = frozenset(f.name for f in dataclasses.fields(SensorParams))
 
 
 def table1(scenario: ScenarioFile) -> EPWParams:
-    """Table 1 with the plant section's ``params_file`` and then ``params`` applied (the
-    parameters every part's model starts from)."""
+    """The plant's true Table 1: the paper's with the plant section's ``params_file`` and then
+    ``params`` applied (the plant only; the controller side has ``nominal_table1``)."""
     pl = scenario.section("plant", PLANT_KEYS)
     with parsing():
         params = EPWParams()
         if pl.get("params_file"):
             params = EPWParams.from_yaml(scenario.path(pl["params_file"]))
         return params.replace(**(pl.get("params") or {}))
+
+
+def nominal_table1(scenario: ScenarioFile) -> EPWParams:
+    """The controller side's Table 1 (control law, reference generator): the paper's with
+    ``controller.model`` applied; the plant's ``params`` (the truth) do not reach it. Read
+    here, below both parts that use it; the controller's config checks the section's keys."""
+    ctl = scenario.data.get("controller")
+    model = ctl.get("model") if isinstance(ctl, dict) else None
+    if model is None:
+        return EPWParams()
+    if not isinstance(model, dict):
+        raise ScenarioError(f"scenario controller.model={model!r}: must be a mapping "
+                            "name: value of Table 1 overrides")
+    with parsing():
+        return EPWParams().replace(**model)
+
+
+def sensor_params(scenario: ScenarioFile) -> SensorParams:
+    """The ``sensors`` section (ScenarioError naming key, value, rule)."""
+    with parsing():
+        return SensorParams(**scenario.section("sensors", SENSOR_KEYS))
 
 
 @dataclass(frozen=True)
@@ -40,7 +64,8 @@ class PlantConfig(SampleGrid):
     inertia_scale: float  # scales Je (a and b) in the plant only
     v_bus_limit: float | None  # inverter |v_dq| limit; None = off
     substeps: int  # RK4 sub-steps per ts
-    params: EPWParams
+    params: EPWParams  # the truth (the controller's model is its own)
+    sensors: SensorParams = SensorParams()  # the drive's sensors and delay (default: off)
 
     @classmethod
     def from_file(cls, scenario: ScenarioFile) -> PlantConfig:
@@ -62,12 +87,13 @@ class PlantConfig(SampleGrid):
             substeps=validate.integer("scenario plant.substeps", pl.get("substeps"), lo=1,
                                       error=ScenarioError),
             params=table1(scenario),
+            sensors=sensor_params(scenario),
         )
 
     def build(self, drive: DriveParams | None = None) -> tuple[Plant, DriveSupervisor]:
         """The plant and its drive supervisor (``drive``: default ``DriveParams`` with this
         inverter limit)."""
         plant = Plant(PlantModel(self.params, self.inertia_scale, self.grade), self.ts,
-                      self.substeps, self.v_bus_limit)
+                      self.substeps, self.v_bus_limit, sensors=self.sensors)
         dp = drive or DriveParams(v_limit=self.v_bus_limit)
         return plant, DriveSupervisor(dp, self.ts, self.params.R)

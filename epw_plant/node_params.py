@@ -24,6 +24,7 @@ from epw_msgs_py.runtime.params import (
 from epw_plant.config import PlantConfig
 from epw_plant.drive import BrakeParams, DriveParams
 from epw_plant.params import EPWParams, ParameterError
+from epw_plant.sensors import DELAY_MAX, OFFSET_MAX, SensorParams
 
 MODES = ("lockstep", "realtime")
 _TABLE1 = EPWParams()
@@ -68,6 +69,24 @@ def plant_specs(cfg: PlantConfig) -> list[Spec]:
     ]
 
 
+def sensor_specs(sp: SensorParams) -> list[Spec]:
+    """The scenario's sensors section (``epw_plant.sensors``; all off by default)."""
+    offsets = [Spec(f"sensors.current_offset_{ph}", float(getattr(sp, f"current_offset_{ph}")),
+                    "A", f"offset of the phase-{ph} current sensor (both motors)",
+                    -OFFSET_MAX, OFFSET_MAX) for ph in "abc"]
+    return [
+        Spec("sensors.encoder_lines", int(sp.encoder_lines), "1", "incremental encoder lines "
+             "per motor revolution, quadrature x4; speed = counts per sample / ts; 0 = exact "
+             "angle and speed", 0, 10**7),
+        Spec("sensors.current_noise", float(sp.current_noise), "A", "Gaussian sigma of each "
+             "phase current sensor, 0 = none", 0.0, 100.0),
+        *offsets,
+        Spec("sensors.delay_samples", int(sp.delay_samples), "1", "computation delay: the "
+             "command from sample k is applied at k + this", 0, DELAY_MAX),
+        Spec("sensors.seed", int(sp.seed), "1", "seed of the sensor noise", 0, 2**31 - 1),
+    ]
+
+
 def own_specs() -> list[Spec]:
     """The plant node's own parameters (besides the scenario's)."""
     dp, bp = DriveParams(), BrakeParams()
@@ -107,8 +126,8 @@ def own_specs() -> list[Spec]:
 
 def node_specs(cfg: PlantConfig) -> list[Spec]:
     """Every parameter of the plant node for ``cfg`` (besides ``scenario``)."""
-    return (common_specs(cfg) + plant_specs(cfg) + table1_specs(cfg.params) + own_specs()
-            + runtime_specs())
+    return (common_specs(cfg) + plant_specs(cfg) + sensor_specs(cfg.sensors)
+            + table1_specs(cfg.params) + own_specs() + runtime_specs())
 
 
 def plant_config_from(cfg: PlantConfig, values: Mapping[str, Any]) -> PlantConfig:
@@ -120,11 +139,13 @@ def plant_config_from(cfg: PlantConfig, values: Mapping[str, Any]) -> PlantConfi
         ts, duration = grid_from(cfg, values)
         plant = section(values, "plant")
         v_lim = plant.get("v_bus_limit", cfg.v_bus_limit)
+        sensors = section(values, "sensors")
         return dataclasses.replace(
             cfg, ts=ts, duration=duration,
             inertia_scale=plant.get("inertia_scale", cfg.inertia_scale),
             v_bus_limit=v_lim or None, substeps=plant.get("substeps", cfg.substeps),
             params=table1_from(cfg.params, values),
+            sensors=dataclasses.replace(cfg.sensors, **sensors) if sensors else cfg.sensors,
         )
 
 

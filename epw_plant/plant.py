@@ -1,6 +1,10 @@
 """The plant as a drive sees it: measured outputs at t_k and a step under held voltages.
 
 Used unchanged by the plant node and the offline simulation, so both give the same numbers.
+``output`` is what the plant publishes: with the drive's sensors on (``epw_plant.sensors``),
+its angles, speeds and currents are the measured ones (what the controller sees); ``truth`` is
+the exact state. With ``delay_samples`` d, ``step`` applies the command given d samples
+earlier (then the inverter limit); with the sensors off both are what they were.
 """
 
 from __future__ import annotations
@@ -13,6 +17,7 @@ from epw_plant.integrator import EnergyAudit, PlantStepper
 from epw_plant.model import BrakeForce, PlantModel, wheel_torques
 from epw_plant.pmsm import torque
 from epw_plant.pose import twist
+from epw_plant.sensors import CommandDelay, Measured, SensorModel, SensorParams
 
 
 class PlantOutput(NamedTuple):
@@ -52,10 +57,28 @@ class Plant:
         substeps: int,
         v_bus_limit: float | None = None,
         x0: Sequence[float] | None = None,
+        sensors: SensorParams | None = None,
     ) -> None:
         self.model = model
         self.stepper = PlantStepper(model, ts, substeps, v_bus_limit, x0)
         self.saturation_count = 0
+        sp = sensors
+        # None when off: the hot path tests one attribute
+        self.sensors = (SensorModel(sp, model.params.P, model.params.gear_ratio, ts)
+                        if sp is not None and sp.measuring else None)
+        self.delay = (CommandDelay(sp.delay_samples, (0.0, 0.0, 0.0, 0.0))
+                      if sp is not None and sp.delay_samples else None)
+        self._measured: Measured | None = None
+        self._measure()
+
+    def _measure(self) -> None:
+        """The sensors' reading of the current sample (once per sample, in order)."""
+        if self.sensors is None:
+            return
+        x = self.stepper.x
+        sr = self.model.chassis.gear_radius
+        self._measured = self.sensors.measure((x[0] / sr, x[2] / sr), (x[1] / sr, x[3] / sr),
+                                              (x[4], x[5]), (x[6], x[7]))
 
     @property
     def k(self) -> int:
@@ -63,7 +86,18 @@ class Plant:
         return self.stepper.k
 
     def output(self) -> PlantOutput:
-        """The measured state at the current sample."""
+        """What the plant publishes at the current sample: ``truth`` with the drive's
+        measured angles, speeds and currents (the same as ``truth`` with the sensors off)."""
+        out = self.truth()
+        m = self._measured
+        if m is None:
+            return out
+        return out._replace(wheel_angle=m.wheel_angle, wheel_speed=m.wheel_speed,
+                            rotor_angle=m.rotor_angle, rotor_speed=m.rotor_speed,
+                            i_d=m.i_d, i_q=m.i_q)
+
+    def truth(self) -> PlantOutput:
+        """The exact state at the current sample."""
         st = self.stepper
         m = self.model
         x = st.x
@@ -93,15 +127,24 @@ class Plant:
     def step(self, v_d: Sequence[float], v_q: Sequence[float],
              brake: BrakeForce | None = None) -> AppliedVoltage:
         """Apply the commanded (right, left) voltages over one period and advance; ``brake``:
-        the parking brakes' forces while they hold (``drive.ParkingBrake.force``)."""
-        u, mags, sat = self.stepper.step((v_d[0], v_d[1], v_q[0], v_q[1]), brake)
+        the parking brakes' forces while they hold (``drive.ParkingBrake.force``). With a
+        computation delay, the command of ``delay_samples`` earlier is applied instead."""
+        cmd: Sequence[float] = (v_d[0], v_d[1], v_q[0], v_q[1])
+        if self.delay is not None:
+            cmd = self.delay.push(cmd)
+        u, mags, sat = self.stepper.step(cmd, brake)
         if sat:
             self.saturation_count += 1
+        if self.sensors is not None:
+            self._measure()
         return AppliedVoltage((u[0], u[1]), (u[2], u[3]), mags, sat)
 
     def preview(self, v_d: Sequence[float], v_q: Sequence[float]) -> AppliedVoltage:
         """The voltages ``step`` would apply, without advancing."""
-        u, mags, sat = self.stepper.apply_limit((v_d[0], v_d[1], v_q[0], v_q[1]))
+        cmd: Sequence[float] = (v_d[0], v_d[1], v_q[0], v_q[1])
+        if self.delay is not None:
+            cmd = self.delay.peek(cmd)
+        u, mags, sat = self.stepper.apply_limit(cmd)
         return AppliedVoltage((u[0], u[1]), (u[2], u[3]), mags, sat)
 
     def audit(self) -> EnergyAudit:

@@ -1,8 +1,9 @@
 """In-process run of a scenario with the same core code as the nodes (no middleware).
 
-Per sample k: the plant's output at t_k, the steering command of t_k, the references at t_k and
-t_k + ts, the controller's command, the drive supervisor's actuation (the command while it
-runs; the safe state after a fault), the applied (limited) voltage; then the plant advances.
+Per sample k: the plant's output at t_k (as its sensors measure it), the steering command of
+t_k, the references at t_k and t_k + ts, the controller's command, the drive supervisor's
+actuation (the command while it runs; the safe state after a fault), the applied (delayed,
+limited) voltage; then the plant advances.
 The last sample (t = duration) is measured and controlled but not integrated further.
 """
 
@@ -33,6 +34,7 @@ class StepRecord(NamedTuple):
     ref1: Ref  # reference at t_k + ts
     cmd: Command
     applied: AppliedVoltage
+    truth: PlantOutput  # the exact state (``out`` is what the plant published: the sensors')
 
 
 def measurement(out: PlantOutput) -> Measurement:
@@ -61,12 +63,13 @@ def run(scn: Scenario, on_step: Callable[[StepRecord], None] | None = None,
     gen = scn.trajectory_config.build()
     ctl = scn.controller_config.build()
     k_lost = scn.n_steps + 1 if controller_lost_at is None else round(controller_lost_at / scn.ts)
-    R = scn.params.R
+    R = scn.model.R  # the reference generator's (nominal) wheel radius
     ts_ns = scn.ts_ns
     n = scn.n_steps
     rec = None
     for k in range(n + 1):
         out = plant.output()
+        truth = out if plant.sensors is None else plant.truth()
         delta_cmd = scn.steering(out.t)
         delta, delta_rate = gen.delta, gen.delta_rate
         r0, r1 = gen.step(delta_cmd)
@@ -83,7 +86,7 @@ def run(scn: Scenario, on_step: Callable[[StepRecord], None] | None = None,
         else:
             applied = plant.preview(act.v_d, act.v_q)
         rec = StepRecord(
-            k, k * ts_ns, out, delta_cmd, delta, delta_rate, ref0, ref1, cmd, applied
+            k, k * ts_ns, out, delta_cmd, delta, delta_rate, ref0, ref1, cmd, applied, truth
         )
         if on_step is not None:
             on_step(rec)

@@ -2,8 +2,9 @@
 
 The file is read and merged over the paper's (``epw_msgs_py.scenario_file``); each part parses
 its own sections (``PlantConfig``, ``TrajectoryConfig``, ``ControllerConfig``).  A
-``Scenario`` is their union with one value per field (``ts`` and Table 1 are shared by all
-three), so a changed field (``dataclasses.replace``) reaches every part built from it.  An
+``Scenario`` is their union with one value per field (``ts`` is shared by all three; ``params``
+is the plant's true Table 1, ``model`` the nominal one of the controller and the reference
+generator), so a changed field (``dataclasses.replace``) reaches every part built from it.  An
 unknown key, a bad value or a missing file raises ``ScenarioError`` naming the key, the value
 and what is allowed.
 """
@@ -19,6 +20,7 @@ from epw_controller.smc import ControllerParams
 from epw_msgs_py.scenario_file import SampleGrid, ScenarioFile, load_file
 from epw_plant.config import PlantConfig
 from epw_plant.params import EPWParams
+from epw_plant.sensors import SensorParams
 from epw_plant.signals import PiecewiseLinear
 from epw_trajectory.config import TrajectoryConfig
 from epw_trajectory.quintic import CentreProfile
@@ -36,7 +38,9 @@ class Scenario(SampleGrid):
     inertia_scale: float
     v_bus_limit: float | None  # V; None = off
     substeps: int
-    params: EPWParams
+    params: EPWParams  # the plant's truth (plant.params)
+    sensors: SensorParams  # the drive's sensors and delay (in the plant)
+    model: EPWParams  # the controller side's nominal Table 1 (controller.model)
     controller: ControllerParams
     _source: ScenarioFile = field(repr=False, compare=False)
 
@@ -50,25 +54,25 @@ class Scenario(SampleGrid):
             ts=pl.ts, duration=pl.duration, trajectory=tr.trajectory, steering=tr.steering,
             steering_shaper=tr.steering_shaper, grade=pl.grade, inertia_scale=pl.inertia_scale,
             v_bus_limit=pl.v_bus_limit, substeps=pl.substeps, params=pl.params,
-            controller=ctl.controller, _source=scenario,
+            sensors=pl.sensors, model=ctl.params, controller=ctl.controller, _source=scenario,
         )
 
     @property
     def plant_config(self) -> PlantConfig:
         """The plant's part."""
         return PlantConfig(self.ts, self.duration, self.grade, self.inertia_scale,
-                           self.v_bus_limit, self.substeps, self.params)
+                           self.v_bus_limit, self.substeps, self.params, self.sensors)
 
     @property
     def trajectory_config(self) -> TrajectoryConfig:
         """The reference generator's part."""
         return TrajectoryConfig(self.ts, self.duration, self.trajectory, self.steering,
-                                self.steering_shaper, self.params)
+                                self.steering_shaper, self.model)
 
     @property
     def controller_config(self) -> ControllerConfig:
         """The controller's part."""
-        return ControllerConfig(self.ts, self.duration, self.controller, self.params)
+        return ControllerConfig(self.ts, self.duration, self.controller, self.model)
 
     def with_overrides(
         self,

@@ -10,7 +10,7 @@ import math
 from dataclasses import dataclass
 
 from epw_msgs_py.scenario_file import SampleGrid, ScenarioError, ScenarioFile, parsing
-from epw_plant.config import table1
+from epw_plant.config import nominal_table1
 from epw_plant.params import EPWParams
 from epw_plant.signals import PiecewiseLinear
 from epw_trajectory.differential import ReferenceGenerator
@@ -28,7 +28,7 @@ class TrajectoryConfig(SampleGrid):
     trajectory: CentreProfile
     steering: PiecewiseLinear  # steering command δ_cmd(t), rad
     steering_shaper: SteeringParams
-    params: EPWParams  # Table 1 (the generator uses L, l; the wire angles R)
+    params: EPWParams  # nominal Table 1, controller.model (the generator uses L, l; angles R)
 
     @classmethod
     def from_file(cls, scenario: ScenarioFile) -> TrajectoryConfig:
@@ -46,7 +46,7 @@ class TrajectoryConfig(SampleGrid):
             else:
                 steering = PiecewiseLinear.from_points(st.pop("points", []))
             shaper = SteeringParams(**st)
-        return cls(ts, duration, trajectory, steering, shaper, table1(scenario))
+        return cls(ts, duration, trajectory, steering, shaper, nominal_table1(scenario))
 
     def build(self) -> ReferenceGenerator:
         """The reference generator of this scenario."""

@@ -106,7 +106,7 @@ def simulate(
     ts_ns = scn.ts_ns
 
     def on_step(rec: StepRecord) -> None:
-        o = rec.out
+        o = rec.truth  # the true tracking error (the bag holds what the sensors measured)
         metrics.add(
             o.t,
             (o.wheel_angle[0] * R, o.wheel_angle[1] * R),
