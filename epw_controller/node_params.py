@@ -11,7 +11,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from epw_controller.config import ControllerConfig
-from epw_controller.smc import KINDS, ControllerParams
+from epw_controller.smc import KINDS, MAX_DELAY_COMPENSATION, ControllerParams
 from epw_msgs_py.runtime.params import (
     Spec,
     common_specs,
@@ -41,6 +41,10 @@ def controller_specs(cfg: ControllerConfig) -> list[Spec]:
              "fuzzy output universe half-width", 1e-3, 1000.0, dynamic=True),
         Spec("controller.accel_filter_tau", float(cp.accel_filter_tau), "s",
              "low-pass on the differentiated speed error, 0 = none", 0.0, 10.0, dynamic=True),
+        Spec("controller.delay_compensation", int(cp.delay_compensation), "1",
+             "samples of the drive's computation delay the law predicts the currents over "
+             "(set to the plant's sensors.delay_samples), 0 = none", 0,
+             MAX_DELAY_COMPENSATION, dynamic=True),
     ]
 
 

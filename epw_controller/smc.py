@@ -29,14 +29,18 @@ the same order, so the chattering comparison is like for like.
 
 from __future__ import annotations
 
+from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
 
 from epw_controller.fuzzy import FuzzyMap, FuzzyParams
 from epw_msgs_py.errors import EpwError
 from epw_msgs_py.scenario_file import paper_default
-from epw_msgs_py.validate import choice, non_negative, positive
+from epw_msgs_py.validate import choice, integer, non_negative, positive
+from epw_plant.integrator import rk4
 from epw_plant.params import EPWParams
+from epw_plant.pmsm import PMSM, current_rates
 
 KINDS = ("fsmc", "smc")
 _DEFAULTS = paper_default("controller")  # the field defaults' one source
@@ -57,6 +61,7 @@ class ControllerParams:
     fuzzy_sigma_max: float = _DEFAULTS["fuzzy_sigma_max"]  # m/s², input universe half-width
     fuzzy_u_max: float = _DEFAULTS["fuzzy_u_max"]  # V, output universe half-width
     accel_filter_tau: float = _DEFAULTS["accel_filter_tau"]  # s, speed-error low-pass (0: none)
+    delay_compensation: int = _DEFAULTS["delay_compensation"]  # samples of the drive's delay
 
     def __post_init__(self) -> None:
         choice("controller kind", self.kind, KINDS, error=ControllerError)
@@ -65,6 +70,32 @@ class ControllerParams:
             positive(f"controller {name}", getattr(self, name), unit=unit, error=ControllerError)
         non_negative("controller accel_filter_tau", self.accel_filter_tau, unit="s",
                      error=ControllerError)
+        integer("controller delay_compensation", self.delay_compensation, lo=0,
+                hi=MAX_DELAY_COMPENSATION, error=ControllerError)
+
+
+MAX_DELAY_COMPENSATION = 100  # samples
+PREDICT_SUBSTEPS = 8  # RK4 steps per sample of the current predictor: ω_e Ts ≈ 1.8 rad at cruise
+
+
+def _current_stage(_t: float, y: Sequence[float], dy: Sequence[float] | None, c: float,
+                   args: tuple[PMSM, float, float, float]) -> tuple[float, float]:
+    """The motor's current rates in ``integrator.rk4``'s stage form (speed held)."""
+    m, w_e, v_d, v_q = args
+    i_d, i_q = (y[0], y[1]) if dy is None else (y[0] + c * dy[0], y[1] + c * dy[1])
+    return current_rates(m, i_d, i_q, w_e, v_d, v_q)
+
+
+def predict_currents(motor: PMSM, i_d: float, i_q: float, w_e: float,
+                     commands: Sequence[tuple[float, float]], ts: float) -> tuple[float, float]:
+    """(i_d, i_q) (A) after the held ``commands`` [(v_d, v_q), ...] (V), one per period ``ts``
+    (s), from ``i_d``, ``i_q`` at electrical speed ``w_e`` (rad/s, held): the nominal motor's
+    ODE (``epw_plant.pmsm``), RK4."""
+    y = [i_d, i_q]
+    h = ts / PREDICT_SUBSTEPS
+    for v_d, v_q in commands:
+        y = rk4(_current_stage, 0.0, y, h, PREDICT_SUBSTEPS, (motor, w_e, v_d, v_q))
+    return y[0], y[1]
 
 
 class Measurement(NamedTuple):
@@ -103,6 +134,8 @@ class SlidingModeController:
         self._pw = p.P / (p.gear_ratio * p.R)  # P Ω per wheel speed (m/s)
         self._prev: tuple[float, float, float, float] | None = None
         self._e_acc = [0.0, 0.0]
+        self._motor = PMSM.from_params(model)
+        self._sent: deque[Command] = deque()  # commands still in the drive's delay
 
     def retune(self, params: ControllerParams) -> None:
         """New gains / robust term from the next step on; the differentiator history stays,
@@ -119,6 +152,27 @@ class SlidingModeController:
         """Forget the differentiator history (start of a run)."""
         self._prev = None
         self._e_acc = [0.0, 0.0]
+        self._sent.clear()
+
+    def predicted(self, meas: Measurement) -> Measurement:
+        """``meas`` with the d-q currents the nominal motor reaches by the time the coming
+        command acts: ``delay_compensation`` d samples later, under the d commands still in the
+        drive's delay (the first d samples: 0 V). The fast electrical states are the ones a
+        delay destabilises (ω_e Ts ≈ 1.8 rad of d-q coupling per sample at cruise, which the
+        law's decoupling terms would act on one sample late); speed and position stay."""
+        d = self.params.delay_compensation
+        sent = self._sent
+        while len(sent) > d:
+            sent.popleft()
+        pw = self._pw * self.model.R  # P Ω per wheel speed (rad/s)
+        i_d, i_q = [], []
+        for w in range(2):
+            cmds = [(0.0, 0.0)] * (d - len(sent)) + [(c.v_d[w], c.v_q[w]) for c in sent]
+            a, b = predict_currents(self._motor, meas.i_d[w], meas.i_q[w],
+                                    pw * meas.omega[w], cmds, self.ts)
+            i_d.append(a)
+            i_q.append(b)
+        return Measurement(meas.alpha, meas.omega, (i_d[0], i_d[1]), (i_q[0], i_q[1]))
 
     def robust(self, sigma: float) -> float:
         """Robust voltage term U_c(σ) (V)."""
@@ -134,6 +188,20 @@ class SlidingModeController:
         ref1: tuple[tuple[float, float], tuple[float, float], tuple[float, float]],
     ) -> Command:
         """One control step."""
+        if self.params.delay_compensation:
+            meas = self.predicted(meas)
+            cmd = self._law(meas, ref0, ref1)
+            self._sent.append(cmd)
+            return cmd
+        return self._law(meas, ref0, ref1)
+
+    def _law(
+        self,
+        meas: Measurement,
+        ref0: tuple[tuple[float, float], tuple[float, float], tuple[float, float]],
+        ref1: tuple[tuple[float, float], tuple[float, float], tuple[float, float]],
+    ) -> Command:
+        """The law at the measurement ``meas`` (see the module doc)."""
         p = self.model
         cp = self.params
         R = p.R

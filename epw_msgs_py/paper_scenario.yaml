@@ -35,4 +35,5 @@ controller:
   fuzzy_sigma_max: 2.0    # m/s^2
   fuzzy_u_max: 6.0        # V
   accel_filter_tau: 0.0   # s
+  delay_compensation: 0   # samples: predict the currents over the drive's delay (sensors.delay_samples)
   model: {}               # the controller's nominal Table 1: overrides of the paper's (plant.params is the truth)

@@ -17,6 +17,8 @@ from epw_plant.config import PlantConfig
 from epw_plant.drive import DEFAULT_V_LIMIT, DriveParams
 from epw_plant.integrator import PlantStepper
 from epw_plant.model import PlantModel
+from epw_plant.params import EPWParams
+from epw_plant.sensors import SensorParams
 from epw_sil.scenario import load_scenario
 from epw_trajectory.config import TrajectoryConfig
 from epw_trajectory.quintic import CentreProfile
@@ -56,6 +58,25 @@ def test_each_part_reads_its_sections_as_the_scenario_does(user_file):
     assert scn.steering_shaper.rate_max == 0.4
 
 
+def test_the_controller_model_and_the_plant_truth_are_apart(tmp_path):
+    """plant.params is the truth (the plant only); controller.model the nominal Table 1 of
+    the controller and the reference generator (default: the paper's)."""
+    path = tmp_path / "s.yaml"
+    path.write_text("plant: {params: {M: 250.0, R: 0.18}}\ncontroller: {model: {R_s: 2.7}}\n")
+    scn = load_scenario(path)
+    f = load_file(path)
+    assert PlantConfig.from_file(f).params == EPWParams(M=250.0, R=0.18)
+    assert ControllerConfig.from_file(f).params == EPWParams(R_s=2.7)
+    assert TrajectoryConfig.from_file(f).params == EPWParams(R_s=2.7)
+    assert scn.params.M == 250.0 and scn.model.M == 210.0 and scn.model.R_s == 2.7
+    assert scn.controller_config.build().model.R_s == 2.7
+    assert scn.plant_config.build()[0].model.params.R == 0.18
+    # a file's controller.model replaces the base one whole, as plant.params does
+    assert f.merged({"controller": {"model": {"M": 1.0}}}).data["controller"]["model"] == {
+        "M": 1.0}
+    assert load_scenario().model == load_scenario().params == EPWParams()
+
+
 def test_overrides_keep_the_files_folder_for_its_paths(user_file, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path.parent)  # (not the scenario's folder)
     scn = load_scenario(user_file).with_overrides(controller="fsmc", ts=0.001)
@@ -84,13 +105,18 @@ def test_the_parts_build_only_themselves():
      "scenario plant.substeps=2.0: must be an integer >= 1"),
     ("plant: {inertia_scale: -1}\n", PlantConfig,
      "scenario plant.inertia_scale=-1: must be a finite number > 0"),
-    ("plant: {substep: 2}\n", TrajectoryConfig, "scenario plant: unknown key 'substep'"),
+    ("plant: {substep: 2}\n", PlantConfig, "scenario plant: unknown key 'substep'"),
     ("grade: {points: 3}\n", PlantConfig, "scenario: "),
     ("steering: {points: [], points_deg: []}\n", TrajectoryConfig, "not both"),
     ("trajectory: {cruise_speed: 9.0}\n", TrajectoryConfig, "trajectory cruise_speed=9.0"),
     ("controller: {kind: pid}\n", ControllerConfig, "controller kind='pid'"),
     ("controller: {gain: 3}\n", ControllerConfig, "scenario controller: unknown key 'gain'"),
-    ("plant: {params: {R_s: 0}}\n", ControllerConfig, "R_s"),
+    ("plant: {params: {R_s: 0}}\n", PlantConfig, "R_s"),
+    ("controller: {model: {R_s: 0}}\n", ControllerConfig, "R_s"),
+    ("controller: {model: {Rs: 2}}\n", TrajectoryConfig, "unknown parameter(s) Rs"),
+    ("controller: {model: 3}\n", ControllerConfig, "controller.model=3: must be a mapping"),
+    ("sensors: {delay_samples: -1}\n", PlantConfig, "sensors delay_samples=-1: must be an "
+     "integer in [0, 1000]"),
     ("trajectroy: {}\n", None, "unknown key 'trajectroy'"),
 ])
 def test_bad_sections_name_key_value_and_rule(tmp_path, text, part, needle):
@@ -112,8 +138,9 @@ def test_a_part_does_not_read_the_sections_of_the_others(tmp_path):
 # --- defaults in one place: the paper file -------------------------------------------------
 # Each core dataclass whose fields are a scenario section takes its defaults from that section.
 SECTION_CLASSES = {CentreProfile: "trajectory", SteeringParams: "steering",
-                   ControllerParams: "controller"}
-PARSED_BY_THE_CONFIG = {"steering": {"points_deg"}}  # the command, not shaper limits
+                   ControllerParams: "controller", SensorParams: "sensors"}
+# the steering command, not shaper limits; the controller's nominal Table 1
+PARSED_BY_THE_CONFIG = {"steering": {"points_deg"}, "controller": {"model"}}
 # Names that hold a scenario value under another name (key path in the paper file).
 ALIASES = {"v_limit": ("plant", "v_bus_limit"), "DEFAULT_V_LIMIT": ("plant", "v_bus_limit"),
            "DEFAULT_MAX_DEG": ("steering", "delta_max")}
@@ -123,6 +150,8 @@ NOT_SCENARIO_VALUES = {
         "the identity scale: PlantModel() is Table 1 on flat ground, not the paper scenario",
     ("epw_plant/chassis.py", "inertia_scale"):
         "the identity scale: Chassis.from_params(p) is Table 1's chassis, as PlantModel()",
+    ("scripts/fault_drill.py", "seed"):
+        "the drill's rogue publisher's random stream, not the sensors' noise",
 }
 ROOT = Path(__file__).resolve().parent.parent
 
