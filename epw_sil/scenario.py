@@ -80,11 +80,18 @@ class Scenario(SampleGrid):
         controller: str | None = None,
         inertia_scale: float | None = None,
         ts: float | None = None,
+        sensors: dict[str, Any] | None = None,
+        controller_params: dict[str, Any] | None = None,
     ) -> Scenario:
-        """The command-line overrides, validated like the file."""
+        """The command-line overrides, validated like the file (``sensors``, ``controller_params``:
+        keys of the ``sensors`` and ``controller`` sections)."""
         data: dict[str, Any] = {}
+        if controller_params:
+            data["controller"] = dict(controller_params)
         if controller is not None:
-            data["controller"] = {"kind": controller}
+            data.setdefault("controller", {})["kind"] = controller
+        if sensors:
+            data["sensors"] = dict(sensors)
         if inertia_scale is not None:
             data["plant"] = {"inertia_scale": inertia_scale}
         if ts is not None:

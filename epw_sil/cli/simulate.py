@@ -1,7 +1,9 @@
 """Run a scenario in-process (the nodes' core code, no middleware) and record it as a rosbag2 bag.
 
     epw-simulate [--scenario FILE] [--controller {fsmc,smc}] [--inertia-scale X]
-                 [--ts SECONDS] [--out DIR] [--compression {zstd,none}] [--no-bag]
+                 [--ts SECONDS] [--encoder-lines N] [--delay-samples D]
+                 [--accel-filter-tau S] [--delay-compensation D]
+                 [--out DIR] [--compression {zstd,none}] [--no-bag]
 
 Writes every contract topic at every control step (log time = simulation time) into ``DIR``
 (default ``bags/offline_<controller>_<date>``), prints the summary table and saves it under
@@ -35,6 +37,14 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--controller", choices=("fsmc", "smc"), help="robust term (default: file)")
     ap.add_argument("--inertia-scale", type=float, help="scale of Je in the plant only")
     ap.add_argument("--ts", type=float, help="sample period (s)")
+    ap.add_argument("--encoder-lines", type=int, metavar="N",
+                    help="sensors.encoder_lines: motor encoder lines, x4 (0 = exact)")
+    ap.add_argument("--delay-samples", type=int, metavar="D",
+                    help="sensors.delay_samples: the drive's computation delay")
+    ap.add_argument("--accel-filter-tau", type=float, metavar="S",
+                    help="controller.accel_filter_tau: low-pass of the e'' estimate (s)")
+    ap.add_argument("--delay-compensation", type=int, metavar="D",
+                    help="controller.delay_compensation: samples the law predicts over")
     ap.add_argument("--out", type=Path, help="bag folder to create (must not exist)")
     ap.add_argument("--compression", choices=("zstd", "none"), default="zstd")
     ap.add_argument("--no-bag", action="store_true", help="simulate and report only")
@@ -47,8 +57,13 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 def build_scenario(args: argparse.Namespace) -> Scenario:
     """The scenario with the command-line overrides."""
     scn = load_scenario(args.scenario)
+    sensors = {k: v for k, v in (("encoder_lines", args.encoder_lines),
+                                 ("delay_samples", args.delay_samples)) if v is not None}
+    ctl = {k: v for k, v in (("accel_filter_tau", args.accel_filter_tau),
+                             ("delay_compensation", args.delay_compensation)) if v is not None}
     return scn.with_overrides(
-        controller=args.controller, inertia_scale=args.inertia_scale, ts=args.ts
+        controller=args.controller, inertia_scale=args.inertia_scale, ts=args.ts,
+        sensors=sensors, controller_params=ctl,
     )
 
 
