@@ -134,6 +134,8 @@ def test_summary_report_is_written(short_bag):
         ("foo: 1\n", [], "unknown key 'foo'"),
         ("controller:\n  gain: 3\n", [], "unknown key 'gain'"),
         ("", ["--ts", "-0.001"], "ts=-0.001"),
+        ("", ["--encoder-lines", "-1"], "sensors encoder_lines=-1: must be an integer in"),
+        ("", ["--delay-compensation", "-2"], "controller delay_compensation=-2"),
         (None, [], "cannot read"),
     ],
 )
@@ -152,6 +154,20 @@ def test_bad_input_one_message_nonzero_exit_no_bag(tmp_path, content, args, need
     assert len(proc.stderr.strip().splitlines()) == 1
     assert "Traceback" not in proc.stderr
     assert not out.exists()
+
+
+def test_sensor_and_controller_flags_reach_the_scenario(tmp_path):
+    args = simulate.parse_args(["--scenario", str(ROOT / "scenarios" / "encoder_delay.yaml"),
+                                "--controller", "smc", "--accel-filter-tau", "0.003",
+                                "--delay-compensation", "1", "--delay-samples", "2"])
+    scn = simulate.build_scenario(args)
+    assert (scn.sensors.encoder_lines, scn.sensors.delay_samples) == (2500, 2)
+    assert (scn.controller.kind, scn.controller.accel_filter_tau,
+            scn.controller.delay_compensation) == ("smc", 0.003, 1)
+    assert scn.controller.k_right == 20.0  # the rest of the section stays the file's
+    shipped = simulate.build_scenario(simulate.parse_args(
+        ["--scenario", str(ROOT / "scenarios" / "encoder_delay_compensated.yaml")]))
+    assert shipped.controller.delay_compensation == 1 and shipped.sensors.delay_samples == 1
 
 
 def test_existing_output_folder_is_refused(tmp_path, capsys):
