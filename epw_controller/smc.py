@@ -18,6 +18,12 @@ contains the slope's effect, so the steady grade is rejected without a model of 
 rate of change and model errors are left to U_c. The reference jerk j_ff is the mean over the
 coming hold interval, (a_ref(k+1) - a_ref(k)) / Ts.
 
+A drive with a computation delay of d samples (``sensors.delay_samples`` in the plant) applies
+this command d samples late. ``delay_compensation`` = d makes the law act on the d-q currents
+the nominal motor reaches by then (``predict_currents``: the motor ODE of ``epw_plant.pmsm``
+under the commands still in flight). Without it one sample of delay diverges in the cruise:
+at ω_e Ts ≈ 1.8 rad the decoupling terms act on currents that have turned on since.
+
 Gains (defaults): k = 20 1/s puts the error dynamics e'' + 2k e' + k² e = σ at a double pole of
 -20 rad/s, ten times slower than the surface loop. The surface loop is σ' ≈ -G·K·σ with
 G = R P φ_f / (L_q a) ≈ 62 (m/s³)/V and K the fuzzy map's gain at zero, 1.5 u_max/σ_max;
