@@ -168,6 +168,10 @@ def test_sensor_and_controller_flags_reach_the_scenario(tmp_path):
     shipped = simulate.build_scenario(simulate.parse_args(
         ["--scenario", str(ROOT / "scenarios" / "encoder_delay_compensated.yaml")]))
     assert shipped.controller.delay_compensation == 1 and shipped.sensors.delay_samples == 1
+    for path in sorted((ROOT / "scenarios").glob("*.yaml")):  # every shipped file loads
+        assert load_scenario(path).sensors.encoder_lines == 2500, path
+    mismatch = load_scenario(ROOT / "scenarios" / "encoder_delay_mismatch.yaml")
+    assert mismatch.params.phi_f == 0.054 and mismatch.model.phi_f == 0.06
 
 
 def test_existing_output_folder_is_refused(tmp_path, capsys):
