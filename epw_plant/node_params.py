@@ -24,7 +24,7 @@ from epw_msgs_py.runtime.params import (
 from epw_plant.config import PlantConfig
 from epw_plant.drive import BrakeParams, DriveParams
 from epw_plant.params import EPWParams, ParameterError
-from epw_plant.sensors import DELAY_MAX, OFFSET_MAX, SensorParams
+from epw_plant.sensors import DELAY_MAX, OFFSET_MAX, SEED_MAX, SensorParams
 
 MODES = ("lockstep", "realtime")
 _TABLE1 = EPWParams()
@@ -83,7 +83,7 @@ def sensor_specs(sp: SensorParams) -> list[Spec]:
         *offsets,
         Spec("sensors.delay_samples", int(sp.delay_samples), "1", "computation delay: the "
              "command from sample k is applied at k + this", 0, DELAY_MAX),
-        Spec("sensors.seed", int(sp.seed), "1", "seed of the sensor noise", 0, 2**31 - 1),
+        Spec("sensors.seed", int(sp.seed), "1", "seed of the sensor noise", 0, SEED_MAX),
     ]
 
 

@@ -45,6 +45,7 @@ _SQRT_2_3 = math.sqrt(2.0 / 3.0)
 _SQRT3_2 = math.sqrt(3.0) / 2.0
 OFFSET_MAX = 100.0  # A: beyond any current sensor of this drive (catches unit slips)
 DELAY_MAX = 1000  # samples
+SEED_MAX = 2**31 - 1  # a ROS integer parameter holds it
 
 
 class SensorError(EpwError):
@@ -72,7 +73,7 @@ class SensorParams:
                    lo=-OFFSET_MAX, hi=OFFSET_MAX, unit="A", error=SensorError)
         integer("sensors delay_samples", self.delay_samples, lo=0, hi=DELAY_MAX,
                 error=SensorError)
-        integer("sensors seed", self.seed, lo=0, hi=2**63 - 1, error=SensorError)
+        integer("sensors seed", self.seed, lo=0, hi=SEED_MAX, error=SensorError)
 
     @property
     def currents_on(self) -> bool:
