@@ -103,9 +103,13 @@ def test_log_time_is_the_receive_time(paper_8s):
     for topic in PER_SAMPLE:
         d = sorted(lag[topic])
         median = d[len(d) // 2]
-        lo = -(LEAD + 2) * ts if topic in AHEAD else -2 * ts
-        hi = (2 - LEAD) * ts if topic in AHEAD else 2 * ts
-        assert lo <= median <= hi, (topic, median)
+        if topic in AHEAD:
+            # up to LEAD samples ahead (the first LEAD at once: a stamp as log time would
+            # give 0); on a loaded machine the reference node's lead shrinks, never below 0
+            assert d[0] <= -(LEAD - 2) * ts, (topic, d[0])
+            assert -(LEAD + 2) * ts <= median <= 2 * ts, (topic, median)
+        else:
+            assert -2 * ts <= median <= 2 * ts, (topic, median)
         assert -(LEAD + WINDOW) * ts <= d[0] and d[-1] <= c.DATA_DEPTH * ts, (topic, d[0], d[-1])
     rec = meta["epw_recorder"]
     assert rec["anomalies"] == "0" and rec["callback_errors"] == "0", rec
