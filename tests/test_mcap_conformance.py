@@ -15,9 +15,9 @@ import pytest
 import yaml
 from mcap.records import Attachment, Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
+from mcap_conformance import build, variants, write_all
 
 from epw_msgs_py.storage import tools as bag_tool
-from mcap_conformance import build, variants, write_all
 
 GOLDEN = Path(__file__).parent / "golden" / "mcap_conformance.sha256"
 VARIANTS = list(variants())

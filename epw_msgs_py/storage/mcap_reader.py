@@ -1,8 +1,15 @@
 """MCAP (v0 format) reader, indexed when it can be and tolerant of crashes when asked.
 
-It uses the summary section when the file has one, otherwise it scans records from the
-start; in tolerant mode it stops quietly at the first incomplete record and still salvages
-the complete messages of a cut-off chunk.
+Every record the specification makes optional may be absent (summary, statistics, repeated
+schemas and channels, chunk, message, attachment and metadata indexes, summary offsets,
+chunking itself) or padded.  The data section is the truth: the summary is used only when its
+Statistics agree with the message indexes (read from the data section; about 16 bytes a
+message), else the records are scanned from the start.  In tolerant mode the scan stops quietly
+at the first incomplete record and still salvages the complete messages of a cut-off chunk.
+
+Why hand-written: the ``mcap`` package (1.6) raises on a file cut off by a crash (no footer,
+a partial chunk), where this reader keeps every complete message; and the project's analysis
+reads its bags through this module's indexed path (the README's benchmark: 2.7x rosbags).
 """
 
 from __future__ import annotations
@@ -24,7 +31,8 @@ from epw_msgs_py.storage.mcap_records import (
     MAGIC,
     MAX_U64,
     MSG_FIELDS,
-    MSG_HEAD,
+    OP_ATTACHMENT,
+    OP_ATTACHMENT_INDEX,
     OP_CHANNEL,
     OP_CHUNK,
     OP_CHUNK_INDEX,
@@ -39,32 +47,26 @@ from epw_msgs_py.storage.mcap_records import (
     OP_STATISTICS,
     OP_SUMMARY_OFFSET,
     REC,
-    U16,
     U32,
     U64,
+    AttachmentRef,
+    Channel,
+    Schema,
+    chunk_messages,
+    decompress,
+    is_sorted,
+    iter_records,
+    parse_attachment,
+    parse_channel,
+    parse_metadata,
+    parse_schema,
     read_bytes,
     read_str,
-    read_str_map,
 )
 
+__all__ = ["McapFile", "FileInfo", "Schema", "Channel", "AttachmentRef"]
+
 _LOOSE_BLOCK = 4 << 20  # bytes of un-chunked messages read at a time
-
-
-@dataclass
-class Schema:
-    id: int
-    name: str
-    encoding: str
-    data: bytes
-
-
-@dataclass
-class Channel:
-    id: int
-    schema_id: int
-    topic: str
-    message_encoding: str
-    metadata: dict[str, str]
 
 
 @dataclass
@@ -94,49 +96,13 @@ class FileInfo:
     start_time: int | None = None
     end_time: int | None = None
     metadata: list[tuple[str, dict[str, str]]] = field(default_factory=list)
+    attachments: list[AttachmentRef] = field(default_factory=list)
     has_summary: bool = False
     has_statistics: bool = False  # the counts and time range come from a Statistics record
     complete: bool = True  # False: truncated or corrupt; only readable parts are listed
     problem: str = ""
     blocks: list[_Block] = field(default_factory=list)
-
-
-def _parse_schema(body: bytes) -> Schema:
-    (sid,) = U16.unpack_from(body, 0)
-    name, p = read_str(body, 2)
-    enc, p = read_str(body, p)
-    data, _ = read_bytes(body, p)
-    return Schema(sid, name, enc, data)
-
-
-def _parse_channel(body: bytes) -> Channel:
-    cid, sid = struct.unpack_from("<HH", body, 0)
-    topic, p = read_str(body, 4)
-    enc, p = read_str(body, p)
-    meta, _ = read_str_map(body, p)
-    return Channel(cid, sid, topic, enc, meta)
-
-
-def _parse_metadata(body: bytes) -> tuple[str, dict[str, str]]:
-    name, p = read_str(body, 0)
-    meta, _ = read_str_map(body, p)
-    return name, meta
-
-
-def _decompress(compression: str, data: bytes, size: int, partial: bool) -> bytes:
-    if compression == "":
-        return data
-    if compression == "zstd":
-        if partial:
-            return zstandard.ZstdDecompressor().decompressobj().decompress(data)
-        return zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
-    if compression == "lz4":
-        import lz4.frame  # only for bags written with lz4
-
-        if partial:
-            return lz4.frame.LZ4FrameDecompressor().decompress(data)
-        return lz4.frame.decompress(data)
-    raise ValueError(f"unsupported chunk compression {compression!r}")
+    stated: tuple[int, int] = (0, 0)  # attachments, metadata records the Statistics count
 
 
 class McapFile:
@@ -214,12 +180,11 @@ class McapFile:
             self._fail(info, f"corrupt summary section ({err})")
             self._scan(info, summary_start)
             return info
-        # Statistics, repeated channels and schemas and chunk indexes are all optional in a
-        # summary (rosbag2's noStatistics / noRepeatedChannels, other writers): what the
-        # summary lacks comes from the data section
-        gaps = self._summary_gaps(info)
-        if gaps or (info.message_count and not info.blocks):
-            self._scan(info, summary_start, keep_counts=not info.has_statistics)
+        # Statistics, repeated channels and schemas and the indexes are all optional in a
+        # summary (rosbag2's noStatistics / noRepeatedChannels, other writers), and a summary
+        # may disagree with the data: then the data section is read
+        if self._summary_gaps(info) or not self._summary_agrees(info):
+            self._scan(info, summary_start)
         return info
 
     @staticmethod
@@ -228,6 +193,9 @@ class McapFile:
         statistics, or a channel (or its schema) that the statistics or chunk indexes name."""
         if not info.has_statistics:
             return True
+        n_att, n_meta = info.stated
+        if n_att > len(info.attachments) or n_meta > len(info.metadata):
+            return True  # not all of them are indexed
         named = set(info.channel_counts)
         for blk in info.blocks:
             named |= set(blk.index or ())
@@ -235,6 +203,62 @@ class McapFile:
             return True
         return any(ch.schema_id and ch.schema_id not in info.schemas
                    for ch in info.channels.values())
+
+    def _summary_agrees(self, info: FileInfo) -> bool:
+        """True if the Statistics' count, per-channel counts and time range are those of the
+        message indexes of every chunk (then the chunks' time ranges are set from them)."""
+        counts: dict[int, int] = {}
+        t_min, t_max = MAX_U64, -1
+        for blk in info.blocks:
+            if blk.index is None:
+                return False  # a chunk without message indexes (or without messages)
+            b_min, b_max = MAX_U64, -1
+            for cid, ioff in blk.index.items():
+                times = self._index_times(ioff)
+                if times is None:
+                    return False
+                if times:
+                    counts[cid] = counts.get(cid, 0) + len(times)
+                    b_min, b_max = min(b_min, min(times)), max(b_max, max(times))
+            if b_max >= 0:
+                blk.start, blk.end = b_min, b_max
+                t_min, t_max = min(t_min, b_min), max(t_max, b_max)
+        total = sum(counts.values())
+        if total != info.message_count:
+            return False
+        if total and (info.start_time, info.end_time) != (t_min, t_max):
+            return False
+        stated = {c: k for c, k in info.channel_counts.items() if k}
+        if stated and stated != counts:  # (an empty map: "not available", spec)
+            return False
+        info.channel_counts = counts
+        return True
+
+    def _index_times(self, offset: int) -> tuple[int, ...] | None:
+        """Log times of the Message Index record at ``offset`` (None if there is none)."""
+        f = self._f
+        f.seek(offset)
+        head = f.read(9 + 6)
+        if len(head) < 15 or head[0] != OP_MESSAGE_INDEX:
+            return None
+        (nbytes,) = U32.unpack_from(head, 11)
+        body = f.read(nbytes)
+        if len(body) < nbytes or nbytes % 16:
+            return None
+        return struct.unpack(f"<{nbytes // 8}Q", body)[0::2]
+
+    def attachment_data(self, ref: AttachmentRef) -> bytes:
+        """The data of one attachment of :attr:`FileInfo.attachments` (CRC checked)."""
+        self._f.seek(ref.offset)
+        rec = self._f.read(ref.length)
+        try:
+            if len(rec) < 9 or rec[0] != OP_ATTACHMENT:
+                raise ValueError("no attachment record there")
+            _ref, data = parse_attachment(rec[9:], ref.offset)
+        except (ValueError, struct.error) as err:
+            raise BagError(f"{self.path}: attachment {ref.name!r} at byte {ref.offset}: "
+                           f"{err}") from err
+        return data
 
     def _has_end_magic(self, size: int) -> bool:
         if size < 8 + 9 + 8:
@@ -271,15 +295,16 @@ class McapFile:
                 raise ValueError("summary record runs past the footer")
             pos += 9 + ln
             if op == OP_SCHEMA:
-                s = _parse_schema(body)
+                s = parse_schema(body)
                 info.schemas[s.id] = s
             elif op == OP_CHANNEL:
-                c = _parse_channel(body)
+                c = parse_channel(body)
                 info.channels[c.id] = c
             elif op == OP_STATISTICS:
                 stats_seen = True
-                (info.message_count,) = U64.unpack_from(body, 0)
-                t0, t1 = struct.unpack_from("<QQ", body, 8 + 2 + 4 * 4)
+                (info.message_count, _s, _c, n_att, n_meta, _k, t0,
+                 t1) = struct.unpack_from("<QHIIIIQQ", body, 0)
+                info.stated = (n_att, n_meta)
                 if info.message_count:
                     info.start_time, info.end_time = t0, t1
                 counts, _ = read_bytes(body, 42)
@@ -294,12 +319,18 @@ class McapFile:
                     for cid, ioff in struct.iter_unpack("<HQ", body[36:36 + map_len])
                 }
                 chunks.append(_Block(t0, t1, off, length, True, index or None))
+            elif op == OP_ATTACHMENT_INDEX:
+                off, length = struct.unpack_from("<QQ", body, 0)
+                t_log, t_create = struct.unpack_from("<QQ", body, 16)
+                name, p = read_str(body, 40)
+                media, _ = read_str(body, p)
+                info.attachments.append(AttachmentRef(name, media, t_log, t_create, off, length))
             elif op == OP_METADATA_INDEX:
                 off, length = struct.unpack_from("<QQ", body, 0)
                 self._f.seek(off)
                 rec = self._f.read(length)
                 if len(rec) == length and rec[0] == OP_METADATA:
-                    info.metadata.append(_parse_metadata(rec[9:]))
+                    info.metadata.append(parse_metadata(rec[9:]))
             elif op == OP_SUMMARY_OFFSET:
                 break
         info.has_summary = True
@@ -307,15 +338,17 @@ class McapFile:
         chunks.sort(key=lambda b: (b.start, b.offset))
         info.blocks = chunks
 
-    def _scan(self, info: FileInfo, stop: int, keep_counts: bool = True) -> None:
+    def _scan(self, info: FileInfo, stop: int) -> None:
         """Walk the data section record by record, collecting schemas, channels, metadata,
-        message counts and the blocks to read messages from; stops at the first incomplete
-        record (an error unless tolerant)."""
+        attachments, message counts and the blocks to read messages from (what the summary
+        said of them is replaced); stops at the first incomplete record (an error unless
+        tolerant)."""
         f = self._f
         pos = self._data_start
         counts: dict[int, int] = {}
         blocks: list[_Block] = []
         metadata: list[tuple[str, dict[str, str]]] = []
+        attachments: list[AttachmentRef] = []
         loose: _Block | None = None
         total, t_min, t_max = 0, MAX_U64, -1
         f.seek(pos)
@@ -347,13 +380,15 @@ class McapFile:
             body = f.read(ln)
             try:
                 if op == OP_SCHEMA:
-                    sch = _parse_schema(body)
+                    sch = parse_schema(body)
                     info.schemas.setdefault(sch.id, sch)
                 elif op == OP_CHANNEL:
-                    ch = _parse_channel(body)
+                    ch = parse_channel(body)
                     info.channels.setdefault(ch.id, ch)
                 elif op == OP_METADATA:
-                    metadata.append(_parse_metadata(body))
+                    metadata.append(parse_metadata(body))
+                elif op == OP_ATTACHMENT:
+                    attachments.append(parse_attachment(body, pos)[0])
                 elif op == OP_MESSAGE:
                     cid, _seq, lt, _pt = MSG_FIELDS.unpack_from(body, 0)
                     counts[cid] = counts.get(cid, 0) + 1
@@ -374,12 +409,11 @@ class McapFile:
             blocks.append(loose)
         blocks.sort(key=lambda blk: (blk.start, blk.offset))
         info.blocks = blocks
-        if not info.metadata:
-            info.metadata = metadata
-        if keep_counts:
-            info.channel_counts = counts
-            info.message_count = total
-            info.start_time, info.end_time = (t_min, t_max) if total else (None, None)
+        info.metadata = metadata
+        info.attachments = attachments
+        info.channel_counts = counts
+        info.message_count = total
+        info.start_time, info.end_time = (t_min, t_max) if total else (None, None)
 
     def _scan_chunk(
         self, info: FileInfo, pos: int, ln: int, stop: int, counts: dict[int, int]
@@ -393,17 +427,17 @@ class McapFile:
         try:
             records, partial = self._chunk_records(body, truncated)
             n, t0, t1 = 0, MAX_U64, 0
-            for op, rec in _iter_records(records, partial):
+            for op, rec in iter_records(records, partial):
                 if op == OP_MESSAGE:
                     cid, _seq, lt, _pt = MSG_FIELDS.unpack_from(rec, 0)
                     counts[cid] = counts.get(cid, 0) + 1
                     n += 1
                     t0, t1 = min(t0, lt), max(t1, lt)
                 elif op == OP_SCHEMA:
-                    sch = _parse_schema(bytes(rec))
+                    sch = parse_schema(bytes(rec))
                     info.schemas.setdefault(sch.id, sch)
                 elif op == OP_CHANNEL:
-                    ch = _parse_channel(bytes(rec))
+                    ch = parse_channel(bytes(rec))
                     info.channels.setdefault(ch.id, ch)
         except (ValueError, struct.error, zstandard.ZstdError) as err:
             self._fail(info, f"chunk at byte {pos} is unreadable ({err})")
@@ -419,7 +453,7 @@ class McapFile:
         data = body[p:p + clen]
         partial = truncated or len(data) < clen
         try:
-            raw = _decompress(comp, data, usize, partial)
+            raw = decompress(comp, data, usize, partial)
         except (zstandard.ZstdError, RuntimeError) as err:
             if not self.tolerant:
                 raise ValueError(f"cannot decompress ({err})") from err
@@ -489,12 +523,12 @@ class McapFile:
         if channel_ids is not None and blk.index is not None and not partial:
             offsets = self._indexed_offsets(blk.index, channel_ids)
         try:
-            out = _messages(records, channel_ids, offsets, partial, order)
+            out = chunk_messages(records, channel_ids, offsets, partial, order)
         except (ValueError, struct.error) as err:
             if self.tolerant:
                 return []
             raise BagError(f"{self.path}: block at byte {blk.offset}: {err}") from err
-        if not _is_sorted(out):
+        if not is_sorted(out):
             out.sort()
         return out
 
@@ -518,75 +552,3 @@ class McapFile:
             found.extend(struct.unpack(f"<{nbytes // 8}Q", body)[1::2])
         found.sort()
         return found
-
-
-def _messages(
-    records: bytes, channel_ids: set[int] | None, offsets: list[int] | None, partial: bool,
-    order: int,
-) -> list[tuple[int, int, int, int, bytes]]:
-    """Message records of a chunk's bytes (at ``offsets`` if given, else all of them)."""
-    out: list[tuple[int, int, int, int, bytes]] = []
-    append = out.append
-    head = MSG_HEAD.unpack_from
-    n = len(records)
-    if offsets is not None:
-        for pos in offsets:
-            op, ln, cid, _seq, lt, pt = head(records, pos)
-            end = pos + 9 + ln
-            if op != OP_MESSAGE or end > n:
-                raise ValueError(f"message index points at no message (byte {pos})")
-            order += 1
-            append((lt, order, cid, pt, records[pos + 31:end]))
-        return out
-    rec = REC.unpack_from
-    pos = 0
-    last = n - 31  # from here on a record may be shorter than a message header
-    while pos < n:
-        if pos <= last:
-            op, ln, cid, _seq, lt, pt = head(records, pos)  # fields valid if op is a message
-        elif pos + 9 <= n:
-            op, ln = rec(records, pos)
-        elif partial:
-            break
-        else:
-            raise ValueError(f"record header cut off at byte {pos}")
-        end = pos + 9 + ln
-        if end > n:
-            if partial:
-                break
-            raise ValueError(f"record at byte {pos} runs past the chunk")
-        if op == OP_MESSAGE and pos <= last and (channel_ids is None or cid in channel_ids):
-            order += 1
-            append((lt, order, cid, pt, records[pos + 31:end]))
-        pos = end
-    return out
-
-
-def _is_sorted(msgs: list[tuple[int, int, int, int, bytes]]) -> bool:
-    prev = -1
-    for m in msgs:
-        if m[0] < prev:
-            return False
-        prev = m[0]
-    return True
-
-
-def _iter_records(buf: bytes, partial: bool) -> Iterator[tuple[int, memoryview]]:
-    """Records of a chunk's (or a data run's) bytes; a cut-off last record ends the walk if
-    ``partial``, else it is an error."""
-    view = memoryview(buf)
-    pos, n = 0, len(buf)
-    unpack = REC.unpack_from
-    while pos < n:
-        if pos + 9 > n:
-            if partial:
-                return
-            raise ValueError(f"record header cut off at byte {pos}")
-        op, ln = unpack(buf, pos)
-        end = pos + 9 + ln
-        if end > n:
-            if partial:
-                return
-            raise ValueError(f"record at byte {pos} runs past the chunk")
-        yield op, view[pos + 9:end]
-        pos = end
