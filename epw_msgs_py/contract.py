@@ -315,14 +315,43 @@ def _validated_profile(q: Mapping[str, Any]) -> dict[str, Any]:
     return normalize_profile(q)
 
 
+# rosbag2 Jazzy reads the "infinite" durations rmw reported before RMW_DURATION_INFINITE
+# existed (Foxy bags: Cyclone 0x7FFFFFFFFFFFFFFF ns, Fast DDS {0x7FFFFFFF, 0xFFFFFFFF}, Connext
+# {0x7FFFFFFF, 0x7FFFFFFF}) as RMW_DURATION_INFINITE {9223372036, 854775807}, comparing total
+# nanoseconds saturated at INT64_MAX: ros2/rosbag2 jazzy 64717ee,
+# rosbag2_storage/src/rosbag2_storage/qos.cpp convert<rmw_time_t>::decode; ros2/rmw jazzy,
+# rmw/include/rmw/time.h and rmw/src/time.c (rmw_time_equal, rmw_time_total_nsec).
+_FOXY_INFINITE_NS = frozenset({
+    INFINITE_NS, 0x7FFFFFFF * 10**9 + 0xFFFFFFFF, 0x7FFFFFFF * 10**9 + 0x7FFFFFFF,
+})
+
+
+def _jazzy_duration(d: Any) -> Any:
+    """``{sec, nsec}`` as rosbag2 Jazzy reads it (a Foxy infinity becomes Jazzy's)."""
+    if not isinstance(d, Mapping):
+        return d
+    sec, nsec = d.get("sec"), d.get("nsec")
+    if not (is_integer(sec) and is_integer(nsec)) or sec < 0 or nsec < 0:
+        return d
+    if sec > INFINITE_NS // 10**9 or nsec > INFINITE_NS - sec * 10**9:
+        total = INFINITE_NS  # (rmw_time_total_nsec saturates)
+    else:
+        total = sec * 10**9 + nsec
+    return dict(_INFINITE) if total in _FOXY_INFINITE_NS else d
+
+
 def normalize_profile(q: Mapping[str, Any]) -> dict[str, Any]:
-    """A profile map from any metadata version with policies as v9 names (ints of v4..v8
-    mapped by rmw's enum order); unknown keys are kept."""
+    """A profile map from any metadata version as rosbag2 Jazzy reads it: policies as v9
+    names (ints of v4..v8 mapped by rmw's enum order), Foxy-era infinite durations as
+    Jazzy's; unknown keys are kept."""
     out = dict(q)
     for key, names in _OLD_ENUMS.items():
         v = out.get(key)
         if is_integer(v):
             out[key] = names[v] if 0 <= v < len(names) else "unknown"
+    for key in ("deadline", "lifespan", "liveliness_lease_duration"):
+        if key in out:
+            out[key] = _jazzy_duration(out[key])
     return out
 
 

@@ -20,6 +20,8 @@ from epw_msgs_py.storage.mcap_records import (
     MAGIC,
     MAX_U64,
     MSG_HEAD,
+    OP_ATTACHMENT,
+    OP_ATTACHMENT_INDEX,
     OP_CHANNEL,
     OP_CHUNK,
     OP_CHUNK_INDEX,
@@ -38,6 +40,7 @@ from epw_msgs_py.storage.mcap_records import (
     U16,
     U32,
     U64,
+    attachment_body,
     pack_bytes,
     pack_record,
     pack_str,
@@ -77,6 +80,7 @@ class McapWriter:
         self._channels: list[bytes] = []  # channel record bodies (summary)
         self._chunk_indexes: list[bytes] = []
         self._metadata_indexes: list[bytes] = []
+        self._attachment_indexes: list[bytes] = []
         self.channel_counts: dict[int, int] = {}
         self._buf = bytearray()
         self._index: list[list[int]] = [[]]  # per channel id: flat [log_time, offset, ...]
@@ -138,6 +142,18 @@ class McapWriter:
         rec = pack_record(OP_METADATA, pack_str(name) + pack_str_map(metadata))
         self._out(rec)
         self._metadata_indexes.append(U64.pack(offset) + U64.pack(len(rec)) + pack_str(name))
+
+    def add_attachment(self, name: str, media_type: str, data: bytes, log_time: int,
+                       create_time: int) -> None:
+        """Write an Attachment record (outside chunks) and index it in the summary."""
+        self.flush_chunk()
+        offset = self._pos
+        rec = pack_record(OP_ATTACHMENT, attachment_body(name, media_type, data, log_time,
+                                                         create_time))
+        self._out(rec)
+        self._attachment_indexes.append(
+            struct.pack("<QQQQQ", offset, len(rec), log_time, create_time, len(data))
+            + pack_str(name) + pack_str(media_type))
 
     def write_message(
         self, channel_id: int, sequence: int, log_time: int, publish_time: int, data: bytes
@@ -236,7 +252,7 @@ class McapWriter:
             U64.pack(self.message_count)
             + U16.pack(len(self._schemas))
             + U32.pack(len(self._channels))
-            + U32.pack(0)
+            + U32.pack(len(self._attachment_indexes))
             + U32.pack(len(self._metadata_indexes))
             + U32.pack(len(self._chunk_indexes))
             + U64.pack(self.start_time or 0)
@@ -246,6 +262,7 @@ class McapWriter:
         group(OP_STATISTICS, [stats])
         group(OP_CHUNK_INDEX, self._chunk_indexes)
         group(OP_METADATA_INDEX, self._metadata_indexes)
+        group(OP_ATTACHMENT_INDEX, self._attachment_indexes)
         offsets_start = self._pos
         for op, start, length in groups:
             self._out(pack_record(OP_SUMMARY_OFFSET, U8.pack(op) + U64.pack(start)

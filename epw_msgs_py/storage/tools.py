@@ -139,6 +139,9 @@ class RecoverResult:
     messages: int
     topics: int
     problems: tuple[str, ...]
+    attachments: int = 0
+    metadata: int = 0
+    """Metadata records copied (the ``rosbag2`` record is written anew, not counted)."""
 
 
 def recover(
@@ -146,8 +149,10 @@ def recover(
 ) -> RecoverResult:
     """Copy every complete message of ``source`` (a bag folder or a lone ``.mcap``, possibly
     cut off by a crash: no footer, no summary, a partial last chunk) into the new valid bag
-    ``out``, keeping topics, stored definitions, QoS, type hashes and both timestamps.
-    BagError (and no ``out``) when not one message could be kept."""
+    ``out``, keeping topics (any schema or encoding, schemaless too), stored definitions,
+    QoS (as rosbag2 Jazzy reads it), type hashes, both timestamps, attachments, metadata
+    records, ``custom_data`` and the source's ``ros_distro``.  BagError (and no ``out``) when
+    nothing at all could be kept."""
     src = Path(source)
     dst = Path(out)
     if dst.exists():
@@ -157,17 +162,18 @@ def recover(
             raise BagError(
                 f"{src}: nothing readable to recover ({'; '.join(bag.problems) or 'no files'})"
             )
-        definitions = bag.definitions()
-        n = 0
+        schemas = {s.name: (s.encoding, s.data) for m in reversed(bag._mcaps)
+                   for s in m.info.schemas.values()}  # (the first file's wins)
+        problems = list(bag.problems)
+        n = n_att = n_meta = 0
         with Rosbag2Writer(dst, compression=compression, discard_on_error=True,
-                           custom_data=_custom_data(bag)) as w:
-            problems = list(bag.problems)
+                           custom_data=_custom_data(bag), ros_distro=bag.ros_distro) as w:
             for t in bag.topics.values():
                 try:
                     w.add_topic(
                         t.name, t.type, [dict(q) for q in t.offered_qos_profiles],
                         serialization_format=t.serialization_format,
-                        definition=definitions.get(t.type),
+                        definition=schemas.get(t.type, ("", b"") if not t.type else None),
                         type_hash=t.type_description_hash,
                     )
                 except BagError as err:
@@ -175,12 +181,28 @@ def recover(
             kept = set(w.topics)
             for topic, lt, pt, data in bag.records():
                 if topic in kept:
-                    w.write(topic, data, lt, pt)
+                    w.write(topic, data, lt, pt, strict=False)  # (as it was, whatever it is)
                     n += 1
-            if not n:  # (raised inside the writer's block: it discards the empty bag)
-                raise BagError(f"{src}: no complete message to salvage"
-                               + (f" ({'; '.join(problems)})" if problems else ""))
-        return RecoverResult(dst, n, len(kept), tuple(problems))
+            for mf in bag._mcaps:
+                for ref in mf.info.attachments:
+                    try:
+                        data = mf.attachment_data(ref)
+                    except BagError as err:
+                        problems.append(f"skipped attachment: {err}")
+                        continue
+                    w.write_attachment(ref.name, ref.media_type, data, ref.log_time,
+                                       ref.create_time)
+                    n_att += 1
+            for name, meta in bag.metadata_records():
+                if name != "rosbag2":  # (the writer writes the new bag's own)
+                    w.write_metadata(name, meta)
+                    n_meta += 1
+            if not (n or n_att or n_meta):  # (raised inside the writer's block: no bag left)
+                raise BagError(
+                    f"{src}: nothing to recover (no complete message to salvage, no "
+                    "attachment, no metadata record)"
+                    + (f" ({'; '.join(problems)})" if problems else ""))
+        return RecoverResult(dst, n, len(kept), tuple(problems), n_att, n_meta)
 
 
 def _custom_data(bag: Bag) -> dict[str, str] | None:
@@ -208,7 +230,10 @@ def _recover(args: argparse.Namespace) -> int:
     result = recover(args.source, args.out)
     for problem in result.problems:
         print(f"note: {problem}")
-    print(f"recovered {result.messages} messages on {result.topics} topics into {result.out}")
+    extra = "".join(f", {k} {what}" for k, what in (
+        (result.attachments, "attachment(s)"), (result.metadata, "metadata record(s)")) if k)
+    print(f"recovered {result.messages} messages on {result.topics} topics{extra} "
+          f"into {result.out}")
     return 0
 
 

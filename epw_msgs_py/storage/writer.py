@@ -152,7 +152,8 @@ class Rosbag2Writer:
     ``compression``: ``"zstd"`` (chunk compression inside the MCAP file, the default) or
     ``"none"``; ``chunk_size``: uncompressed bytes per chunk.  ``discard_on_error``: a
     ``with`` block left by an exception calls :meth:`abort` instead of :meth:`close`.
-    ``custom_data`` goes to metadata ``custom_data`` (str -> str).  Not thread-safe.
+    ``custom_data`` goes to metadata ``custom_data`` (str -> str); ``ros_distro`` to its
+    ``ros_distro`` (a recovered bag keeps its source's).  Not thread-safe.
     """
 
     def __init__(
@@ -163,6 +164,7 @@ class Rosbag2Writer:
         chunk_size: int = 768 * 1024,
         discard_on_error: bool = False,
         custom_data: Mapping[str, str] | None = None,
+        ros_distro: str = ROS_DISTRO,
     ) -> None:
         choice("compression", compression, ("zstd", "none"), error=BagError)
         if custom_data and not all(
@@ -172,6 +174,7 @@ class Rosbag2Writer:
         self.path = Path(bag_dir)
         self.discard_on_error = discard_on_error
         self.custom_data = dict(custom_data or {})
+        self.ros_distro = str(ros_distro)
         if self.path.exists():
             if not self.path.is_dir() or any(self.path.iterdir()):
                 raise BagError(f"{self.path}: already exists and is not an empty folder")
@@ -211,7 +214,7 @@ class Rosbag2Writer:
         qos_profiles: QosArg = None,
         *,
         serialization_format: str = "cdr",
-        definition: tuple[str, str] | None = None,
+        definition: tuple[str, str | bytes] | None = None,
         type_hash: str | None = None,
     ) -> None:
         """Declare topic ``name`` of ROS type ``type_name`` (``"pkg/msg/Type"``).
@@ -219,7 +222,9 @@ class Rosbag2Writer:
         ``qos_profiles``: QoSProfile(s) or rosbag2 profile maps; default: the contract's QoS
         for contract topics, else rclpy's default profile.  ``definition`` = ``(encoding,
         text)`` and ``type_hash`` override what is looked up in the installed packages (used
-        when copying topics from another bag).  Re-adding an identical topic is a no-op.
+        when copying topics from another bag; then ``type_name`` is kept as it is, even if it
+        is no ROS type, and ``("", b"")`` with type ``""`` is a channel without a schema).
+        Re-adding an identical topic is a no-op.
         """
         self._check_open()
         if not isinstance(name, str) or not name:
@@ -230,7 +235,8 @@ class Rosbag2Writer:
                 raise BagError(f"topic {name!r} already added with type {old.type!r}")
             return
         try:
-            msgdefs.split_type_name(type_name)
+            if definition is None:
+                msgdefs.split_type_name(type_name)
             if qos_profiles is None:
                 spec = TOPICS.get(name)
                 qos_profiles = spec.qos if spec is not None else QoSProfile(depth=10)
@@ -240,7 +246,9 @@ class Rosbag2Writer:
             sid = self._schemas.get(type_name)
             if sid is None:
                 encoding, text = definition or msgdefs.full_definition(type_name)
-                sid = self._w.add_schema(type_name, encoding, text.encode("utf-8"))
+                data = text if isinstance(text, bytes) else text.encode("utf-8")
+                sid = 0 if not (type_name or encoding or data) else self._w.add_schema(
+                    type_name, encoding, data)  # (0: schemaless)
                 self._schemas[type_name] = sid
         except (DefinitionError, ContractError) as err:
             raise BagError(f"topic {name!r}: {err}") from err
@@ -314,6 +322,22 @@ class Rosbag2Writer:
                 )
         self.write(topic, serialize(msg), log_time_ns)
 
+    def write_attachment(self, name: str, media_type: str, data: bytes, log_time_ns: int,
+                         create_time_ns: int) -> None:
+        """Write an MCAP Attachment record (a file kept beside the messages, e.g. a copied
+        one), indexed in the summary; times in ns."""
+        self._check_open()
+        try:
+            self._w.add_attachment(name, media_type, bytes(data), log_time_ns, create_time_ns)
+        except (struct.error, TypeError) as err:
+            raise BagError(f"attachment {name!r}: {err}") from err
+        except OSError as err:
+            raise BagError(f"{self.mcap_path}: write failed ({err})") from err
+
+    def write_metadata(self, name: str, data: Mapping[str, str]) -> None:
+        """Same as :meth:`add_metadata` (the name other helpers of this API use)."""
+        self.add_metadata(name, data)
+
     def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
         """Write an MCAP Metadata record ``name`` with ``data`` (str -> str), indexed in the
         summary; e.g. a recorder's counters at the end of a run.  rosbag2 itself writes (and
@@ -356,7 +380,8 @@ class Rosbag2Writer:
 
     def _serialized(self) -> str:
         files, topics = self._files_and_topics()
-        return _yaml.dump(bag_metadata(files=files, topics=topics, custom_data=self.custom_data))
+        return _yaml.dump(bag_metadata(files=files, topics=topics, custom_data=self.custom_data,
+                                       ros_distro=self.ros_distro))
 
     def close(self) -> Path:
         """Finish the MCAP file, write ``metadata.yaml``; returns the bag folder."""
@@ -368,7 +393,8 @@ class Rosbag2Writer:
             self._w.close()
             files, topics = self._files_and_topics()
             write_metadata_file(
-                self.path, bag_metadata(files=files, topics=topics, custom_data=self.custom_data)
+                self.path, bag_metadata(files=files, topics=topics, custom_data=self.custom_data,
+                                        ros_distro=self.ros_distro)
             )
         except OSError as err:
             raise BagError(f"{self.path}: cannot finish the bag ({err})") from err
