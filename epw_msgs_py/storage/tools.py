@@ -68,7 +68,7 @@ def format_info(bag: Bag) -> str:
         lines.append(f"End:               {_stamp(bag.end_ns)}")
     lines.append(f"Messages:          {bag.message_count}")
     topic_lines = [
-        f"Topic: {t.name} | Type: {t.type} | Count: {t.message_count} | "
+        f"Topic: {t.name} | Type: {t.type or '(no schema)'} | Count: {t.message_count} | "
         f"Serialization Format: {t.serialization_format}"
         for t in bag.topics.values()
     ] or [""]
