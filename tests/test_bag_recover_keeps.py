@@ -155,6 +155,12 @@ def test_a_v4_metadata_yaml_qos_string_is_read_as_jazzy_reads_it(
         assert b.notes == []
     code, _, _ = run(capsys, "recover", bag, "--out", tmp_path / "rec")
     assert code == 0
+    code, _, _ = run(capsys, "reindex", bag)  # the QoS only metadata.yaml had is kept
+    info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert info["version"] == 9
+    (topic,) = info["topics_with_message_count"]
+    assert topic["topic_metadata"]["offered_qos_profiles"] == [AS_JAZZY_READS_IT]
+    assert code == 0
     with open(tmp_path / "rec" / "rec_0.mcap", "rb") as f:
         (channel,) = make_reader(f).get_summary().channels.values()
     assert yaml.safe_load(channel.metadata["offered_qos_profiles"]) == [AS_JAZZY_READS_IT]

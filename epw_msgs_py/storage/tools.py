@@ -18,12 +18,14 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import yaml
 
 from epw_msgs_py.errors import BagError
 from epw_msgs_py.storage.mcap_reader import McapFile
 from epw_msgs_py.storage.reader import Bag, natural_key, open_bag, ros_distro_of, topics_from_mcaps
+from epw_msgs_py.storage.reader import _parse_qos as parse_qos
 from epw_msgs_py.storage.writer import (
     METADATA_FILE,
     Rosbag2Writer,
@@ -104,6 +106,7 @@ def reindex(bag_dir: str | os.PathLike[str]) -> Path:
             except BagError as err:
                 raise BagError(f"{err} -- salvage it with 'bag_tool.py recover'") from err
         topics = topics_from_mcaps(mcaps)
+        kept = _old_topic_details(old)
         distro = str(old.get("ros_distro") or ros_distro_of(mcaps) or "")
         custom = old.get("custom_data")
         info = bag_metadata(
@@ -114,8 +117,10 @@ def reindex(bag_dir: str | os.PathLike[str]) -> Path:
             topics=[{
                 "name": t.name, "type": t.type,
                 "serialization_format": t.serialization_format,
-                "offered_qos_profiles": [dict(q) for q in t.offered_qos_profiles],
-                "type_description_hash": t.type_description_hash,
+                "offered_qos_profiles": [dict(q) for q in t.offered_qos_profiles]
+                or kept.get(t.name, ([], ""))[0],
+                "type_description_hash": t.type_description_hash
+                or kept.get(t.name, ([], ""))[1],
                 "message_count": t.message_count,
             } for t in topics.values()],
             custom_data={str(k): str(v) for k, v in custom.items()}
@@ -129,6 +134,21 @@ def reindex(bag_dir: str | os.PathLike[str]) -> Path:
         return write_metadata_file(d, info)
     except OSError as err:
         raise BagError(f"{d}: cannot write {METADATA_FILE} ({err})") from err
+
+
+def _old_topic_details(old: dict[str, object]) -> dict[str, tuple[list[dict[str, Any]], str]]:
+    """QoS (as rosbag2 Jazzy reads it) and type hash per topic of an old metadata.yaml, for
+    the files' channels that lack them (e.g. a v4 bag: QoS only in metadata.yaml)."""
+    out: dict[str, tuple[list[dict[str, Any]], str]] = {}
+    for entry in old.get("topics_with_message_count") or []:
+        try:
+            tm = entry["topic_metadata"]
+            qos = parse_qos(tm.get("offered_qos_profiles", ""), "metadata.yaml")
+            out[str(tm["name"])] = ([dict(q) for q in qos],
+                                    str(tm.get("type_description_hash", "") or ""))
+        except (BagError, KeyError, TypeError, AttributeError):
+            continue  # (a malformed entry: the files alone count)
+    return out
 
 
 @dataclass(frozen=True)
