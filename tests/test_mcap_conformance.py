@@ -32,11 +32,13 @@ class Truth:
     end: int | None
     attachments: list[tuple[str, str, int, int, bytes]]
     metadata: list[tuple[str, dict[str, str]]]
+    channel_metadata: dict[str, dict[str, str]]
 
 
 def stream_truth(path: Path) -> Truth:
     schemas: dict[int, str] = {}
     channels: dict[int, tuple[str, int]] = {}
+    channel_meta: dict[str, dict[str, str]] = {}
     counts: dict[int, int] = {}
     times: list[int] = []
     att: list[tuple[str, str, int, int, bytes]] = []
@@ -47,6 +49,7 @@ def stream_truth(path: Path) -> Truth:
                 schemas[rec.id] = rec.name
             elif isinstance(rec, Channel):
                 channels[rec.id] = (rec.topic, rec.schema_id)
+                channel_meta[rec.topic] = dict(rec.metadata)
             elif isinstance(rec, Message):
                 times.append(rec.log_time)
                 counts[rec.channel_id] = counts.get(rec.channel_id, 0) + 1
@@ -58,7 +61,7 @@ def stream_truth(path: Path) -> Truth:
     topics = {t: (schemas.get(s, "") if s else "", counts.get(c, 0))
               for c, (t, s) in channels.items()}
     return Truth(len(times), topics, min(times, default=None), max(times, default=None),
-                 att, meta)
+                 att, meta, channel_meta)
 
 
 def run(capsys: pytest.CaptureFixture[str], *argv: str | Path) -> tuple[int, str, str]:
@@ -164,4 +167,6 @@ def test_recover_agrees_with_the_streaming_reader(
     assert got.topics == truth.topics
     assert (got.start, got.end) == (truth.start, truth.end)
     assert got.attachments == truth.attachments
+    for topic, meta in truth.channel_metadata.items():  # kept, beside QoS and type hash
+        assert got.channel_metadata[topic].items() >= meta.items()
     assert [m for m in got.metadata if m[0] != "rosbag2"] == truth.metadata

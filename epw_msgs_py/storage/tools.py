@@ -169,7 +169,8 @@ def recover(
 ) -> RecoverResult:
     """Copy every complete message of ``source`` (a bag folder or a lone ``.mcap``, possibly
     cut off by a crash: no footer, no summary, a partial last chunk) into the new valid bag
-    ``out``, keeping topics (any schema or encoding, schemaless too), stored definitions,
+    ``out``, keeping topics (any schema or encoding, schemaless too, channel metadata),
+    stored definitions,
     QoS (as rosbag2 Jazzy reads it), type hashes, both timestamps, attachments, metadata
     records, ``custom_data`` and the source's ``ros_distro``.  BagError (and no ``out``) when
     nothing at all could be kept."""
@@ -184,6 +185,8 @@ def recover(
             )
         schemas = {s.name: (s.encoding, s.data) for m in reversed(bag._mcaps)
                    for s in m.info.schemas.values()}  # (the first file's wins)
+        channel_meta = {c.topic: c.metadata for m in reversed(bag._mcaps)
+                        for c in m.info.channels.values()}
         problems = list(bag.problems)
         n = n_att = n_meta = 0
         with Rosbag2Writer(dst, compression=compression, discard_on_error=True,
@@ -195,6 +198,7 @@ def recover(
                         serialization_format=t.serialization_format,
                         definition=schemas.get(t.type, ("", b"") if not t.type else None),
                         type_hash=t.type_description_hash,
+                        channel_metadata=channel_meta.get(t.name),
                     )
                 except BagError as err:
                     problems.append(f"skipped topic {t.name!r}: {err}")

@@ -216,6 +216,7 @@ class Rosbag2Writer:
         serialization_format: str = "cdr",
         definition: tuple[str, str | bytes] | None = None,
         type_hash: str | None = None,
+        channel_metadata: Mapping[str, str] | None = None,
     ) -> None:
         """Declare topic ``name`` of ROS type ``type_name`` (``"pkg/msg/Type"``).
 
@@ -224,6 +225,7 @@ class Rosbag2Writer:
         text)`` and ``type_hash`` override what is looked up in the installed packages (used
         when copying topics from another bag; then ``type_name`` is kept as it is, even if it
         is no ROS type, and ``("", b"")`` with type ``""`` is a channel without a schema).
+        ``channel_metadata``: more MCAP channel metadata (a copied channel's), str -> str.
         Re-adding an identical topic is a no-op.
         """
         self._check_open()
@@ -252,7 +254,8 @@ class Rosbag2Writer:
                 self._schemas[type_name] = sid
         except (DefinitionError, ContractError) as err:
             raise BagError(f"topic {name!r}: {err}") from err
-        meta = {"offered_qos_profiles": _yaml.dump(qos), "topic_type_hash": type_hash}
+        meta = {**dict(channel_metadata or {}), "offered_qos_profiles": _yaml.dump(qos),
+                "topic_type_hash": type_hash}
         cid = self._w.add_channel(name, serialization_format, sid, meta)
         self._topics[name] = _Topic(name, type_name, cid, qos, type_hash, serialization_format)
 
