@@ -4,7 +4,8 @@
   epw-bag info BAG                   files, size, duration, start/end, counts per topic
   epw-bag reindex BAG                rebuild BAG/metadata.yaml from its .mcap files
   epw-bag recover SRC --out NEW_BAG  salvage every complete message of a bag or lone .mcap
-                                     cut off by a crash into a new valid bag
+                                     cut off by a crash into a new valid bag (with its
+                                     attachments, metadata records and ros_distro)
 
 Exit status: 0 on success, 2 on bad input (one message on stderr).
 """
@@ -82,8 +83,9 @@ def format_info(bag: Bag) -> str:
 
 def reindex(bag_dir: str | os.PathLike[str]) -> Path:
     """Rebuild ``bag_dir/metadata.yaml`` (version 9) from the ``.mcap`` files in the folder;
-    keeps ``custom_data`` and ``ros_distro`` of an existing metadata file.  The files must be
-    complete (use :func:`recover` for a truncated one)."""
+    keeps ``custom_data`` and ``ros_distro`` of an existing metadata file, and its QoS and type
+    hashes where the files' channels have none.  The files must be complete (use
+    :func:`recover` for a truncated one)."""
     d = Path(bag_dir)
     if not d.is_dir():
         raise BagError(f"{d}: not a bag folder")
