@@ -4,7 +4,8 @@
   epw-bag info BAG                   files, size, duration, start/end, counts per topic
   epw-bag reindex BAG                rebuild BAG/metadata.yaml from its .mcap files
   epw-bag recover SRC --out NEW_BAG  salvage every complete message of a bag or lone .mcap
-                                     cut off by a crash into a new valid bag
+                                     cut off by a crash into a new valid bag (with its
+                                     attachments, metadata records and ros_distro)
 
 Exit status: 0 on success, 2 on bad input (one message on stderr).
 """
@@ -18,12 +19,14 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import yaml
 
 from epw_msgs_py.errors import BagError
 from epw_msgs_py.storage.mcap_reader import McapFile
 from epw_msgs_py.storage.reader import Bag, natural_key, open_bag, ros_distro_of, topics_from_mcaps
+from epw_msgs_py.storage.reader import _parse_qos as parse_qos
 from epw_msgs_py.storage.writer import (
     METADATA_FILE,
     Rosbag2Writer,
@@ -68,7 +71,7 @@ def format_info(bag: Bag) -> str:
         lines.append(f"End:               {_stamp(bag.end_ns)}")
     lines.append(f"Messages:          {bag.message_count}")
     topic_lines = [
-        f"Topic: {t.name} | Type: {t.type} | Count: {t.message_count} | "
+        f"Topic: {t.name} | Type: {t.type or '(no schema)'} | Count: {t.message_count} | "
         f"Serialization Format: {t.serialization_format}"
         for t in bag.topics.values()
     ] or [""]
@@ -80,8 +83,9 @@ def format_info(bag: Bag) -> str:
 
 def reindex(bag_dir: str | os.PathLike[str]) -> Path:
     """Rebuild ``bag_dir/metadata.yaml`` (version 9) from the ``.mcap`` files in the folder;
-    keeps ``custom_data`` and ``ros_distro`` of an existing metadata file.  The files must be
-    complete (use :func:`recover` for a truncated one)."""
+    keeps ``custom_data`` and ``ros_distro`` of an existing metadata file, and its QoS and type
+    hashes where the files' channels have none.  The files must be complete (use
+    :func:`recover` for a truncated one)."""
     d = Path(bag_dir)
     if not d.is_dir():
         raise BagError(f"{d}: not a bag folder")
@@ -104,6 +108,7 @@ def reindex(bag_dir: str | os.PathLike[str]) -> Path:
             except BagError as err:
                 raise BagError(f"{err} -- salvage it with 'bag_tool.py recover'") from err
         topics = topics_from_mcaps(mcaps)
+        kept = _old_topic_details(old)
         distro = str(old.get("ros_distro") or ros_distro_of(mcaps) or "")
         custom = old.get("custom_data")
         info = bag_metadata(
@@ -114,8 +119,10 @@ def reindex(bag_dir: str | os.PathLike[str]) -> Path:
             topics=[{
                 "name": t.name, "type": t.type,
                 "serialization_format": t.serialization_format,
-                "offered_qos_profiles": [dict(q) for q in t.offered_qos_profiles],
-                "type_description_hash": t.type_description_hash,
+                "offered_qos_profiles": [dict(q) for q in t.offered_qos_profiles]
+                or kept.get(t.name, ([], ""))[0],
+                "type_description_hash": t.type_description_hash
+                or kept.get(t.name, ([], ""))[1],
                 "message_count": t.message_count,
             } for t in topics.values()],
             custom_data={str(k): str(v) for k, v in custom.items()}
@@ -131,6 +138,21 @@ def reindex(bag_dir: str | os.PathLike[str]) -> Path:
         raise BagError(f"{d}: cannot write {METADATA_FILE} ({err})") from err
 
 
+def _old_topic_details(old: dict[str, object]) -> dict[str, tuple[list[dict[str, Any]], str]]:
+    """QoS (as rosbag2 Jazzy reads it) and type hash per topic of an old metadata.yaml, for
+    the files' channels that lack them (e.g. a v4 bag: QoS only in metadata.yaml)."""
+    out: dict[str, tuple[list[dict[str, Any]], str]] = {}
+    for entry in old.get("topics_with_message_count") or []:
+        try:
+            tm = entry["topic_metadata"]
+            qos = parse_qos(tm.get("offered_qos_profiles", ""), "metadata.yaml")
+            out[str(tm["name"])] = ([dict(q) for q in qos],
+                                    str(tm.get("type_description_hash", "") or ""))
+        except (BagError, KeyError, TypeError, AttributeError):
+            continue  # (a malformed entry: the files alone count)
+    return out
+
+
 @dataclass(frozen=True)
 class RecoverResult:
     """Outcome of :func:`recover`."""
@@ -139,6 +161,9 @@ class RecoverResult:
     messages: int
     topics: int
     problems: tuple[str, ...]
+    attachments: int = 0
+    metadata: int = 0
+    """Metadata records copied (the ``rosbag2`` record is written anew, not counted)."""
 
 
 def recover(
@@ -146,8 +171,11 @@ def recover(
 ) -> RecoverResult:
     """Copy every complete message of ``source`` (a bag folder or a lone ``.mcap``, possibly
     cut off by a crash: no footer, no summary, a partial last chunk) into the new valid bag
-    ``out``, keeping topics, stored definitions, QoS, type hashes and both timestamps.
-    BagError (and no ``out``) when not one message could be kept."""
+    ``out``, keeping topics (any schema or encoding, schemaless too, channel metadata),
+    stored definitions,
+    QoS (as rosbag2 Jazzy reads it), type hashes, both timestamps, attachments, metadata
+    records, ``custom_data`` and the source's ``ros_distro``.  BagError (and no ``out``) when
+    nothing at all could be kept."""
     src = Path(source)
     dst = Path(out)
     if dst.exists():
@@ -157,30 +185,50 @@ def recover(
             raise BagError(
                 f"{src}: nothing readable to recover ({'; '.join(bag.problems) or 'no files'})"
             )
-        definitions = bag.definitions()
-        n = 0
+        schemas = {s.name: (s.encoding, s.data) for m in reversed(bag._mcaps)
+                   for s in m.info.schemas.values()}  # (the first file's wins)
+        channel_meta = {c.topic: c.metadata for m in reversed(bag._mcaps)
+                        for c in m.info.channels.values()}
+        problems = list(bag.problems)
+        n = n_att = n_meta = 0
         with Rosbag2Writer(dst, compression=compression, discard_on_error=True,
-                           custom_data=_custom_data(bag)) as w:
-            problems = list(bag.problems)
+                           custom_data=_custom_data(bag), ros_distro=bag.ros_distro) as w:
             for t in bag.topics.values():
                 try:
                     w.add_topic(
                         t.name, t.type, [dict(q) for q in t.offered_qos_profiles],
                         serialization_format=t.serialization_format,
-                        definition=definitions.get(t.type),
+                        definition=schemas.get(t.type, ("", b"") if not t.type else None),
                         type_hash=t.type_description_hash,
+                        channel_metadata=channel_meta.get(t.name),
                     )
                 except BagError as err:
                     problems.append(f"skipped topic {t.name!r}: {err}")
             kept = set(w.topics)
             for topic, lt, pt, data in bag.records():
                 if topic in kept:
-                    w.write(topic, data, lt, pt)
+                    w.write(topic, data, lt, pt, strict=False)  # (as it was, whatever it is)
                     n += 1
-            if not n:  # (raised inside the writer's block: it discards the empty bag)
-                raise BagError(f"{src}: no complete message to salvage"
-                               + (f" ({'; '.join(problems)})" if problems else ""))
-        return RecoverResult(dst, n, len(kept), tuple(problems))
+            for mf in bag._mcaps:
+                for ref in mf.info.attachments:
+                    try:
+                        data = mf.attachment_data(ref)
+                    except BagError as err:
+                        problems.append(f"skipped attachment: {err}")
+                        continue
+                    w.write_attachment(ref.name, ref.media_type, data, ref.log_time,
+                                       ref.create_time)
+                    n_att += 1
+            for name, meta in bag.metadata_records():
+                if name != "rosbag2":  # (the writer writes the new bag's own)
+                    w.write_metadata(name, meta)
+                    n_meta += 1
+            if not (n or n_att or n_meta):  # (raised inside the writer's block: no bag left)
+                raise BagError(
+                    f"{src}: nothing to recover (no complete message to salvage, no "
+                    "attachment, no metadata record)"
+                    + (f" ({'; '.join(problems)})" if problems else ""))
+        return RecoverResult(dst, n, len(kept), tuple(problems), n_att, n_meta)
 
 
 def _custom_data(bag: Bag) -> dict[str, str] | None:
@@ -208,7 +256,10 @@ def _recover(args: argparse.Namespace) -> int:
     result = recover(args.source, args.out)
     for problem in result.problems:
         print(f"note: {problem}")
-    print(f"recovered {result.messages} messages on {result.topics} topics into {result.out}")
+    extra = "".join(f", {k} {what}" for k, what in (
+        (result.attachments, "attachment(s)"), (result.metadata, "metadata record(s)")) if k)
+    print(f"recovered {result.messages} messages on {result.topics} topics{extra} "
+          f"into {result.out}")
     return 0
 
 
