@@ -464,3 +464,18 @@ def test_truncated_mcap_zstd_is_an_error_or_read_tolerantly(
         assert 0 < len(got) < ref.message_count
         assert got == list(ref.messages())[: len(got)]
         assert any("cut off" in p for p in b.problems)
+
+
+@pytest.mark.parametrize("name", ["sqlite3-v9", "sqlite3-v4", "sqlite3-message"])
+def test_recover_of_a_sqlite3_bag_is_an_mcap_bag_of_the_same_messages(
+    name: str, original: Path, variants: dict[str, Path], tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    out = tmp_path / "recovered"
+    assert tools.main(["recover", str(variants[name]), "--out", str(out)]) == 0
+    assert "recovered" in capsys.readouterr().out
+    want, got = _summary(original), _summary(out)
+    assert got[:3] == want[:3] and got[4] == want[4]
+    assert {n: t[:2] for n, t in got[3].items()} == {n: t[:2] for n, t in want[3].items()}
+    with open_bag(out) as b:
+        assert b.storage_identifier == "mcap" and not b.problems

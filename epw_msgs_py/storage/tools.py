@@ -181,7 +181,8 @@ def recover(
     if dst.exists():
         raise BagError(f"{dst}: already exists (choose a new --out folder)")
     with open_bag(src, tolerant=True) as bag:
-        if not bag._mcaps:
+        # (a sqlite3 bag has no _mcaps: its rows are copied, the definitions regenerated)
+        if not bag._mcaps and not bag.topics:
             raise BagError(
                 f"{src}: nothing readable to recover ({'; '.join(bag.problems) or 'no files'})"
             )
