@@ -83,7 +83,7 @@ def test_mcap_ros2_decoder_reads_field_by_field(sample: Any) -> None:
     with open(bag / "sim_run_0.mcap", "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()], validate_crcs=True)
         header = reader.get_header()
-        assert header.profile == "ros2" and header.library.startswith("epw_msgs_py")
+        assert header.profile == "ros2" and header.library.startswith("foxglove-sdk-python/")
         summary = reader.get_summary()
         assert summary.statistics.message_count == len(written)
         assert len(summary.chunk_indexes) > 1
@@ -165,7 +165,7 @@ def test_metadata_yaml_v9(sample: Any) -> None:
         assert tm["offered_qos_profiles"] == spec.offered_qos_profiles  # a list in v9
         assert tm["type_description_hash"] == spec.type_hash
         assert entry["message_count"] == counts[name]
-    assert '  compression_format: ""\n' in text and "  custom_data: ~\n" in text
+    assert "  compression_format: ''\n" in text and "  custom_data: ~\n" in text
 
 
 def test_own_reader(sample: Any) -> None:
@@ -270,7 +270,7 @@ def test_writer_errors_and_lifecycle(tmp_path: Path) -> None:
     with pytest.raises(BagError, match="not an empty folder"):
         Rosbag2Writer(path)
     with pytest.raises(BagError, match="compression"):
-        Rosbag2Writer(tmp_path / "c", compression="lz4")
+        Rosbag2Writer(tmp_path / "c", compression="bz2")
     assert not (tmp_path / "c").exists()
 
 

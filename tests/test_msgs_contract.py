@@ -287,12 +287,13 @@ def test_definition_errors() -> None:
     assert msgdefs.type_hash("nav_msgs/msg/Odometry") == _json_hash("nav_msgs/msg/Odometry")
 
 
-def test_yaml_emitter_matches_yaml_cpp_style_and_parses_back() -> None:
-    doc = {"a": {"b": [{"c": 1, "d": {"e": ""}}], "f": [], "g": None, "h": "2024_x", "i": True}}
+def test_yaml_emitter_block_style_in_order_and_parses_back() -> None:
+    doc = {"a": {"b": [{"c": 1, "d": {"e": ""}}], "f": [], "g": None, "h": "2024_x", "i": True,
+                 "j": "yes", "k": "1_000", "l": 2**63 - 1}}
     text = _yaml.dump(doc)
     assert text == (
-        "a:\n  b:\n    - c: 1\n      d:\n        e: \"\"\n  f:\n    []\n  g: ~\n"
-        "  h: \"2024_x\"\n  i: true"
+        "a:\n  b:\n    - c: 1\n      d:\n        e: ''\n  f: []\n  g: ~\n"
+        "  h: 2024_x\n  i: true\n  j: 'yes'\n  k: '1_000'\n  l: 9223372036854775807"
     )
     assert yaml.safe_load(text) == doc
     qos = _yaml.dump(contract.topic(contract.ODOM).offered_qos_profiles)

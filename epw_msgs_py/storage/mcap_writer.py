@@ -1,8 +1,15 @@
 """Chunked MCAP (v0 format) writer, written for speed and for crash recovery.
 
 It produces chunked files (zstd or uncompressed) with message indexes, a summary section
-(schemas, channels, statistics, chunk and metadata indexes), summary offsets and CRCs, so any
-MCAP reader can seek; every finished chunk is flushed, so a crash loses at most the open one.
+(schemas, channels, statistics, chunk, attachment and metadata indexes), summary offsets and
+CRCs, so any MCAP reader can seek; every finished chunk is flushed, so a crash loses at most
+the open one.
+
+No longer the bags' default writer (foxglove-sdk's is, see :mod:`.mcap_backends`): kept as
+backend ``hand``, the baseline of ``scripts/bench_bag_writer.py``.  Measured there in one run
+(161,130 messages of 120 B, zstd): about as fast as foxglove-sdk's writer and 10 times
+faster than the ``mcap`` package's; on the recorder's path the difference is below the noise
+(README, "Benchmarks").
 """
 
 from __future__ import annotations
@@ -20,6 +27,8 @@ from epw_msgs_py.storage.mcap_records import (
     MAGIC,
     MAX_U64,
     MSG_HEAD,
+    OP_ATTACHMENT,
+    OP_ATTACHMENT_INDEX,
     OP_CHANNEL,
     OP_CHUNK,
     OP_CHUNK_INDEX,
@@ -77,6 +86,7 @@ class McapWriter:
         self._channels: list[bytes] = []  # channel record bodies (summary)
         self._chunk_indexes: list[bytes] = []
         self._metadata_indexes: list[bytes] = []
+        self._attachment_indexes: list[bytes] = []
         self.channel_counts: dict[int, int] = {}
         self._buf = bytearray()
         self._index: list[list[int]] = [[]]  # per channel id: flat [log_time, offset, ...]
@@ -138,6 +148,20 @@ class McapWriter:
         rec = pack_record(OP_METADATA, pack_str(name) + pack_str_map(metadata))
         self._out(rec)
         self._metadata_indexes.append(U64.pack(offset) + U64.pack(len(rec)) + pack_str(name))
+
+    def add_attachment(self, name: str, media_type: str, data: bytes, log_time: int,
+                       create_time: int) -> None:
+        """Write an Attachment record (outside chunks, with its CRC) and index it."""
+        self.flush_chunk()
+        offset = self._pos
+        body = (U64.pack(log_time) + U64.pack(create_time) + pack_str(name) + pack_str(media_type)
+                + U64.pack(len(data)) + data)
+        body += U32.pack(zlib.crc32(body))
+        rec = pack_record(OP_ATTACHMENT, body)
+        self._out(rec)
+        self._attachment_indexes.append(
+            U64.pack(offset) + U64.pack(len(rec)) + U64.pack(log_time) + U64.pack(create_time)
+            + U64.pack(len(data)) + pack_str(name) + pack_str(media_type))
 
     def write_message(
         self, channel_id: int, sequence: int, log_time: int, publish_time: int, data: bytes
@@ -236,7 +260,7 @@ class McapWriter:
             U64.pack(self.message_count)
             + U16.pack(len(self._schemas))
             + U32.pack(len(self._channels))
-            + U32.pack(0)
+            + U32.pack(len(self._attachment_indexes))
             + U32.pack(len(self._metadata_indexes))
             + U32.pack(len(self._chunk_indexes))
             + U64.pack(self.start_time or 0)
@@ -245,6 +269,7 @@ class McapWriter:
         )
         group(OP_STATISTICS, [stats])
         group(OP_CHUNK_INDEX, self._chunk_indexes)
+        group(OP_ATTACHMENT_INDEX, self._attachment_indexes)
         group(OP_METADATA_INDEX, self._metadata_indexes)
         offsets_start = self._pos
         for op, start, length in groups:

@@ -1,90 +1,33 @@
-"""A small YAML emitter in the block style yaml-cpp (and so rosbag2) writes.
+"""YAML text of ``metadata.yaml``, the ``rosbag2`` MCAP metadata record and the channels'
+``offered_qos_profiles``, by PyYAML (rosbag2 reads any valid YAML with yaml-cpp).
 
-Maps indent their children two columns past the key, sequences put ``- `` two columns past
-their key, empty sequences are ``[]`` on their own line, ``None`` is ``~`` and strings are plain
-when unambiguous, else double-quoted.  Only dict / list / str / int / bool / None are supported.
+Block style in the order given (rosbag2's key order), sequences indented under their key as
+yaml-cpp writes them, ``None`` as ``~``; strings are quoted only where YAML needs it.
 """
 
 from __future__ import annotations
 
-import json
-import re
-from collections.abc import Mapping, Sequence
+from typing import Any
 
-_PLAIN = re.compile(r"^[A-Za-z_/][A-Za-z0-9_/.\-]*$")
-_RESERVED = frozenset(
-    "true false yes no on off null y n ~".split()
-)
+import yaml
+
+__all__ = ["dump"]
 
 
-def scalar(value: object) -> str:
-    """One scalar as yaml-cpp would emit it."""
-    if value is None:
-        return "~"
-    if value is True:
-        return "true"
-    if value is False:
-        return "false"
-    if isinstance(value, int):
-        return str(int(value))
-    if isinstance(value, str):
-        if _PLAIN.match(value) and value.lower() not in _RESERVED:
-            return value
-        return json.dumps(value, ensure_ascii=False)
-    raise TypeError(f"cannot emit {type(value).__name__} as YAML")
+class _Dumper(yaml.SafeDumper):
+    def increase_indent(self, flow: bool = False, indentless: bool = False) -> None:
+        super().increase_indent(flow, False)  # "key:\n  - item", as yaml-cpp
 
 
-def _is_seq(value: object) -> bool:
-    return isinstance(value, Sequence) and not isinstance(value, str | bytes)
+def _none(dumper: yaml.SafeDumper, _: None) -> Any:
+    return dumper.represent_scalar("tag:yaml.org,2002:null", "~")
 
 
-def _empty_or_scalar(value: object) -> str:
-    if isinstance(value, Mapping):
-        return "{}"
-    if _is_seq(value):
-        return "[]"
-    return scalar(value)
-
-
-def _emit(value: object, col: int, lines: list[str], prefix: str) -> None:
-    """Emit ``value`` whose first line starts with ``prefix`` (already indented) at ``col``."""
-    pad = " " * col
-    if isinstance(value, Mapping):
-        if not value:
-            lines.append(prefix + "{}")
-            return
-        first = True
-        for key, item in value.items():
-            head = (prefix if first else pad) + scalar(str(key)) + ":"
-            first = False
-            if isinstance(item, Mapping) and item:
-                lines.append(head)
-                _emit(item, col + 2, lines, " " * (col + 2))
-            elif _is_seq(item):
-                lines.append(head)
-                if item:
-                    _emit(item, col + 2, lines, " " * (col + 2))
-                else:
-                    lines.append(" " * (col + 2) + "[]")
-            else:
-                lines.append(head + " " + _empty_or_scalar(item))
-        return
-    if _is_seq(value):
-        if not value:
-            lines.append(prefix + "[]")
-            return
-        for i, item in enumerate(value):
-            head = (prefix if i == 0 else pad) + "- "
-            if (isinstance(item, Mapping) or _is_seq(item)) and item:
-                _emit(item, col + 2, lines, head)
-            else:
-                lines.append(head + _empty_or_scalar(item))
-        return
-    lines.append(prefix + scalar(value))
+_Dumper.add_representer(type(None), _none)
 
 
 def dump(value: object) -> str:
-    """The document for ``value`` without a trailing newline (as ``YAML::Dump``)."""
-    lines: list[str] = []
-    _emit(value, 0, lines, "")
-    return "\n".join(lines)
+    """The YAML document for ``value`` (dict / list / str / int / float / bool / None),
+    without a trailing newline (as yaml-cpp's ``YAML::Dump``)."""
+    return yaml.dump(value, Dumper=_Dumper, sort_keys=False, default_flow_style=False,
+                     allow_unicode=True, width=1 << 16).rstrip("\n")

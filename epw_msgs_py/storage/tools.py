@@ -159,8 +159,9 @@ def recover(
             )
         definitions = bag.definitions()
         n = 0
+        # backend "mcap": publish times and topics without messages are kept as they were
         with Rosbag2Writer(dst, compression=compression, discard_on_error=True,
-                           custom_data=_custom_data(bag)) as w:
+                           custom_data=_custom_data(bag), backend="mcap") as w:
             problems = list(bag.problems)
             for t in bag.topics.values():
                 try:

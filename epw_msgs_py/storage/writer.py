@@ -7,6 +7,9 @@ metadata record with the bag metadata as ``serialized_metadata`` (written when t
 opened and again before it is closed; readers take the last), zstd-compressed chunks with
 message indexes and a full summary.  ``metadata.yaml`` is written on :meth:`close`.
 
+The MCAP file itself is written by foxglove-sdk's writer (:mod:`.mcap_backends`; the
+``mcap`` package's where a caller needs publish times other than the log times).
+
 Example::
 
     with Rosbag2Writer("bags/run1", discard_on_error=True) as bag:
@@ -32,8 +35,14 @@ from epw_msgs_py.contract import TOPICS, offered_qos_profiles
 from epw_msgs_py.convert import message_class
 from epw_msgs_py.errors import BagError, ContractError, DefinitionError
 from epw_msgs_py.storage import metadata_yaml as _yaml
-from epw_msgs_py.storage.mcap_writer import McapWriter
-from epw_msgs_py.validate import choice
+from epw_msgs_py.storage.mcap_backends import (
+    BACKENDS,
+    COMPRESSIONS,
+    Backend,
+    default_backend,
+    open_backend,
+)
+from epw_msgs_py.validate import choice, integer
 
 __all__ = ["Rosbag2Writer", "bag_metadata", "metadata_yaml", "METADATA_FILE", "ROS_DISTRO"]
 
@@ -127,11 +136,11 @@ def write_metadata_file(bag_dir: Path, info: Mapping[str, Any]) -> Path:
 
 
 class _Topic:
-    __slots__ = ("name", "type", "channel", "seq", "qos", "hash", "fmt", "size", "cls")
+    __slots__ = ("name", "type", "put", "seq", "qos", "hash", "fmt", "size", "cls")
 
-    def __init__(self, name: str, type_name: str, channel: int, qos: list[dict[str, Any]],
+    def __init__(self, name: str, type_name: str, put: Any, qos: list[dict[str, Any]],
                  type_hash: str, fmt: str) -> None:
-        self.name, self.type, self.channel, self.seq = name, type_name, channel, 0
+        self.name, self.type, self.put, self.seq = name, type_name, put, 0
         self.qos, self.hash, self.fmt = qos, type_hash, fmt
         self.size = _fixed_size(type_name) if fmt == "cdr" else None
         self.cls: type | None = None
@@ -149,10 +158,14 @@ def _fixed_size(type_name: str) -> int | None:
 class Rosbag2Writer:
     """Writes one rosbag2 bag folder ``bag_dir`` (must not exist, or be empty).
 
-    ``compression``: ``"zstd"`` (chunk compression inside the MCAP file, the default) or
-    ``"none"``; ``chunk_size``: uncompressed bytes per chunk.  ``discard_on_error``: a
-    ``with`` block left by an exception calls :meth:`abort` instead of :meth:`close`.
-    ``custom_data`` goes to metadata ``custom_data`` (str -> str).  Not thread-safe.
+    ``compression``: ``"zstd"`` (chunk compression inside the MCAP file, the default),
+    ``"lz4"`` or ``"none"``; ``chunk_size``: uncompressed bytes per chunk.
+    ``discard_on_error``: a ``with`` block left by an exception calls :meth:`abort` instead
+    of :meth:`close`.  ``custom_data`` goes to metadata ``custom_data`` (str -> str);
+    ``ros_distro`` to ``ros_distro``.  ``backend``: the MCAP writer (:mod:`.mcap_backends`):
+    ``"foxglove"`` (default, or ``$EPW_BAG_WRITER``), ``"mcap"`` (needed for publish
+    times other than the log times, and to have channels without messages in the file) or
+    ``"hand"``.  Not thread-safe.
     """
 
     def __init__(
@@ -163,8 +176,14 @@ class Rosbag2Writer:
         chunk_size: int = 768 * 1024,
         discard_on_error: bool = False,
         custom_data: Mapping[str, str] | None = None,
+        ros_distro: str = ROS_DISTRO,
+        backend: str | None = None,
     ) -> None:
-        choice("compression", compression, ("zstd", "none"), error=BagError)
+        choice("compression", compression, COMPRESSIONS, error=BagError)
+        backend = default_backend() if backend is None else backend
+        choice("backend", backend, BACKENDS, error=BagError)
+        if not isinstance(ros_distro, str) or not ros_distro:
+            raise BagError(f"ros_distro={ros_distro!r}: must be a non-empty string")
         if custom_data and not all(
             isinstance(k, str) and isinstance(v, str) for k, v in custom_data.items()
         ):
@@ -172,6 +191,8 @@ class Rosbag2Writer:
         self.path = Path(bag_dir)
         self.discard_on_error = discard_on_error
         self.custom_data = dict(custom_data or {})
+        self.ros_distro = ros_distro
+        self.backend = backend
         if self.path.exists():
             if not self.path.is_dir() or any(self.path.iterdir()):
                 raise BagError(f"{self.path}: already exists and is not an empty folder")
@@ -186,15 +207,19 @@ class Rosbag2Writer:
         self._topics: dict[str, _Topic] = {}
         self._schemas: dict[str, int] = {}
         self._finished = False
+        self._start: int | None = None  # first and last log time (ns)
+        self._end: int | None = None
+        self._count = 0
+        integer("chunk_size", chunk_size, lo=1024, error=BagError)
         try:
-            self._w = McapWriter(
-                self.mcap_path, library=_LIBRARY, compression="" if compression == "none"
-                else "zstd", chunk_size=chunk_size,
-            )
-            self._put = self._w.write_message
+            self._w: Backend = open_backend(backend, self.mcap_path, profile="ros2",
+                                            library=_LIBRARY, compression=compression,
+                                            chunk_size=chunk_size)
             self._w.add_metadata("rosbag2", {"serialized_metadata": self._serialized()})
-        except BaseException:
+        except BaseException as err:
             self._remove_files()
+            if isinstance(err, OSError):
+                raise BagError(f"{self.mcap_path}: cannot create ({err})") from err
             raise
         # A writer dropped without close() or abort() (e.g. an exception outside a with block):
         # with discard_on_error its files are removed at garbage collection or interpreter
@@ -245,8 +270,8 @@ class Rosbag2Writer:
         except (DefinitionError, ContractError) as err:
             raise BagError(f"topic {name!r}: {err}") from err
         meta = {"offered_qos_profiles": _yaml.dump(qos), "topic_type_hash": type_hash}
-        cid = self._w.add_channel(name, serialization_format, sid, meta)
-        self._topics[name] = _Topic(name, type_name, cid, qos, type_hash, serialization_format)
+        put = self._w.add_channel(name, serialization_format, sid, meta)
+        self._topics[name] = _Topic(name, type_name, put, qos, type_hash, serialization_format)
 
     def add_contract_topics(self, names: Iterable[str] | None = None) -> None:
         """Declare contract topics (all of them by default) with their types and QoS."""
@@ -267,7 +292,8 @@ class Rosbag2Writer:
         *, strict: bool = True,
     ) -> None:
         """Append serialized (CDR) ``data`` on ``topic`` received at ``log_time_ns`` (ns);
-        ``publish_time_ns`` defaults to the log time.  Log times should not decrease.
+        ``publish_time_ns`` defaults to the log time (another one needs ``backend="mcap"``
+        or ``"hand"``).  Log times should not decrease.
 
         ``strict``: refuse bytes of the wrong size for a fixed-size type (bytes of another
         type, a bug of an offline writer); a recorder passes False to keep whatever it
@@ -285,18 +311,30 @@ class Rosbag2Writer:
                 f"topic {topic!r} is {t.type} ({t.size} CDR bytes) but got {len(data)} bytes: "
                 "a message of another type?"
             )
-        t.seq += 1
+        if publish_time_ns is None:
+            publish_time_ns = log_time_ns
+        elif publish_time_ns != log_time_ns and not self._w.keeps_publish_time:
+            raise BagError(f"topic {topic!r}: publish_time_ns={publish_time_ns!r} differs from "
+                           f"the log time: the {self.backend!r} writer cannot keep it (use "
+                           "backend='mcap')")
+        seq = t.seq + 1
         try:
-            self._put(t.channel, t.seq, log_time_ns,
-                      log_time_ns if publish_time_ns is None else publish_time_ns, data)
-        except (struct.error, TypeError) as err:
-            t.seq -= 1
+            t.put(seq, log_time_ns, publish_time_ns, data)
+        except (struct.error, OverflowError, TypeError, ValueError) as err:
             raise BagError(
                 f"topic {topic!r}: log_time_ns={log_time_ns!r}, publish_time_ns="
                 f"{publish_time_ns!r}: times must be integers in [0, 2**64) ns ({err})"
             ) from err
         except OSError as err:
             raise BagError(f"{self.mcap_path}: write failed ({err})") from err
+        t.seq = seq
+        self._count += 1
+        if self._start is None:
+            self._start = self._end = log_time_ns
+        elif log_time_ns > self._end:  # type: ignore[operator]
+            self._end = log_time_ns
+        elif log_time_ns < self._start:
+            self._start = log_time_ns
 
     def write_msg(self, topic: str, msg: Any, log_time_ns: int) -> None:
         """Check that ``msg`` is of the topic's type, serialize it and :meth:`write` it."""
@@ -330,10 +368,33 @@ class Rosbag2Writer:
         except OSError as err:
             raise BagError(f"{self.mcap_path}: write failed ({err})") from err
 
+    def write_metadata(self, name: str, data: Mapping[str, str]) -> None:
+        """The same as :meth:`add_metadata`."""
+        self.add_metadata(name, data)
+
+    def write_attachment(self, name: str, media_type: str, data: bytes, log_time_ns: int,
+                         create_time_ns: int) -> None:
+        """Write an MCAP Attachment record (indexed in the summary): e.g. a scenario file.
+        rosbag2 ignores attachments; ``mcap`` and Foxglove list them."""
+        self._check_open()
+        if not isinstance(name, str) or not isinstance(media_type, str):
+            raise BagError(f"attachment {name!r}: name and media_type must be str")
+        if not isinstance(data, bytes | bytearray | memoryview):
+            raise BagError(f"attachment {name!r}: data must be bytes, got "
+                           f"{type(data).__name__}")
+        for what, t in (("log_time_ns", log_time_ns), ("create_time_ns", create_time_ns)):
+            if type(t) is not int or not 0 <= t < 2**64:
+                raise BagError(f"attachment {name!r}: {what}={t!r}: must be an integer in "
+                               "[0, 2**64) ns")
+        try:
+            self._w.add_attachment(name, media_type, bytes(data), log_time_ns, create_time_ns)
+        except OSError as err:
+            raise BagError(f"{self.mcap_path}: write failed ({err})") from err
+
     @property
     def message_count(self) -> int:
         """Messages written so far."""
-        return self._w.total_messages
+        return self._count
 
     # -- finishing
     def _check_open(self) -> None:
@@ -341,35 +402,33 @@ class Rosbag2Writer:
             raise BagError(f"{self.path}: the bag writer is already closed")
 
     def _files_and_topics(self) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
-        w = self._w
         files = [{
-            "path": self.mcap_path.name, "message_count": w.message_count,
-            "start": w.start_time, "end": w.end_time,
+            "path": self.mcap_path.name, "message_count": self._count,
+            "start": self._start, "end": self._end,
         }]
-        counts = w.channel_counts
         topics = [{
             "name": t.name, "type": t.type, "serialization_format": t.fmt,
             "offered_qos_profiles": t.qos, "type_description_hash": t.hash,
-            "message_count": counts.get(t.channel, 0),
+            "message_count": t.seq,
         } for t in self._topics.values()]
         return files, topics
 
     def _serialized(self) -> str:
         files, topics = self._files_and_topics()
-        return _yaml.dump(bag_metadata(files=files, topics=topics, custom_data=self.custom_data))
+        return _yaml.dump(bag_metadata(files=files, topics=topics, custom_data=self.custom_data,
+                                       ros_distro=self.ros_distro))
 
     def close(self) -> Path:
         """Finish the MCAP file, write ``metadata.yaml``; returns the bag folder."""
         if self._finished:
             return self.path
         try:
-            self._w.flush_chunk()
             self._w.add_metadata("rosbag2", {"serialized_metadata": self._serialized()})
             self._w.close()
             files, topics = self._files_and_topics()
-            write_metadata_file(
-                self.path, bag_metadata(files=files, topics=topics, custom_data=self.custom_data)
-            )
+            write_metadata_file(self.path, bag_metadata(
+                files=files, topics=topics, custom_data=self.custom_data,
+                ros_distro=self.ros_distro))
         except OSError as err:
             raise BagError(f"{self.path}: cannot finish the bag ({err})") from err
         finally:
@@ -420,7 +479,7 @@ def _remove(files: list[Path], folder: Path | None) -> None:
 
 
 def _drop_unfinished(
-    w: McapWriter, discard: bool, remove: tuple[list[Path], Path | None]
+    w: Backend, discard: bool, remove: tuple[list[Path], Path | None]
 ) -> None:
     w.discard()
     if discard:
