@@ -1,0 +1,11 @@
+#!/usr/bin/env python3
+"""``epw-bench-bag-writer`` from a checkout, no install needed
+(:mod:`epw_sil.cli.bench_bag_writer`)."""
+
+import sys
+
+import _epw_venv  # noqa: F401  (first: the project's venv, this checkout on sys.path)
+
+from epw_sil.cli.bench_bag_writer import main
+
+sys.exit(main())
