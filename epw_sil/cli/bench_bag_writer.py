@@ -244,7 +244,8 @@ def report(args: argparse.Namespace, runs: dict[str, dict[str, list[Any]]]) -> i
     print(f"{args.messages} messages of {args.size} B, zstd chunks of {CHUNK // 1024} KiB; "
           f"medians of {args.repeat} interleaved rounds; µs a message (ratio to hand-written)")
     print(f"{'writer':10} {'library CPU':>16} {'library wall':>13} {'Rosbag2Writer CPU':>20}"
-          + ("" if args.no_sil else f" {'recorder CPU (SIL)':>22} {'SIL steps/s':>12}"))
+          + ("" if args.no_sil else f" {'recorder CPU (SIL)':>22} {'SIL steps/s':>12}"
+             f" {'recorded':>9}"))
     for w in WRITERS:
         lib, wall, rb = med("library", w, 0), med("library", w, 1), med("rosbag2", w, 0)
         base_lib, base_rb = med("library", "hand", 0), med("rosbag2", "hand", 0)
@@ -254,8 +255,9 @@ def report(args: argparse.Namespace, runs: dict[str, dict[str, list[Any]]]) -> i
         if not args.no_sil:
             rec, steps = med("sil", w, "recorder_cpu_us"), med("sil", w, "steps_per_s")
             base_rec = med("sil", "hand", "recorder_cpu_us")
-            res[w].update(recorder_cpu_us=rec, sil_steps_per_s=steps)
-            line += f" {rec:13.1f} ({rec / base_rec:4.2f}x) {steps:12.0f}"
+            n = med("sil", w, "messages")
+            res[w].update(recorder_cpu_us=rec, sil_steps_per_s=steps, recorded_messages=n)
+            line += f" {rec:13.1f} ({rec / base_rec:4.2f}x) {steps:12.0f} {n:9.0f}"
         print(line)
     if args.json:
         args.json.write_text(json.dumps(res, indent=2) + "\n")
