@@ -183,3 +183,16 @@ def test_crash_loses_at_most_the_open_chunk(tmp_path: Path) -> None:
     assert n - per_chunk <= res.messages < n
     with open_bag(res.out) as b:
         assert [lt for _, lt, _ in b.messages()] == list(range(res.messages))
+
+
+def test_schemaless_channel_needs_the_mcap_backend(tmp_path: Path) -> None:
+    with Rosbag2Writer(tmp_path / "fg", backend="foxglove") as w, \
+            pytest.raises(BagError, match="without a schema .*backend='mcap'"):
+        w.add_topic("/raw", "", [], definition=("", b""), type_hash="")
+    with Rosbag2Writer(tmp_path / "mc", backend="mcap") as w:
+        w.add_topic("/raw", "", [], definition=("", b""), type_hash="")
+        w.write("/raw", b"\x01\x02", 3)
+    with open(tmp_path / "mc" / "mc_0.mcap", "rb") as f:
+        r = make_reader(f)
+        (ch,) = r.get_summary().channels.values()
+        assert ch.schema_id == 0 and [m.data for _, _, m in r.iter_messages()] == [b"\x01\x02"]

@@ -4,10 +4,14 @@ Three interchangeable backends with one small interface (schemas, channels, mess
 metadata and attachment records; the caller counts messages and times):
 
 - ``foxglove`` (default): foxglove-sdk's ``MCAPWriter`` (Rust, mcap-rust).  It writes the
-  publish time equal to the log time (``Channel.log`` takes a log time only) and a channel
-  record only once the channel has a message, and its header's ``library`` is its own.
+  publish time equal to the log time (``Channel.log`` takes a log time only), a channel
+  record only once the channel has a message, no channel without a schema (its ``Channel``
+  allows that for JSON only), and its header's ``library`` is its own
+  (``foxglove-sdk-python/<version> mcap-rust/<version>``).  Everything else rosbag2 writes
+  it writes the same (tests/test_writer_backends.py compares the three).
 - ``mcap``: the ``mcap`` package's Python writer: every field settable (publish times,
-  channels without messages, the header's library); about 10 times slower a message.
+  channels without messages or without a schema, the header's library); 3 to 5 times
+  slower a message.
 - ``hand``: the project's own writer (:mod:`.mcap_writer`), kept as the benchmark's baseline.
 
 ``scripts/bench_bag_writer.py`` measures them side by side (README, "Benchmarks").  All three
@@ -78,6 +82,9 @@ class FoxgloveBackend:
 
     def add_channel(self, topic: str, encoding: str, schema_id: int,
                     metadata: dict[str, str]) -> Put:
+        if not schema_id:  # (Channel takes no schema only with JSON messages)
+            raise BagError(f"topic {topic!r}: the 'foxglove' writer cannot write a channel "
+                           "without a schema (use backend='mcap')")
         ch = self._fg.Channel(topic, schema=self._schemas[schema_id - 1],
                               message_encoding=encoding, context=self._ctx, metadata=metadata)
         self._channels.append(ch)

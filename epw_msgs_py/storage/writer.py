@@ -223,7 +223,8 @@ class Rosbag2Writer:
             raise
         # A writer dropped without close() or abort() (e.g. an exception outside a with block):
         # with discard_on_error its files are removed at garbage collection or interpreter
-        # exit; otherwise the unfinished file is left for `bag_tool.py recover`.
+        # exit; otherwise the file is left without metadata.yaml for `bag_tool.py reindex`
+        # (foxglove-sdk finishes it when dropped) or `recover` (the other writers).
         self._finalizer = weakref.finalize(
             self, _drop_unfinished, self._w, self.discard_on_error, self._remove_files_args()
         )
@@ -236,7 +237,7 @@ class Rosbag2Writer:
         qos_profiles: QosArg = None,
         *,
         serialization_format: str = "cdr",
-        definition: tuple[str, str] | None = None,
+        definition: tuple[str, str | bytes] | None = None,
         type_hash: str | None = None,
     ) -> None:
         """Declare topic ``name`` of ROS type ``type_name`` (``"pkg/msg/Type"``).
@@ -244,7 +245,9 @@ class Rosbag2Writer:
         ``qos_profiles``: QoSProfile(s) or rosbag2 profile maps; default: the contract's QoS
         for contract topics, else rclpy's default profile.  ``definition`` = ``(encoding,
         text)`` and ``type_hash`` override what is looked up in the installed packages (used
-        when copying topics from another bag).  Re-adding an identical topic is a no-op.
+        when copying topics from another bag; then ``type_name`` is kept as it is, even if it
+        is no ROS type, and ``("", b"")`` with type ``""`` is a channel without a schema).
+        Re-adding an identical topic is a no-op.
         """
         self._check_open()
         if not isinstance(name, str) or not name:
@@ -255,7 +258,8 @@ class Rosbag2Writer:
                 raise BagError(f"topic {name!r} already added with type {old.type!r}")
             return
         try:
-            msgdefs.split_type_name(type_name)
+            if definition is None:
+                msgdefs.split_type_name(type_name)
             if qos_profiles is None:
                 spec = TOPICS.get(name)
                 qos_profiles = spec.qos if spec is not None else QoSProfile(depth=10)
@@ -265,7 +269,9 @@ class Rosbag2Writer:
             sid = self._schemas.get(type_name)
             if sid is None:
                 encoding, text = definition or msgdefs.full_definition(type_name)
-                sid = self._w.add_schema(type_name, encoding, text.encode("utf-8"))
+                data = text if isinstance(text, bytes) else text.encode("utf-8")
+                sid = 0 if not (type_name or encoding or data) else self._w.add_schema(
+                    type_name, encoding, data)  # (0: schemaless)
                 self._schemas[type_name] = sid
         except (DefinitionError, ContractError) as err:
             raise BagError(f"topic {name!r}: {err}") from err
