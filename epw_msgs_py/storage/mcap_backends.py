@@ -32,8 +32,9 @@ __all__ = ["BACKENDS", "COMPRESSIONS", "Backend", "Put", "open_backend"]
 BACKENDS = ("foxglove", "mcap", "hand")
 COMPRESSIONS = ("zstd", "lz4", "none")
 ZSTD_LEVEL = 1  # rosbag2's "fastwrite"-like choice: the recorder must keep up
-Put = Callable[[int, int, int, bytes], None]
-"""Write one message: ``(sequence, log_time_ns, publish_time_ns, data)``."""
+Put = Callable[..., None]
+"""Write one message: ``(sequence, log_time_ns, publish_time_ns, data)``, or ``(data,
+log_time_ns)`` for a backend with ``log_only`` (it numbers the sequences 1, 2, ... itself)."""
 
 
 class Backend(Protocol):
@@ -41,6 +42,7 @@ class Backend(Protocol):
 
     keeps_publish_time: bool
     writes_empty_channels: bool
+    log_only: bool
 
     def add_schema(self, name: str, encoding: str, data: bytes) -> int: ...
     def add_channel(self, topic: str, encoding: str, schema_id: int,
@@ -58,6 +60,7 @@ class FoxgloveBackend:
 
     keeps_publish_time = False
     writes_empty_channels = False
+    log_only = True
 
     def __init__(self, path: Path, *, profile: str, compression: str, chunk_size: int) -> None:
         import foxglove
@@ -88,11 +91,7 @@ class FoxgloveBackend:
         ch = self._fg.Channel(topic, schema=self._schemas[schema_id - 1],
                               message_encoding=encoding, context=self._ctx, metadata=metadata)
         self._channels.append(ch)
-        log = ch.base.log  # the Rust method itself: Channel.log adds a Python call
-
-        def put(seq: int, log_time: int, publish_time: int, data: bytes) -> None:
-            log(data, log_time)  # (sequence: the writer counts 1, 2, ... per channel too)
-        return put
+        return ch.base.log  # the Rust method itself (Channel.log adds a Python call)
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         self._w.write_metadata(name, data)
@@ -121,6 +120,7 @@ class McapPackageBackend:
 
     keeps_publish_time = True
     writes_empty_channels = True
+    log_only = False
 
     def __init__(self, path: Path, *, profile: str, library: str, compression: str,
                  chunk_size: int) -> None:
@@ -171,6 +171,7 @@ class HandBackend:
 
     keeps_publish_time = True
     writes_empty_channels = True
+    log_only = False
 
     def __init__(self, path: Path, *, profile: str, library: str, compression: str,
                  chunk_size: int) -> None:

@@ -209,12 +209,12 @@ class Rosbag2Writer:
         self._finished = False
         self._start: int | None = None  # first and last log time (ns)
         self._end: int | None = None
-        self._count = 0
         integer("chunk_size", chunk_size, lo=1024, error=BagError)
         try:
             self._w: Backend = open_backend(backend, self.mcap_path, profile="ros2",
                                             library=_LIBRARY, compression=compression,
                                             chunk_size=chunk_size)
+            self._log_only = self._w.log_only
             self._w.add_metadata("rosbag2", {"serialized_metadata": self._serialized()})
         except BaseException as err:
             self._remove_files()
@@ -325,7 +325,10 @@ class Rosbag2Writer:
                            "backend='mcap')")
         seq = t.seq + 1
         try:
-            t.put(seq, log_time_ns, publish_time_ns, data)
+            if self._log_only:  # foxglove: its Rust method itself (it counts sequences too)
+                t.put(data, log_time_ns)
+            else:
+                t.put(seq, log_time_ns, publish_time_ns, data)
         except (struct.error, OverflowError, TypeError, ValueError) as err:
             raise BagError(
                 f"topic {topic!r}: log_time_ns={log_time_ns!r}, publish_time_ns="
@@ -334,7 +337,6 @@ class Rosbag2Writer:
         except OSError as err:
             raise BagError(f"{self.mcap_path}: write failed ({err})") from err
         t.seq = seq
-        self._count += 1
         if self._start is None:
             self._start = self._end = log_time_ns
         elif log_time_ns > self._end:  # type: ignore[operator]
@@ -400,7 +402,7 @@ class Rosbag2Writer:
     @property
     def message_count(self) -> int:
         """Messages written so far."""
-        return self._count
+        return sum(t.seq for t in self._topics.values())
 
     # -- finishing
     def _check_open(self) -> None:
@@ -409,7 +411,7 @@ class Rosbag2Writer:
 
     def _files_and_topics(self) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
         files = [{
-            "path": self.mcap_path.name, "message_count": self._count,
+            "path": self.mcap_path.name, "message_count": self.message_count,
             "start": self._start, "end": self._end,
         }]
         topics = [{
