@@ -1,7 +1,7 @@
 """Recorder: every contract topic, ``/epw/plant/stats`` and ``/diagnostics`` into a rosbag2
 MCAP bag.
 
-    python -m epw_msgs_py.runtime.recorder [--ros-args -p out:=DIR -p compression:=zstd|none
+    python -m epw_msgs_py.runtime.recorder [--ros-args -p out:=DIR -p compression:=zstd|lz4|none
                                   -p topics:=/clock,/epw/wheel_states ...]
 
 Subscriptions are serialized (``raw=True``): the CDR bytes go to the bag untouched, whatever
@@ -192,7 +192,7 @@ def own_specs() -> list[Spec]:
              "bags/sil_<date>_<time>"),
         Spec("topics", "", "", "comma-separated topics to record; empty = all contract topics, "
              "/epw/plant/stats and /diagnostics"),
-        Spec("compression", "zstd", "", "MCAP chunk compression", choices=("zstd", "none")),
+        Spec("compression", "zstd", "", "MCAP chunk compression", choices=("zstd", "lz4", "none")),
         Spec("drain_quiet", 0.3, "s", "on a signal, stop once no message came for this long",
              0.01, 60.0),
         Spec("max_clock_jump", 1.0, "s", "with use_sim_time, a /clock further ahead of the "

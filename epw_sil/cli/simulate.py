@@ -1,7 +1,7 @@
 """Run a scenario in-process (the nodes' core code, no middleware) and record it as a rosbag2 bag.
 
     epw-simulate [--scenario FILE] [--controller {fsmc,smc}] [--inertia-scale X]
-                 [--ts SECONDS] [--out DIR] [--compression {zstd,none}] [--no-bag]
+                 [--ts SECONDS] [--out DIR] [--compression {zstd,lz4,none}] [--no-bag]
 
 Writes every contract topic at every control step (log time = simulation time) into ``DIR``
 (default ``bags/offline_<controller>_<date>``), prints the summary table and saves it under
@@ -36,7 +36,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--inertia-scale", type=float, help="scale of Je in the plant only")
     ap.add_argument("--ts", type=float, help="sample period (s)")
     ap.add_argument("--out", type=Path, help="bag folder to create (must not exist)")
-    ap.add_argument("--compression", choices=("zstd", "none"), default="zstd")
+    ap.add_argument("--compression", choices=("zstd", "lz4", "none"), default="zstd")
     ap.add_argument("--no-bag", action="store_true", help="simulate and report only")
     ap.add_argument("--controller-lost-at", type=float, metavar="T",
                     help="no command reaches the drive from T s on (its watchdog acts)")
