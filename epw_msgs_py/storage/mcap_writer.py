@@ -7,9 +7,9 @@ the open one.
 
 No longer the bags' default writer (foxglove-sdk's is, see :mod:`.mcap_backends`): kept as
 backend ``hand``, the baseline of ``scripts/bench_bag_writer.py``.  Measured there in one run
-(161,130 messages of 120 B, zstd): about as fast as foxglove-sdk's writer and 10 times
-faster than the ``mcap`` package's; on the recorder's path the difference is below the noise
-(README, "Benchmarks").
+(161,130 messages of 120 B, zstd, CPU time): 2.30 µs a message against foxglove-sdk's 2.20
+and the ``mcap`` package's 10.92; on the recorder's path (a lockstep SIL) 24.3 against 23.4
+and 35.1 (README, "Benchmarks").
 """
 
 from __future__ import annotations
