@@ -193,7 +193,8 @@ def recover(
         problems = list(bag.problems)
         n = n_att = n_meta = 0
         with Rosbag2Writer(dst, compression=compression, discard_on_error=True,
-                           custom_data=_custom_data(bag), ros_distro=bag.ros_distro) as w:
+                           custom_data=_custom_data(bag), ros_distro=bag.ros_distro,
+                           backend="mcap") as w:  # (publish times, empty topics kept)
             for t in bag.topics.values():
                 try:
                     w.add_topic(

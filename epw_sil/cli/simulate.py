@@ -3,7 +3,7 @@
     epw-simulate [--scenario FILE] [--controller {fsmc,smc}] [--inertia-scale X]
                  [--ts SECONDS] [--encoder-lines N] [--delay-samples D]
                  [--accel-filter-tau S] [--delay-compensation D]
-                 [--out DIR] [--compression {zstd,none}] [--no-bag]
+                 [--out DIR] [--compression {zstd,lz4,none}] [--no-bag]
 
 Writes every contract topic at every control step (log time = simulation time) into ``DIR``
 (default ``bags/offline_<controller>_<date>``), prints the summary table and saves it under
@@ -46,7 +46,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--delay-compensation", type=int, metavar="D",
                     help="controller.delay_compensation: samples the law predicts over")
     ap.add_argument("--out", type=Path, help="bag folder to create (must not exist)")
-    ap.add_argument("--compression", choices=("zstd", "none"), default="zstd")
+    ap.add_argument("--compression", choices=("zstd", "lz4", "none"), default="zstd")
     ap.add_argument("--no-bag", action="store_true", help="simulate and report only")
     ap.add_argument("--controller-lost-at", type=float, metavar="T",
                     help="no command reaches the drive from T s on (its watchdog acts)")
