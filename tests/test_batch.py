@@ -47,12 +47,12 @@ def varied() -> list[Scenario]:
 
 
 def assert_same(got: RunMetrics, want: RunMetrics) -> None:
+    """Equal to the last bit, but for |V|: np.hypot may round its last bit unlike math.hypot
+    (it only feeds that metric; a clamped voltage is scaled with math.hypot's)."""
     for f in dataclasses.fields(RunMetrics):
         a, b = getattr(got, f.name), getattr(want, f.name)
-        if isinstance(b, float):
-            assert a == pytest.approx(b, rel=1e-12, abs=1e-9), f.name
-        elif f.name == "final_state":
-            np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-9)
+        if f.name == "peak_abs_v":
+            assert a == pytest.approx(b, rel=1e-15), f.name
         else:
             assert a == b, f.name
     for v in got.as_dict().values():  # a table row: never NaN

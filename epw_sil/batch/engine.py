@@ -64,10 +64,18 @@ def column(values: Sequence[Any]) -> Any:
     return list(values)  # not arithmetic (e.g. the controller kind): read by no formula
 
 
-def stack(objs: Sequence[Any]) -> Any:
-    """Dataclass instances of one type as one instance whose fields are columns."""
+def paired(c: Any) -> Any:
+    """A column for (2, N) operands (both motors): an array tiled, since numpy broadcasts an
+    (N,) operand over (2, N) about 1.6 times slower than it multiplies two (2, N) arrays."""
+    return np.tile(c, (2, 1)) if isinstance(c, np.ndarray) else c
+
+
+def stack(objs: Sequence[Any], pair: bool = False) -> Any:
+    """Dataclass instances of one type as one instance whose fields are columns (``pair``:
+    :func:`paired` columns)."""
     cls = type(objs[0])
-    return cls(*(column([getattr(o, f.name) for o in objs]) for f in dataclasses.fields(cls)))
+    cols = (column([getattr(o, f.name) for o in objs]) for f in dataclasses.fields(cls))
+    return cls(*(paired(c) if pair else c for c in cols))
 
 
 def group_key(scn: Scenario) -> tuple[Any, ...]:
@@ -80,9 +88,9 @@ class _Model:
     """What :func:`dynamics` reads of a PlantModel, with columns for constants."""
 
     def __init__(self, models: Sequence[PlantModel], grade: Any) -> None:
-        self.motor = stack([m.motor for m in models])
+        self.motor = stack([m.motor for m in models], pair=True)  # acts on both motors at once
         self.chassis = stack([m.chassis for m in models])
-        self.w_per_speed = column([m.w_per_speed for m in models])
+        self.w_per_speed = paired(column([m.w_per_speed for m in models]))
         self.grade = grade
 
 
@@ -202,6 +210,15 @@ def pair_rates(t: float, z: np.ndarray, v_d: np.ndarray, v_q: np.ndarray, m: Any
     return np.concatenate((v, a_r[None], a_l[None], did, diq))
 
 
+def _as_output(x: np.ndarray, R: float) -> tuple[float, ...]:
+    """A lane's 8 states in model order as run_one reads them from the plant's output:
+    positions and speeds through the wheel angle (x / R * R), the currents as they are."""
+    out = [float(x[r]) for r in MODEL_ROWS]
+    for j in range(4):
+        out[j] = out[j] / R * R
+    return tuple(out)
+
+
 def simulate(scns: Sequence[Scenario]) -> list[RunMetrics | None]:
     """The metrics of runs that share :func:`group_key`, in order; None for a run the drive
     would stop safe (to be run by the scalar loop)."""
@@ -248,7 +265,7 @@ def simulate(scns: Sequence[Scenario]) -> list[RunMetrics | None]:
                 rms_e_m=max(rms), peak_abs_v=float(max(peak_v[0, i], peak_v[1, i])),
                 tv_vq=max(tvs), stable=unstable_t is None, unstable_t=unstable_t,
                 fault_t=None, steps=steps,
-                final_state=tuple(float(state[r, i]) for r in MODEL_ROWS))
+                final_state=_as_output(state[:, i], R if np.isscalar(R) else R[i]))
 
     with np.errstate(all="ignore"):  # lanes that ended carry on as garbage, unread
         for k in range(n + 1):
