@@ -214,3 +214,13 @@ def test_fuzzy_tables_equal_the_maps_and_robust_the_scalar_law():
     sf = sigma[[i for i, c in enumerate(ctls) if c.fuzzy is not None]]
     np.testing.assert_array_equal(fz(sf), [c.fuzzy(s) for c, s in
                                            zip([c for c in ctls if c.fuzzy], sf)])
+
+
+def test_chunks_cover_every_run_once_within_their_caps(monkeypatch):
+    scns = [*varied(), short(ts=0.005), short(ts=0.005), short(ts=0.005, duration=0.5)]
+    monkeypatch.setattr(runner, "MAX_REF_BYTES", 1001 * 64)  # one reference a batch
+    chunks = runner._chunks(scns, 2)
+    assert sorted(i for c in chunks for i in c) == list(range(len(scns)))
+    for c in chunks:
+        assert len({engine.group_key(scns[i]) for i in c}) == 1
+        assert len({engine.reference_key(scns[i]) for i in c}) == 1

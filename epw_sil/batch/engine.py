@@ -150,6 +150,14 @@ class _Controller(SlidingModeController):
         return fz if smc is None else np.where(self._fsmc, fz, smc)
 
 
+def reference_key(s: Scenario) -> tuple[Any, ...]:
+    """What the reference generator and the loop read of a scenario: runs with equal keys
+    share one tabulated reference."""
+    p = s.trajectory_config.params
+    return (s.trajectory, s.steering, s.steering_shaper, p.L, p.l, s.params.R, s.ts,
+            s.n_steps)
+
+
 def _references(scns: Sequence[Scenario]) -> tuple[np.ndarray, np.ndarray | None]:
     """The wheel references (rad) the scalar loop computes at each sample, per distinct
     reference: table ``(n + 1, 8, U)`` of ref0's positions, speeds, accelerations (right,
@@ -158,8 +166,7 @@ def _references(scns: Sequence[Scenario]) -> tuple[np.ndarray, np.ndarray | None
     idx = []
     firsts = []
     for s in scns:  # what ReferenceGenerator and the loop read of a scenario
-        p = s.params
-        key = (s.trajectory, s.steering, s.steering_shaper, p.L, p.l, p.R, s.ts, s.n_steps)
+        key = reference_key(s)
         if key not in keys:
             keys[key] = len(firsts)
             firsts.append(s)
@@ -210,13 +217,17 @@ def pair_rates(t: float, z: np.ndarray, v_d: np.ndarray, v_q: np.ndarray, m: Any
     return np.concatenate((v, a_r[None], a_l[None], did, diq))
 
 
-def _as_output(x: np.ndarray, R: float) -> tuple[float, ...]:
+def _as_output(x: np.ndarray, r_plant: float, r_loop: float) -> tuple[float, ...]:
     """A lane's 8 states in model order as run_one reads them from the plant's output:
     positions and speeds through the wheel angle (x / R * R), the currents as they are."""
     out = [float(x[r]) for r in MODEL_ROWS]
     for j in range(4):
-        out[j] = out[j] / R * R
+        out[j] = out[j] / r_plant * r_loop
     return tuple(out)
+
+
+def _lane(c: Any, i: int) -> float:
+    return float(c[i]) if isinstance(c, np.ndarray) else float(c)
 
 
 def simulate(scns: Sequence[Scenario]) -> list[RunMetrics | None]:
@@ -237,7 +248,8 @@ def simulate(scns: Sequence[Scenario]) -> list[RunMetrics | None]:
     v_lim = column([np.inf if s.v_bus_limit is None else s.v_bus_limit for s in scns])
     v_fault = column([d.v_fault for d in dps])
     bound = state_bound(dps)
-    R = column([s.params.R for s in scns])  # the plant's and the loop's R (one Table 1)
+    R_p = column([pc.params.R for pc in plants])  # the plant's: its wheel angles
+    R = column([s.params.R for s in scns])  # the loop's: reference angles, metrics
 
     y = np.zeros((8, N))  # pair rows
     h = ts / sub
@@ -265,7 +277,7 @@ def simulate(scns: Sequence[Scenario]) -> list[RunMetrics | None]:
                 rms_e_m=max(rms), peak_abs_v=float(max(peak_v[0, i], peak_v[1, i])),
                 tv_vq=max(tvs), stable=unstable_t is None, unstable_t=unstable_t,
                 fault_t=None, steps=steps,
-                final_state=_as_output(state[:, i], R if np.isscalar(R) else R[i]))
+                final_state=_as_output(state[:, i], _lane(R_p, i), _lane(R, i)))
 
     with np.errstate(all="ignore"):  # lanes that ended carry on as garbage, unread
         for k in range(n + 1):
@@ -278,8 +290,8 @@ def simulate(scns: Sequence[Scenario]) -> list[RunMetrics | None]:
                     if not alive.any():
                         break
             # the plant's output and the controller (offline.run's sample k)
-            alpha = y[0:2] / R
-            omega = y[2:4] / R
+            alpha = y[0:2] / R_p
+            omega = y[2:4] / R_p
             r = ref_tab[k] if ref_ix is None else ref_tab[k][:, ref_ix]
             if ref_ix is None:
                 r = r[:, 0].tolist()

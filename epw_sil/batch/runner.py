@@ -26,6 +26,7 @@ BATCHED_FIELDS = frozenset({
     "v_bus_limit", "substeps", "params", "controller", "_source",
 })
 MAX_CHUNK = 1000  # lanes per batch: beyond this numpy's per-call cost is already amortised
+MAX_REF_BYTES = 128 * 2**20  # the tabulated references of one batch (8 floats a sample each)
 MIN_PARALLEL = 16  # fewer runs than this: no worker processes
 
 
@@ -42,15 +43,30 @@ def batchable(scn: Scenario) -> bool:
 
 
 def _chunks(scns: Sequence[Scenario], parts: int) -> list[list[int]]:
+    """The batchable runs' indices cut into batches: by group, at least ``parts`` a group
+    (one per worker), at most MAX_CHUNK lanes and MAX_REF_BYTES of tabulated references
+    each (runs that share a reference kept together)."""
     groups: dict[tuple[object, ...], list[int]] = {}
     for i, s in enumerate(scns):
         if batchable(s):
             groups.setdefault(engine.group_key(s), []).append(i)
     out = []
     for idx in groups.values():
+        keys = {i: engine.reference_key(scns[i]) for i in idx}
+        first = {k: j for j, k in reversed(list(enumerate(keys.values())))}
+        idx = sorted(idx, key=lambda i: first[keys[i]])
+        max_refs = max(1, MAX_REF_BYTES // ((scns[idx[0]].n_steps + 1) * 8 * 8))
         n_chunks = max(parts, -(-len(idx) // MAX_CHUNK)) if len(idx) >= parts else 1
         size = -(-len(idx) // n_chunks)
-        out += [idx[i:i + size] for i in range(0, len(idx), size)]
+        chunk: list[int] = []
+        refs: set[object] = set()
+        for i in idx:
+            if len(chunk) == size or (keys[i] not in refs and len(refs) == max_refs):
+                out.append(chunk)
+                chunk, refs = [], set()
+            chunk.append(i)
+            refs.add(keys[i])
+        out.append(chunk)
     return out
 
 
