@@ -43,6 +43,7 @@ def varied() -> list[Scenario]:
         short(steering={"points_deg": [[0.1, 0.0], [0.4, 3.0]]}),
         short(controller={"fuzzy_u_max": 5.0, "k_right": 15.0}),
         short(plant={"v_bus_limit": None}),
+        short(controller={"accel_filter_tau": 0.004}),  # a batch of its own (a branch)
     ]
 
 

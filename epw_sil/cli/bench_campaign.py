@@ -5,9 +5,10 @@ sequential single runs timed in the same invocation.
 
 The runs are the paper scenario (FSMC, Ts = 1 ms, 11.5 s) with M, the Je scale, R_s, L_q and
 φ_f each drawn uniformly within ±``spread`` (default 20 %) of Table 1 (numpy, seeded). Times
-:func:`epw_sil.batch.run_batch` over all of them, then :func:`epw_sil.batch.run_one` on K of
-them spread over the set (sequential, one process) and extrapolates that to N, and reports
-the largest difference of every metric between the two on those K runs. Goal: N = 1000 in
+:func:`epw_sil.batch.run_batch` over all of them and :func:`epw_sil.batch.run_one` on K of
+them spread over the set (sequential, in this process, half before the batch and half after)
+and extrapolates that to N, and reports the largest difference of every metric between the
+two on those K runs. Goal: N = 1000 in
 under 60 s on 2 cores.
 """
 
@@ -97,21 +98,30 @@ def main(argv: list[str] | None = None) -> int:
           f"{s0.ts * 1e3:g} ms, {s0.duration:g} s = {s0.n_steps + 1} samples, RK4 "
           f"x{s0.substeps}), {', '.join(VARIED)} uniform within ±{args.spread:.0%}, "
           f"seed {args.seed}")
+    pick = sorted({round(i * (args.runs - 1) / max(args.sample - 1, 1))
+                   for i in range(args.sample)})
+    # the sequential runs bracket the batch (half before, half after), so a change of the
+    # machine's load during the invocation hits both alike
+    before, after = pick[0::2], pick[1::2]
+    single: dict[int, RunMetrics] = {}
+    t0 = time.perf_counter()
+    single.update((i, run_one(scns[i])) for i in before)
+    t_single = time.perf_counter() - t0
     t0 = time.perf_counter()
     batch = run_batch(scns, workers=args.workers)
     t_batch = time.perf_counter() - t0
-    pick = sorted({round(i * (args.runs - 1) / max(args.sample - 1, 1))
-                   for i in range(args.sample)})
     t0 = time.perf_counter()
-    single = [run_one(scns[i]) for i in pick]
-    t_one = (time.perf_counter() - t0) / len(pick)
+    single.update((i, run_one(scns[i])) for i in after)
+    t_single += time.perf_counter() - t0
+    t_one = t_single / len(pick)
     t_seq = t_one * args.runs
-    diff = max_differences([batch[i] for i in pick], single)
+    diff = max_differences([batch[i] for i in pick], [single[i] for i in pick])
     unstable = sum(not m.stable for m in batch)
     print(f"batch       {t_batch:8.2f} s  ({t_batch / args.runs * 1e3:.1f} ms a run; "
           f"workers: {args.workers or 'one per CPU'})")
-    print(f"sequential  {t_seq:8.2f} s  (run_one {t_one:.3f} s a run, timed on {len(pick)} "
-          f"runs one after the other, times {args.runs})")
+    print(f"sequential  {t_seq:8.2f} s  (run_one {t_one:.3f} s a run: {len(pick)} runs one "
+          f"after the other, {len(before)} before the batch and {len(after)} after, times "
+          f"{args.runs})")
     print(f"speed-up    x{t_seq / t_batch:.1f}")
     err = max(diff[k] for k in diff if k.startswith("max_abs_e") or k.startswith("rms"))
     print(f"batch - scalar on the {len(pick)} timed runs: max |Δ| position error {err:.3g} m, "
