@@ -60,15 +60,28 @@ def assert_same(got: RunMetrics, want: RunMetrics) -> None:
         assert v is None or isinstance(v, (bool, int)) or math.isfinite(v)
 
 
+def _batched(scns: list[Scenario]) -> list[RunMetrics | None]:
+    """engine.simulate over each group of ``scns`` (however few lanes), in order."""
+    out: list[RunMetrics | None] = [None] * len(scns)
+    groups: dict[tuple[object, ...], list[int]] = {}
+    for i, s in enumerate(scns):
+        groups.setdefault(engine.group_key(s), []).append(i)
+    for idx in groups.values():
+        for i, m in zip(idx, engine.simulate([scns[i] for i in idx])):
+            out[i] = m
+    return out
+
+
 def test_batch_equals_the_scalar_core_on_varied_runs():
     scns = varied()
     want = [run_one(s) for s in scns]
-    got = run_batch(scns, workers=1)
-    for g, w in zip(got, want):
+    for g, w in zip(_batched(scns), want):
         assert w.stable and w.steps == 1001
+        assert g is not None
         assert_same(g, w)
     # the runs really differ (a batch that ignored a lane's settings would not)
     assert len({w.max_abs_e_m for w in want}) == len(want)
+    assert run_batch(scns, workers=1) == want
 
 
 def test_unstable_runs_are_finite_rows_with_their_verdict():
@@ -80,8 +93,11 @@ def test_unstable_runs_are_finite_rows_with_their_verdict():
     absurd = short(controller={"k_right": 400.0}, duration=0.6)
     scns = [*fast, absurd]
     want = [run_one(s) for s in scns]
-    got = run_batch(scns, workers=1)
-    for g, w in zip(got, want):
+    got = _batched(scns)
+    assert got[1] is None and got[4] is None  # refused commands: handed back
+    for i in (0, 2, 3):
+        assert_same(got[i], want[i])  # type: ignore[arg-type]
+    for g, w in zip(run_batch(scns, workers=1), want):
         assert_same(g, w)
     frozen, refused, ok, _, gain = want
     assert not frozen.stable and frozen.fault_t is None and frozen.unstable_t is not None
@@ -90,14 +106,11 @@ def test_unstable_runs_are_finite_rows_with_their_verdict():
     assert not refused.stable and refused.fault_t is not None
     assert ok.stable and ok.steps == 334
     assert not gain.stable and gain.fault_t is not None and gain.steps == 601
-    # the batch itself freezes the state fault and hands the refused commands back
-    lanes = engine.simulate(fast[:2])
-    assert lanes[0] is not None and lanes[1] is None
 
 
 def test_worker_processes_give_the_same_rows():
     scns = [dataclasses.replace(short(ts=0.005, duration=0.5), inertia_scale=s)
-            for s in (0.6, 0.8, 1.0, 1.2, 1.4)]
+            for s in (0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.4)]
     assert run_batch(scns, workers=2) == run_batch(scns, workers=1)
 
 

@@ -28,6 +28,10 @@ BATCHED_FIELDS = frozenset({
 MAX_CHUNK = 1000  # lanes per batch: beyond this numpy's per-call cost is already amortised
 MAX_REF_BYTES = 128 * 2**20  # the tabulated references of one batch (8 floats a sample each)
 MIN_PARALLEL = 16  # fewer runs than this: no worker processes
+# Fewer lanes than this: the scalar loop is cheaper. CPU per sample measured side by side:
+# a batch costs 0.68 ms for 1 lane, 0.65 ms for 10, 1.16 ms for 500 (2.3 µs a lane); run_one
+# 0.18 ms (the machine loaded: both about 3x their quiet figures).
+MIN_LANES = 4
 
 
 @functools.cache
@@ -72,6 +76,8 @@ def _chunks(scns: Sequence[Scenario], parts: int) -> list[list[int]]:
 
 def _run_chunk(scns: Sequence[Scenario]) -> list[RunMetrics]:
     """One chunk by the batch, its handed-back runs by the scalar loop."""
+    if len(scns) < MIN_LANES:
+        return [run_one(s) for s in scns]
     got = engine.simulate(scns)
     return [m if m is not None else run_one(s) for m, s in zip(got, scns)]
 
