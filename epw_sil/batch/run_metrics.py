@@ -125,9 +125,13 @@ def run_one(scn: Scenario) -> RunMetrics:
         run(scn, on_step)
     except _StateFaultError:
         unstable_t = (int(seen["last"]) + 1) * scn.ts  # type: ignore[call-overload]
-    except (ArithmeticError, ValueError):  # a math domain error of a diverged state
+    except (ArithmeticError, ValueError) as exc:
+        # a diverged state that broke the arithmetic within one sample (math.cos(inf) in the
+        # pose, an overflow); anything else, a bad scenario above all, is the caller's
         last = seen["last"]
-        unstable_t = (0 if last is None else int(last) + 1) * scn.ts  # type: ignore[call-overload]
+        if last is None or (type(exc) is ValueError and "math domain" not in str(exc)):
+            raise
+        unstable_t = (int(last) + 1) * scn.ts  # type: ignore[call-overload]
     fault_t = seen["fault_t"]
     assert fault_t is None or isinstance(fault_t, float)
     final = seen["state"]
