@@ -111,7 +111,10 @@ def test_unstable_runs_are_finite_rows_with_their_verdict():
 def test_worker_processes_give_the_same_rows():
     scns = [dataclasses.replace(short(ts=0.005, duration=0.5), inertia_scale=s)
             for s in (0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.4)]
-    assert run_batch(scns, workers=2) == run_batch(scns, workers=1)
+    done: list[int] = []
+    assert run_batch(scns, workers=2, on_done=done.append, max_chunk=2) == run_batch(
+        scns, workers=1)
+    assert sum(done) == len(scns) and len(done) >= 4  # progress as batches finish
 
 
 def test_a_row_is_plain_values():

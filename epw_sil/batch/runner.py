@@ -11,8 +11,8 @@ from __future__ import annotations
 import dataclasses
 import functools
 import os
-from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
 
 from epw_sil.batch import engine
 from epw_sil.batch.run_metrics import RunMetrics, run_one
@@ -46,9 +46,10 @@ def batchable(scn: Scenario) -> bool:
                for f in dataclasses.fields(scn) if f.name not in BATCHED_FIELDS)
 
 
-def _chunks(scns: Sequence[Scenario], parts: int) -> list[list[int]]:
+def _chunks(scns: Sequence[Scenario], parts: int, max_chunk: int = MAX_CHUNK
+            ) -> list[list[int]]:
     """The batchable runs' indices cut into batches: by group, at least ``parts`` a group
-    (one per worker), at most MAX_CHUNK lanes and MAX_REF_BYTES of tabulated references
+    (one per worker), at most ``max_chunk`` lanes and MAX_REF_BYTES of tabulated references
     each (runs that share a reference kept together)."""
     groups: dict[tuple[object, ...], list[int]] = {}
     for i, s in enumerate(scns):
@@ -60,7 +61,7 @@ def _chunks(scns: Sequence[Scenario], parts: int) -> list[list[int]]:
         first = {k: j for j, k in reversed(list(enumerate(keys.values())))}
         idx = sorted(idx, key=lambda i: first[keys[i]])
         max_refs = max(1, MAX_REF_BYTES // ((scns[idx[0]].n_steps + 1) * 8 * 8))
-        n_chunks = max(parts, -(-len(idx) // MAX_CHUNK)) if len(idx) >= parts else 1
+        n_chunks = max(parts, -(-len(idx) // max_chunk)) if len(idx) >= parts else 1
         size = -(-len(idx) // n_chunks)
         chunk: list[int] = []
         refs: set[object] = set()
@@ -82,28 +83,38 @@ def _run_chunk(scns: Sequence[Scenario]) -> list[RunMetrics]:
     return [m if m is not None else run_one(s) for m, s in zip(got, scns)]
 
 
-def run_batch(scns: Sequence[Scenario], workers: int | None = None) -> list[RunMetrics]:
+def run_batch(scns: Sequence[Scenario], workers: int | None = None,
+              on_done: Callable[[int], None] | None = None,
+              max_chunk: int | None = None) -> list[RunMetrics]:
     """The metrics of every scenario of ``scns``, in order, equal to :func:`run_one` of each
     (to the last bits; ``tests/test_batch.py``). ``workers``: processes (default: one per
-    CPU, none for a handful of runs; 1 = in this process)."""
+    CPU, none for a handful of runs; 1 = in this process). ``on_done(n)`` is called in this
+    process each time n more runs are finished (for a progress bar); ``max_chunk`` caps the
+    lanes of a batch (smaller batches report progress more often, at some speed)."""
     scns = list(scns)
     if workers is None:
         workers = (os.cpu_count() or 1) if len(scns) >= MIN_PARALLEL else 1
     workers = max(1, min(workers, len(scns) or 1))
     out: list[RunMetrics | None] = [None] * len(scns)
-    chunks = _chunks(scns, workers)
-    todo = [[scns[i] for i in c] for c in chunks]
+    chunks = _chunks(scns, workers, max_chunk or MAX_CHUNK)
+
+    def take(c: list[int], res: list[RunMetrics]) -> None:
+        for i, m in zip(c, res):
+            out[i] = m
+        if on_done is not None:
+            on_done(len(c))
+
     if workers == 1:
-        results = map(_run_chunk, todo)
-        for c, res in zip(chunks, results):
-            for i, m in zip(c, res):
-                out[i] = m
+        for c in chunks:
+            take(c, _run_chunk([scns[i] for i in c]))
     else:
         with ProcessPoolExecutor(max_workers=workers) as pool:
-            for c, res in zip(chunks, pool.map(_run_chunk, todo)):
-                for i, m in zip(c, res):
-                    out[i] = m
+            futures = {pool.submit(_run_chunk, [scns[i] for i in c]): c for c in chunks}
+            for f in as_completed(futures):
+                take(futures[f], f.result())
     for i, s in enumerate(scns):  # what the batch does not model
         if out[i] is None:
             out[i] = run_one(s)
+            if on_done is not None:
+                on_done(1)
     return out  # type: ignore[return-value]
