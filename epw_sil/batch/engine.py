@@ -3,11 +3,15 @@
 One source of the equations: the loop calls the project's own functions with arrays where the
 scalar loop passes floats —
 
-* plant: :func:`epw_plant.model.dynamics` (the parts :mod:`~epw_plant.pmsm` and
-  :mod:`~epw_plant.chassis` composed; ``tests/test_model_parts.py`` holds it bit-equal to the
-  fused ``stage_rates`` the scalar RK4 runs) on a model whose constants are arrays, the
-  constants made per run by ``PMSM.from_params`` / ``Chassis.from_params`` of a real
-  :class:`~epw_plant.model.PlantModel`; RK4 with the integrator's sub-steps and stage times;
+* plant: the parts of :func:`epw_plant.model.dynamics` (:func:`~epw_plant.pmsm.torque`,
+  :func:`~epw_plant.pmsm.current_rates` on both motors at once, and
+  :func:`~epw_plant.chassis.wheel_accelerations`) composed as it composes them
+  (:func:`pair_rates`; ``tests/test_batch.py`` holds it bit-equal to ``dynamics``, and
+  ``tests/test_model_parts.py`` ``dynamics`` to the fused ``stage_rates`` the scalar RK4
+  runs), on constants that are arrays, made per run by ``PMSM.from_params`` /
+  ``Chassis.from_params`` of a real :class:`~epw_plant.model.PlantModel`; RK4 with the
+  integrator's sub-steps and stage times (the pose and the energy audit are not integrated:
+  no metric reads them);
 * controller: :meth:`epw_controller.smc.SlidingModeController.update` itself, on an instance
   whose constants are arrays (each lane's made by the real constructor) and whose robust term
   is vectorised (:class:`~epw_sil.batch.vector.FuzzyTables`, the maps' own tables);
