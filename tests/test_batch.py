@@ -241,3 +241,16 @@ def test_chunks_cover_every_run_once_within_their_caps(monkeypatch):
     for c in chunks:
         assert len({engine.group_key(scns[i]) for i in c}) == 1
         assert len({engine.reference_key(scns[i]) for i in c}) == 1
+
+
+def test_a_controller_model_apart_from_the_plant_is_batched_like_the_scalar_loop():
+    if "model" not in {f.name for f in dataclasses.fields(Scenario)}:
+        pytest.skip("scenarios have no controller.model here (issue #11 item 2 not merged)")
+    base = short()
+    scns = [short(controller={"model": {"M": 230.0, "R": 0.175, "L": 0.58}}),
+            dataclasses.replace(base, params=base.params.replace(M=190.0, R=0.168)),
+            short(controller={"model": {"phi_f": 0.055}}), base]
+    assert all(runner.batchable(s) for s in scns)
+    for g, s in zip(engine.simulate(scns), scns):
+        assert g is not None
+        assert_same(g, run_one(s))

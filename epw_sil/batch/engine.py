@@ -157,9 +157,8 @@ class _Controller(SlidingModeController):
 def reference_key(s: Scenario) -> tuple[Any, ...]:
     """What the reference generator and the loop read of a scenario: runs with equal keys
     share one tabulated reference."""
-    p = s.trajectory_config.params
-    return (s.trajectory, s.steering, s.steering_shaper, p.L, p.l, s.params.R, s.ts,
-            s.n_steps)
+    p = s.trajectory_config.params  # the generator's Table 1 (and offline.run's R for angles)
+    return (s.trajectory, s.steering, s.steering_shaper, p.L, p.l, p.R, s.ts, s.n_steps)
 
 
 def _references(scns: Sequence[Scenario]) -> tuple[np.ndarray, np.ndarray | None]:
@@ -178,8 +177,9 @@ def _references(scns: Sequence[Scenario]) -> tuple[np.ndarray, np.ndarray | None
     n = firsts[0].n_steps
     tab = np.empty((n + 1, 8, len(firsts)))
     for u, s in enumerate(firsts):
-        gen = s.trajectory_config.build()
-        R = s.params.R
+        tc = s.trajectory_config
+        gen = tc.build()
+        R = tc.params.R  # offline.run's: the reference generator's wheel radius
         ts = s.ts
         col = tab[:, :, u]
         for k in range(n + 1):  # as offline.run: the command at out.t = k ts

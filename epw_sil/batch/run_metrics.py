@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 from epw_plant.drive import DriveParams, check_command, check_state
 from epw_plant.model import STATE_NAMES
+from epw_plant.plant import PlantOutput
 from epw_sil.metrics import MetricsAccumulator
 from epw_sil.offline import StepRecord, run
 from epw_sil.scenario import Scenario
@@ -88,9 +89,14 @@ class _StateFaultError(Exception):
     """Raised from the step callback to end a run at a state the drive's self-check refuses."""
 
 
-def _state(rec: StepRecord, R: float) -> list[float]:
-    """The 8 model states of a record (positions and speeds back from wheel angles)."""
-    o = rec.out
+def _truth(rec: StepRecord) -> PlantOutput:
+    """The plant's exact output of a record (``truth`` where the plant has sensors, whose
+    readings ``out`` then holds), as ``epw-simulate``'s metrics read it."""
+    return getattr(rec, "truth", rec.out)
+
+
+def _state(o: PlantOutput, R: float) -> list[float]:
+    """The 8 model states of an output (positions and speeds back from wheel angles)."""
     return [o.wheel_angle[0] * R, o.wheel_speed[0] * R, o.wheel_angle[1] * R,
             o.wheel_speed[1] * R, o.i_d[0], o.i_d[1], o.i_q[0], o.i_q[1]]
 
@@ -103,15 +109,15 @@ def run_one(scn: Scenario) -> RunMetrics:
     seen: dict[str, object] = {"fault_t": None, "last": None, "state": (0.0,) * 8}
 
     def on_step(rec: StepRecord) -> None:
-        x = _state(rec, R)
+        o = _truth(rec)
+        x = _state(o, R)
         if rec.k > 0 and check_state(x, dp) is not None:
             raise _StateFaultError
         if seen["fault_t"] is None:
             for side in (0, 1):
                 if check_command(rec.cmd.v_d[side], rec.cmd.v_q[side], dp, "").fault:
-                    seen["fault_t"] = rec.out.t
+                    seen["fault_t"] = o.t
                     break
-        o = rec.out
         acc.add(o.t, (o.wheel_angle[0] * R, o.wheel_angle[1] * R),
                 (rec.ref0[0][0] * R, rec.ref0[0][1] * R),
                 (o.wheel_speed[0] * R, o.wheel_speed[1] * R),

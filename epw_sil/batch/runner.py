@@ -18,12 +18,18 @@ from epw_sil.batch import engine
 from epw_sil.batch.run_metrics import RunMetrics, run_one
 from epw_sil.scenario import Scenario, load_scenario
 
-# The Scenario fields the batch models. A field added later (a sensor model, say) is batched
-# only while it has the paper scenario's value (features are off there); else the scalar
-# loop runs it.
+# The Scenario fields the batch models (``model``: the controller side's nominal Table 1
+# where a scenario has one apart from the plant's truth, read through controller_config and
+# trajectory_config). A field added later (a sensor model, say) is batched only while it has
+# the paper scenario's value (features are off there); else the scalar loop runs it. The same
+# for the controller's tunables.
 BATCHED_FIELDS = frozenset({
     "ts", "duration", "trajectory", "steering", "steering_shaper", "grade", "inertia_scale",
-    "v_bus_limit", "substeps", "params", "controller", "_source",
+    "v_bus_limit", "substeps", "params", "model", "controller", "_source",
+})
+BATCHED_CONTROLLER = frozenset({
+    "kind", "k_right", "k_left", "smc_gain", "fuzzy_sigma_max", "fuzzy_u_max",
+    "accel_filter_tau",
 })
 MAX_CHUNK = 1000  # lanes per batch: beyond this numpy's per-call cost is already amortised
 MAX_REF_BYTES = 128 * 2**20  # the tabulated references of one batch (8 floats a sample each)
@@ -42,8 +48,11 @@ def _paper() -> Scenario:
 def batchable(scn: Scenario) -> bool:
     """Whether :func:`engine.simulate` models every setting of ``scn``."""
     paper = _paper()
-    return all(getattr(scn, f.name) == getattr(paper, f.name)
-               for f in dataclasses.fields(scn) if f.name not in BATCHED_FIELDS)
+    return (all(getattr(scn, f.name) == getattr(paper, f.name)
+                for f in dataclasses.fields(scn) if f.name not in BATCHED_FIELDS)
+            and all(getattr(scn.controller, f.name) == getattr(paper.controller, f.name)
+                    for f in dataclasses.fields(scn.controller)
+                    if f.name not in BATCHED_CONTROLLER))
 
 
 def _chunks(scns: Sequence[Scenario], parts: int, max_chunk: int = MAX_CHUNK
