@@ -29,6 +29,7 @@ the scalar loop's, so the metrics agree to the last bits (``tests/test_batch.py`
 from __future__ import annotations
 
 import dataclasses
+import functools
 from collections.abc import Sequence
 from types import SimpleNamespace
 from typing import Any
@@ -46,15 +47,12 @@ from epw_sil.batch.run_metrics import RunMetrics
 from epw_sil.scenario import Scenario
 from epw_trajectory.differential import reference_angles
 
-_FUZZY: dict[tuple[float, float], FuzzyMap] = {}
 
-
+@functools.lru_cache(maxsize=256)
 def fuzzy_map(sigma_max: float, u_max: float) -> FuzzyMap:
-    """The controller's fuzzy map (``SlidingModeController.retune`` builds the same), cached."""
-    key = (sigma_max, u_max)
-    if key not in _FUZZY:
-        _FUZZY[key] = FuzzyMap(FuzzyParams(sigma_max=sigma_max, u_max=u_max))
-    return _FUZZY[key]
+    """The controller's fuzzy map (``SlidingModeController.retune`` builds the same), cached:
+    a table costs about 7 ms to build."""
+    return FuzzyMap(FuzzyParams(sigma_max=sigma_max, u_max=u_max))
 
 
 def column(values: Sequence[Any]) -> Any:
@@ -89,7 +87,8 @@ def group_key(scn: Scenario) -> tuple[Any, ...]:
 
 
 class _Model:
-    """What :func:`dynamics` reads of a PlantModel, with columns for constants."""
+    """What :func:`pair_rates` reads of a PlantModel (what ``dynamics`` reads), with columns
+    for constants."""
 
     def __init__(self, models: Sequence[PlantModel], grade: Any) -> None:
         self.motor = stack([m.motor for m in models], pair=True)  # acts on both motors at once
