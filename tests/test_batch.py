@@ -254,3 +254,39 @@ def test_a_controller_model_apart_from_the_plant_is_batched_like_the_scalar_loop
     for g, s in zip(engine.simulate(scns), scns):
         assert g is not None
         assert_same(g, run_one(s))
+
+
+def test_distinct_steerings_are_tabulated_together_like_the_scalar_generator():
+    from epw_sil.batch import reference
+    from epw_trajectory.differential import yaw_rate
+    from epw_trajectory.steering import SteeringParams, SteeringShaper
+
+    rng = np.random.default_rng(17)
+    # the twins of the two math-calling formulas
+    d, r = rng.uniform(-0.6, 0.6, 200), rng.uniform(-2, 2, 200)
+    w, dw = reference.yaw_rates(2.1, -0.4, d, r, 0.87)
+    for i in range(200):
+        np.testing.assert_allclose((w[i], dw[i]), yaw_rate(2.1, -0.4, d[i], r[i], 0.87),
+                                   rtol=1e-14, atol=1e-15)
+    sh = SteeringShaper(SteeringParams(), 0.001)
+    u0, cmd = rng.uniform(-0.7, 0.7, 200), rng.uniform(-1.0, 1.0, 200)
+    got = reference.shaper_command(u0, cmd, sh.p.delta_max, sh.p.rate_max * sh.ts)
+    for i in range(200):
+        sh.u = u0[i]
+        assert got[i] == sh.command(cmd[i])
+    # the whole table, against one scalar generator per run (engine._references of one)
+    scns = [short(steering={"points_deg": [[0.1 + 0.02 * i, 0.0], [0.5, -3.0 + i]]})
+            for i in range(engine.VECTOR_REFS)]
+    scns[1] = short(steering={"points_deg": [[0.1, 0.0], [0.3, 40.0]], "rate_max": 0.8,
+                              "omega_n": 15.0})
+    scns[2] = short(steering={"points_deg": []})
+    vec, ix = engine._references(scns)
+    assert ix is not None and list(ix) == list(range(len(scns)))
+    want = np.concatenate([engine._references([s])[0] for s in scns], axis=2)
+    np.testing.assert_allclose(vec, want, rtol=1e-12, atol=1e-12)
+    # and the runs on them (np.tan rounds unlike math.tan now and then: last bits)
+    for g, s in list(zip(engine.simulate(scns), scns))[:4]:  # the batch on the shared table
+        w = run_one(s)
+        assert g is not None and g.stable == w.stable and g.steps == w.steps
+        assert g.max_abs_e_m == pytest.approx(w.max_abs_e_m, rel=1e-9, abs=1e-9)
+        np.testing.assert_allclose(g.final_state, w.final_state, rtol=1e-9, atol=1e-9)

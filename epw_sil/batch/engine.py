@@ -42,7 +42,7 @@ from epw_plant.chassis import slope_sine, wheel_accelerations
 from epw_plant.drive import DriveParams
 from epw_plant.model import PlantModel
 from epw_plant.pmsm import current_rates, torque
-from epw_sil.batch import vector
+from epw_sil.batch import reference, vector
 from epw_sil.batch.run_metrics import RunMetrics
 from epw_sil.scenario import Scenario
 from epw_trajectory.differential import reference_angles
@@ -153,6 +153,13 @@ class _Controller(SlidingModeController):
         return fz if smc is None else np.where(self._fsmc, fz, smc)
 
 
+# Distinct references (of one centre profile) from which they are tabulated together
+# (epw_sil.batch.reference) rather than one scalar generator each: that costs a seventh of a
+# run_one per reference (CPU time measured side by side: 8 references cost the same both
+# ways, 0.31 s for 1,001 samples; the vectorised cost barely grows with their number).
+VECTOR_REFS = 12
+
+
 def reference_key(s: Scenario) -> tuple[Any, ...]:
     """What the reference generator and the loop read of a scenario: runs with equal keys
     share one tabulated reference."""
@@ -175,7 +182,17 @@ def _references(scns: Sequence[Scenario]) -> tuple[np.ndarray, np.ndarray | None
         idx.append(keys[key])
     n = firsts[0].n_steps
     tab = np.empty((n + 1, 8, len(firsts)))
+    shared: dict[tuple[Any, ...], list[int]] = {}  # one centre profile and wheel radius
     for u, s in enumerate(firsts):
+        shared.setdefault((s.trajectory, s.trajectory_config.params.R), []).append(u)
+    scalar = []
+    for cols in shared.values():
+        if len(cols) >= VECTOR_REFS:
+            tab[:, :, cols] = reference.tabulate([firsts[u] for u in cols])
+        else:
+            scalar += cols
+    for u in scalar:
+        s = firsts[u]
         tc = s.trajectory_config
         gen = tc.build()
         R = tc.params.R  # offline.run's: the reference generator's wheel radius
