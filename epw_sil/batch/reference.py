@@ -7,8 +7,9 @@ the electronic differential's two formulas that call ``math`` have twins here:
 :func:`yaw_rates` (``differential.yaw_rate``) and :func:`shaper_command`
 (``SteeringShaper.command`` without its finiteness check: the commands come from finite
 profiles). ``tests/test_batch.py`` holds every term equal to the scalar generator's.
-Worth it from a handful of distinct steerings on: one scalar generator costs about a seventh
-of a run (see :func:`epw_sil.batch.engine._references`).
+Used from ``engine.VECTOR_REFS`` distinct steerings on (one scalar generator costs about a
+seventh of a run; this one barely more for all of them). ``np.tan`` may round the last bit
+unlike ``math.tan``: such runs agree with the scalar loop to about 1e-13, not to the bit.
 """
 
 from __future__ import annotations
