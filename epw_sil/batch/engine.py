@@ -16,14 +16,17 @@ scalar loop passes floats —
   whose constants are arrays (each lane's made by the real constructor) and whose robust term
   is vectorised (:class:`~epw_sil.batch.vector.FuzzyTables`, the maps' own tables);
 * reference: the scalar :class:`~epw_trajectory.differential.ReferenceGenerator` run once per
-  distinct reference (it does not depend on the plant), its samples tabulated;
+  distinct reference (it does not depend on the plant), its samples tabulated; from
+  ``VECTOR_REFS`` distinct steerings of one centre profile on, its vectorised form
+  (:mod:`epw_sil.batch.reference`);
 * drive: its normal path (the command is applied as it is), the inverter limit, the state
   self-check (:mod:`~epw_sil.batch.vector`'s twins).
 
 A lane whose state fails the self-check ends there (its metrics are taken at that sample); a
 lane whose command the drive refuses is handed back (``None``) for the scalar loop, whose
 safe stop (short circuit, brake) the batch does not model. The arithmetic of every lane is
-the scalar loop's, so the metrics agree to the last bits (``tests/test_batch.py``).
+the scalar loop's, so the metrics agree to the last bits (``tests/test_batch.py``; the
+exceptions: |V| by ``np.hypot``, and ``np.tan`` in a vectorised reference).
 """
 
 from __future__ import annotations

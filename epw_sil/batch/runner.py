@@ -96,7 +96,8 @@ def run_batch(scns: Sequence[Scenario], workers: int | None = None,
               on_done: Callable[[int], None] | None = None,
               max_chunk: int | None = None) -> list[RunMetrics]:
     """The metrics of every scenario of ``scns``, in order, equal to :func:`run_one` of each
-    (to the last bits; ``tests/test_batch.py``). ``workers``: processes (default: one per
+    (to the last bit but for |V|'s, and to about 1e-13 where many distinct steerings share a
+    batch; ``tests/test_batch.py``). ``workers``: processes (default: one per
     CPU, none for a handful of runs; 1 = in this process). ``on_done(n)`` is called in this
     process each time n more runs are finished (for a progress bar); ``max_chunk`` caps the
     lanes of a batch (smaller batches report progress more often, at some speed)."""
