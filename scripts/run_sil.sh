@@ -2,7 +2,7 @@
 # The SIL on the paper scenario as four processes (plant, trajectory, controller, recorder):
 #   scripts/run_sil.sh [--controller {fsmc,smc} | --controller-cmd "CMD" [--commander NAME]]
 #                      [--inertia-scale X] [--realtime [--rtf X]] [--out DIR] [--scenario FILE]
-#                      [--teleop]
+#                      [--teleop] [--live [--live-host H] [--live-port P] [--http-port P]]
 # Waits for the end, stops the nodes, prints the summary table and where the bag is; the same
 # as `epw-sil` (epw_sil/cli/sil.py). Creates the venv on first use.
 set -euo pipefail

@@ -46,9 +46,10 @@ from epw_msgs_py.auth import KEY_ENV, new_key
 from epw_msgs_py.errors import EpwError
 
 ROOT = Path(__file__).resolve().parents[2]
-NODES = ("recorder", "controller", "trajectory", "plant")
+NODES = ("live", "recorder", "controller", "trajectory", "plant")
 MODULES = {"plant": "epw_plant", "trajectory": "epw_trajectory",
-           "controller": "epw_controller", "recorder": "epw_msgs_py.runtime.recorder"}
+           "controller": "epw_controller", "recorder": "epw_msgs_py.runtime.recorder",
+           "live": "epw_msgs_py.runtime.live"}
 
 FASTDDS_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
@@ -221,6 +222,8 @@ class SilConfig:
     params: dict[str, dict[str, object]] = field(default_factory=dict)
     controller_cmd: Sequence[str] | None = None  # an outside controller's command line
     commander: str | None = None  # node name the plant obeys (parameter commander)
+    live: bool = False  # also start the live bridge (epw_msgs_py.runtime.live)
+    live_args: Sequence[str] = ()  # its options (--host, --port, --http-port ...)
 
 
 def cpu_plan(cpus: set[int] | None = None) -> dict[str, str]:
@@ -278,6 +281,16 @@ def node_args(name: str, cfg: SilConfig, timing: Path | None) -> list[str]:
     return out
 
 
+def live_args(cfg: SilConfig) -> list[str]:
+    """Command-line options of the live bridge for ``cfg``: off the critical path like the
+    recorder (SCHED_IDLE in lockstep, the CPUs beside plant and controller), then
+    ``cfg.live_args``."""
+    out = [] if cfg.realtime else ["--idle-priority"]
+    if cfg.pin and "recorder" in (plan := cpu_plan()):
+        out += ["--cpu-affinity", plan["recorder"]]
+    return [*out, *cfg.live_args]
+
+
 def key_scoped(env: Mapping[str, str], name: str) -> dict[str, str]:
     """``env`` for node ``name``: the command key (:mod:`epw_msgs_py.auth`) only for the
     plant and the controller."""
@@ -305,7 +318,7 @@ class SilRun:
         self._lost: set[str] = set()  # peers that died mid-run (reported once)
         self.interrupted = 0
         names = [n for n in NODES if (cfg.record or n != "recorder")
-                 and (start_plant or n != "plant")]
+                 and (start_plant or n != "plant") and (cfg.live or n != "live")]
         try:
             for name in names:
                 self._start(name)
@@ -317,6 +330,8 @@ class SilRun:
         """Node ``name``'s command line (a subclass may put it behind a prefix)."""
         if name == "controller" and self.cfg.controller_cmd:
             return list(self.cfg.controller_cmd)
+        if name == "live":
+            return [self.python, "-m", MODULES[name], *live_args(self.cfg)]
         return [self.python, "-m", MODULES[name], *node_args(name, self.cfg, self.timing_file)]
 
     def node_env(self, name: str) -> Mapping[str, str]:
@@ -412,6 +427,7 @@ class SilRun:
             time.sleep(0.02)
         self._stop(["trajectory", "controller"])
         self._stop(["recorder"])
+        self._stop(["live"])
         return self.codes
 
     def failures(self) -> list[tuple[str, int | None, str | None]]:
@@ -442,6 +458,7 @@ class SilRun:
         self._stop([n for n in ("plant", "trajectory", "controller") if n in self.procs],
                    grace=10.0, sig=sig)
         self._stop([n for n in ("recorder",) if n in self.procs], grace=10.0, sig=sig)
+        self._stop([n for n in ("live",) if n in self.procs], grace=10.0, sig=sig)
 
     def timing(self) -> dict[str, float]:
         """The plant's timing file (steps, wall_s, steps_per_s, real_time_factor, ...)."""

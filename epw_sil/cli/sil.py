@@ -2,7 +2,7 @@
 
     epw-sil [--controller {fsmc,smc} | --controller-cmd "CMD" [--commander NAME]]
             [--inertia-scale X] [--realtime [--rtf X]] [--out DIR] [--scenario FILE]
-            [--teleop] [--no-pin]
+            [--teleop] [--no-pin] [--live [--live-host H] [--live-port P] [--http-port P]]
 
 This module composes the process runtime (:mod:`epw_msgs_py.runtime.launcher`: start, wait,
 stop, signals, failures) with the analysis (:mod:`epw_sil.analysis`): the runtime knows nothing
@@ -103,6 +103,13 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     ap.add_argument("--timeout", type=float, default=3600.0, help="wall-time limit (s)")
     ap.add_argument("--no-pin", action="store_true",
                     help="do not pin the nodes to CPUs (see cpu_plan)")
+    ap.add_argument("--live", action="store_true",
+                    help="also start the live bridge: Foxglove WebSocket and the dashboard "
+                         "(README 'Watch it live'); use with --realtime to watch at leisure")
+    ap.add_argument("--live-host", default="127.0.0.1",
+                    help="address the live servers listen on (default loopback)")
+    ap.add_argument("--live-port", type=int, default=8765, help="Foxglove WebSocket port")
+    ap.add_argument("--http-port", type=int, default=8080, help="dashboard port")
     return ap.parse_args(argv)
 
 
@@ -151,7 +158,9 @@ def _run(args: argparse.Namespace, caught: Callable[[], int]) -> int:
                     realtime=args.realtime, rtf=args.rtf, bag=args.out.resolve(),
                     pin=not args.no_pin, commander=args.commander,
                     controller_cmd=shlex.split(args.controller_cmd) if args.controller_cmd
-                    else None)
+                    else None, live=args.live,
+                    live_args=["--host", args.live_host, "--port", str(args.live_port),
+                               "--http-port", str(args.http_port)])
     bag = cfg.bag
     assert bag is not None
     work = Path(tempfile.mkdtemp(prefix="epw_sil_"))
@@ -164,6 +173,9 @@ def _run(args: argparse.Namespace, caught: Callable[[], int]) -> int:
     with SilRun(cfg, work, env) as run:
         try:
             _say("pids " + " ".join(f"{n}={p.pid}" for n, p in run.procs.items()))
+            if args.live:
+                _say(f"live: dashboard http://{args.live_host}:{args.http_port}/, Foxglove "
+                     f"ws://{args.live_host}:{args.live_port} (logs/live.log)")
             if args.teleop:
                 if not args.realtime:
                     _say("note: --teleop without --realtime: the lockstep run may end before "

@@ -182,13 +182,17 @@ class LiveBridge:
 
     def reconcile(self) -> None:
         want = self.wanted()
+        if want == set(self.subs):
+            return
         for name in list(self.subs):
             if name not in want:
                 self.node.destroy_subscription(self.subs.pop(name))
-        for name in want - set(self.subs):
+        for name in sorted(want - set(self.subs)):
             spec = c.topic(name)
             self.subs[name] = self.node.create_subscription(
                 spec.msg_class, name, self._callback(name), watch_qos(name), raw=True)
+        self.node.get_logger().info(
+            f"watching {len(self.subs)} topics: {', '.join(sorted(self.subs)) or 'none'}")
 
     def _callback(self, name: str) -> Any:
         """The per-message path: store, and hand the bytes to Foxglove when watched."""

@@ -1,0 +1,98 @@
+"""The live bridge speaks the Foxglove WebSocket protocol to a running SIL: every contract
+topic advertised with its ros2msg schema and cdr encoding, and the messages of
+/epw/wheel_states are the bag's, byte for byte and stamp for stamp."""
+
+from __future__ import annotations
+
+import json
+import re
+import struct
+import time
+
+import pytest
+
+from epw_msgs_py import codec, msgdefs
+from epw_msgs_py import contract as c
+from epw_msgs_py.runtime.launcher import SilConfig, SilRun, next_domain, sil_env
+from epw_msgs_py.storage.reader import open_bag
+
+ws_client = pytest.importorskip("websockets.sync.client", reason="needs websockets (test extra)")
+
+# foxglove-sdk 0.30 negotiates the protocol's current name, foxglove.sdk.v1 (framing and ops
+# as foxglove.websocket.v1); a client offering only the old name gets HTTP 400 (README)
+SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
+MESSAGE_DATA = 0x01  # binary opcode of a message
+
+
+def wait_for(what, pred, sil, timeout=60.0):
+    deadline = time.monotonic() + timeout
+    while True:
+        got = pred()
+        if got:
+            return got
+        assert time.monotonic() < deadline, f"no {what} within {timeout} s:\n" + \
+            "\n".join(f"--- {n}.log\n{sil.log(n)[-1500:]}" for n in sil.procs)
+        time.sleep(0.05)
+
+
+def test_foxglove_protocol_serves_the_bag_messages(tmp_path):
+    scenario = tmp_path / "s.yaml"
+    scenario.write_text("duration: 3.0\n")
+    bag, logs = tmp_path / "bag", tmp_path / "logs"
+    cfg = SilConfig(scenario=scenario, bag=bag, live=True,
+                    live_args=["--port", "0", "--http-port", "0"])
+    got: list[tuple[int, bytes]] = []
+    with SilRun(cfg, logs, sil_env(logs, next_domain()), start_plant=False) as sil:
+        m = wait_for("Foxglove server", lambda: re.search(r"foxglove ws://([\d.]+):(\d+)",
+                                                          sil.log("live")), sil)
+        url = f"ws://{m.group(1)}:{m.group(2)}"
+        with ws_client.connect(url, subprotocols=SUBPROTOCOLS, open_timeout=10,
+                               max_size=None) as ws:
+            assert ws.subprotocol in SUBPROTOCOLS
+            info = json.loads(ws.recv(timeout=10))
+            assert info["op"] == "serverInfo", info
+            channels: dict[str, dict] = {}
+            while len(channels) < len(c.TOPICS) + 2:
+                msg = json.loads(ws.recv(timeout=10))
+                if msg["op"] == "advertise":
+                    channels.update({ch["topic"]: ch for ch in msg["channels"]})
+            assert set(c.TOPICS) | {c.DIAGNOSTICS, c.PLANT_STATS} <= set(channels)
+            ch = channels[c.WHEEL_STATES]
+            assert (ch["encoding"], ch["schemaName"], ch["schemaEncoding"]) == \
+                ("cdr", "sensor_msgs/msg/JointState", "ros2msg")
+            # the schema as the bag stores it (rosbag2's concatenated definition)
+            assert ch["schema"] == msgdefs.full_definition("sensor_msgs/msg/JointState")[1]
+            assert "MSG: std_msgs/Header" in ch["schema"]
+            ws.send(json.dumps({"op": "subscribe",
+                                "subscriptions": [{"id": 7, "channelId": ch["id"]}]}))
+            wait_for("subscription", lambda: "watching 1 topics: /epw/wheel_states"
+                     in sil.log("live"), sil)
+            sil.start_plant()
+            plant = sil.procs["plant"]
+            deadline = time.monotonic() + 60
+            while time.monotonic() < deadline:
+                try:
+                    frame = ws.recv(timeout=0.5)
+                except TimeoutError:
+                    if plant.poll() is not None:
+                        break
+                    continue
+                if isinstance(frame, bytes) and frame[0] == MESSAGE_DATA:
+                    sub_id, log_ns = struct.unpack_from("<IQ", frame, 1)
+                    assert sub_id == 7
+                    got.append((log_ns, frame[13:]))
+        codes = sil.wait(timeout=60)
+    assert codes["plant"] == 0 and codes["recorder"] == 0 and codes["live"] == 0, codes
+    with open_bag(bag) as b:
+        recorded = {codec.stamp_ns(d): d for _, _, d in b.messages([c.WHEEL_STATES])}
+    assert len(recorded) == 3001
+    # best effort and idle priority: the bridge may skip samples, never alter one
+    assert len(got) >= 300, f"only {len(got)} of 3001 wheel states came over the WebSocket"
+    for log_ns, data in got:
+        stamp, pos, vel = codec.decode_wheel_states(data)
+        assert log_ns == stamp  # log time = the header stamp (simulated time)
+        assert data == recorded[stamp], stamp
+        assert (pos, vel) == codec.decode_wheel_states(recorded[stamp])[1:]
+    print(f"{len(got)} of 3001 wheel states over the WebSocket, all equal to the bag's")
+    stamps = [s for s, _ in got]
+    assert stamps == sorted(set(stamps)), "out of order or repeated"
