@@ -54,6 +54,7 @@ class FrameBuilder:
         }
         self.errors: dict[str, int] = {}
         self._odom: tuple[int, float] | None = None  # (stamp, v) of the newest odometry
+        self._wheels: tuple[int, float] | None = None  # (stamp, ω_r + ω_l) of the newest
 
     # --- one tick ----------------------------------------------------------------------------
     def update(self, changed: Mapping[str, bytes], references: Iterable[bytes],
@@ -67,6 +68,7 @@ class FrameBuilder:
                 self._take(topic, data)
             except (EpwError, ValueError, IndexError, TypeError) as err:
                 self._count(topic, err)
+        self._measure_radius()
         if c.WHEEL_STATES in changed or c.WHEEL_REFERENCE in changed:
             self._reference(list(references))
         for data in diagnostics:
@@ -89,7 +91,7 @@ class FrameBuilder:
         elif topic == c.WHEEL_STATES:
             stamp, pos, vel = codec.decode_wheel_states(data)
             v["ws_t"], v["pos"], v["vel"] = stamp / NS, _pair(*pos), _pair(*vel)
-            self._measure_radius(stamp, vel)
+            self._wheels = (stamp, vel[0] + vel[1])
         elif topic in (c.RIGHT_MOTOR_VOLTAGE, c.LEFT_MOTOR_VOLTAGE):
             side = 0 if topic == c.RIGHT_MOTOR_VOLTAGE else 1
             _, vd, vq, _ = codec.decode_vector3_stamped(data)
@@ -119,10 +121,12 @@ class FrameBuilder:
         cur[side] = value
         self.values[key] = cur
 
-    def _measure_radius(self, stamp: int, vel: tuple[float, float]) -> None:
-        if self.radius is not None or self._odom is None or self._odom[0] != stamp:
+    def _measure_radius(self) -> None:
+        """R = 2 v / (ω_r + ω_l) once the newest odometry and wheel states share a stamp."""
+        if self.radius is not None or self._odom is None or self._wheels is None \
+                or self._odom[0] != self._wheels[0]:
             return
-        total = vel[0] + vel[1]
+        total = self._wheels[1]
         if abs(total) >= MIN_WHEEL_SUM:
             self.radius = 2.0 * self._odom[1] / total
             self.radius_source = "measured"
