@@ -1,4 +1,5 @@
 // The dashboard: frames from /events (Server-Sent Events, ~30 Hz), commands by POST.
+(() => {
 "use strict";
 
 const $ = (id) => document.getElementById(id);
@@ -117,3 +118,4 @@ $("stop").addEventListener("click", () => {
   $("stop-status").textContent = "safe stop: sent";
   post("/api/stop");
 });
+})();

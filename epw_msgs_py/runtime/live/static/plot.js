@@ -1,5 +1,6 @@
 // A small canvas plotter for the dashboard: rolling time series and an x-y path.
 // No library, no build step: about 150 lines, redrawn once per animation frame when dirty.
+(() => {
 "use strict";
 
 const COLORS = ["#2b6cb0", "#c05621", "#2f855a", "#b83280", "#4a5568", "#d69e2e"];
@@ -154,3 +155,4 @@ class PathPlot extends Canvas {
 }
 
 window.EpwPlot = { TimePlot, PathPlot };
+})();
