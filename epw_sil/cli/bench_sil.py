@@ -1,6 +1,7 @@
 """Benchmark the lockstep SIL against the raw cross-process rclpy round trip, in one run.
 
     epw-bench-sil [--roundtrips 5000] [--scenario FILE] [--repeat 1] [--json FILE]
+    epw-bench-sil --live [--scenario FILE] [--repeat 3] [--json FILE]
 
 1. Round trip: two processes ping-pong one geometry_msgs/Vector3Stamped (reliable, depth
    1000), with the SIL's executor, DDS environment and spin loop (the executor's own loop,
@@ -16,6 +17,11 @@
 Prints the figures, the ratio SIL steps/s : round trips/s (goal >= 50 %) and the real-time
 factor (goal >= 1.0).  The parts run interleaved ``--repeat`` times; the medians count, and
 the ratio of each repetition (measured side by side) is printed too.
+
+``--live``: the cost of ``epw-sil --live`` instead (:mod:`epw_sil.cli.bench_live`): the same
+recorded lockstep run without the bridge, with it idle, and with it watched (a dashboard feed
+and a Foxglove client subscribed to every channel), interleaved; steps/s of each, their
+ratios, and whether every bag holds the same messages as the run without it.
 """
 
 from __future__ import annotations
@@ -136,11 +142,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--scenario", type=Path)
     ap.add_argument("--repeat", type=int, default=1)
     ap.add_argument("--json", type=Path, help="also write the figures there")
+    ap.add_argument("--live", action="store_true",
+                    help="measure the cost of --live (steps/s without, idle, watched; bags)")
     ap.add_argument("--role", choices=("ping", "pong"), help=argparse.SUPPRESS)
     ap.add_argument("--raw", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.role:
         return pingpong_role(args.role, args.roundtrips, args.raw)
+    if args.live:
+        from epw_sil.cli.bench_live import bench_live
+
+        return bench_live(args.scenario, args.repeat, args.json)
     runs: list[dict[str, float]] = []
     first_cpu = min(os.sched_getaffinity(0))
     with tempfile.TemporaryDirectory(prefix="epw_bench_") as tmp:

@@ -1,0 +1,192 @@
+"""The cost of ``epw-sil --live`` on the lockstep SIL (``epw-bench-sil --live``).
+
+Per repetition, side by side and in alternating order (A B C, then C B A ...): the recorded
+lockstep run without the bridge (``off``), with the bridge and nobody watching (``idle``),
+and with it watched (``watched``: a dashboard feed read over SSE and a Foxglove client
+subscribed to every channel, both in this process).  In every variant the plant starts once
+the other nodes are up (and, when watched, the bridge watches every topic).  Reports steps/s
+(the plant's own timing), the medians' ratios to ``off``, the frames and messages the
+watchers got, and whether each bag holds the same messages as the first ``off`` run: per
+contract topic, the same payloads byte for byte (lockstep is deterministic; log times are
+receive times and may differ; a command's tag is keyed per run and left out).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import re
+import statistics
+import struct
+import threading
+import time
+import urllib.request
+from pathlib import Path
+from typing import Any
+
+from epw_msgs_py.runtime.launcher import SilConfig, SilRun, next_domain, sil_env
+
+VARIANTS = ("off", "idle", "watched")
+SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
+
+
+def bag_digest(bag: Path) -> dict[str, tuple[int, str]]:
+    """Per contract topic: (message count, SHA-256 of its payloads sorted).  A command's tag
+    (``vector.z``) is left out: it is keyed with each run's own command key."""
+    from epw_msgs_py import codec
+    from epw_msgs_py import contract as c
+    from epw_msgs_py.storage.reader import open_bag
+
+    per: dict[str, list[bytes]] = {}
+    with open_bag(bag) as b:
+        for topic, _, data in b.messages(sorted(set(c.TOPICS) & set(b.topics))):
+            if topic in c.COMMAND_TOPICS:
+                stamp, v_d, v_q, _tag = codec.decode_command(
+                    data, 0 if topic == c.RIGHT_MOTOR_CMD_VOLTAGE else 1)
+                data = struct.pack("<qdd", stamp, v_d, v_q)
+            per.setdefault(topic, []).append(bytes(data))
+    out = {}
+    for topic, items in sorted(per.items()):
+        h = hashlib.sha256()
+        for d in sorted(items):
+            h.update(len(d).to_bytes(4, "little") + d)
+        out[topic] = (len(items), h.hexdigest())
+    return out
+
+
+class Watchers:
+    """A dashboard feed (SSE frames counted) and a Foxglove client subscribed to every
+    channel (messages counted), each in a thread."""
+
+    def __init__(self, http_url: str, ws_url: str) -> None:
+        self.frames = 0
+        self.messages = 0
+        self.channels = 0
+        self.stop = threading.Event()
+        self.threads = [threading.Thread(target=self._sse, args=(http_url,), daemon=True),
+                        threading.Thread(target=self._fox, args=(ws_url,), daemon=True)]
+        for t in self.threads:
+            t.start()
+
+    def _sse(self, url: str) -> None:
+        with urllib.request.urlopen(url + "events", timeout=30) as r:
+            for line in r:
+                if line.startswith(b"data: "):
+                    self.frames += 1
+                if self.stop.is_set():
+                    return
+
+    def _fox(self, url: str) -> None:
+        from websockets.exceptions import ConnectionClosed
+        from websockets.sync.client import connect
+
+        with connect(url, subprotocols=SUBPROTOCOLS, max_size=None) as ws:
+            subscribed = False
+            while not self.stop.is_set():
+                try:
+                    msg = ws.recv(timeout=0.2)
+                except TimeoutError:
+                    continue
+                except ConnectionClosed:  # the bridge ended with the run
+                    return
+                if isinstance(msg, bytes):  # (a message: opcode 1)
+                    self.messages += 1
+                    continue
+                doc = json.loads(msg)
+                if doc.get("op") == "advertise" and not subscribed:
+                    subs = [{"id": i, "channelId": ch["id"]}
+                            for i, ch in enumerate(doc["channels"])]
+                    self.channels = len(subs)
+                    ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
+                    subscribed = True
+
+    def close(self) -> None:
+        self.stop.set()
+        for t in self.threads:
+            t.join(timeout=5)
+
+
+def _wait_log(run: SilRun, pattern: str, node: str = "live",
+              timeout: float = 120.0) -> re.Match[str]:
+    deadline = time.monotonic() + timeout
+    while True:
+        m = re.search(pattern, run.log(node))
+        if m:
+            return m
+        if time.monotonic() > deadline:
+            raise SystemExit(f"bench_sil: no {pattern!r} in the {node}'s log: "
+                             f"{run.log(node)[-800:]}")
+        time.sleep(0.05)
+
+
+def one_run(variant: str, scenario: Path | None, work: Path) -> dict[str, Any]:
+    logs = work / "logs"
+    cfg = SilConfig(scenario=scenario, bag=work / "bag", live=variant != "off",
+                    live_args=["--port", "0", "--http-port", "0"])
+    watchers = None
+    with SilRun(cfg, logs, sil_env(logs, next_domain()), start_plant=False) as run:
+        try:
+            # the same start for every variant: the plant once the others are up (its timing
+            # runs from sample 0, which waits for the graph)
+            _wait_log(run, r"\[epw_controller\]: ", "controller")
+            _wait_log(run, r"recording \d+ topics", "recorder")
+            _wait_log(run, r"\[epw_trajectory\]: mode", "trajectory")
+            if variant != "off":
+                _wait_log(run, r"live: serving")
+            if variant == "watched":
+                ws = _wait_log(run, r"foxglove (ws://\S+)").group(1)
+                http = _wait_log(run, r"dashboard (http://\S+)").group(1)
+                watchers = Watchers(http, ws)
+                _wait_log(run, r"watching 18 topics")
+            run.start_plant()
+            codes = run.wait(timeout=600)
+        finally:
+            if watchers is not None:
+                watchers.close()
+        if any(codes.values()):
+            raise SystemExit(f"bench_sil: {variant} run failed {codes}; logs in {logs}")
+        t = run.timing()
+    out: dict[str, Any] = {"variant": variant, "steps_per_s": t["steps_per_s"],
+                           "steps": t["steps"], "digest": bag_digest(work / "bag")}
+    if watchers is not None:
+        out.update(frames=watchers.frames, foxglove_messages=watchers.messages,
+                   channels=watchers.channels)
+    return out
+
+
+def bench_live(scenario: Path | None, repeat: int, json_path: Path | None) -> int:
+    import tempfile
+
+    runs: list[dict[str, Any]] = []
+    with tempfile.TemporaryDirectory(prefix="epw_bench_live_") as tmp:
+        for i in range(repeat):
+            order = VARIANTS if i % 2 == 0 else tuple(reversed(VARIANTS))
+            for v in order:
+                r = one_run(v, scenario, Path(tmp) / f"{v}{i}")
+                runs.append(r)
+                extra = (f", page {r['frames']} frames, Foxglove {r['foxglove_messages']} "
+                         f"messages on {r['channels']} channels" if v == "watched" else "")
+                print(f"run {i + 1} {v:8s}: {r['steps_per_s']:6.0f} steps/s{extra}", flush=True)
+    ref = next(r["digest"] for r in runs if r["variant"] == "off")
+    med = {v: statistics.median(r["steps_per_s"] for r in runs if r["variant"] == v)
+           for v in VARIANTS}
+    same = {v: all(r["digest"] == ref for r in runs if r["variant"] == v) for v in VARIANTS}
+    res = {"repeat": repeat, "steps_per_s_median": med,
+           "ratio_to_off": {v: med[v] / med["off"] for v in VARIANTS},
+           "bags_equal_to_off": same,
+           "runs": [{k: v for k, v in r.items() if k != "digest"} for r in runs],
+           "messages_compared": sum(n for n, _ in ref.values())}
+    print(f"medians of {repeat} interleaved runs (lockstep, recording):")
+    for v in VARIANTS:
+        print(f"  {v:8s}: {med[v]:6.0f} steps/s, ratio to off {med[v] / med['off']:.3f}, "
+              f"bags {'identical' if same[v] else 'DIFFERENT'}")
+    print(f"  (bags compared per contract topic, {res['messages_compared']} messages each)")
+    for r in runs:
+        diff = {t: (ref.get(t, (0, ""))[0], r["digest"].get(t, (0, ""))[0])
+                for t in sorted(set(ref) | set(r["digest"]))
+                if ref.get(t) != r["digest"].get(t)}
+        if diff:
+            print(f"  {r['variant']}: differs on {diff} (messages: off, this run)")
+    if json_path:
+        json_path.write_text(json.dumps(res, indent=2) + "\n")
+    return 0 if all(same.values()) else 1
