@@ -1,6 +1,7 @@
 """The live bridge speaks the Foxglove WebSocket protocol to a running SIL: every contract
-topic advertised with its ros2msg schema and cdr encoding, and the messages of
-/epw/wheel_states are the bag's, byte for byte and stamp for stamp."""
+topic advertised with its ros2msg schema and cdr encoding, the messages of /epw/wheel_states
+are the bag's, byte for byte and stamp for stamp, and the bag of a run watched live is still
+the offline run's, bit for bit (the bridge is off the critical path)."""
 
 from __future__ import annotations
 
@@ -10,11 +11,13 @@ import struct
 import time
 
 import pytest
+from offline_ref import flat, offline_messages
 
 from epw_msgs_py import codec, msgdefs
 from epw_msgs_py import contract as c
 from epw_msgs_py.runtime.launcher import SilConfig, SilRun, next_domain, sil_env
 from epw_msgs_py.storage.reader import open_bag
+from epw_sil.scenario import load_scenario
 
 ws_client = pytest.importorskip("websockets.sync.client", reason="needs websockets (test extra)")
 
@@ -37,7 +40,7 @@ def wait_for(what, pred, sil, timeout=60.0):
 
 def test_foxglove_protocol_serves_the_bag_messages(tmp_path):
     scenario = tmp_path / "s.yaml"
-    scenario.write_text("duration: 3.0\n")
+    scenario.write_text("duration: 2.0\n")
     bag, logs = tmp_path / "bag", tmp_path / "logs"
     cfg = SilConfig(scenario=scenario, bag=bag, live=True,
                     live_args=["--port", "0", "--http-port", "0"])
@@ -85,14 +88,29 @@ def test_foxglove_protocol_serves_the_bag_messages(tmp_path):
     assert codes["plant"] == 0 and codes["recorder"] == 0 and codes["live"] == 0, codes
     with open_bag(bag) as b:
         recorded = {codec.stamp_ns(d): d for _, _, d in b.messages([c.WHEEL_STATES])}
-    assert len(recorded) == 3001
+    assert len(recorded) == 2001
     # best effort and idle priority: the bridge may skip samples, never alter one
-    assert len(got) >= 300, f"only {len(got)} of 3001 wheel states came over the WebSocket"
+    assert len(got) >= 200, f"only {len(got)} of 2001 wheel states came over the WebSocket"
     for log_ns, data in got:
         stamp, pos, vel = codec.decode_wheel_states(data)
         assert log_ns == stamp  # log time = the header stamp (simulated time)
         assert data == recorded[stamp], stamp
         assert (pos, vel) == codec.decode_wheel_states(recorded[stamp])[1:]
-    print(f"{len(got)} of 3001 wheel states over the WebSocket, all equal to the bag's")
+    print(f"{len(got)} of 2001 wheel states over the WebSocket, all equal to the bag's")
     stamps = [s for s, _ in got]
     assert stamps == sorted(set(stamps)), "out of order or repeated"
+
+    # the whole bag is still the offline run's (the commands' tags aside: keyed per run)
+    expected = offline_messages(load_scenario(scenario))
+    per_sample = sorted(set(c.TOPICS) - {c.STEERING_ANGLE, c.CMD_VEL})
+    with open_bag(bag) as b:
+        got_all: dict[str, list] = {}
+        for topic, _, msg in b.decoded(per_sample):
+            got_all.setdefault(topic, []).append(flat(msg))
+    for topic in per_sample:
+        exp = [flat(m) for m in expected[topic]]
+        assert len(got_all[topic]) == len(exp) == 2001, topic
+        for f, e in zip(got_all[topic], exp):
+            if topic in c.COMMAND_TOPICS:
+                f.pop("vector.z"), e.pop("vector.z")
+            assert f == e, topic
