@@ -77,27 +77,30 @@ def _diag(name: str, level: int, **values: str) -> bytes:
 def test_frame_pairs_the_reference_by_stamp_and_measures_the_radius():
     R = 0.17  # m: the frame must find it from the odometry, not be told
     t = 10 * MS
-    ws = codec.serialize(convert.wheel_states(t, (1.0, 0.9), (2.0, 1.8), (0.0, 0.0)))
-    v = R * (2.0 + 1.8) / 2
-    odom = codec.serialize(convert.odometry(t, 1.5, 0.25, 0.1, v, 0.0))
+
+    def ws(stamp: int, pos: tuple[float, float], vel: tuple[float, float]) -> bytes:
+        return codec.serialize(convert.wheel_states(stamp, pos, vel, (0.0, 0.0)))
 
     def ref(stamp: int, p: tuple[float, float], w: tuple[float, float]) -> bytes:
         return codec.serialize(convert.wheel_reference(stamp, MS, p, w, (0.0, 0.0), p, w,
                                                        (0.0, 0.0)))
-    # the reference node runs ahead: 25 samples later than the wheel states, newest last
-    refs = [ref(k * MS, (0.0, 0.0), (1.0, 1.0)) for k in range(0, 36) if k != 10]
+    # the newest wheel states (12 ms) lost its reference (best effort); 10 ms has one
+    states = [ws(9 * MS, (0.9, 0.8), (2.0, 1.8)), ws(t, (1.0, 0.9), (2.0, 1.8)),
+              ws(12 * MS, (1.2, 1.1), (2.2, 2.0))]
+    odom = codec.serialize(convert.odometry(12 * MS, 1.5, 0.25, 0.1, R * (2.2 + 2.0) / 2, 0.0))
+    # the reference node runs ahead: up to 25 samples later than the wheel states, newest last
+    refs = [ref(k * MS, (0.0, 0.0), (1.0, 1.0)) for k in range(0, 36) if k not in (10, 12)]
     refs.insert(10, ref(t, (1.001, 0.9005), (2.1, 1.7)))
     refs[-1] = ref(35 * MS, (0.0, 0.0), (2.5, 1.5))
     volt_r = codec.serialize(convert.vector3_stamped(t, 1.5, 20.0, 0.0))
     cur_l = codec.serialize(convert.vector3_stamped(t, -0.5, 3.25, 0.0))
     fb = FrameBuilder()
-    # odometry first, then the wheel states of its stamp (dict order = arrival in a tick)
-    f = fb.update({c.ODOM: odom, c.CLOCK: codec.clock(t), c.WHEEL_STATES: ws,
+    f = fb.update({c.ODOM: odom, c.CLOCK: codec.clock(12 * MS), c.WHEEL_STATES: states[-1],
                    c.RIGHT_MOTOR_VOLTAGE: volt_r, c.LEFT_MOTOR_CURRENT: cur_l},
                   refs, [_diag("epw_plant", 2, drive_state="held", brake="engaged"),
-                         _diag("epw_controller", 0)])
+                         _diag("epw_controller", 0)], states)
     assert f["radius_m"] == pytest.approx(R, rel=1e-12)
-    assert (f["t"], f["ws_t"], f["pos"], f["vel"]) == (0.01, 0.01, [1.0, 0.9], [2.0, 1.8])
+    assert (f["t"], f["ws_t"], f["pos"], f["vel"]) == (0.012, 0.01, [1.0, 0.9], [2.0, 1.8])
     assert f["ref_pos"] == [1.001, 0.9005] and f["ref_vel"] == [2.1, 1.7]
     assert f["ref_ahead"] == [2.5, 1.5]
     assert f["err_mm"] == pytest.approx([1e3 * R * 0.001, 1e3 * R * 0.0005])
@@ -109,8 +112,11 @@ def test_frame_pairs_the_reference_by_stamp_and_measures_the_radius():
     assert f["nodes"] == {"epw_plant": "ERROR", "epw_controller": "OK"}
     json.dumps(f, allow_nan=False)  # what the bridge sends
     # a bad payload is counted, the rest of the frame stands
-    g = fb.update({c.GRADE: b"\x00\x01\x00\x00junk"}, refs, [b"nonsense"])
+    g = fb.update({c.GRADE: b"\x00\x01\x00\x00junk"}, refs, [b"nonsense"], states)
     assert g["errors"] == {c.GRADE: 1, c.DIAGNOSTICS: 1} and g["pos"] == [1.0, 0.9]
+    # no recent reference of any recent stamp: the newest state, no stale reference or error
+    h = fb.update({c.WHEEL_STATES: states[-1]}, refs[-3:], [], states)
+    assert h["pos"] == [1.2, 1.1] and h["ref_pos"] is None and h["err_mm"] is None
 
 
 def test_a_given_radius_is_kept():

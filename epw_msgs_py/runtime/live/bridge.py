@@ -48,7 +48,7 @@ DASHBOARD_TOPICS = (c.CLOCK, c.WHEEL_STATES, c.WHEEL_REFERENCE, c.RIGHT_MOTOR_VO
                     c.LEFT_MOTOR_VOLTAGE, c.RIGHT_MOTOR_CURRENT, c.LEFT_MOTOR_CURRENT, c.ODOM,
                     c.STEERING_STATE, c.GRADE, c.PLANT_STATS, c.DIAGNOSTICS)
 """What the page shows (a subset of the served topics)."""
-REFERENCE_RING = 128  # references kept: the reference node runs `lead` (25) samples ahead
+RING = 128  # recent references and wheel states kept (the reference runs `lead` = 25 ahead)
 
 
 def served() -> dict[str, LiveTopic]:
@@ -158,7 +158,8 @@ class LiveBridge:
                                                    message_encoding="cdr")
         self.subs: dict[str, Any] = {}
         self.latest = Latest()
-        self.references: deque[bytes] = deque(maxlen=REFERENCE_RING)
+        self.references: deque[bytes] = deque(maxlen=RING)
+        self.states: deque[bytes] = deque(maxlen=RING)
         self.diagnostics = Backlog()
         self.frames = FrameBuilder(wheel_radius)
         self.rtf = RtfMeter()
@@ -201,9 +202,11 @@ class LiveBridge:
         dashboard = name in DASHBOARD_TOPICS
         put = self.latest.put
         refs = self.references.append
+        states = self.states.append
         diag = self.diagnostics.put
         stamped = name != c.STEERING_ANGLE
         is_ref, is_diag = name == c.WHEEL_REFERENCE, name == c.DIAGNOSTICS
+        is_ws = name == c.WHEEL_STATES
 
         def on_message(data: bytes) -> None:
             t = self.now_ns
@@ -220,6 +223,8 @@ class LiveBridge:
             if dashboard:
                 if is_ref:
                     refs(data)
+                elif is_ws:
+                    states(data)
                 elif is_diag:
                     diag(data)
                 put(name, data)
@@ -238,7 +243,8 @@ class LiveBridge:
             return
         changed = self.latest.take()
         changed.pop(c.DIAGNOSTICS, None)
-        frame = self.frames.update(changed, self.references, self.diagnostics.drain())
+        frame = self.frames.update(changed, self.references, self.diagnostics.drain(),
+                                   self.states)
         if frame["t"] is not None:
             frame["rtf"] = self.rtf.feed(time.monotonic(), frame["t"])
         frame["wall"] = time.time()

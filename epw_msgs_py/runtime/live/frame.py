@@ -4,9 +4,10 @@
 Values and units (``null`` until a topic was seen):
 
 - ``t``: simulated time (s, the newest ``/clock``); ``rtf``: real-time factor;
-- ``ws_t``: stamp of the wheel states shown (s); ``pos``, ``vel``: wheel angle (rad) and speed
-  (rad/s), right then left; ``ref_pos``, ``ref_vel``: the reference *at that stamp* (the
-  reference node publishes ``lead`` samples ahead, so the newest reference is later);
+- ``ws_t``: stamp of the wheel states shown (s): the newest with a reference of its stamp;
+  ``pos``, ``vel``: wheel angle (rad) and speed (rad/s), right then left; ``ref_pos``,
+  ``ref_vel``: the reference *at that stamp* (the reference node publishes ``lead`` samples
+  ahead, so the newest reference is later; null when none of the recent ones matches);
   ``ref_ahead``: the newest reference's right and left speed (rad/s, what a steering command
   changes first); ``err_mm``: tracking error S_ref - S = R (α_ref - α) (mm);
 - ``vd``, ``vq``: applied voltages (V); ``id``, ``iq``: currents (A);
@@ -58,19 +59,32 @@ class FrameBuilder:
 
     # --- one tick ----------------------------------------------------------------------------
     def update(self, changed: Mapping[str, bytes], references: Iterable[bytes],
-               diagnostics: Iterable[bytes]) -> dict[str, Any]:
-        """Decode ``changed`` (topic -> newest payload), find the reference at the wheel
-        states' stamp among ``references`` (the newest last) and take ``diagnostics``
-        (oldest first); the frame (a fresh dict)."""
+               diagnostics: Iterable[bytes], states: Iterable[bytes] = ()) -> dict[str, Any]:
+        """Decode ``changed`` (topic -> newest payload) and ``diagnostics`` (oldest first);
+        show the newest of the recent wheel ``states`` whose reference is among the recent
+        ``references`` (both newest last), so angle, reference and error are of one sample
+        (best-effort delivery may drop either); the frame (a fresh dict)."""
         v = self.values
+        refs = list(references)
+        newest_ws = changed.get(c.WHEEL_STATES)
+        ws, ref = self._paired(list(states), refs)
+        changed = dict(changed)
+        if ws is not None:
+            changed[c.WHEEL_STATES] = ws
         for topic, data in changed.items():
             try:
                 self._take(topic, data)
             except (EpwError, ValueError, IndexError, TypeError) as err:
                 self._count(topic, err)
+        if newest_ws is not None and newest_ws is not ws:
+            try:  # the radius wants the odometry's stamp: the newest wheel states
+                stamp, _, vel = codec.decode_wheel_states(newest_ws)
+                self._wheels = (stamp, vel[0] + vel[1])
+            except (EpwError, ValueError):
+                pass
         self._measure_radius()
-        if c.WHEEL_STATES in changed or c.WHEEL_REFERENCE in changed:
-            self._reference(list(references))
+        if refs:
+            self._reference(refs[-1], ref)
         for data in diagnostics:
             try:
                 self._diagnostics(data)
@@ -80,6 +94,24 @@ class FrameBuilder:
         out["nodes"] = dict(v["nodes"])
         out["errors"] = dict(self.errors)
         return out
+
+    @staticmethod
+    def _paired(states: list[bytes], refs: list[bytes]) -> tuple[bytes | None, bytes | None]:
+        """The newest wheel states with a reference of the same stamp, and that reference."""
+        by_stamp: dict[int, bytes] = {}
+        for d in refs:
+            try:
+                by_stamp[codec.stamp_ns(d)] = d
+            except codec.CdrError:
+                continue
+        for d in reversed(states):
+            try:
+                ref = by_stamp.get(codec.stamp_ns(d))
+            except codec.CdrError:
+                continue
+            if ref is not None:
+                return d, ref
+        return None, None
 
     def _count(self, topic: str, _err: BaseException) -> None:
         self.errors[topic] = self.errors.get(topic, 0) + 1
@@ -132,33 +164,23 @@ class FrameBuilder:
             self.radius_source = "measured"
             self.values["radius_m"] = self.radius
 
-    def _reference(self, refs: list[bytes]) -> None:
-        """Reference at the wheel states' stamp (searched from the newest back)."""
+    def _reference(self, newest: bytes, paired: bytes | None) -> None:
+        """The newest reference's speeds; the reference of the shown wheel states (None
+        where no recent one has the stamp) and the error against it."""
         v = self.values
-        if not refs:
-            return
         try:
-            newest = codec.JointTrajectoryDecoder()(refs[-1])[2][0]
-            v["ref_ahead"] = [newest[1][0], newest[1][1]]
+            point = codec.JointTrajectoryDecoder()(newest)[2][0]
+            v["ref_ahead"] = [point[1][0], point[1][1]]
+            if paired is None:
+                v["ref_pos"] = v["ref_vel"] = v["err_mm"] = None
+                return
+            pos, vel = codec.JointTrajectoryDecoder()(paired)[2][0][:2]
         except (EpwError, ValueError, IndexError) as err:
             self._count(c.WHEEL_REFERENCE, err)
             return
-        if v["ws_t"] is None:
-            return
-        want = round(v["ws_t"] * NS)
-        for data in reversed(refs):
-            try:
-                if codec.stamp_ns(data) != want:
-                    continue
-                _, _, points = codec.JointTrajectoryDecoder()(data)
-            except (EpwError, ValueError) as err:
-                self._count(c.WHEEL_REFERENCE, err)
-                return
-            pos, vel = points[0][0], points[0][1]
-            v["ref_pos"], v["ref_vel"] = [pos[0], pos[1]], [vel[0], vel[1]]
-            if self.radius is not None and v["pos"] is not None:
-                v["err_mm"] = [1e3 * self.radius * (pos[i] - v["pos"][i]) for i in (0, 1)]
-            return
+        v["ref_pos"], v["ref_vel"] = [pos[0], pos[1]], [vel[0], vel[1]]
+        if self.radius is not None and v["pos"] is not None:
+            v["err_mm"] = [1e3 * self.radius * (pos[i] - v["pos"][i]) for i in (0, 1)]
 
     def _diagnostics(self, data: bytes) -> None:
         msg = deserialize(data, c.AUXILIARY_TOPICS[c.DIAGNOSTICS].type_name)
