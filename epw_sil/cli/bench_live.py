@@ -24,7 +24,7 @@ import urllib.request
 from pathlib import Path
 from typing import Any
 
-from epw_msgs_py.runtime.launcher import SilConfig, SilRun, next_domain, sil_env
+from epw_msgs_py.runtime.launcher import SilConfig, SilRun, failure_text, next_domain, sil_env
 
 VARIANTS = ("off", "idle", "watched")
 SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
@@ -144,7 +144,9 @@ def one_run(variant: str, scenario: Path | None, work: Path) -> dict[str, Any]:
             if watchers is not None:
                 watchers.close()
         if any(codes.values()):
-            raise SystemExit(f"bench_sil: {variant} run failed {codes}; logs in {logs}")
+            why = "; ".join(failure_text(n, code, line) for n, code, line in run.failures())
+            return {"variant": variant, "failed": f"{codes}: {why or 'see the logs'}",
+                    "logs": str(logs)}
         t = run.timing()
     out: dict[str, Any] = {"variant": variant, "steps_per_s": t["steps_per_s"],
                            "steps": t["steps"], "digest": bag_digest(work / "bag")}
@@ -155,33 +157,46 @@ def one_run(variant: str, scenario: Path | None, work: Path) -> dict[str, Any]:
 
 
 def bench_live(scenario: Path | None, repeat: int, json_path: Path | None) -> int:
+    """Run the variants; print and (``json_path``) write the figures.  0 if every bag equals
+    the one without the bridge, 1 if one differs, 3 if runs failed (their logs are kept)."""
+    import shutil
     import tempfile
 
+    tmp = Path(tempfile.mkdtemp(prefix="epw_bench_live_"))
     runs: list[dict[str, Any]] = []
-    with tempfile.TemporaryDirectory(prefix="epw_bench_live_") as tmp:
-        for i in range(repeat):
-            order = VARIANTS if i % 2 == 0 else tuple(reversed(VARIANTS))
-            for v in order:
-                r = one_run(v, scenario, Path(tmp) / f"{v}{i}")
-                runs.append(r)
-                extra = (f", page {r['frames']} frames, Foxglove {r['foxglove_messages']} "
-                         f"messages on {r['channels']} channels" if v == "watched" else "")
-                print(f"run {i + 1} {v:8s}: {r['steps_per_s']:6.0f} steps/s{extra}", flush=True)
-    ref = next(r["digest"] for r in runs if r["variant"] == "off")
-    med = {v: statistics.median(r["steps_per_s"] for r in runs if r["variant"] == v)
+    for i in range(repeat):
+        order = VARIANTS if i % 2 == 0 else tuple(reversed(VARIANTS))
+        for v in order:
+            r = one_run(v, scenario, tmp / f"{v}{i}")
+            runs.append(r)
+            if "failed" in r:
+                print(f"run {i + 1} {v:8s}: FAILED {r['failed']} (logs {r['logs']})", flush=True)
+                continue
+            extra = (f", page {r['frames']} frames, Foxglove {r['foxglove_messages']} "
+                     f"messages on {r['channels']} channels" if v == "watched" else "")
+            print(f"run {i + 1} {v:8s}: {r['steps_per_s']:6.0f} steps/s{extra}", flush=True)
+    ok = [r for r in runs if "failed" not in r]
+    failed = len(runs) - len(ok)
+    if not any(r["variant"] == "off" for r in ok) or {r["variant"] for r in ok} != set(VARIANTS):
+        print(f"bench_sil: too many failed runs to compare ({failed}); logs in {tmp}")
+        return 3
+    ref = next(r["digest"] for r in ok if r["variant"] == "off")
+    med = {v: statistics.median(r["steps_per_s"] for r in ok if r["variant"] == v)
            for v in VARIANTS}
-    same = {v: all(r["digest"] == ref for r in runs if r["variant"] == v) for v in VARIANTS}
-    res = {"repeat": repeat, "steps_per_s_median": med,
+    same = {v: all(r["digest"] == ref for r in ok if r["variant"] == v) for v in VARIANTS}
+    res = {"repeat": repeat, "failed_runs": failed, "steps_per_s_median": med,
            "ratio_to_off": {v: med[v] / med["off"] for v in VARIANTS},
            "bags_equal_to_off": same,
            "runs": [{k: v for k, v in r.items() if k != "digest"} for r in runs],
            "messages_compared": sum(n for n, _ in ref.values())}
-    print(f"medians of {repeat} interleaved runs (lockstep, recording):")
+    print(f"medians of {repeat} interleaved runs (lockstep, recording)"
+          + (f", {failed} failed run(s) left out" if failed else "") + ":")
     for v in VARIANTS:
+        n = sum(r["variant"] == v for r in ok)
         print(f"  {v:8s}: {med[v]:6.0f} steps/s, ratio to off {med[v] / med['off']:.3f}, "
-              f"bags {'identical' if same[v] else 'DIFFERENT'}")
+              f"bags {'identical' if same[v] else 'DIFFERENT'} ({n} runs)")
     print(f"  (bags compared per contract topic, {res['messages_compared']} messages each)")
-    for r in runs:
+    for r in ok:
         diff = {t: (ref.get(t, (0, ""))[0], r["digest"].get(t, (0, ""))[0])
                 for t in sorted(set(ref) | set(r["digest"]))
                 if ref.get(t) != r["digest"].get(t)}
@@ -189,4 +204,8 @@ def bench_live(scenario: Path | None, repeat: int, json_path: Path | None) -> in
             print(f"  {r['variant']}: differs on {diff} (messages: off, this run)")
     if json_path:
         json_path.write_text(json.dumps(res, indent=2) + "\n")
+    if failed:
+        print(f"  logs of the failed runs kept in {tmp}")
+        return 3
+    shutil.rmtree(tmp, ignore_errors=True)
     return 0 if all(same.values()) else 1
