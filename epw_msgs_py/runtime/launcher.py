@@ -18,8 +18,12 @@ An outside controller (``SilConfig.controller_cmd``) takes the controller's plac
 line as given, the run's environment with the command key, the venv's ``bin`` first on
 ``PATH``; the plant and the reference node get ``commander:=`` its node name.
 
+``SilConfig.live`` adds a fifth process, the live bridge (:mod:`epw_msgs_py.runtime.live`:
+Foxglove WebSocket and the dashboard; :func:`live_args`), which publishes nothing by itself.
+
 End: the plant exits after its last sample once its messages are acknowledged; then the
-trajectory and controller get SIGINT, then the recorder, which finishes the bag.
+trajectory and controller get SIGINT, then the recorder, which finishes the bag, then the
+live bridge.
 
 Failures: a signal to :meth:`SilRun.wait` (``interrupted``) is forwarded to every node (plant,
 trajectory and controller first, then the recorder, which finishes the bag).  A node that
