@@ -361,4 +361,4 @@ def _start_foxglove(host: str, port: int, watchers: Watchers) -> Any:
                                supported_encodings=["cdr"])
     except Exception as err:  # (the SDK raises its own error type for a busy port)
         raise LiveError(f"foxglove: cannot listen on ws://{host}:{port} ({err}); choose "
-                        "another --port") from None
+                        "another port (epw-live --port, epw-sil --live-port)") from None
