@@ -161,3 +161,14 @@ def test_shipped_foxglove_layout_is_the_generated_one_and_names_only_served_topi
     assert topics and topics <= served, topics - served
     assert {c.WHEEL_STATES, c.WHEEL_REFERENCE, c.ODOM, c.RIGHT_MOTOR_VOLTAGE,
             c.RIGHT_MOTOR_CURRENT} <= topics
+
+
+def test_the_launcher_starts_the_bridge_off_the_critical_path():
+    from epw_msgs_py.runtime.launcher import SilConfig, cpu_plan, live_args
+
+    lock = live_args(SilConfig(live=True, live_args=["--port", "0"]))
+    assert lock[0] == "--idle-priority" and lock[-2:] == ["--port", "0"]
+    if "recorder" in cpu_plan():  # beside the recorder, away from plant and controller
+        assert lock[lock.index("--cpu-affinity") + 1] == cpu_plan()["recorder"]
+    assert "--idle-priority" not in live_args(SilConfig(live=True, realtime=True, pin=False))
+    assert live_args(SilConfig(live=True, pin=False)) == ["--idle-priority"]
