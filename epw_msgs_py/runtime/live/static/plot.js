@@ -2,7 +2,7 @@
 // Hand-written because no browser plotting library can be had here without a CDN or npm
 // (uPlot, MIT, is not on PyPI nor in an installed package); matplotlib does not run in a
 // page.  About 150 lines, no build step; each plot redraws at most once per animation frame,
-// only when a frame changed it (9 plots at 30 frames/s).
+// only when a frame changed it (7 plots at 30 frames/s).
 (() => {
 "use strict";
 
