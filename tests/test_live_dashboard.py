@@ -78,7 +78,10 @@ def test_dashboard_shows_steers_and_stops_a_live_run(tmp_path):
                 return [number(b.js(f"document.getElementById('{i}').textContent"))
                         for i in ("ref-vel-r", "ref-vel-l")]
             r, l = refs()
-            assert r is not None and abs(r - l) < 1e-6, (r, l)  # straight: equal references
+            # straight: equal references (a steering from elsewhere on this domain would show
+            # in the trajectory's log: ROS domains of parallel runs can collide)
+            assert r is not None and abs(r - l) < 1e-6, (r, l, b.js("epwLive.last.delta"),
+                                                         sil.log("trajectory")[-1500:])
             # the slider by keyboard, as a person would: 30 steps of 0.01 rad to the left
             b.js("document.getElementById('steer').focus()")
             for _ in range(30):
