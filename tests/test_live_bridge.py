@@ -1,7 +1,8 @@
 """The live bridge speaks the Foxglove WebSocket protocol to a running SIL: every contract
 topic advertised with its ros2msg schema and cdr encoding, the messages of /epw/wheel_states
 are the bag's, byte for byte and stamp for stamp, and the bag of a run watched live is still
-the offline run's, bit for bit (the bridge is off the critical path)."""
+the offline run's, bit for bit (the bridge is off the critical path); on its own, the bridge
+serves a replay."""
 
 from __future__ import annotations
 
@@ -114,3 +115,72 @@ def test_foxglove_protocol_serves_the_bag_messages(tmp_path):
             if topic in c.COMMAND_TOPICS:
                 f.pop("vector.z"), e.pop("vector.z")
             assert f == e, topic
+
+
+def test_foxglove_serves_a_replay(tmp_path):
+    """The bridge on its own (``epw-live``) attaches to ``scripts/replay.py`` on its domain."""
+    import os
+    import subprocess
+    import sys
+
+    from epw_msgs_py.runtime.launcher import ROOT
+    from epw_msgs_py.storage.testdata import write_sample_bag
+
+    bag = tmp_path / "bag"
+    write_sample_bag(bag, steps=500)
+    env = dict(os.environ, ROS_DOMAIN_ID=str(next_domain()),
+               ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
+    log = tmp_path / "live.log"
+    topics = (c.WHEEL_STATES, c.ODOM)
+    with open(log, "w") as out:
+        live = subprocess.Popen([sys.executable, str(ROOT / "scripts" / "live.py"), "--port",
+                                 "0", "--no-dashboard"], env=env, stdout=out,
+                                stderr=subprocess.STDOUT, cwd=ROOT)
+    got: dict[str, list[bytes]] = {t: [] for t in topics}
+    try:
+        deadline = time.monotonic() + 30
+        while not (m := re.search(r"foxglove (ws://\S+)", log.read_text())):
+            assert live.poll() is None and time.monotonic() < deadline, log.read_text()
+            time.sleep(0.05)
+        with ws_client.connect(m.group(1), subprotocols=SUBPROTOCOLS, max_size=None) as ws:
+            ids: dict[int, str] = {}
+            while len(ids) < len(topics):
+                msg = json.loads(ws.recv(timeout=10))
+                if msg["op"] == "advertise":
+                    subs = [{"id": k, "channelId": ch["id"]} for k, ch in
+                            enumerate(msg["channels"]) if ch["topic"] in topics]
+                    ids = {s["id"]: next(ch["topic"] for ch in msg["channels"]
+                                         if ch["id"] == s["channelId"]) for s in subs}
+                    ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
+            while "watching 2 topics" not in log.read_text():
+                assert time.monotonic() < deadline, log.read_text()
+                time.sleep(0.05)
+            # the replay waits until the bridge's subscriptions are matched
+            rep = subprocess.Popen([sys.executable, str(ROOT / "scripts" / "replay.py"),
+                                    str(bag), "--topics", *topics, "--wait-subscribers", "20"],
+                                   env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                   text=True, cwd=ROOT)
+            end = time.monotonic() + 40
+            while time.monotonic() < end and sum(map(len, got.values())) < 1000:
+                try:
+                    frame = ws.recv(timeout=0.5)
+                except TimeoutError:
+                    if rep.poll() is not None:
+                        end = min(end, time.monotonic() + 2)  # (a last drain)
+                    continue
+                if isinstance(frame, bytes) and frame[0] == MESSAGE_DATA:
+                    sub_id = struct.unpack_from("<I", frame, 1)[0]
+                    got[ids[sub_id]].append(frame[13:])
+            out_text = rep.communicate(timeout=30)[0]
+            assert rep.returncode == 0, out_text
+    finally:
+        live.terminate()
+        live.wait(timeout=20)
+    assert live.returncode == 0, log.read_text()
+    with open_bag(bag) as b:
+        recorded = {t: [bytes(d) for _, _, d in b.messages([t])] for t in topics}
+    for t in topics:
+        # best effort: a message may be skipped, none altered, reordered or repeated
+        it = iter(recorded[t])
+        assert all(any(d == r for r in it) for d in got[t]), t
+        assert len(got[t]) >= 0.9 * len(recorded[t]), (t, len(got[t]))
