@@ -172,3 +172,12 @@ def test_the_launcher_starts_the_bridge_off_the_critical_path():
         assert lock[lock.index("--cpu-affinity") + 1] == cpu_plan()["recorder"]
     assert "--idle-priority" not in live_args(SilConfig(live=True, realtime=True, pin=False))
     assert live_args(SilConfig(live=True, pin=False)) == ["--idle-priority"]
+
+
+def test_frames_never_carry_nan_into_json():
+    from epw_msgs_py.runtime.live.bridge import finite
+
+    doc = finite({"a": float("nan"), "b": [1.0, float("inf")], "c": {"d": -float("inf")},
+                  "e": "x", "f": 2})
+    assert doc == {"a": None, "b": [1.0, None], "c": {"d": None}, "e": "x", "f": 2}
+    json.dumps(doc, allow_nan=False)

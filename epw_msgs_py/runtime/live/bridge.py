@@ -68,6 +68,17 @@ def watch_qos(name: str) -> Any:
     return q
 
 
+def finite(x: Any) -> Any:
+    """``x`` with every NaN or infinity replaced by None (JSON has neither)."""
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    if isinstance(x, dict):
+        return {k: finite(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [finite(v) for v in x]
+    return x
+
+
 class Watchers:
     """Who watches which topic, from other threads (the Foxglove server's, the page's)."""
 
@@ -232,6 +243,14 @@ class LiveBridge:
 
     # --- the 30 Hz tick ------------------------------------------------------------------------
     def tick(self) -> None:
+        """Subscriptions, commands, one frame; an error is logged, never ends the bridge."""
+        try:
+            self._tick()
+        except Exception as err:  # (a frame must not take the bridge down with it)
+            self.node.get_logger().warning(f"tick: {type(err).__name__}: {err}",
+                                           throttle_duration_sec=5.0)
+
+    def _tick(self) -> None:
         self.reconcile()
         while True:
             try:
@@ -250,7 +269,7 @@ class LiveBridge:
         frame["wall"] = time.time()
         frame["stop"] = self.stop_status
         frame["steer_sent"] = self.steer_sent
-        self.hub.publish(json.dumps(frame, allow_nan=False, default=str))
+        self.hub.publish(json.dumps(finite(frame), allow_nan=False, default=str))
 
     def _act(self, kind: str, value: float | None) -> None:
         log = self.node.get_logger()
