@@ -1,0 +1,209 @@
+"""The campaign's report: ``report.md`` and its PNGs, from the table alone.
+
+- the verdicts, the bounds;
+- which varied quantity matters most: numeric quantities ranked by |Spearman rank
+  correlation| with the error metric (scipy.stats.spearmanr over all runs, unstable ones
+  included at their measured value: ranks are robust to their size); each grid quantity also
+  gets a table by value (count of each verdict, median and max of error, voltage, chattering);
+- ``hist.png``: the distribution of the error and the voltage metric;
+- ``scatter.png``: the error against each varied quantity, coloured by verdict;
+- the worst runs (by error), each with the command that re-runs it alone.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+from scipy import stats
+
+from epw_sil.campaign.spec import Spec
+from epw_sil.campaign.table import VERDICTS
+
+COLORS = {"ok": "tab:green", "out_of_bounds": "tab:orange", "unstable": "tab:red"}
+N_WORST = 10
+
+
+def unit(metric: str) -> tuple[float, str]:
+    """Display scale and unit of a metric, from its name's suffix (m -> mm)."""
+    if metric.endswith("_m"):
+        return 1e3, "mm"
+    if metric.endswith("_per_s"):
+        return 1.0, "V/s"
+    if metric.endswith("_v"):
+        return 1.0, "V"
+    return 1.0, ""
+
+
+def label(metric: str) -> str:
+    s, u = unit(metric)
+    return f"{metric} ({u})" if u else metric
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, float):
+        return "inf" if math.isinf(v) else f"{v:.4g}"
+    return str(v)
+
+
+def _md_table(head: list[str], rows: list[list[Any]]) -> list[str]:
+    out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    out += ["| " + " | ".join(_fmt(v) for v in r) + " |" for r in rows]
+    return out
+
+
+def _numeric(col: np.ndarray) -> bool:
+    return col.dtype.kind in "iuf"
+
+
+def sensitivity(table: pa.Table, params: list[str], metric: str) -> list[tuple[str, float]]:
+    """Numeric varied columns by |Spearman ρ| with ``metric`` (largest first; NaN if the
+    column or the metric is constant)."""
+    y = np.asarray(table[metric].to_numpy(), float)
+    y = np.where(np.isfinite(y), y, np.nanmax(np.where(np.isfinite(y), y, np.nan)) * 10
+                 if np.isfinite(y).any() else 0.0)
+    out = []
+    for p in params:
+        x = table[p].to_numpy()
+        if not _numeric(x):
+            continue
+        if np.ptp(x) == 0 or np.ptp(y) == 0:
+            out.append((p, math.nan))
+            continue
+        rho = stats.spearmanr(x, y).statistic
+        out.append((p, float(rho)))
+    return sorted(out, key=lambda t: -abs(t[1]) if math.isfinite(t[1]) else 1.0)
+
+
+def by_value(table: pa.Table, param: str, metrics: list[str]) -> list[list[Any]]:
+    """Rows per value of a grid column: value, n, count per verdict, median/max per metric."""
+    x = table[param].to_pylist()
+    verdicts = table["verdict"].to_pylist()
+    cols = {m: np.asarray(table[m].to_numpy(), float) for m in metrics}
+    rows = []
+    for val in dict.fromkeys(x):
+        idx = [i for i, v in enumerate(x) if v == val]
+        row: list[Any] = [val, len(idx)] + [sum(verdicts[i] == v for i in idx) for v in VERDICTS]
+        for m in metrics:
+            s, _ = unit(m)
+            vals = cols[m][idx] * s
+            row += [float(np.median(vals)), float(np.max(vals))]
+        rows.append(row)
+    return rows
+
+
+def _plots(table: pa.Table, spec: Spec, params: list[str], out: Path) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    err, volt = spec.report["error"], spec.report["voltage"]
+    verdicts = np.array(table["verdict"].to_pylist())
+    files = []
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+    for ax, m in zip(axes, (err, volt)):
+        s, _ = unit(m)
+        v = np.asarray(table[m].to_numpy(), float) * s
+        fin = np.isfinite(v)
+        ax.hist([v[fin & (verdicts == k)] for k in VERDICTS], bins=30, stacked=True,
+                color=[COLORS[k] for k in VERDICTS], label=list(VERDICTS))
+        ax.set_xlabel(label(m))
+        ax.set_ylabel("runs")
+        for b in spec.bounds:
+            for lim in (b.lo, b.hi):
+                if b.metric == m and lim is not None:
+                    ax.axvline(lim * s, color="k", ls="--", lw=1)
+    axes[0].legend(fontsize=8)
+    fig.suptitle(f"{spec.name}: {table.num_rows} runs")
+    fig.tight_layout()
+    fig.savefig(out / "hist.png", dpi=110)
+    plt.close(fig)
+    files.append("hist.png")
+    if params:
+        n = len(params)
+        ncol = min(n, 3)
+        nrow = math.ceil(n / ncol)
+        fig, axes = plt.subplots(nrow, ncol, figsize=(4.2 * ncol, 3.4 * nrow), squeeze=False)
+        s, _ = unit(err)
+        y = np.asarray(table[err].to_numpy(), float) * s
+        logy = np.isfinite(y).any() and np.nanmin(y[np.isfinite(y)]) > 0 and \
+            np.nanmax(y[np.isfinite(y)]) / np.nanmin(y[np.isfinite(y)]) > 100
+        for ax, p in zip(axes.flat, params):
+            x = table[p].to_numpy()
+            if not _numeric(x):
+                cats = list(dict.fromkeys(x.tolist()))
+                x = np.array([cats.index(v) for v in x.tolist()], float)
+                ax.set_xticks(range(len(cats)), cats)
+            for k in VERDICTS:
+                sel = verdicts == k
+                if sel.any():
+                    ax.scatter(x[sel], y[sel], s=10, color=COLORS[k], label=k)
+            ax.set_xlabel(p)
+            ax.set_ylabel(label(err))
+            if logy:
+                ax.set_yscale("log")
+        for ax in list(axes.flat)[n:]:
+            ax.axis("off")
+        axes.flat[0].legend(fontsize=8)
+        fig.tight_layout()
+        fig.savefig(out / "scatter.png", dpi=110)
+        plt.close(fig)
+        files.append("scatter.png")
+    return files
+
+
+def write_report(table: pa.Table, spec: Spec, out: Path, rerun: str) -> Path:
+    """``out/report.md`` and its PNGs; ``rerun`` is the command prefix that re-runs one row
+    (``--only N --out DIR`` is appended)."""
+    params = [c for c in table.column_names
+              if c not in ("run", "draw", "verdict", "violations")][: len(spec.vary)]
+    err, volt, chat = spec.report["error"], spec.report["voltage"], spec.report["chattering"]
+    verdicts = table["verdict"].to_pylist()
+    lines = [f"# Campaign `{spec.name}`", ""]
+    if spec.description:
+        lines += [spec.description.strip(), ""]
+    lines += [f"{table.num_rows} runs ({spec.runs} draws, seed {spec.seed}); "
+              + ", ".join(f"{k}: {verdicts.count(k)}" for k in VERDICTS) + ".", ""]
+    if spec.bounds:
+        lines += ["Bounds: " + "; ".join(b.text() for b in spec.bounds) + ".", ""]
+    lines += ["Varied: " + ", ".join(f"`{q}` {d.as_yaml()}" for q, d in spec.vary.items()), ""]
+    sens = sensitivity(table, params, err)
+    if sens:
+        lines += ["## Which parameter matters most", "",
+                  f"|Spearman rank correlation| of each numeric varied quantity with `{err}`, "
+                  "over all runs (largest first):", ""]
+        lines += _md_table(["quantity", "Spearman ρ", "|ρ|"],
+                           [[p, r, abs(r)] for p, r in sens])
+        lines.append("")
+    shown = [m for m in (err, volt, chat) if m in table.column_names]
+    for q, d in spec.grid.items():
+        p = params[list(spec.vary).index(q)]
+        if len(d.values) < 2:
+            continue
+        head = [p, "runs", *VERDICTS]
+        for m in shown:
+            head += [f"median {label(m)}", f"max {label(m)}"]
+        lines += [f"## By `{p}`", ""] + _md_table(head, by_value(table, p, shown)) + [""]
+    files = _plots(table, spec, params, out)
+    lines += ["## Distribution", "", f"![distribution of {err} and {volt}](hist.png)", ""]
+    if "scatter.png" in files:
+        lines += ["## Error against each varied quantity", "",
+                  f"![{err} against each varied quantity](scatter.png)", ""]
+    e = np.asarray(table[err].to_numpy(), float)
+    order = sorted(range(table.num_rows), key=lambda i: (verdicts[i] != "unstable", -e[i]))
+    rows = []
+    for i in order[:N_WORST]:
+        row = table.slice(i, 1).to_pylist()[0]
+        rows.append([row["run"], *(row[p] for p in params),
+                     *(row[m] * unit(m)[0] for m in shown), row["verdict"]])
+    lines += ["## Worst runs", "", f"By `{err}` (unstable first). Re-run one alone: "
+              f"`{rerun} --only N --out DIR` (it also writes the row's scenario file and "
+              "prints the `scripts/simulate.py` command).", ""]
+    lines += _md_table(["run", *params, *(label(m) for m in shown), "verdict"], rows)
+    path = out / "report.md"
+    path.write_text("\n".join(lines) + "\n")
+    return path
