@@ -7,4 +7,5 @@ import _epw_venv  # noqa: F401  (first: the project's venv, this checkout on sys
 
 from epw_sil.cli.campaign import main
 
-sys.exit(main())
+if __name__ == "__main__":  # Dask's spawned workers import this file as __mp_main__
+    sys.exit(main())

@@ -12,6 +12,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 from typing import Any
@@ -20,6 +21,7 @@ import numpy as np
 import pyarrow as pa
 from scipy import stats
 
+from epw_sil.campaign.sampling import column
 from epw_sil.campaign.spec import Spec
 from epw_sil.campaign.table import VERDICTS
 
@@ -31,10 +33,12 @@ def unit(metric: str) -> tuple[float, str]:
     """Display scale and unit of a metric, from its name's suffix (m -> mm)."""
     if metric.endswith("_m"):
         return 1e3, "mm"
-    if metric.endswith("_per_s"):
+    if metric.startswith("tv_"):
         return 1.0, "V/s"
     if metric.endswith("_v"):
         return 1.0, "V"
+    if metric.endswith("_t"):
+        return 1.0, "s"
     return 1.0, ""
 
 
@@ -59,30 +63,48 @@ def _numeric(col: np.ndarray) -> bool:
     return col.dtype.kind in "iuf"
 
 
-def sensitivity(table: pa.Table, params: list[str], metric: str) -> list[tuple[str, float]]:
-    """Numeric varied columns by |Spearman ρ| with ``metric`` (largest first; NaN if the
-    column or the metric is constant)."""
-    y = np.asarray(table[metric].to_numpy(), float)
-    y = np.where(np.isfinite(y), y, np.nanmax(np.where(np.isfinite(y), y, np.nan)) * 10
-                 if np.isfinite(y).any() else 0.0)
+def _spearman(x: np.ndarray, y: np.ndarray) -> float:
+    if len(x) < 3 or np.ptp(x) == 0 or np.ptp(y) == 0:
+        return math.nan
+    return float(stats.spearmanr(x, y).statistic)
+
+
+def sensitivity(table: pa.Table, spec: Spec, metric: str
+                ) -> list[tuple[str, float, dict[tuple, float]]]:
+    """Numeric varied columns by |Spearman ρ| with ``metric``, largest first (NaN: constant):
+    (column, |ρ|, ρ by grid point).  A random quantity's |ρ| is the mean of its |ρ| within
+    each grid point (the grid's values held fixed, so that a controller grid neither masks
+    nor fakes it); a grid quantity's is over all runs."""
+    y = np.asarray(table[metric].to_numpy(zero_copy_only=False), float)
+    fin = np.isfinite(y)
+    y = np.where(fin, y, (np.max(y[fin]) * 10 if fin.any() else 0.0))
+    grid_cols = [column(q, d) for q, d in spec.grid.items()]
+    keys = list(zip(*(table[c].to_pylist() for c in grid_cols))) if grid_cols else \
+        [()] * table.num_rows
+    groups: dict[tuple, list[int]] = {}
+    for i, k in enumerate(keys):
+        groups.setdefault(k, []).append(i)
     out = []
-    for p in params:
-        x = table[p].to_numpy()
+    for q, d in spec.vary.items():
+        c = column(q, d)
+        x = table[c].to_numpy(zero_copy_only=False)
         if not _numeric(x):
             continue
-        if np.ptp(x) == 0 or np.ptp(y) == 0:
-            out.append((p, math.nan))
+        if d.kind == "grid":
+            r = _spearman(x, y)
+            out.append((c, abs(r), {(): r}))
             continue
-        rho = stats.spearmanr(x, y).statistic
-        out.append((p, float(rho)))
-    return sorted(out, key=lambda t: -abs(t[1]) if math.isfinite(t[1]) else 1.0)
+        per = {k: _spearman(x[idx], y[idx]) for k, idx in groups.items()}
+        fin_r = [abs(r) for r in per.values() if math.isfinite(r)]
+        out.append((c, float(np.mean(fin_r)) if fin_r else math.nan, per))
+    return sorted(out, key=lambda t: -t[1] if math.isfinite(t[1]) else 1.0)
 
 
 def by_value(table: pa.Table, param: str, metrics: list[str]) -> list[list[Any]]:
     """Rows per value of a grid column: value, n, count per verdict, median/max per metric."""
     x = table[param].to_pylist()
     verdicts = table["verdict"].to_pylist()
-    cols = {m: np.asarray(table[m].to_numpy(), float) for m in metrics}
+    cols = {m: np.asarray(table[m].to_numpy(zero_copy_only=False), float) for m in metrics}
     rows = []
     for val in dict.fromkeys(x):
         idx = [i for i, v in enumerate(x) if v == val]
@@ -107,7 +129,7 @@ def _plots(table: pa.Table, spec: Spec, params: list[str], out: Path) -> list[st
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
     for ax, m in zip(axes, (err, volt)):
         s, _ = unit(m)
-        v = np.asarray(table[m].to_numpy(), float) * s
+        v = np.asarray(table[m].to_numpy(zero_copy_only=False), float) * s
         fin = np.isfinite(v)
         ax.hist([v[fin & (verdicts == k)] for k in VERDICTS], bins=30, stacked=True,
                 color=[COLORS[k] for k in VERDICTS], label=list(VERDICTS))
@@ -129,11 +151,11 @@ def _plots(table: pa.Table, spec: Spec, params: list[str], out: Path) -> list[st
         nrow = math.ceil(n / ncol)
         fig, axes = plt.subplots(nrow, ncol, figsize=(4.2 * ncol, 3.4 * nrow), squeeze=False)
         s, _ = unit(err)
-        y = np.asarray(table[err].to_numpy(), float) * s
+        y = np.asarray(table[err].to_numpy(zero_copy_only=False), float) * s
         logy = np.isfinite(y).any() and np.nanmin(y[np.isfinite(y)]) > 0 and \
             np.nanmax(y[np.isfinite(y)]) / np.nanmin(y[np.isfinite(y)]) > 100
         for ax, p in zip(axes.flat, params):
-            x = table[p].to_numpy()
+            x = table[p].to_numpy(zero_copy_only=False)
             if not _numeric(x):
                 cats = list(dict.fromkeys(x.tolist()))
                 x = np.array([cats.index(v) for v in x.tolist()], float)
@@ -170,14 +192,23 @@ def write_report(table: pa.Table, spec: Spec, out: Path, rerun: str) -> Path:
               + ", ".join(f"{k}: {verdicts.count(k)}" for k in VERDICTS) + ".", ""]
     if spec.bounds:
         lines += ["Bounds: " + "; ".join(b.text() for b in spec.bounds) + ".", ""]
-    lines += ["Varied: " + ", ".join(f"`{q}` {d.as_yaml()}" for q, d in spec.vary.items()), ""]
-    sens = sensitivity(table, params, err)
+    lines += ["Varied: " + ", ".join(f"`{q}` `{json.dumps(d.as_yaml())}`"
+                                     for q, d in spec.vary.items()), ""]
+    sens = sensitivity(table, spec, err)
     if sens:
         lines += ["## Which parameter matters most", "",
-                  f"|Spearman rank correlation| of each numeric varied quantity with `{err}`, "
-                  "over all runs (largest first):", ""]
-        lines += _md_table(["quantity", "Spearman ρ", "|ρ|"],
-                           [[p, r, abs(r)] for p, r in sens])
+                  "The absolute Spearman rank correlation \\|ρ\\| of each numeric varied "
+                  f"quantity with `{err}` "
+                  "(largest first; a random quantity's is the mean |ρ| within "
+                  "each grid point, a grid quantity's is over all runs; unstable runs count "
+                  "at their measured value):", ""]
+        rows = []
+        for p, r, per in sens:
+            txt = ", ".join(("" if k == () else "/".join(map(str, k)) + ": ")
+                            + (f"{v:+.2f}" if math.isfinite(v) else "n/a")
+                            for k, v in per.items())
+            rows.append([p, r, txt])
+        lines += _md_table(["quantity", "\\|ρ\\|", "ρ (by grid point)"], rows)
         lines.append("")
     shown = [m for m in (err, volt, chat) if m in table.column_names]
     for q, d in spec.grid.items():
@@ -193,7 +224,7 @@ def write_report(table: pa.Table, spec: Spec, out: Path, rerun: str) -> Path:
     if "scatter.png" in files:
         lines += ["## Error against each varied quantity", "",
                   f"![{err} against each varied quantity](scatter.png)", ""]
-    e = np.asarray(table[err].to_numpy(), float)
+    e = np.asarray(table[err].to_numpy(zero_copy_only=False), float)
     order = sorted(range(table.num_rows), key=lambda i: (verdicts[i] != "unstable", -e[i]))
     rows = []
     for i in order[:N_WORST]:

@@ -19,12 +19,8 @@ from dataclasses import fields
 from typing import Any
 
 from epw_msgs_py.errors import EpwError
+from epw_sil.batch import RunMetrics, run_batch
 from epw_sil.scenario import Scenario
-
-try:  # the numpy-batched core (issue #11 item 5)
-    from epw_sil.batch import RunMetrics, run_batch
-except ImportError:  # not merged yet: the scalar stand-in with the same interface
-    from epw_sil.campaign._scalar import RunMetrics, run_batch
 
 BACKENDS = ("local", "dask")
 Chunk = list[tuple[int, Scenario]]
@@ -36,8 +32,8 @@ class BackendError(EpwError):
 
 
 def metric_names() -> tuple[str, ...]:
-    """The numeric fields of ``RunMetrics`` (what bounds and the report may name)."""
-    return tuple(f.name for f in fields(RunMetrics))
+    """The scalar fields of ``RunMetrics`` (what bounds and the report may name)."""
+    return tuple(f.name for f in fields(RunMetrics) if "tuple" not in str(f.type))
 
 
 def chunks(scns: Sequence[tuple[int, Scenario]], size: int) -> list[Chunk]:

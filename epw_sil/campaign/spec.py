@@ -14,7 +14,7 @@ A spec is YAML (``campaigns/*.yaml``)::
       controller.kind: {grid: [fsmc, smc]}
     bounds:                   # metric -> {max: x} and/or {min: x}; a run outside is out_of_bounds
       max_abs_e_m: {max: 0.001}
-    report: {error: max_abs_e_m, voltage: peak_abs_v, chattering: tv_vq_per_s}
+    report: {error: max_abs_e_m, voltage: peak_abs_v, chattering: tv_vq}
     batch_size: 50            # runs per task (fixed, so every backend batches alike)
 
 A *quantity* is a dotted path into the scenario mapping (``ts``, ``plant.params.R_s``,
@@ -51,7 +51,7 @@ SPEC_KEYS = ("name", "description", "seed", "runs", "scenario", "controller", "f
              "bounds", "report", "batch_size")
 DIST_KINDS = ("uniform", "normal", "grid")
 DERIVED = {"grade.peak": ("grade", "points"), "steering.peak_deg": ("steering", "points_deg")}
-REPORT_KEYS = {"error": "max_abs_e_m", "voltage": "peak_abs_v", "chattering": "tv_vq_per_s"}
+REPORT_KEYS = {"error": "max_abs_e_m", "voltage": "peak_abs_v", "chattering": "tv_vq"}
 MAX_RUNS = 1_000_000
 
 

@@ -52,7 +52,9 @@ def build_table(runs: Sequence[Run], metrics: dict[int, dict[str, Any]],
     v = [verdict(metrics[r.index], bounds) for r in runs]
     cols["verdict"] = [x[0] for x in v]
     cols["violations"] = [x[1] for x in v]
-    return pa.table(cols)
+    # a column of times that never happened (None) is still a float column
+    return pa.table({k: pa.array(v, pa.float64() if all(x is None for x in v) else None)
+                     for k, v in cols.items()})
 
 
 def write(table: pa.Table, out: Path) -> Path:
