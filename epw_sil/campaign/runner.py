@@ -88,7 +88,7 @@ def run_dask(parts: list[Chunk], workers: int | None, scheduler: str | None,
                                    dashboard_address=None, silence_logs=40)
             client = Client(cluster)
         else:
-            client = Client(scheduler, timeout=10)
+            client = Client(scheduler)  # waits distributed.comm.timeouts.connect (30 s)
     except (OSError, TimeoutError, ValueError) as exc:
         if cluster is not None:
             cluster.close()

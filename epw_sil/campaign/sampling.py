@@ -50,7 +50,7 @@ def _scaled_points(points: Any, where: str, peak: float) -> list[list[float]]:
         raise SpecError(f"vary {where}: the base profile {points!r} is 0 everywhere; "
                         "set a non-zero shape in fixed (e.g. grade: {points: [[4.5, 0], "
                         "[5.5, 1]]})")
-    return [[t, y * peak / big] for t, y in points]
+    return [[t, peak if y == big else y * (peak / big)] for t, y in points]
 
 
 def apply(data: dict[str, Any], quantity: str, dist: Dist, value: Any) -> None:
@@ -105,11 +105,14 @@ def build(data: dict[str, Any], where: str) -> Scenario:
 
 
 def check_quantities(spec: Spec) -> None:
-    """Each quantity once at a representative value, so a bad path fails before sampling."""
+    """Each quantity at each grid value, or at one representative value, so that a bad path
+    or grid value fails before sampling (a random value out of range fails when its run's
+    scenario is built, naming the run)."""
     for q, d in spec.vary.items():
-        data = copy.deepcopy(spec.base)
-        apply(data, q, d, d.first() if d.kind == "grid" or not d.scale else 1.0)
-        build(data, f"vary {q}")
+        for v in d.values if d.kind == "grid" else (1.0 if d.scale else d.first(),):
+            data = copy.deepcopy(spec.base)
+            apply(data, q, d, v)
+            build(data, f"vary {q}={v!r}")
 
 
 def sample(spec: Spec) -> list[Run]:
