@@ -67,10 +67,15 @@ def test_sampling_follows_the_documented_generator():
                                    "plant.params.R_s": {"normal": [2.56, 0.1]}})
     runs = sample(s)
     rng = np.random.default_rng(7)
-    m = rng.uniform(0.8, 1.2, 5)
-    r = rng.normal(2.56, 0.1, 5)
-    assert [x.values["plant.params.M.scale"] for x in runs] == list(m)
-    assert [x.values["plant.params.R_s"] for x in runs] == list(r)
+    pairs = [(rng.uniform(0.8, 1.2), rng.normal(2.56, 0.1)) for _ in range(5)]
+    m, r = [p[0] for p in pairs], [p[1] for p in pairs]
+    assert [x.values["plant.params.M.scale"] for x in runs] == m
+    assert [x.values["plant.params.R_s"] for x in runs] == r
+    # the first draws do not depend on how many there are
+    three = sample(spec(seed=7, runs=3, vary={
+        "plant.params.M": {"scale": {"uniform": [0.8, 1.2]}},
+        "plant.params.R_s": {"normal": [2.56, 0.1]}}))
+    assert [x.values for x in three] == [x.values for x in runs[:3]]
     table1_m = EPWParams().M
     for x, f in zip(runs, m):
         assert x.scenario["plant"]["params"]["M"] == f * table1_m
