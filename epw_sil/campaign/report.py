@@ -117,6 +117,11 @@ def by_value(table: pa.Table, param: str, metrics: list[str]) -> list[list[Any]]
     return rows
 
 
+def _wide(v: np.ndarray) -> bool:
+    """Values over more than two decades (and all > 0): plotted on a log axis."""
+    return bool(v.size) and float(v.min()) > 0 and float(v.max()) / float(v.min()) > 100
+
+
 def _plots(table: pa.Table, spec: Spec, params: list[str], out: Path) -> list[str]:
     import matplotlib
 
@@ -131,7 +136,11 @@ def _plots(table: pa.Table, spec: Spec, params: list[str], out: Path) -> list[st
         s, _ = unit(m)
         v = np.asarray(table[m].to_numpy(zero_copy_only=False), float) * s
         fin = np.isfinite(v)
-        ax.hist([v[fin & (verdicts == k)] for k in VERDICTS], bins=30, stacked=True,
+        bins: Any = 30
+        if _wide(v[fin]):  # log bins over decades (a diverged run beside mm-level ones)
+            bins = np.geomspace(v[fin].min(), v[fin].max(), 31)
+            ax.set_xscale("log")
+        ax.hist([v[fin & (verdicts == k)] for k in VERDICTS], bins=bins, stacked=True,
                 color=[COLORS[k] for k in VERDICTS], label=list(VERDICTS))
         ax.set_xlabel(label(m))
         ax.set_ylabel("runs")
@@ -152,8 +161,7 @@ def _plots(table: pa.Table, spec: Spec, params: list[str], out: Path) -> list[st
         fig, axes = plt.subplots(nrow, ncol, figsize=(4.2 * ncol, 3.4 * nrow), squeeze=False)
         s, _ = unit(err)
         y = np.asarray(table[err].to_numpy(zero_copy_only=False), float) * s
-        logy = np.isfinite(y).any() and np.nanmin(y[np.isfinite(y)]) > 0 and \
-            np.nanmax(y[np.isfinite(y)]) / np.nanmin(y[np.isfinite(y)]) > 100
+        logy = _wide(y[np.isfinite(y)])
         for ax, p in zip(axes.flat, params):
             x = table[p].to_numpy(zero_copy_only=False)
             if not _numeric(x):

@@ -197,7 +197,8 @@ def _grid_values(where: str, value: Any) -> tuple[Any, ...]:
         a = _number(f"{where}.start", value["start"])
         b = _number(f"{where}.stop", value["stop"])
         n = validate.integer(f"{where}.num", value["num"], lo=1, hi=MAX_RUNS, error=SpecError)
-        return tuple(a + (b - a) * i / (n - 1) if n > 1 else a for i in range(n))
+        # 12 significant digits: 0.0025, not the 0.0025000000000000005 of the arithmetic
+        return tuple(float(f"{a + (b - a) * i / (n - 1) if n > 1 else a:.12g}") for i in range(n))
     if not isinstance(value, list) or not value:
         raise SpecError(f"{where}={value!r}: must be a non-empty list of values or "
                         "{start: a, stop: b, num: n}")
