@@ -1,10 +1,11 @@
 """The campaign's report: ``report.md`` and its PNGs, from the table alone.
 
 - the verdicts, the bounds;
-- which varied quantity matters most: numeric quantities ranked by |Spearman rank
-  correlation| with the error metric (scipy.stats.spearmanr over all runs, unstable ones
-  included at their measured value: ranks are robust to their size); each grid quantity also
-  gets a table by value (count of each verdict, median and max of error, voltage, chattering);
+- which varied quantity matters most: numeric quantities ranked by the correlation ratio η²
+  of the error metric's ranks on them (variance-based, first order; sees U-shaped effects),
+  with the Spearman rank correlation beside it (unstable runs at their measured value: ranks
+  are robust to their size); each grid quantity also gets a table by value (count of each
+  verdict, median and max of error, voltage, chattering);
 - ``hist.png``: the distribution of the error and the voltage metric;
 - ``scatter.png``: the error against each varied quantity, coloured by verdict;
 - the worst runs (by error), each with the command that re-runs it alone.
@@ -25,6 +26,7 @@ from epw_sil.campaign.sampling import column
 from epw_sil.campaign.spec import Spec
 from epw_sil.campaign.table import VERDICTS
 
+N_BINS = 10
 COLORS = {"ok": "tab:green", "out_of_bounds": "tab:orange", "unstable": "tab:red"}
 N_WORST = 10
 
@@ -69,12 +71,33 @@ def _spearman(x: np.ndarray, y: np.ndarray) -> float:
     return float(stats.spearmanr(x, y).statistic)
 
 
-def sensitivity(table: pa.Table, spec: Spec, metric: str
-                ) -> list[tuple[str, float, dict[tuple, float]]]:
-    """Numeric varied columns by |Spearman ρ| with ``metric``, largest first (NaN: constant):
-    (column, |ρ|, ρ by grid point).  A random quantity's |ρ| is the mean of its |ρ| within
-    each grid point (the grid's values held fixed, so that a controller grid neither masks
-    nor fakes it); a grid quantity's is over all runs."""
+def _eta2(x: np.ndarray, y: np.ndarray, grid: bool) -> float:
+    """Correlation ratio of the ranks of ``y`` on ``x``: the share of their variance that the
+    mean of y given x explains (x in ``N_BINS`` equal-count bins, or by value for a grid); a
+    first-order, variance-based sensitivity that also sees a U-shaped effect."""
+    n = len(x)
+    if n < 3 or np.ptp(x) == 0 or np.ptp(y) == 0:
+        return math.nan
+    r = stats.rankdata(y)
+    if grid:
+        labels = np.unique(x, return_inverse=True)[1]
+    else:
+        nb = max(2, min(N_BINS, n // 5))
+        labels = np.minimum((stats.rankdata(x, method="ordinal") - 1) * nb // n, nb - 1)
+    total = float(np.sum((r - r.mean()) ** 2))
+    between = sum(float(np.sum(labels == b)) * (float(r[labels == b].mean()) - r.mean()) ** 2
+                  for b in np.unique(labels))
+    return between / total
+
+
+Sens = tuple[str, float, float, dict[tuple, float]]
+
+
+def sensitivity(table: pa.Table, spec: Spec, metric: str) -> list[Sens]:
+    """Numeric varied columns by their correlation ratio η² with ``metric`` (largest first;
+    NaN: constant): (column, η², Spearman ρ, ρ by grid point).  A random quantity's figures
+    are means over the grid points (the grid's values held fixed, so that a controller grid
+    neither masks nor fakes them; its ρ the mean |ρ|); a grid quantity's are over all runs."""
     y = np.asarray(table[metric].to_numpy(zero_copy_only=False), float)
     fin = np.isfinite(y)
     y = np.where(fin, y, (np.max(y[fin]) * 10 if fin.any() else 0.0))
@@ -84,7 +107,7 @@ def sensitivity(table: pa.Table, spec: Spec, metric: str
     groups: dict[tuple, list[int]] = {}
     for i, k in enumerate(keys):
         groups.setdefault(k, []).append(i)
-    out = []
+    out: list[Sens] = []
     for q, d in spec.vary.items():
         c = column(q, d)
         x = table[c].to_numpy(zero_copy_only=False)
@@ -92,11 +115,14 @@ def sensitivity(table: pa.Table, spec: Spec, metric: str
             continue
         if d.kind == "grid":
             r = _spearman(x, y)
-            out.append((c, abs(r), {(): r}))
+            out.append((c, _eta2(x, y, True), r, {(): r}))
             continue
         per = {k: _spearman(x[idx], y[idx]) for k, idx in groups.items()}
-        fin_r = [abs(r) for r in per.values() if math.isfinite(r)]
-        out.append((c, float(np.mean(fin_r)) if fin_r else math.nan, per))
+        rho = [abs(r) for r in per.values() if math.isfinite(r)]
+        eta = [e for e in (_eta2(x[idx], y[idx], False) for idx in groups.values())
+               if math.isfinite(e)]
+        out.append((c, float(np.mean(eta)) if eta else math.nan,
+                    float(np.mean(rho)) if rho else math.nan, per))
     return sorted(out, key=lambda t: -t[1] if math.isfinite(t[1]) else 1.0)
 
 
@@ -115,6 +141,14 @@ def by_value(table: pa.Table, param: str, metrics: list[str]) -> list[list[Any]]
             row += [float(np.median(vals)), float(np.max(vals))]
         rows.append(row)
     return rows
+
+
+def _null_eta2(n_rows: int, spec: Spec) -> float:
+    """Expected η² of a quantity without effect: (bins - 1) / (runs per grid point - 1)."""
+    n_points = max(1, n_rows // max(1, spec.runs))
+    n = max(2, n_rows // n_points)
+    nb = max(2, min(N_BINS, n // 5))
+    return (nb - 1) / max(1, n - 1)
 
 
 def _wide(v: np.ndarray) -> bool:
@@ -205,18 +239,22 @@ def write_report(table: pa.Table, spec: Spec, out: Path, rerun: str) -> Path:
     sens = sensitivity(table, spec, err)
     if sens:
         lines += ["## Which parameter matters most", "",
-                  "The absolute Spearman rank correlation \\|ρ\\| of each numeric varied "
-                  f"quantity with `{err}` "
-                  "(largest first; a random quantity's is the mean |ρ| within "
-                  "each grid point, a grid quantity's is over all runs; unstable runs count "
-                  "at their measured value):", ""]
+                  f"Ranked by the correlation ratio η² of the ranks of `{err}` on each numeric "
+                  f"varied quantity (the share of their variance explained by the quantity, "
+                  f"in {N_BINS} equal-count bins, or by value for a grid: a first-order "
+                  "variance-based sensitivity, which also sees an effect that is not "
+                  "monotonic), beside the Spearman rank correlation ρ (monotonic effects "
+                  "only). A random quantity's figures are the mean over the grid points "
+                  "(its ρ the mean \\|ρ\\|); unstable runs count at their measured value. "
+                  f"With {table.num_rows} runs, η² of an irrelevant quantity is about "
+                  f"{_null_eta2(table.num_rows, spec):.2f} (bins of noise).", ""]
         rows = []
-        for p, r, per in sens:
+        for p, eta, r, per in sens:
             txt = ", ".join(("" if k == () else "/".join(map(str, k)) + ": ")
                             + (f"{v:+.2f}" if math.isfinite(v) else "n/a")
                             for k, v in per.items())
-            rows.append([p, r, txt])
-        lines += _md_table(["quantity", "\\|ρ\\|", "ρ (by grid point)"], rows)
+            rows.append([p, eta, r, txt])
+        lines += _md_table(["quantity", "η²", "ρ", "ρ (by grid point)"], rows)
         lines.append("")
     shown = [m for m in (err, volt, chat) if m in table.column_names]
     for q, d in spec.grid.items():
