@@ -43,31 +43,45 @@ def varied() -> list[Scenario]:
         short(steering={"points_deg": [[0.1, 0.0], [0.4, 3.0]]}),
         short(controller={"fuzzy_u_max": 5.0, "k_right": 15.0}),
         short(plant={"v_bus_limit": None}),
+        short(controller={"accel_filter_tau": 0.004}),  # a batch of its own (a branch)
     ]
 
 
 def assert_same(got: RunMetrics, want: RunMetrics) -> None:
+    """Equal to the last bit, but for |V|: np.hypot may round its last bit unlike math.hypot
+    (it only feeds that metric; a clamped voltage is scaled with math.hypot's)."""
     for f in dataclasses.fields(RunMetrics):
         a, b = getattr(got, f.name), getattr(want, f.name)
-        if isinstance(b, float):
-            assert a == pytest.approx(b, rel=1e-12, abs=1e-9), f.name
-        elif f.name == "final_state":
-            np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-9)
+        if f.name == "peak_abs_v":
+            assert a == pytest.approx(b, rel=1e-15), f.name
         else:
             assert a == b, f.name
     for v in got.as_dict().values():  # a table row: never NaN
         assert v is None or isinstance(v, (bool, int)) or math.isfinite(v)
 
 
+def _batched(scns: list[Scenario]) -> list[RunMetrics | None]:
+    """engine.simulate over each group of ``scns`` (however few lanes), in order."""
+    out: list[RunMetrics | None] = [None] * len(scns)
+    groups: dict[tuple[object, ...], list[int]] = {}
+    for i, s in enumerate(scns):
+        groups.setdefault(engine.group_key(s), []).append(i)
+    for idx in groups.values():
+        for i, m in zip(idx, engine.simulate([scns[i] for i in idx])):
+            out[i] = m
+    return out
+
+
 def test_batch_equals_the_scalar_core_on_varied_runs():
     scns = varied()
     want = [run_one(s) for s in scns]
-    got = run_batch(scns, workers=1)
-    for g, w in zip(got, want):
+    for g, w in zip(_batched(scns), want):
         assert w.stable and w.steps == 1001
+        assert g is not None
         assert_same(g, w)
     # the runs really differ (a batch that ignored a lane's settings would not)
     assert len({w.max_abs_e_m for w in want}) == len(want)
+    assert run_batch(scns, workers=1) == want
 
 
 def test_unstable_runs_are_finite_rows_with_their_verdict():
@@ -79,8 +93,11 @@ def test_unstable_runs_are_finite_rows_with_their_verdict():
     absurd = short(controller={"k_right": 400.0}, duration=0.6)
     scns = [*fast, absurd]
     want = [run_one(s) for s in scns]
-    got = run_batch(scns, workers=1)
-    for g, w in zip(got, want):
+    got = _batched(scns)
+    assert got[1] is None and got[4] is None  # refused commands: handed back
+    for i in (0, 2, 3):
+        assert_same(got[i], want[i])  # type: ignore[arg-type]
+    for g, w in zip(run_batch(scns, workers=1), want):
         assert_same(g, w)
     frozen, refused, ok, _, gain = want
     assert not frozen.stable and frozen.fault_t is None and frozen.unstable_t is not None
@@ -89,15 +106,15 @@ def test_unstable_runs_are_finite_rows_with_their_verdict():
     assert not refused.stable and refused.fault_t is not None
     assert ok.stable and ok.steps == 334
     assert not gain.stable and gain.fault_t is not None and gain.steps == 601
-    # the batch itself freezes the state fault and hands the refused commands back
-    lanes = engine.simulate(fast[:2])
-    assert lanes[0] is not None and lanes[1] is None
 
 
 def test_worker_processes_give_the_same_rows():
     scns = [dataclasses.replace(short(ts=0.005, duration=0.5), inertia_scale=s)
-            for s in (0.6, 0.8, 1.0, 1.2, 1.4)]
-    assert run_batch(scns, workers=2) == run_batch(scns, workers=1)
+            for s in (0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.4)]
+    done: list[int] = []
+    assert run_batch(scns, workers=2, on_done=done.append, max_chunk=2) == run_batch(
+        scns, workers=1)
+    assert sum(done) == len(scns) and len(done) >= 4  # progress as batches finish
 
 
 def test_a_row_is_plain_values():
@@ -214,3 +231,26 @@ def test_fuzzy_tables_equal_the_maps_and_robust_the_scalar_law():
     sf = sigma[[i for i, c in enumerate(ctls) if c.fuzzy is not None]]
     np.testing.assert_array_equal(fz(sf), [c.fuzzy(s) for c, s in
                                            zip([c for c in ctls if c.fuzzy], sf)])
+
+
+def test_chunks_cover_every_run_once_within_their_caps(monkeypatch):
+    scns = [*varied(), short(ts=0.005), short(ts=0.005), short(ts=0.005, duration=0.5)]
+    monkeypatch.setattr(runner, "MAX_REF_BYTES", 1001 * 64)  # one reference a batch
+    chunks = runner._chunks(scns, 2)
+    assert sorted(i for c in chunks for i in c) == list(range(len(scns)))
+    for c in chunks:
+        assert len({engine.group_key(scns[i]) for i in c}) == 1
+        assert len({engine.reference_key(scns[i]) for i in c}) == 1
+
+
+def test_a_controller_model_apart_from_the_plant_is_batched_like_the_scalar_loop():
+    if "model" not in {f.name for f in dataclasses.fields(Scenario)}:
+        pytest.skip("scenarios have no controller.model here (issue #11 item 2 not merged)")
+    base = short()
+    scns = [short(controller={"model": {"M": 230.0, "R": 0.175, "L": 0.58}}),
+            dataclasses.replace(base, params=base.params.replace(M=190.0, R=0.168)),
+            short(controller={"model": {"phi_f": 0.055}}), base]
+    assert all(runner.batchable(s) for s in scns)
+    for g, s in zip(engine.simulate(scns), scns):
+        assert g is not None
+        assert_same(g, run_one(s))

@@ -3,11 +3,15 @@
 One source of the equations: the loop calls the project's own functions with arrays where the
 scalar loop passes floats —
 
-* plant: :func:`epw_plant.model.dynamics` (the parts :mod:`~epw_plant.pmsm` and
-  :mod:`~epw_plant.chassis` composed; ``tests/test_model_parts.py`` holds it bit-equal to the
-  fused ``stage_rates`` the scalar RK4 runs) on a model whose constants are arrays, the
-  constants made per run by ``PMSM.from_params`` / ``Chassis.from_params`` of a real
-  :class:`~epw_plant.model.PlantModel`; RK4 with the integrator's sub-steps and stage times;
+* plant: the parts of :func:`epw_plant.model.dynamics` (:func:`~epw_plant.pmsm.torque`,
+  :func:`~epw_plant.pmsm.current_rates` on both motors at once, and
+  :func:`~epw_plant.chassis.wheel_accelerations`) composed as it composes them
+  (:func:`pair_rates`; ``tests/test_batch.py`` holds it bit-equal to ``dynamics``, and
+  ``tests/test_model_parts.py`` ``dynamics`` to the fused ``stage_rates`` the scalar RK4
+  runs), on constants that are arrays, made per run by ``PMSM.from_params`` /
+  ``Chassis.from_params`` of a real :class:`~epw_plant.model.PlantModel`; RK4 with the
+  integrator's sub-steps and stage times (the pose and the energy audit are not integrated:
+  no metric reads them);
 * controller: :meth:`epw_controller.smc.SlidingModeController.update` itself, on an instance
   whose constants are arrays (each lane's made by the real constructor) and whose robust term
   is vectorised (:class:`~epw_sil.batch.vector.FuzzyTables`, the maps' own tables);
@@ -64,10 +68,18 @@ def column(values: Sequence[Any]) -> Any:
     return list(values)  # not arithmetic (e.g. the controller kind): read by no formula
 
 
-def stack(objs: Sequence[Any]) -> Any:
-    """Dataclass instances of one type as one instance whose fields are columns."""
+def paired(c: Any) -> Any:
+    """A column for (2, N) operands (both motors): an array tiled, since numpy broadcasts an
+    (N,) operand over (2, N) about 1.6 times slower than it multiplies two (2, N) arrays."""
+    return np.tile(c, (2, 1)) if isinstance(c, np.ndarray) else c
+
+
+def stack(objs: Sequence[Any], pair: bool = False) -> Any:
+    """Dataclass instances of one type as one instance whose fields are columns (``pair``:
+    :func:`paired` columns)."""
     cls = type(objs[0])
-    return cls(*(column([getattr(o, f.name) for o in objs]) for f in dataclasses.fields(cls)))
+    cols = (column([getattr(o, f.name) for o in objs]) for f in dataclasses.fields(cls))
+    return cls(*(paired(c) if pair else c for c in cols))
 
 
 def group_key(scn: Scenario) -> tuple[Any, ...]:
@@ -80,9 +92,9 @@ class _Model:
     """What :func:`dynamics` reads of a PlantModel, with columns for constants."""
 
     def __init__(self, models: Sequence[PlantModel], grade: Any) -> None:
-        self.motor = stack([m.motor for m in models])
+        self.motor = stack([m.motor for m in models], pair=True)  # acts on both motors at once
         self.chassis = stack([m.chassis for m in models])
-        self.w_per_speed = column([m.w_per_speed for m in models])
+        self.w_per_speed = paired(column([m.w_per_speed for m in models]))
         self.grade = grade
 
 
@@ -142,6 +154,13 @@ class _Controller(SlidingModeController):
         return fz if smc is None else np.where(self._fsmc, fz, smc)
 
 
+def reference_key(s: Scenario) -> tuple[Any, ...]:
+    """What the reference generator and the loop read of a scenario: runs with equal keys
+    share one tabulated reference."""
+    p = s.trajectory_config.params  # the generator's Table 1 (and offline.run's R for angles)
+    return (s.trajectory, s.steering, s.steering_shaper, p.L, p.l, p.R, s.ts, s.n_steps)
+
+
 def _references(scns: Sequence[Scenario]) -> tuple[np.ndarray, np.ndarray | None]:
     """The wheel references (rad) the scalar loop computes at each sample, per distinct
     reference: table ``(n + 1, 8, U)`` of ref0's positions, speeds, accelerations (right,
@@ -150,8 +169,7 @@ def _references(scns: Sequence[Scenario]) -> tuple[np.ndarray, np.ndarray | None
     idx = []
     firsts = []
     for s in scns:  # what ReferenceGenerator and the loop read of a scenario
-        p = s.params
-        key = (s.trajectory, s.steering, s.steering_shaper, p.L, p.l, p.R, s.ts, s.n_steps)
+        key = reference_key(s)
         if key not in keys:
             keys[key] = len(firsts)
             firsts.append(s)
@@ -159,8 +177,9 @@ def _references(scns: Sequence[Scenario]) -> tuple[np.ndarray, np.ndarray | None
     n = firsts[0].n_steps
     tab = np.empty((n + 1, 8, len(firsts)))
     for u, s in enumerate(firsts):
-        gen = s.trajectory_config.build()
-        R = s.params.R
+        tc = s.trajectory_config
+        gen = tc.build()
+        R = tc.params.R  # offline.run's: the reference generator's wheel radius
         ts = s.ts
         col = tab[:, :, u]
         for k in range(n + 1):  # as offline.run: the command at out.t = k ts
@@ -202,6 +221,19 @@ def pair_rates(t: float, z: np.ndarray, v_d: np.ndarray, v_q: np.ndarray, m: Any
     return np.concatenate((v, a_r[None], a_l[None], did, diq))
 
 
+def _as_output(x: np.ndarray, r_plant: float, r_loop: float) -> tuple[float, ...]:
+    """A lane's 8 states in model order as run_one reads them from the plant's output:
+    positions and speeds through the wheel angle (x / R * R), the currents as they are."""
+    out = [float(x[r]) for r in MODEL_ROWS]
+    for j in range(4):
+        out[j] = out[j] / r_plant * r_loop
+    return tuple(out)
+
+
+def _lane(c: Any, i: int) -> float:
+    return float(c[i]) if isinstance(c, np.ndarray) else float(c)
+
+
 def simulate(scns: Sequence[Scenario]) -> list[RunMetrics | None]:
     """The metrics of runs that share :func:`group_key`, in order; None for a run the drive
     would stop safe (to be run by the scalar loop)."""
@@ -220,7 +252,8 @@ def simulate(scns: Sequence[Scenario]) -> list[RunMetrics | None]:
     v_lim = column([np.inf if s.v_bus_limit is None else s.v_bus_limit for s in scns])
     v_fault = column([d.v_fault for d in dps])
     bound = state_bound(dps)
-    R = column([s.params.R for s in scns])  # the plant's and the loop's R (one Table 1)
+    R_p = column([pc.params.R for pc in plants])  # the plant's: its wheel angles
+    R = column([s.params.R for s in scns])  # the loop's: reference angles, metrics
 
     y = np.zeros((8, N))  # pair rows
     h = ts / sub
@@ -248,7 +281,7 @@ def simulate(scns: Sequence[Scenario]) -> list[RunMetrics | None]:
                 rms_e_m=max(rms), peak_abs_v=float(max(peak_v[0, i], peak_v[1, i])),
                 tv_vq=max(tvs), stable=unstable_t is None, unstable_t=unstable_t,
                 fault_t=None, steps=steps,
-                final_state=tuple(float(state[r, i]) for r in MODEL_ROWS))
+                final_state=_as_output(state[:, i], _lane(R_p, i), _lane(R, i)))
 
     with np.errstate(all="ignore"):  # lanes that ended carry on as garbage, unread
         for k in range(n + 1):
@@ -261,8 +294,8 @@ def simulate(scns: Sequence[Scenario]) -> list[RunMetrics | None]:
                     if not alive.any():
                         break
             # the plant's output and the controller (offline.run's sample k)
-            alpha = y[0:2] / R
-            omega = y[2:4] / R
+            alpha = y[0:2] / R_p
+            omega = y[2:4] / R_p
             r = ref_tab[k] if ref_ix is None else ref_tab[k][:, ref_ix]
             if ref_ix is None:
                 r = r[:, 0].tolist()
