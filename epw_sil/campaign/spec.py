@@ -89,7 +89,10 @@ class Bound:
     lo: float | None = None
     hi: float | None = None
 
-    def holds(self, value: float) -> bool:
+    def holds(self, value: float | None) -> bool:
+        """Within the bound (None, a time that did not happen, is within any)."""
+        if value is None:
+            return True
         return (self.lo is None or value >= self.lo) and (self.hi is None or value <= self.hi)
 
     def text(self) -> str:
