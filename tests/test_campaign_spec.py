@@ -133,3 +133,10 @@ def test_fixed_params_add_to_the_scenario_file_and_resolved_spec_reloads(tmp_pat
     again.write_text(yaml.safe_dump(s.resolved()))
     s2 = load_spec(again, metrics=METRICS)
     assert [r.scenario for r in sample(s2)] == [r.scenario for r in sample(s)]
+
+
+def test_bounds_hold_at_their_ends_and_for_an_event_that_did_not_happen():
+    (b,) = spec(bounds={"fault_t": {"min": 1.0, "max": 2.0}}).bounds
+    assert b.holds(1.0) and b.holds(2.0) and not b.holds(0.999) and not b.holds(2.001)
+    assert b.holds(None)
+    assert b.text() == "fault_t >= 1 and fault_t <= 2"
