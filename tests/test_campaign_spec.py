@@ -140,3 +140,15 @@ def test_bounds_hold_at_their_ends_and_for_an_event_that_did_not_happen():
     assert b.holds(1.0) and b.holds(2.0) and not b.holds(0.999) and not b.holds(2.001)
     assert b.holds(None)
     assert b.text() == "fault_t >= 1 and fault_t <= 2"
+
+
+def test_sensor_keys_and_the_controllers_model_vary_without_code():
+    s = spec(runs=2, vary={"controller.model.phi_f": {"scale": {"uniform": [0.95, 1.05]}},
+                           "sensors.encoder_lines": {"grid": [0, 2500]}})
+    runs = sample(s)
+    assert len(runs) == 4
+    for r in runs:
+        f = r.values["controller.model.phi_f.scale"]
+        assert r.scenario["controller"]["model"]["phi_f"] == f * EPWParams().phi_f
+        assert r.scenario["sensors"]["encoder_lines"] == r.values["sensors.encoder_lines"]
+        assert "phi_f" not in r.scenario["plant"]["params"]  # the plant's truth untouched

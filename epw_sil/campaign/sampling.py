@@ -19,7 +19,7 @@ import numpy as np
 
 from epw_msgs_py.errors import EpwError
 from epw_msgs_py.scenario_file import ScenarioFile
-from epw_plant.config import table1
+from epw_plant.config import nominal_table1, table1
 from epw_sil.campaign.spec import DERIVED, Dist, Spec, SpecError, get_path, set_path
 from epw_sil.scenario import Scenario
 
@@ -72,14 +72,16 @@ def _peak(points: Any) -> float:
 
 
 def _base_value(data: dict[str, Any], quantity: str) -> float:
-    """What a scale factor multiplies: the scenario's value, or Table 1's for plant.params.*"""
+    """What a scale factor multiplies: the scenario's value, or Table 1's for plant.params.*
+    (the plant's truth) and controller.model.* (the controller's nominal model)."""
     try:
         base = get_path(data, quantity)
     except KeyError:
         parts = quantity.split(".")
-        if parts[:2] == ["plant", "params"] and len(parts) == 3:
+        tables = {("plant", "params"): table1, ("controller", "model"): nominal_table1}
+        if tuple(parts[:2]) in tables and len(parts) == 3:
             try:
-                base = getattr(table1(ScenarioFile(data)), parts[2])
+                base = getattr(tables[tuple(parts[:2])](ScenarioFile(data)), parts[2])
             except (AttributeError, EpwError):
                 raise SpecError(f"vary {quantity}: no Table 1 parameter {parts[2]!r}") from None
         else:

@@ -28,10 +28,11 @@ the paper's steering 0 -> -0.1 deg).
 Distributions: ``{uniform: [lo, hi]}``, ``{normal: [mean, std]}``, ``{grid: [v, ...]}`` or
 ``{grid: {start: a, stop: b, num: n}}`` (inclusive linspace).  ``{scale: DIST}`` samples a
 factor applied to the base value (the fixed / scenario value, or Table 1 for
-``plant.params.*``).  Random draws come from ``numpy.random.default_rng(seed)``, draw by draw
-and within a draw quantity by quantity in the spec's order (so the first N draws of a spec
-do not depend on ``runs``); every grid point is run with every draw (so grid values, e.g.
-two controllers, are compared over the same draws).  Every error is a ``SpecError`` naming
+``plant.params.*`` and ``controller.model.*``).  Random draws come from
+``numpy.random.default_rng(seed)``, draw by draw and within a draw quantity by quantity
+in the spec's order (so the first N draws of a spec do not depend on ``runs``); every grid
+point is run with every draw (so grid values, e.g. two controllers, are compared over the
+same draws).  Every error is a ``SpecError`` naming
 the field, the value and what is allowed.
 """
 
