@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from epw_msgs_py.errors import EpwError
 from epw_plant.drive import DriveParams, check_command, check_state
 from epw_plant.model import STATE_NAMES
 from epw_plant.plant import PlantOutput
@@ -85,8 +86,9 @@ def from_accumulator(acc: MetricsAccumulator, unstable_t: float | None, fault_t:
     )
 
 
-class _StateFaultError(Exception):
-    """Raised from the step callback to end a run at a state the drive's self-check refuses."""
+class _StateFaultError(EpwError):
+    """Raised from the step callback to end a run at a state the drive's self-check refuses
+    (caught before the ValueError clause: it never leaves :func:`run_one`)."""
 
 
 def _truth(rec: StepRecord) -> PlantOutput:
