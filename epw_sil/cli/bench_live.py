@@ -2,9 +2,11 @@
 
 Per repetition, side by side and in alternating order (A B C, then C B A ...): the recorded
 lockstep run without the bridge (``off``), with the bridge and nobody watching (``idle``),
-and with it watched (``watched``: a dashboard feed read over SSE and a Foxglove client
-subscribed to every channel, both in this process).  In every variant the plant starts once
-the other nodes are up (and, when watched, the bridge watches every topic).  Reports steps/s
+with the dashboard's feed read over SSE (``page``), and with it watched by both
+(``watched``: the feed and a Foxglove client subscribed to every channel at the full 1 kHz,
+both in this process, so the client's own CPU time is on this 2-core machine too).  In every
+variant the plant starts once the other nodes are up (and, when watched, the bridge watches
+what its watchers asked for).  Reports steps/s
 (the plant's own timing), the medians' ratios to ``off``, the frames and messages the
 watchers got, and whether each bag holds the same messages as the first ``off`` run: per
 contract topic, the same payloads byte for byte (lockstep is deterministic; log times are
@@ -26,7 +28,7 @@ from typing import Any
 
 from epw_msgs_py.runtime.launcher import SilConfig, SilRun, failure_text, next_domain, sil_env
 
-VARIANTS = ("off", "idle", "watched")
+VARIANTS = ("off", "idle", "page", "watched")
 SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
 
 
@@ -58,13 +60,14 @@ class Watchers:
     """A dashboard feed (SSE frames counted) and a Foxglove client subscribed to every
     channel (messages counted), each in a thread."""
 
-    def __init__(self, http_url: str, ws_url: str) -> None:
+    def __init__(self, http_url: str, ws_url: str | None) -> None:
         self.frames = 0
         self.messages = 0
         self.channels = 0
         self.stop = threading.Event()
-        self.threads = [threading.Thread(target=self._sse, args=(http_url,), daemon=True),
-                        threading.Thread(target=self._fox, args=(ws_url,), daemon=True)]
+        self.threads = [threading.Thread(target=self._sse, args=(http_url,), daemon=True)]
+        if ws_url is not None:  # (None: the page alone)
+            self.threads.append(threading.Thread(target=self._fox, args=(ws_url,), daemon=True))
         for t in self.threads:
             t.start()
 
@@ -133,11 +136,12 @@ def one_run(variant: str, scenario: Path | None, work: Path) -> dict[str, Any]:
             _wait_log(run, r"\[epw_trajectory\]: mode", "trajectory")
             if variant != "off":
                 _wait_log(run, r"live: serving")
-            if variant == "watched":
+            if variant in ("page", "watched"):
                 ws = _wait_log(run, r"foxglove (ws://\S+)").group(1)
                 http = _wait_log(run, r"dashboard (http://\S+)").group(1)
-                watchers = Watchers(http, ws)
-                _wait_log(run, r"watching 18 topics")
+                watchers = Watchers(http, ws if variant == "watched" else None)
+                _wait_log(run, r"watching 18 topics" if variant == "watched"
+                          else r"watching [1-9]\d* topics")
             run.start_plant()
             codes = run.wait(timeout=600)
         finally:
@@ -173,7 +177,8 @@ def bench_live(scenario: Path | None, repeat: int, json_path: Path | None) -> in
                 print(f"run {i + 1} {v:8s}: FAILED {r['failed']} (logs {r['logs']})", flush=True)
                 continue
             extra = (f", page {r['frames']} frames, Foxglove {r['foxglove_messages']} "
-                     f"messages on {r['channels']} channels" if v == "watched" else "")
+                     f"messages on {r['channels']} channels" if v == "watched" else
+                     f", page {r['frames']} frames" if v == "page" else "")
             print(f"run {i + 1} {v:8s}: {r['steps_per_s']:6.0f} steps/s{extra}", flush=True)
     ok = [r for r in runs if "failed" not in r]
     failed = len(runs) - len(ok)
