@@ -87,17 +87,20 @@ def test_realtime_controller_killed_stops_the_chair_and_holds_it(tmp_path):
     scn_file = _scenario(tmp_path, "duration: 4.5\ntrajectory: {distance: 7.0, duration: 4.5}\n"
                          "grade: {points: [[0.5, 0.0], [1.0, 0.1]]}\nsteering: {points_deg: "
                          "[[0.0, 0.0]]}\n")
-    with _start(tmp_path, scn_file, realtime=True,
+    # paced at half real time: a 2-core VM that runs the lockstep at only ~1.2x real time
+    # misses 1 ms deadlines now and then, and its late commands stop the drive before the kill
+    rtf = 0.5
+    with _start(tmp_path, scn_file, realtime=True, rtf=rtf,
                 params={"plant": {"ack_timeout": 2.0}}) as sil:
-        t_kill = _kill_after(sil, "controller", 2.5)
+        t_kill = rtf * _kill_after(sil, "controller", 2.5 / rtf)  # (sim time)
         codes = _end(sil)
         d = _drive(sil)
         log = sil.log("plant")
     assert codes["plant"] == 4, log[-3000:]
     assert d["state"] == "held" and "command timeout" in d["fault"], d
     timeout = DriveParams().command_timeout
-    # detected within the timeout of the kill (the wall clock paces sim time at rtf 1)
-    assert t_kill - 0.3 < d["fault_t"] < t_kill + timeout + 0.3, (t_kill, d)
+    # detected within the timeout of the kill (sim time; 0.3 s of wall-clock slack)
+    assert t_kill - 0.3 * rtf < d["fault_t"] < t_kill + timeout + 0.3 * rtf, (t_kill, d)
     assert d["held_t"] - d["fault_t"] < 3.0, d
     w = _wheels(tmp_path / "bag")
     # the bag goes to the end; at times Fast DDS loses a few dozen samples right after the
