@@ -23,4 +23,4 @@ vary:
 bounds:
   max_abs_e_m: {max: 0.0005}
   peak_abs_v: {max: 140.0}
-batch_size: 10
+batch_size: 100             # runs per batch (more lanes: faster; the table does not change)

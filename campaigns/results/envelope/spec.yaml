@@ -6,7 +6,7 @@ description: 'FSMC on the paper scenario; every physical Table 1 parameter of th
   '
 seed: 2026
 runs: 200
-batch_size: 10
+batch_size: 100
 controller: fsmc
 vary:
   plant.params.M:

@@ -7,7 +7,7 @@ description: 'FSMC and SMC on the paper scenario, each over the same draws; ever
   '
 seed: 2026
 runs: 100
-batch_size: 10
+batch_size: 100
 vary:
   plant.params.M:
     scale:
