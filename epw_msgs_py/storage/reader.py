@@ -225,6 +225,18 @@ def open_bag(path: str | os.PathLike[str], *, tolerant: bool = False) -> Bag:
     return _open_files(p, [p], tolerant, lone=True)
 
 
+def file_present(f: Path, tolerant: bool, problems: list[str]) -> bool:
+    """Whether a file the bag lists exists; if not, BagError, or (``tolerant``) a line in
+    ``problems`` and False."""
+    if f.is_file():
+        return True
+    msg = f"{f}: listed in the bag but missing"
+    if not tolerant:
+        raise BagError(msg)
+    problems.append(msg)
+    return False
+
+
 def _open_mcaps(
     files: list[Path], tolerant: bool, problems: list[str], lone: bool = False
 ) -> list[McapFile]:
@@ -233,11 +245,7 @@ def _open_mcaps(
     out: list[McapFile] = []
     try:
         for f in files:
-            if not f.is_file():
-                msg = f"{f}: listed in the bag but missing"
-                if not tolerant:
-                    raise BagError(msg)
-                problems.append(msg)
+            if not file_present(f, tolerant, problems):
                 continue
             try:
                 mf = McapFile(f, tolerant=tolerant)

@@ -39,6 +39,7 @@ from epw_msgs_py.errors import BagError
 from epw_msgs_py.storage.reader import (
     Bag,
     TopicInfo,
+    file_present,
     metadata_files,
     metadata_topics,
     natural_key,
@@ -100,11 +101,7 @@ def _decompress_files(
     In tolerant mode a missing or undecodable file is listed in ``problems`` and left out."""
     out: dict[Path, Path] = {}
     for f in files:
-        if not f.is_file():
-            msg = f"{f}: listed in the bag but missing"
-            if not tolerant:
-                raise BagError(msg)
-            problems.append(msg)
+        if not file_present(f, tolerant, problems):
             continue
         name = f.name[: -len(".zstd")] if f.name.endswith(".zstd") else f.name
         dst = tmp / f"{len(out)}_{name}"
