@@ -12,7 +12,8 @@ from typing import Any
 
 from epw_plant.drive import DriveParams
 
-WHEEL_STATES, CURRENT, REFERENCE = "wheel_states", "current", "reference"
+DRIVE_STATE, WHEEL_STATES, CURRENT, REFERENCE = "drive_state", "wheel_states", "current", \
+    "reference"
 ACCEL_MAX = 100.0  # m/s^2: no wheelchair reference asks for 10 g
 
 
@@ -22,6 +23,10 @@ def implausible(kind: str, msg: Any, p: DriveParams, wheel_radius: float) -> str
     R = wheel_radius
     t = msg[0] * 1e-9
     s_max = p.speed_max * t + 1.0
+    if kind == DRIVE_STATE:  # (stamp, angles, speeds, i_d, i_q)
+        return (_over("wheel angle", msg[1], s_max / R, "rad")
+                or _over("wheel speed", msg[2], p.speed_max / R, "rad/s")
+                or _over("current", (*msg[3], *msg[4]), p.current_max, "A"))
     if kind == WHEEL_STATES:
         return (_over("wheel angle", msg[1], s_max / R, "rad")
                 or _over("wheel speed", msg[2], p.speed_max / R, "rad/s"))

@@ -1,10 +1,11 @@
 """The controller node: SMC / FSMC of both wheels from the measured state and the reference.
 
-For each sample it collects, by header stamp, ``/epw/wheel_states`` (wheel angles, speeds),
-both ``/epw/<side>_motor/current`` (i_d, i_q) and ``/epw/wheel_reference`` (the reference at
-t_k and t_k + Ts); as soon as the four messages of one stamp are there it runs
-``SlidingModeController.update`` and publishes both ``cmd_voltage`` messages, then
-``/epw/sliding_surface``, stamped like its inputs.  Samples are taken in order: a complete
+For each sample it pairs, by header stamp, ``/epw/drive/state`` (wheel angles and speeds,
+both motors' i_d and i_q) with ``/epw/wheel_reference`` (the reference at t_k and t_k + Ts);
+as soon as both messages of one stamp are there it runs ``SlidingModeController.update`` and
+publishes ``/epw/drive/cmd_voltage`` (both motors' v_d, v_q and tags), stamped like its
+inputs.  ``/epw/sliding_surface`` is a view (``epw_msgs_py.runtime.views``): published only
+while something subscribes.  Samples are taken in order: a complete
 sample newer than the one awaited (possible in real-time mode) supersedes the older ones.
 
 The grouping by stamp is ``epw_controller.grouping.StampGrouping``; this node decodes, checks
@@ -35,7 +36,7 @@ from typing import Any
 
 from epw_controller.config import ControllerConfig
 from epw_controller.grouping import StampGrouping
-from epw_controller.inputs import CURRENT, REFERENCE, WHEEL_STATES, implausible
+from epw_controller.inputs import DRIVE_STATE, REFERENCE, implausible
 from epw_controller.node_params import controller_config_from, controller_params, node_specs
 from epw_controller.smc import ControllerParams, Measurement, SlidingModeController
 from epw_msgs_py import codec
@@ -51,12 +52,13 @@ from epw_msgs_py.runtime.params import (
     install_guard,
     name_list,
 )
+from epw_msgs_py.runtime.views import ViewSet
 from epw_msgs_py.scenario_file import ScenarioFile
 from epw_plant.drive import DriveParams
 
-_REF = 3  # input index of the reference
-_TOPICS = (c.WHEEL_STATES, c.RIGHT_MOTOR_CURRENT, c.LEFT_MOTOR_CURRENT, c.WHEEL_REFERENCE)
-_KINDS = (WHEEL_STATES, CURRENT, CURRENT, REFERENCE)
+_REF = 1  # input index of the reference
+_TOPICS = (c.DRIVE_STATE, c.WHEEL_REFERENCE)
+_KINDS = (DRIVE_STATE, REFERENCE)
 
 
 def param_specs(scenario: ScenarioFile) -> list[Spec]:
@@ -94,9 +96,7 @@ class ControllerNode(SilNode):
         self._held: list[int] | None = None  # complete samples (stamps) awaiting them
         self.n_behind = 0  # samples computed without publishing (behind the plant)
         decoders = (
-            lambda d: codec.decode_wheel_states(d),
-            lambda d: codec.decode_vector3_stamped(d),
-            lambda d: codec.decode_vector3_stamped(d),
+            codec.decode_drive_state,
             lambda d: codec.decode_wheel_reference(d, self.ts_ns),
         )
         for i, topic in enumerate(_TOPICS):
@@ -108,13 +108,15 @@ class ControllerNode(SilNode):
         # publishers after the subscriptions: a node seen publishing commands (the plant's
         # test for "the controller is up") has its subscriptions already
         mk = self.create_publisher
-        self.pubs = [mk(c.TOPICS[t].msg_class, t, c.TOPICS[t].qos) for t in (
-            c.RIGHT_MOTOR_CMD_VOLTAGE, c.LEFT_MOTOR_CMD_VOLTAGE, c.SLIDING_SURFACE)]
-        self._publish = [p.publish for p in self.pubs]
+        self.pubs = [mk(c.TOPICS[t].msg_class, t, c.TOPICS[t].qos)
+                     for t in codec.COMMAND_PAYLOAD_TOPICS]
+        self._publish_cmd = self.pubs[0].publish
+        self.views = ViewSet([(1, self.pubs[1])])
         self.start_diagnostics(lambda: self.problem_report(
             "running" if self._ready else "waiting for inputs",
             {"next_sample": self.inputs.k, "authenticated": self.auth is not None,
-             "samples_behind_plant": self.n_behind}))
+             "samples_behind_plant": self.n_behind}), deferred=True)
+        self.open_part(values["record_dir"], [c.SLIDING_SURFACE])
         self.get_logger().info(f"{scn.controller.kind}: k = ({scn.controller.k_right:g}, "
                                f"{scn.controller.k_left:g}) 1/s, Ts {scn.ts * 1e3:g} ms")
 
@@ -162,9 +164,8 @@ class ControllerNode(SilNode):
             self._held.append(stamp)
             return
         self._held = [stamp]
-        pubs = [(self.pubs[0], c.RIGHT_MOTOR_CMD_VOLTAGE, c.WHEEL_STATES, True),
-                (self.pubs[1], c.LEFT_MOTOR_CMD_VOLTAGE, c.WHEEL_STATES, True),
-                (self.pubs[2], c.SLIDING_SURFACE, None, False)]
+        pubs = [(self.pubs[0], c.DRIVE_COMMAND, c.DRIVE_STATE, True),
+                (self.pubs[1], c.SLIDING_SURFACE, None, False)]
         self.when_subscribers_ready(pubs, self.others, self._on_ready, self.startup_timeout)
 
     def _on_ready(self, why: str | None) -> None:
@@ -180,8 +181,8 @@ class ControllerNode(SilNode):
 
     def _compute(self, stamp: int, slot: list[Any]) -> None:
         self.set_sim_time(stamp)
-        ws, cr, cl, ref = slot
-        meas = Measurement(ws[1], ws[2], (cr[1], cl[1]), (cr[2], cl[2]))
+        st, ref = slot
+        meas = Measurement(st[1], st[2], st[3], st[4])
         cmd = self.ctl.update(meas, ref[2], ref[3])
         skipped, behind = self.inputs.take(stamp)
         if skipped:
@@ -195,8 +196,12 @@ class ControllerNode(SilNode):
         auth = self.auth
         tags = (0.0, 0.0) if auth is None else (
             auth.tag(0, stamp, cmd.v_d[0], cmd.v_q[0]), auth.tag(1, stamp, cmd.v_d[1], cmd.v_q[1]))
-        for publish, data in zip(self._publish, codec.command_payloads(cmd, stamp, tags)):
-            publish(data)
+        data = codec.command_payloads(cmd, stamp, tags)
+        self._publish_cmd(data[0])
+        for i, publish in self.views.due(stamp // self.ts_ns):
+            publish(data[i])
+        self.write_part(c.SLIDING_SURFACE, data[1], stamp)  # (the plant logs the command)
+        self.slack()  # the command is out: time to spare until the next sample
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -193,8 +193,9 @@ class Layout:
         self.match: Callable[[bytes], tuple[Any, ...] | None] = env["match"]
 
 
-def _joint_state(names: Sequence[str]) -> Layout:
-    return _Builder().header("").strings(names).doubles(2).doubles(2).doubles(2).build()
+def _joint_state(names: Sequence[str], frame: str = "") -> Layout:
+    n = len(names)
+    return _Builder().header(frame).strings(names).doubles(n).doubles(n).doubles(n).build()
 
 
 def _vector3_stamped(frame: str) -> Layout:
@@ -224,6 +225,8 @@ def _odometry() -> Layout:
 _CLOCK = _Builder().value("i", "I").build()
 _WHEELS = _joint_state(c.WHEEL_JOINTS)
 _MOTORS = _joint_state(c.MOTOR_JOINTS)
+_STATE = _joint_state(c.STATE_JOINTS, c.PROTOCOL)
+_COMMAND = _joint_state(c.MOTOR_JOINTS, c.PROTOCOL)
 _V3_SIDE = (_vector3_stamped(c.RIGHT_MOTOR), _vector3_stamped(c.LEFT_MOTOR))
 _V3 = _vector3_stamped("")
 _ODOM = _odometry()
@@ -239,19 +242,19 @@ def clock(stamp_ns: int) -> bytes:
 
 
 PLANT_PAYLOAD_TOPICS = (
-    c.CLOCK, c.WHEEL_STATES, c.MOTOR_STATES, c.RIGHT_MOTOR_CURRENT, c.LEFT_MOTOR_CURRENT,
-    c.ODOM, c.GRADE,
+    c.DRIVE_STATE, c.CLOCK, c.WHEEL_STATES, c.MOTOR_STATES, c.RIGHT_MOTOR_CURRENT,
+    c.LEFT_MOTOR_CURRENT, c.ODOM, c.GRADE,
 )
 """The topics of :func:`plant_payloads`, in its order."""
 VOLTAGE_PAYLOAD_TOPICS = (c.RIGHT_MOTOR_VOLTAGE, c.LEFT_MOTOR_VOLTAGE)
-COMMAND_PAYLOAD_TOPICS = (c.RIGHT_MOTOR_CMD_VOLTAGE, c.LEFT_MOTOR_CMD_VOLTAGE, c.SLIDING_SURFACE)
+COMMAND_PAYLOAD_TOPICS = (c.DRIVE_COMMAND, c.SLIDING_SURFACE)
 REFERENCE_PAYLOAD_TOPICS = (c.WHEEL_REFERENCE, c.STEERING_STATE)
 _V3_RIGHT, _V3_LEFT = _V3_SIDE
 
 
 def plant_payloads(out: Any, stamp_ns: int) -> tuple[bytes, ...]:
-    """``step_msgs.plant_messages`` as bytes: (clock, wheel_states, motor_states,
-    right current, left current, odom, grade)."""
+    """``step_msgs.plant_messages`` as bytes: (drive state, clock, wheel_states,
+    motor_states, right current, left current, odom, grade)."""
     sec, nsec = divmod(stamp_ns, NS)
     wa, ws, wt = out.wheel_angle, out.wheel_speed, out.wheel_torque
     ra, rs, cem = out.rotor_angle, out.rotor_speed, out.cem
@@ -260,6 +263,8 @@ def plant_payloads(out: Any, stamp_ns: int) -> tuple[bytes, ...]:
     half = 0.5 * yaw
     grade = out.grade
     return (
+        _STATE.pack(sec, nsec, wa[0], wa[1], i_d[0], i_d[1], ws[0], ws[1], i_q[0], i_q[1],
+                    wt[0], wt[1], cem[0], cem[1]),
         _CLOCK.pack(sec, nsec),
         _WHEELS.pack(sec, nsec, wa[0], wa[1], ws[0], ws[1], wt[0], wt[1]),
         _MOTORS.pack(sec, nsec, ra[0], ra[1], rs[0], rs[1], cem[0], cem[1]),
@@ -281,14 +286,13 @@ def voltage_payloads(applied: Any, stamp_ns: int) -> tuple[bytes, bytes]:
 
 
 def command_payloads(cmd: Any, stamp_ns: int, tags: tuple[float, float] = (0.0, 0.0)
-                     ) -> tuple[bytes, bytes, bytes]:
-    """``step_msgs.command_messages`` as bytes: (right cmd, left cmd, sliding surface); the
-    commands carry ``tags`` in ``vector.z`` (:mod:`epw_msgs_py.auth`)."""
+                     ) -> tuple[bytes, bytes]:
+    """``step_msgs.command_messages`` as bytes: (drive command, sliding surface); the command
+    carries ``tags`` (right, left) in ``effort`` (:mod:`epw_msgs_py.auth`)."""
     sec, nsec = divmod(stamp_ns, NS)
     vd, vq, sg = cmd.v_d, cmd.v_q, cmd.sigma
     return (
-        _V3_RIGHT.pack(sec, nsec, vd[0], vq[0], tags[0]),
-        _V3_LEFT.pack(sec, nsec, vd[1], vq[1], tags[1]),
+        _COMMAND.pack(sec, nsec, vd[0], vd[1], vq[0], vq[1], tags[0], tags[1]),
         _V3.pack(sec, nsec, sg[0], sg[1], 0.0),
     )
 
@@ -309,10 +313,18 @@ def reference_payloads(
     )
 
 
-def command(stamp_ns: int, side: int, v_d: float, v_q: float, tag: float = 0.0) -> bytes:
-    """One cmd_voltage of motor ``side`` (0 right, 1 left), as the controller sends it."""
+def drive_command(stamp_ns: int, v_d: Pair, v_q: Pair, tags: Pair = (0.0, 0.0)) -> bytes:
+    """One ``/epw/drive/cmd_voltage``: (right, left) v_d and v_q (V), the commander's tags."""
     sec, nsec = divmod(stamp_ns, NS)
-    return _V3_SIDE[side].pack(sec, nsec, v_d, v_q, tag)
+    return _COMMAND.pack(sec, nsec, v_d[0], v_d[1], v_q[0], v_q[1], tags[0], tags[1])
+
+
+def drive_state(stamp_ns: int, angle: Pair, speed: Pair, i_d: Pair, i_q: Pair,
+                torque: Pair = (0.0, 0.0), cem: Pair = (0.0, 0.0)) -> bytes:
+    """One ``/epw/drive/state`` (the plant's is in :func:`plant_payloads`)."""
+    sec, nsec = divmod(stamp_ns, NS)
+    return _STATE.pack(sec, nsec, angle[0], angle[1], i_d[0], i_d[1], speed[0], speed[1],
+                       i_q[0], i_q[1], torque[0], torque[1], cem[0], cem[1])
 
 
 def vector3_stamped(stamp_ns: int, x: float, y: float, z: float = 0.0) -> bytes:
@@ -337,6 +349,39 @@ def twist_stamped(stamp_ns: int, v: float, yaw_rate: float) -> bytes:
     """geometry_msgs/TwistStamped in base_link (linear.x, angular.z)."""
     sec, nsec = divmod(stamp_ns, NS)
     return _TWIST.pack(sec, nsec, v, yaw_rate)
+
+
+def _cdr_string(text: str, size: int) -> bytes:
+    """A CDR string at buffer offset ``size``: padding to 4, uint32 length with the NUL, the
+    bytes and the NUL."""
+    data = text.encode() + b"\0"
+    return bytes(_pad(size, 4)) + _U32[1].pack(len(data)) + data
+
+
+def diagnostic_array(stamp_ns: int, level: int, name: str, message: str, hardware_id: str,
+                     values: Sequence[tuple[str, str]]) -> bytes:
+    """diagnostic_msgs/DiagnosticArray with one status (``level`` 0 OK, 1 WARN, 2 ERROR,
+    3 STALE) and its key/value pairs, frame id empty: a node's ``/diagnostics`` as bytes
+    (about 10 µs for 25 values against about 250 µs through rclpy's message objects here)."""
+    sec, nsec = divmod(stamp_ns, NS)
+    parts = [ENCAPSULATION, _LE_TIME.pack(sec, nsec)]
+    size = 12
+    for piece in (_cdr_string("", size), _U32[1].pack(1), bytes([level])):
+        parts.append(piece)
+        size += len(piece)
+    for text in (name, message, hardware_id):
+        piece = _cdr_string(text, size)
+        parts.append(piece)
+        size += len(piece)
+    piece = bytes(_pad(size, 4)) + _U32[1].pack(len(values))
+    parts.append(piece)
+    size += len(piece)
+    for key, value in values:
+        for text in (key, value):
+            piece = _cdr_string(text, size)
+            parts.append(piece)
+            size += len(piece)
+    return b"".join(parts)
 
 
 # --- readers (any shape; CdrError) ---------------------------------------------------------
@@ -570,19 +615,36 @@ def decode_vector3_stamped(data: bytes) -> tuple[int, float, float, float]:
     return v
 
 
-def decode_command(data: bytes, side: int) -> tuple[int, float, float, float]:
-    """A cmd_voltage of motor ``side`` (0 right, 1 left) -> (stamp_ns, v_d, v_q, tag).  The
-    frame id must be that motor's; the values are *not* checked for finiteness (a NaN from the
-    commander is a controller fault for the drive to act on, not a message to drop)."""
-    v = _V3_SIDE[side].match(data)
+def _protocol_state(msg: Any, names: tuple[str, ...], what: str) -> tuple[Any, ...]:
+    """A drive-protocol JointState (another layout than the encoders') checked and flattened
+    to the encoders' slot order."""
+    if msg.header.frame_id != c.PROTOCOL:
+        raise ContractError("header.frame_id", msg.header.frame_id,
+                            f"must be the drive protocol version {c.PROTOCOL!r} ({what})")
+    st = msg.header.stamp
+    vals = cv.from_named_arrays(msg, names)
+    return (st.sec, st.nanosec, *vals)
+
+
+def decode_drive_state(data: bytes) -> tuple[int, Pair, Pair, Pair, Pair]:
+    """/epw/drive/state -> (stamp_ns, (α_r, α_l) rad, (ω_r, ω_l) rad/s, (i_d_r, i_d_l) A,
+    (i_q_r, i_q_l) A), finite; header.frame_id must be :data:`contract.PROTOCOL`."""
+    v = _STATE.match(data)
     if v is None:
-        frame = c.MOTOR_JOINTS[side]
-        msg = _slow(data, c.RIGHT_MOTOR_CMD_VOLTAGE)
-        if msg.header.frame_id != frame:
-            raise ContractError("header.frame_id", msg.header.frame_id, f"must be {frame!r}")
-        st, vec = msg.header.stamp, msg.vector
-        v = (st.sec, st.nanosec, vec.x, vec.y, vec.z)
-    return _check_stamp(v[0], v[1]), v[2], v[3], v[4]
+        v = _protocol_state(_slow(data, c.DRIVE_STATE), c.STATE_JOINTS, "state")
+    _finite(v[2:10], "drive_state")
+    return _check_stamp(v[0], v[1]), (v[2], v[3]), (v[6], v[7]), (v[4], v[5]), (v[8], v[9])
+
+
+def decode_drive_command(data: bytes) -> tuple[int, Pair, Pair, Pair]:
+    """/epw/drive/cmd_voltage -> (stamp_ns, (v_d_r, v_d_l), (v_q_r, v_q_l), (tag_r, tag_l)).
+    The names must be right_motor, left_motor and the frame id the protocol version; the
+    values are *not* checked for finiteness (a NaN from the commander is a controller fault
+    for the drive to act on, not a message to drop)."""
+    v = _COMMAND.match(data)
+    if v is None:
+        v = _protocol_state(_slow(data, c.DRIVE_COMMAND), c.MOTOR_JOINTS, "command")
+    return _check_stamp(v[0], v[1]), (v[2], v[3]), (v[4], v[5]), (v[6], v[7])
 
 
 def decode_wheel_reference(data: bytes, dt_ns: int) -> tuple[int, int, Ref, Ref]:

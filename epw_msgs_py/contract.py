@@ -39,6 +39,10 @@ RIGHT_MOTOR = "right_motor"
 LEFT_MOTOR = "left_motor"
 WHEEL_JOINTS: tuple[str, str] = (RIGHT_WHEEL, LEFT_WHEEL)
 MOTOR_JOINTS: tuple[str, str] = (RIGHT_MOTOR, LEFT_MOTOR)
+RIGHT_CURRENT = "right_motor_current"
+LEFT_CURRENT = "left_motor_current"
+STATE_JOINTS: tuple[str, str, str, str] = (RIGHT_WHEEL, LEFT_WHEEL, RIGHT_CURRENT, LEFT_CURRENT)
+"""Entries of ``/epw/drive/state``: the two wheels, then the two motors' d-q currents."""
 ODOM_FRAME = "odom"
 BASE_FRAME = "base_link"
 
@@ -50,8 +54,8 @@ RIGHT_MOTOR_CURRENT = "/epw/right_motor/current"
 LEFT_MOTOR_CURRENT = "/epw/left_motor/current"
 RIGHT_MOTOR_VOLTAGE = "/epw/right_motor/voltage"
 LEFT_MOTOR_VOLTAGE = "/epw/left_motor/voltage"
-RIGHT_MOTOR_CMD_VOLTAGE = "/epw/right_motor/cmd_voltage"
-LEFT_MOTOR_CMD_VOLTAGE = "/epw/left_motor/cmd_voltage"
+DRIVE_STATE = "/epw/drive/state"
+DRIVE_COMMAND = "/epw/drive/cmd_voltage"
 WHEEL_REFERENCE = "/epw/wheel_reference"
 STEERING_ANGLE = "/epw/steering_angle"
 STEERING_STATE = "/epw/steering_state"
@@ -60,7 +64,16 @@ CMD_VEL = "/epw/cmd_vel"
 SLIDING_SURFACE = "/epw/sliding_surface"
 GRADE = "/epw/grade"
 
-COMMAND_TOPICS = frozenset({RIGHT_MOTOR_CMD_VOLTAGE, LEFT_MOTOR_CMD_VOLTAGE})
+COMMAND_TOPICS = frozenset({DRIVE_COMMAND})
+
+PROTOCOL = "epw_drive/2"
+"""Version of the drive protocol (``/epw/drive/state`` in, ``/epw/drive/cmd_voltage`` out),
+carried in the ``header.frame_id`` of both messages (JointState has no frame of its own); a
+plant refuses commands of another version, a controller states of another version."""
+CONTROL_TOPICS = frozenset({CLOCK, DRIVE_STATE, DRIVE_COMMAND, WHEEL_REFERENCE})
+"""Per-sample topics the SIL's nodes act on: published every sample.  The other per-sample
+topics are views for people and tools: a node records every sample of them in its bag part
+and publishes them only while something subscribes (``epw_msgs_py.runtime.views``)."""
 SIL_NODES = frozenset({"epw_plant", "epw_trajectory", "epw_controller"})
 """The SIL's own node names: the only peers a start-up handshake waits for."""
 COMMANDER = "epw_controller"
@@ -155,13 +168,18 @@ TOPICS: dict[str, TopicSpec] = {
             "left motor applied x = Vd, y = Vq, z = |V| (V)",
         ),
         _spec(
-            RIGHT_MOTOR_CMD_VOLTAGE, _V3S, Vector3Stamped,
-            "right motor commanded x = Vd, y = Vq (V), z = the commander's tag "
-            "(epw_msgs_py.auth; 0 when commands are not authenticated)",
+            DRIVE_STATE, "sensor_msgs/msg/JointState", JointState,
+            "the controller's one input from the plant per sample, header.frame_id = "
+            "PROTOCOL; names right_wheel, left_wheel, right_motor_current, "
+            "left_motor_current; wheels: position = wheel angle alpha (rad), velocity "
+            "(rad/s), effort = torque on the wheel (N*m); currents: position = i_d (A), "
+            "velocity = i_q (A), effort = the motor's Cem (N*m)",
         ),
         _spec(
-            LEFT_MOTOR_CMD_VOLTAGE, _V3S, Vector3Stamped,
-            "left motor commanded x = Vd, y = Vq (V), z = the commander's tag "
+            DRIVE_COMMAND, "sensor_msgs/msg/JointState", JointState,
+            "the commander's one output per sample, header.frame_id = PROTOCOL, stamped "
+            "like the state it answers; names right_motor, left_motor; position = v_d (V), "
+            "velocity = v_q (V), effort = the commander's tag of each motor "
             "(epw_msgs_py.auth; 0 when commands are not authenticated)",
         ),
         _spec(

@@ -141,13 +141,14 @@ def joint_state(
     position: Sequence[float],
     velocity: Sequence[float],
     effort: Sequence[float],
+    frame_id: str = "",
 ) -> JointState:
     """sensor_msgs/JointState; every array has one value per name (rad, rad/s, N*m)."""
     sec, nsec = _stamp(stamp_ns)
     nm = _names(names, "name")
     n = len(nm)
     return JointState(
-        header=_header(sec, nsec, ""), name=nm,
+        header=_header(sec, nsec, frame_id), name=nm,
         position=_floats(position, n, "position"),
         velocity=_floats(velocity, n, "velocity"),
         effort=_floats(effort, n, "effort"),
@@ -294,6 +295,24 @@ def from_joint_state(
         _pair(msg.velocity, order, "velocity"),
         _pair(msg.effort, order, "effort"),
     )
+
+
+def from_named_arrays(msg: JointState, names: Sequence[str]) -> tuple[float, ...]:
+    """A JointState's arrays in the order of ``names`` (any order on the wire): positions,
+    then velocities, then efforts; not checked for finiteness (the caller decides)."""
+    if sorted(msg.name) != sorted(names):
+        raise ContractError("name", list(msg.name), f"joint names must be {list(names)} "
+                            "(any order)")
+    n = len(names)
+    index = [list(msg.name).index(x) for x in names]
+    out: list[float] = []
+    for field in ("position", "velocity", "effort"):
+        values = getattr(msg, field)
+        if len(values) != n:
+            raise ContractError(field, list(values), f"must have {n} values, has "
+                                f"{len(values)}")
+        out += [float(values[i]) for i in index]
+    return tuple(out)
 
 
 def from_wheel_states(msg: JointState) -> tuple[int, Pair, Pair, Pair]:

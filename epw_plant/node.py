@@ -1,12 +1,13 @@
 """The plant node: owns simulated time, publishes the measured state, applies the commands,
 and fails safe.
 
-Lockstep (``mode:=lockstep``, default): for k = 0 .. n it publishes the plant's messages of
-sample k (``/epw/wheel_states`` and both currents first, the controller's inputs; then
-``/clock``, motor states, odometry, grade), waits for both ``cmd_voltage`` messages stamped
-t_k, applies them over one period (``Plant.step``; ``Plant.preview`` at the last sample) and
-publishes the applied voltages of sample k.  No timer, no sim-time wait: the run goes as fast
-as the loop closes, and gives the numbers of ``epw_sil.offline.run`` bit for bit.
+Lockstep (``mode:=lockstep``, default): for k = 0 .. n it publishes sample k
+(``/epw/drive/state`` first, the controller's one input; then ``/clock``, then the views:
+wheel and motor states, currents, odometry, grade, see ``epw_msgs_py.runtime.views``), waits
+for the ``/epw/drive/cmd_voltage`` stamped t_k, applies it over one period (``Plant.step``;
+``Plant.preview`` at the last sample) and publishes the applied voltages of sample k.  No
+timer, no sim-time wait: the run goes as fast as the loop closes, and gives the numbers of
+``epw_sil.offline.run`` bit for bit.
 
 Real time (``mode:=realtime``): the spin loop paces sample k to ``t0 + k Ts/rtf`` (monotonic
 clock).  At each deadline the commands stamped t_k are applied if both arrived; otherwise the
@@ -64,6 +65,7 @@ from epw_msgs_py.runtime.params import (
     install_guard,
     name_list,
 )
+from epw_msgs_py.runtime.views import ViewSet
 from epw_msgs_py.scenario_file import ScenarioFile
 from epw_plant.backpressure import RecorderWindow
 from epw_plant.commands import CommandGate
@@ -71,16 +73,17 @@ from epw_plant.config import PlantConfig
 from epw_plant.drive import DriveState, check_state
 from epw_plant.liveness import PeerWatch
 from epw_plant.node_params import drive_params, node_specs, plant_config_from
-from epw_plant.schedule import IDLE_WAIT, RealTimeSchedule
+from epw_plant.schedule import IDLE_WAIT, RealTimeHealth, RealTimeSchedule, RoundTrips
 
 FREE_RUN_BATCH = 20  # lockstep after a safe stop: samples per 1 ms timer tick
 FIRST_STEP = "first step"  # log mark: the graph is up end to end (drills wait for it)
 EXIT_FAULT = 4
 
-# codec.plant_payloads order, and the publishing order of one sample (controller inputs first)
+# codec.plant_payloads order: the controller's state first, then /clock, then the views
 _STATE_TOPICS = codec.PLANT_PAYLOAD_TOPICS
-_ORDER = (1, 3, 4, 0, 2, 5, 6)
+_VIEWS = tuple(i for i, t in enumerate(_STATE_TOPICS) if t not in c.CONTROL_TOPICS)
 _SIDES = ("right", "left")
+_CMD_SIDES = tuple(f"{c.DRIVE_COMMAND} ({m})" for m in c.MOTOR_JOINTS)
 
 
 def param_specs(scenario: ScenarioFile) -> list[Spec]:
@@ -120,20 +123,18 @@ class PlantNode(SilNode):
         self.recorder = RecorderWindow(
             values["recorder_window"] if self.others and self.mode == "lockstep" else 0,
             self.recorder_timeout)
-        self.gate = CommandGate(self.sup.n, self.auth, self.ts_ns,
-                                (c.RIGHT_MOTOR_CMD_VOLTAGE, c.LEFT_MOTOR_CMD_VOLTAGE),
+        self.gate = CommandGate(self.sup.n, self.auth, self.ts_ns, _CMD_SIDES,
                                 realtime=self.mode == "realtime")
         self.schedule = RealTimeSchedule()
+        self.round_trips = RoundTrips()
+        self.missed_at: list[int] = []  # the first 1000 samples run on a held command
+        self.rt_health = RealTimeHealth(self.rtf)
         self.watch = PeerWatch(self.peer_timeout, self.startup_timeout)
         install_guard(self, specs, self._apply)
 
         # subscriptions first: a node seen publishing has its subscriptions already
-        for side, topic in enumerate((c.RIGHT_MOTOR_CMD_VOLTAGE, c.LEFT_MOTOR_CMD_VOLTAGE)):
-            self.create_subscription(
-                c.TOPICS[topic].msg_class, topic,
-                lambda data, s=side: self._on_cmd(s, data),
-                c.TOPICS[topic].qos, raw=True,
-            )
+        spec = c.TOPICS[c.DRIVE_COMMAND]
+        self.create_subscription(spec.msg_class, spec.name, self._on_cmd, spec.qos, raw=True)
         if self.recorder.window:
             spec = c.topic(c.RECORDER_PROGRESS)
             self.create_subscription(spec.msg_class, spec.name, self._on_progress, spec.qos,
@@ -143,8 +144,10 @@ class PlantNode(SilNode):
         self.pubs[c.PLANT_STATS] = self.create_publisher(
             c.topic(c.PLANT_STATS).msg_class, c.PLANT_STATS, c.topic(c.PLANT_STATS).qos)
         p = self.pubs
-        self._pub_state = [(i, p[_STATE_TOPICS[i]].publish) for i in _ORDER]
-        self._pub_volt = (p[c.RIGHT_MOTOR_VOLTAGE].publish, p[c.LEFT_MOTOR_VOLTAGE].publish)
+        self._pub_control = (p[c.DRIVE_STATE].publish, p[c.CLOCK].publish)
+        self.views = ViewSet([(i, p[_STATE_TOPICS[i]]) for i in _VIEWS])
+        self.volt_views = ViewSet(list(enumerate(
+            (p[c.RIGHT_MOTOR_VOLTAGE], p[c.LEFT_MOTOR_VOLTAGE]))))
         self.create_service(Trigger, c.RELEASE_BRAKE, self._on_release)
         self.create_service(Trigger, c.SAFE_STOP, self._on_safe_stop)
         self.k = 0
@@ -157,16 +160,17 @@ class PlantNode(SilNode):
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._free_timer: Any = None  # made at a safe stop in lockstep (none on the hot path)
         self.create_timer(0.05, self._watch, clock=self._steady)
-        self.start_diagnostics(self._report)
+        self.start_diagnostics(self._report, deferred=self.mode == "realtime")
+        self.open_part(values["record_dir"], [*self.pubs, c.DRIVE_COMMAND])
         self.get_logger().info(
             f"{self.mode}: {self.n + 1} samples of {scn.ts * 1e3:g} ms "
-            f"({scn.duration:g} s), controller inputs on {c.WHEEL_STATES}"
+            f"({scn.duration:g} s), controller input {c.DRIVE_STATE} ({c.PROTOCOL})"
             + (f", rtf {self.rtf:g}" if self.mode == "realtime" else "")
             + f"; inverter limit {self.dp.v_limit or 0:g} V, command timeout "
               f"{self.dp.command_timeout:g} s, commander {','.join(sorted(self.commanders))}")
         if self.auth is None:
             self.get_logger().warning(f"{KEY_ENV} is not set: commands are not authenticated; "
-                                      "any publisher on cmd_voltage can drive the chair")
+                                      f"any publisher on {c.DRIVE_COMMAND} can drive the chair")
 
     # --- parameters at run time ----------------------------------------------------------
     def _apply(self, changes: dict[str, Any]) -> str | None:
@@ -175,19 +179,17 @@ class PlantNode(SilNode):
         if "stats_period" in changes:
             self._stats_every = max(1, round(changes["stats_period"] / self.scn.ts))
         if "rtf" in changes:
-            self.rtf = changes["rtf"]
+            self.rtf = self.rt_health.rtf = changes["rtf"]
             if self._paced:
                 self._start_timer()
         return None
 
     # --- start ---------------------------------------------------------------------------
     def start(self, stop: Any) -> None:
-        cmd = c.RIGHT_MOTOR_CMD_VOLTAGE
-        # (topic -> (peer role, strict)): the controller must be subscribed to its inputs;
+        # (topic -> (peer role, strict)): the controller must be subscribed to its input;
         # the node publishing references need only be up (a bag replayer publishes them
         # without taking /clock; the latched /clock reaches a late reference node anyway)
-        needs = {c.CLOCK: (c.WHEEL_REFERENCE, False), c.WHEEL_STATES: (cmd, True),
-                 c.RIGHT_MOTOR_CURRENT: (cmd, True), c.LEFT_MOTOR_CURRENT: (cmd, True)}
+        needs = {c.CLOCK: (c.WHEEL_REFERENCE, False), c.DRIVE_STATE: (c.DRIVE_COMMAND, True)}
         pubs = [(pub, t, *needs.get(t, (None, False))) for t, pub in self.pubs.items()]
         # a blocking wait is right here: start() runs before the executor spins, and nothing
         # may be served before the subscribers of sample 0 are there
@@ -203,8 +205,8 @@ class PlantNode(SilNode):
         else:
             self.get_logger().info("subscribers ready; step 0")
         self._publish_state()
-        if self.mode == "realtime":
-            self._start_timer()
+        # real time: the clock starts with the first step, once sample 0's commands are in
+        # (the loop is closed end to end); a drive already faulted at start-up runs on now
 
     def _start_timer(self) -> None:
         """(Re)start the real-time schedule: sample k is now."""
@@ -230,30 +232,48 @@ class PlantNode(SilNode):
         return None if self.finished else self.k
 
     # --- commands --------------------------------------------------------------------------
-    def _on_cmd(self, side: int, data: bytes) -> None:
+    def _on_cmd(self, data: bytes) -> None:
         if self.finished:
             return
+        self.write_part(c.DRIVE_COMMAND, data, self.k * self.ts_ns)  # the drive's input log
         try:
-            stamp, v_d, v_q, tag = codec.decode_command(data, side)
+            stamp, v_d, v_q, tag = codec.decode_drive_command(data)
         except ContractError as err:
-            self.warn(*self.gate.malformed(side, err))
+            self.warn(*self.gate.malformed(0, err))
             return
-        refusal = self.gate.check(side, self.k, stamp, v_d, v_q, tag)
-        if refusal is not None:
-            self.warn(*refusal)
-            return
-        running = self.sup.state is DriveState.RUNNING
-        both = self.sup.command(self.k, side, v_d, v_q)
-        if running and self.sup.state is not DriveState.RUNNING:
-            self._on_fault()
-        elif both and self.mode == "lockstep" and not self.free_run:
-            self._advance()
+        both = False
+        for side in (0, 1):
+            refusal = self.gate.check(side, self.k, stamp, v_d[side], v_q[side], tag[side])
+            if refusal is not None:
+                self.warn(*refusal)
+                continue
+            running = self.sup.state is DriveState.RUNNING
+            both = self.sup.command(self.k, side, v_d[side], v_q[side])
+            if running and self.sup.state is not DriveState.RUNNING:
+                self._on_fault()
+                return
+        if both:
+            self.round_trips.answered(self.k, time.perf_counter())
+            if self.mode == "lockstep" and not self.free_run:
+                self._advance()
+            elif self.mode == "realtime" and self.started and not self._paced:
+                self._advance()  # sample 0, the first step: real time starts now
+                self._start_timer()
+            elif self.mode == "realtime":
+                self.slack()  # the sample's commands are in: time to spare until its deadline
 
     # --- one sample ----------------------------------------------------------------------
     def _publish_state(self) -> None:
         data = codec.plant_payloads(self.plant.output(), self.k * self.ts_ns)
-        for i, publish in self._pub_state:
+        state, clock = self._pub_control
+        state(data[0])  # the critical path first: the controller waits for it
+        self.round_trips.sent(self.k, time.perf_counter())
+        clock(data[1])
+        for i, publish in self.views.due(self.k):
             publish(data[i])
+        write, t = self.write_part, self.k * self.ts_ns
+        for topic, payload in zip(_STATE_TOPICS, data):
+            write(topic, payload, t)
 
     def _advance(self) -> None:
         """Apply the actuation of sample k (the supervisor's) and go to k + 1."""
@@ -262,7 +282,10 @@ class PlantNode(SilNode):
         sup = self.sup
         x = plant.stepper.x
         before = sup.state
+        missed = sup.n.missed
         act = sup.actuate(k, (x[0], x[2]), (x[1], x[3]))
+        if sup.n.missed != missed and len(self.missed_at) < 1000:
+            self.missed_at.append(k)
         if act.state is not before:
             self._on_transition(before)
         if k < self.n:
@@ -290,9 +313,17 @@ class PlantNode(SilNode):
             # the recorder behind: the state goes out once it catches up (or is given up)
             if not self.recorder.hold(self.k, time.monotonic()):
                 self._publish_state()
-        vr, vl = codec.voltage_payloads(applied, stamp)
-        self._pub_volt[0](vr)
-        self._pub_volt[1](vl)
+        volts = codec.voltage_payloads(applied, stamp)
+        for i, publish in self.volt_views.due(k):
+            publish(volts[i])
+        t = self.k * self.ts_ns  # (after the state of k + 1, as a recorder receives them)
+        self.write_part(c.RIGHT_MOTOR_VOLTAGE, volts[0], t)
+        self.write_part(c.LEFT_MOTOR_VOLTAGE, volts[1], t)
+        if self._paced:
+            n = sup.n
+            warning = self.rt_health.update(k, n.late + n.missed)
+            if warning is not None:
+                self.get_logger().warning(f"t={k * self.scn.ts:.3f} s: {warning}")
         if k == self.n or k % self._stats_every == 0:
             self._publish_stats(stamp, k + 1)
         if k == self.n:
@@ -317,8 +348,9 @@ class PlantNode(SilNode):
 
     def _publish_stats(self, stamp: int, steps: int) -> None:
         n = self.sup.n
-        self.pubs[c.PLANT_STATS].publish(
-            codec.plant_stats(stamp, n.late, n.missed, self.schedule.overruns, steps))
+        data = codec.plant_stats(stamp, n.late, n.missed, self.schedule.overruns, steps)
+        self.pubs[c.PLANT_STATS].publish(data)
+        self.write_part(c.PLANT_STATS, data, self.k * self.ts_ns)
 
     # --- faults ----------------------------------------------------------------------------
     def _fault(self, why: str) -> None:
@@ -332,6 +364,8 @@ class PlantNode(SilNode):
         self.get_logger().error(
             f"SAFE STOP at t={self.k * self.scn.ts:.3f} s: {self.sup.fault_reason}; active "
             f"short circuit, parking brake below {self.dp.brake.engage_speed:g} m/s")
+        if self.mode == "realtime" and self.started and not self._paced:
+            self._start_timer()  # faulted before the first step: the run goes on without it
         if self.mode == "lockstep" and self.started and not self.free_run:
             self.free_run = True
             if self._free_timer is None:
@@ -364,8 +398,8 @@ class PlantNode(SilNode):
         self.create_subscription(spec.msg_class, spec.name, on_ref, spec.qos, raw=True)
 
     def _commanding(self) -> set[str]:
-        """Names of the nodes publishing cmd_voltage (from the ROS graph)."""
-        return {n for _, n in self.role_nodes(c.RIGHT_MOTOR_CMD_VOLTAGE)}
+        """Names of the nodes publishing commands (from the ROS graph)."""
+        return {n for _, n in self.role_nodes(c.DRIVE_COMMAND)}
 
     def _missing_peer(self) -> str:
         return self.watch.missing(self._commanding(), self.commanders,
@@ -436,7 +470,7 @@ class PlantNode(SilNode):
         return resp
 
     # --- health ----------------------------------------------------------------------------
-    def diagnostics_stamp(self) -> int:
+    def record_time_ns(self) -> int:
         return self.k * self.ts_ns
 
     def _report(self) -> tuple[int, str, dict[str, Any]]:
@@ -448,6 +482,12 @@ class PlantNode(SilNode):
                       unwatched_samples=self.recorder.unwatched)
         if self.state_fault:
             return ERROR, self.state_fault, values
+        if self.mode == "realtime":
+            values.update(realtime_lost_share=f"{self.rt_health.share:.4f}",
+                          round_trip_p99_ms=f"{self.round_trips.p99() * 1e3:.3f}")
+        if level < WARN and self.rt_health.behind:
+            return WARN, (f"running; real time not holding: {100 * self.rt_health.share:.1f} "
+                          "% of the last samples late or missed (try a lower rtf)"), values
         if level < WARN and (self.auth is None or self.recorder.lost):
             return WARN, "running; " + ("recorder lost" if self.recorder.lost
                                         else "commands not authenticated"), values
@@ -500,6 +540,8 @@ class PlantNode(SilNode):
                            "steps_per_s": rate, "real_time_factor": rtf, "ts_s": self.scn.ts,
                            "late": n.late, "missed": n.missed,
                            "overruns": self.schedule.overruns,
+                           "round_trip_s": self.round_trips.summary(),
+                           "missed_at": self.missed_at,
                            "drive": self._drive_outcome()}, f)
 
 

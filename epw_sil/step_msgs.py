@@ -22,9 +22,14 @@ Messages = list[tuple[str, Any]]
 
 
 def plant_messages(out: PlantOutput, stamp_ns: int) -> Messages:
-    """What the plant publishes for sample ``stamp_ns`` (clock first)."""
+    """What the plant publishes for sample ``stamp_ns`` (the controller's state first)."""
     grade = out.grade
+    wa, ws, wt = out.wheel_angle, out.wheel_speed, out.wheel_torque
     return [
+        (c.DRIVE_STATE, cv.joint_state(
+            stamp_ns, c.STATE_JOINTS, (wa[0], wa[1], out.i_d[0], out.i_d[1]),
+            (ws[0], ws[1], out.i_q[0], out.i_q[1]), (wt[0], wt[1], out.cem[0], out.cem[1]),
+            c.PROTOCOL)),
         (c.CLOCK, cv.clock(stamp_ns)),
         (c.WHEEL_STATES, cv.wheel_states(stamp_ns, out.wheel_angle, out.wheel_speed,
                                          out.wheel_torque)),
@@ -52,10 +57,8 @@ def voltage_messages(applied: AppliedVoltage, stamp_ns: int) -> Messages:
 def command_messages(cmd: Command, stamp_ns: int) -> Messages:
     """The controller's output for sample ``stamp_ns``."""
     return [
-        (c.RIGHT_MOTOR_CMD_VOLTAGE,
-         cv.vector3_stamped(stamp_ns, cmd.v_d[0], cmd.v_q[0], 0.0, c.RIGHT_MOTOR)),
-        (c.LEFT_MOTOR_CMD_VOLTAGE,
-         cv.vector3_stamped(stamp_ns, cmd.v_d[1], cmd.v_q[1], 0.0, c.LEFT_MOTOR)),
+        (c.DRIVE_COMMAND, cv.joint_state(stamp_ns, c.MOTOR_JOINTS, cmd.v_d, cmd.v_q,
+                                         (0.0, 0.0), c.PROTOCOL)),
         (c.SLIDING_SURFACE, cv.vector3_stamped(stamp_ns, cmd.sigma[0], cmd.sigma[1], 0.0)),
     ]
 

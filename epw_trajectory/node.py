@@ -45,6 +45,7 @@ from epw_msgs_py.runtime.params import (
     install_guard,
     name_list,
 )
+from epw_msgs_py.runtime.views import ViewSet
 from epw_msgs_py.scenario_file import ScenarioFile
 from epw_trajectory.clock import ClockFollower
 from epw_trajectory.config import TrajectoryConfig
@@ -105,10 +106,13 @@ class TrajectoryNode(SilNode):
                           c.TOPICS[c.WHEEL_REFERENCE].qos)
         self.pub_state = mk(c.TOPICS[c.STEERING_STATE].msg_class, c.STEERING_STATE,
                             c.TOPICS[c.STEERING_STATE].qos)
+        self.views = ViewSet([(1, self.pub_state)])  # the steering state: a view
         self.start_diagnostics(lambda: self.problem_report(
             "running" if self._ready else "waiting for /clock",
             {"mode": self.mode, "next_sample": self.clock.next,
              "steering": "teleop" if self.teleop is not None else "scenario"}))
+        self.open_part(values["record_dir"], [c.WHEEL_REFERENCE, c.STEERING_STATE,
+                                              c.STEERING_ANGLE, c.CMD_VEL])
         self.get_logger().info(f"mode {self.mode}: {self.n + 1} samples")
 
     def _apply(self, changes: dict[str, Any]) -> str | None:
@@ -117,7 +121,11 @@ class TrajectoryNode(SilNode):
         return None
 
     # --- inputs --------------------------------------------------------------------------
+    def record_time_ns(self) -> int:
+        return max(self.clock.now_ns, 0)
+
     def _on_steering(self, data: bytes) -> None:
+        self.record(c.STEERING_ANGLE, data)  # an operator input: logged as it came
         try:
             delta = codec.decode_float64(data, "steering_angle")
         except ContractError as err:
@@ -139,6 +147,7 @@ class TrajectoryNode(SilNode):
         return f"the last valid steering angle {self.teleop:g} rad"
 
     def _on_cmd_vel(self, data: bytes) -> None:
+        self.record(c.CMD_VEL, data)
         if self.mode != "cmd_vel":
             if not self._cmd_vel_warned:
                 self._cmd_vel_warned = True
@@ -183,7 +192,7 @@ class TrajectoryNode(SilNode):
         elif not self._waiting:
             # clocks taken meanwhile move the clock on; their samples go out once ready
             self._waiting = True
-            pubs = [(self.pub_ref, c.WHEEL_REFERENCE, c.RIGHT_MOTOR_CMD_VOLTAGE, True),
+            pubs = [(self.pub_ref, c.WHEEL_REFERENCE, c.DRIVE_COMMAND, True),
                     (self.pub_state, c.STEERING_STATE, None, False)]
             self.when_subscribers_ready(pubs, self.others, self._on_ready,
                                         self.startup_timeout)
@@ -218,7 +227,11 @@ class TrajectoryNode(SilNode):
                 delta_cmd, delta, rate,
             )
             self.pub_ref.publish(ref)
-            self.pub_state.publish(state)
+            if self.views.due(j):
+                self.pub_state.publish(state)
+            t = max(self.clock.now_ns, 0)
+            self.write_part(c.WHEEL_REFERENCE, ref, t)
+            self.write_part(c.STEERING_STATE, state, t)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -45,6 +46,7 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from epw_msgs_py.auth import KEY_ENV, new_key
 from epw_msgs_py.errors import EpwError
@@ -74,6 +76,20 @@ FASTDDS_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
   </data_writer>
 </profiles>
 """
+
+
+PARTS_DIR = "parts"
+"""Folder of a run's log folder where the nodes write their bag parts."""
+RECORDERS = ("parts", "node")
+"""``SilConfig.recorder``: ``parts``, each node records in-process into its own bag part and
+the launcher merges them into the run's bag at the end (default: nothing on the critical
+path); ``node``, the recorder process (``epw-record``) takes every topic off the graph."""
+
+
+def _part_order(parts: Sequence[Path]) -> list[Path]:
+    """The parts in the merge's tie order: plant, controller, trajectory, then the rest."""
+    rank = {"epw_plant": 0, "epw_controller": 1, "epw_trajectory": 2}
+    return sorted(parts, key=lambda p: (rank.get(p.name, 3), p.name))
 
 
 class SilError(EpwError):
@@ -221,6 +237,7 @@ class SilConfig:
     realtime: bool = False
     rtf: float = 1.0
     record: bool = True
+    recorder: str = "parts"  # "parts": each node records in-process; "node": the recorder
     bag: Path | None = None
     pin: bool = True
     params: dict[str, dict[str, object]] = field(default_factory=dict)
@@ -248,15 +265,19 @@ def _value(v: object) -> str:
     return str(v)
 
 
-def node_args(name: str, cfg: SilConfig, timing: Path | None) -> list[str]:
-    """``--ros-args`` of node ``name`` for ``cfg``."""
+def node_args(name: str, cfg: SilConfig, timing: Path | None,
+              parts: Path | None = None) -> list[str]:
+    """``--ros-args`` of node ``name`` for ``cfg``; ``parts``: the folder of the bag parts
+    (recorder ``parts``)."""
     p: dict[str, object] = {}
     if name != "recorder" and cfg.scenario is not None:
         p["scenario"] = str(cfg.scenario)
     if name != "plant":
         p["use_sim_time"] = True
-    if name != "recorder" and cfg.record:
+    if name != "recorder" and cfg.record and cfg.recorder == "node":
         p["wait_for_subscribers"] = 1
+    if name != "recorder" and cfg.record and cfg.recorder == "parts" and parts is not None:
+        p["record_dir"] = str(parts)
     if name == "controller" and cfg.controller:
         p["controller.kind"] = cfg.controller
     if name in ("plant", "trajectory") and cfg.commander:
@@ -321,7 +342,11 @@ class SilRun:
         self.stopped: dict[str, int] = {}
         self._lost: set[str] = set()  # peers that died mid-run (reported once)
         self.interrupted = 0
-        names = [n for n in NODES if (cfg.record or n != "recorder")
+        if cfg.recorder not in RECORDERS:
+            raise SilError(f"recorder={cfg.recorder!r}: must be one of {list(RECORDERS)}")
+        self.merge_report: Any = None  # the parts' merge (recorder "parts"), once done
+        self._merged = False
+        names = [n for n in NODES if (cfg.record and cfg.recorder == "node" or n != "recorder")
                  and (start_plant or n != "plant") and (cfg.live or n != "live")]
         try:
             for name in names:
@@ -336,7 +361,8 @@ class SilRun:
             return list(self.cfg.controller_cmd)
         if name == "live":
             return [self.python, "-m", MODULES[name], *live_args(self.cfg)]
-        return [self.python, "-m", MODULES[name], *node_args(name, self.cfg, self.timing_file)]
+        return [self.python, "-m", MODULES[name], *node_args(name, self.cfg, self.timing_file,
+                                                             self.parts_dir)]
 
     def node_env(self, name: str) -> Mapping[str, str]:
         """Node ``name``'s environment: the run's, the command key only for the plant and
@@ -432,7 +458,32 @@ class SilRun:
         self._stop(["trajectory", "controller"])
         self._stop(["recorder"])
         self._stop(["live"])
+        self.merge()
         return self.codes
+
+    @property
+    def parts_dir(self) -> Path:
+        """Where the nodes write their bag parts (recorder ``parts``)."""
+        return self.log_dir / PARTS_DIR
+
+    def merge(self) -> None:
+        """Recorder ``parts``: merge the nodes' bag parts into the run's bag (once, after
+        the nodes ended), then remove the parts.  SilError, parts kept, if it fails."""
+        if self._merged or not (self.cfg.record and self.cfg.recorder == "parts"):
+            return
+        self._merged = True
+        from epw_msgs_py.storage.merge import merge_parts
+
+        parts = sorted(p for p in self.parts_dir.glob("*") if p.is_dir())
+        if not parts:
+            return  # nothing started recording (a start-up failure): no empty bag
+        try:
+            self.merge_report = merge_parts(_part_order(parts), Path(str(self.cfg.bag)))
+        except EpwError as err:
+            raise SilError(f"the bag parts in {self.parts_dir} could not be merged into "
+                           f"{self.cfg.bag}: {err}; merge them with `epw-bag merge`") from err
+        for p in parts:
+            shutil.rmtree(p, ignore_errors=True)
 
     def failures(self) -> list[tuple[str, int | None, str | None]]:
         """(name, exit code, last error line) of every failed node (:func:`failed_nodes`)."""
@@ -463,6 +514,10 @@ class SilRun:
                    grace=10.0, sig=sig)
         self._stop([n for n in ("recorder",) if n in self.procs], grace=10.0, sig=sig)
         self._stop([n for n in ("live",) if n in self.procs], grace=10.0, sig=sig)
+        try:
+            self.merge()  # a failed run leaves its readable bag too
+        except SilError as err:
+            print(f"run_sil: {err}", file=sys.stderr, flush=True)
 
     def timing(self) -> dict[str, float]:
         """The plant's timing file (steps, wall_s, steps_per_s, real_time_factor, ...)."""

@@ -10,6 +10,7 @@ bag or wait for its last messages to be acknowledged).
 
 from __future__ import annotations
 
+import gc
 import math
 import os
 import signal
@@ -20,14 +21,15 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 from rclpy.time import Time
 
+from epw_msgs_py import codec
 from epw_msgs_py import contract as c
+from epw_msgs_py.errors import EpwError
 from epw_msgs_py.runtime.params import (
     ROS_OWN_PARAMETERS,
     Spec,
@@ -72,6 +74,8 @@ class SilNode(Node):
 
     def __init__(self, name: str, **kwargs: Any) -> None:
         super().__init__(name, **kwargs)
+        self.part: Any = None  # this node's bag part (open_part), None if not recorded
+        self.write_part: Callable[[str, bytes, int], None] = _no_part
         self.warn_period = 1.0
         self._warned: dict[str, list[float]] = {}  # key -> [last wall time, suppressed]
         self.problems: dict[str, int] = {}  # warn key -> how often (for /diagnostics)
@@ -105,34 +109,81 @@ class SilNode(Node):
         if self._sim_clock is not None:
             self._sim_clock.set_ros_time_override(Time(nanoseconds=t_ns))
 
+    # --- recording ---------------------------------------------------------------------
+    def open_part(self, folder: str, topics: Sequence[str]) -> None:
+        """Record into a bag part ``folder/<node name>`` (``record_dir``; empty: nothing):
+        :attr:`write_part` ``(topic, bytes, log time ns)`` then writes one message
+        in-process (about 1 µs; ``epw_msgs_py.storage.merge``)."""
+        if not folder:
+            return
+        from epw_msgs_py.storage.merge import PartWriter
+
+        try:
+            self.part = PartWriter(folder, self.get_name(), [*topics, c.DIAGNOSTICS])
+        except EpwError as err:
+            raise StartupError(f"parameter record_dir={folder!r}: {err}") from err
+        self.write_part = self.part.write
+        self.get_logger().info(f"recording into {self.part.path}")
+
+    def record(self, topic: str, data: bytes) -> None:
+        """Write ``data`` into the bag part at :meth:`record_time_ns`."""
+        self.write_part(topic, data, self.record_time_ns())
+
+    def record_time_ns(self) -> int:
+        """Log time of what the node records now (ns): its clock, simulated time under
+        ``use_sim_time`` (the plant, which owns simulated time, overrides it)."""
+        return max(0, self.get_clock().now().nanoseconds)
+
+    def close_part(self) -> None:
+        """Finish the bag part (after the node's last message)."""
+        if self.part is not None:
+            part, self.part = self.part, None
+            self.write_part = _no_part
+            part.close()
+
     # --- health --------------------------------------------------------------------------
     def start_diagnostics(self, report: Callable[[], Report],
-                          period: float = DIAGNOSTICS_PERIOD) -> None:
+                          period: float = DIAGNOSTICS_PERIOD, deferred: bool = False) -> None:
         """Publish ``report()`` on ``/diagnostics`` every ``period`` s of wall time (a
         steady-clock timer: also while simulated time stands still) and once more from
-        :meth:`publish_diagnostics` at the end."""
+        :meth:`publish_diagnostics` at the end.
+
+        ``deferred`` (a node on the real-time loop): a tick only marks the report due, and
+        the node's next :meth:`slack` (a call where the node has time: its command just
+        sent, or the plant's commands just in) publishes it; a report still due at the next
+        tick (no slack came) goes out then."""
         spec = c.AUXILIARY_TOPICS[c.DIAGNOSTICS]
         self._diag_pub = self.create_publisher(spec.msg_class, spec.name, spec.qos)
         self._diag_report = report
-        self.create_timer(period, self.publish_diagnostics,
+        self._diag_deferred = deferred
+        self._diag_due = False
+        self.create_timer(period, self._diagnostics_tick,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def _diagnostics_tick(self) -> None:
+        if self._diag_deferred and not self._diag_due:
+            self._diag_due = True
+            return
+        self.publish_diagnostics()
+
+    def slack(self) -> None:
+        """The node has time now (see :meth:`start_diagnostics`): publish what is due."""
+        if self._diag_due:
+            self.publish_diagnostics()
 
     def publish_diagnostics(self) -> None:
         """One DiagnosticArray with this node's status (name = the node's full name)."""
+        self._diag_due = False
         level, text, values = self._diag_report()
-        stamp = self.diagnostics_stamp()
-        status = DiagnosticStatus(
-            level=bytes([level]), name=self.get_fully_qualified_name().lstrip("/"),
-            message=text, hardware_id="epw-sil",
-            values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
-        msg = DiagnosticArray(status=[status])
-        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
-        self._diag_pub.publish(msg)
+        data = codec.diagnostic_array(
+            self.diagnostics_stamp(), level, self.get_fully_qualified_name().lstrip("/"),
+            text, "epw-sil", [(k, str(v)) for k, v in values.items()])
+        self._diag_pub.publish(data)
+        self.record(c.DIAGNOSTICS, data)
 
     def diagnostics_stamp(self) -> int:
-        """Stamp (ns) of this node's /diagnostics: its clock (simulated time under
-        ``use_sim_time``); the plant, which owns simulated time, overrides it."""
-        return max(0, self.get_clock().now().nanoseconds)
+        """Stamp (ns) of this node's /diagnostics: :meth:`record_time_ns`."""
+        return self.record_time_ns()
 
     def problem_report(self, state: str, values: dict[str, Any] | None = None) -> Report:
         """A node's health from the problems :meth:`warn` counted: OK when none, else WARN
@@ -202,7 +253,7 @@ class SilNode(Node):
         ``strict`` matters: DDS announces a node's publications and its subscriptions on two
         separate discovery channels, so a peer seen publishing may not be seen (or matched)
         as a subscriber yet, and a volatile message sent then is lost for it."""
-        sil_roles = {c.WHEEL_STATES, c.RIGHT_MOTOR_CMD_VOLTAGE, c.WHEEL_REFERENCE}
+        sil_roles = {c.DRIVE_STATE, c.DRIVE_COMMAND, c.WHEEL_REFERENCE}
         sil_nodes: set[tuple[str, str]] = set()
         for t in sil_roles:
             sil_nodes |= self.role_nodes(t)
@@ -280,6 +331,10 @@ class SilNode(Node):
             self.destroy_timer(timer)
             then(why)
         timer = self.create_timer(period, look, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+
+def _no_part(_topic: str, _data: bytes, _log_time_ns: int) -> None:
+    """``write_part`` of a node that does not record."""
 
 
 def _threads() -> list[int]:
@@ -411,6 +466,11 @@ def run_node(prog: str, factory: Callable[[], SilNode], argv: list[str] | None =
             return 2
         executor = make_executor()
         executor.add_node(node)
+        # what start-up built lives for the run: out of the collector's sight, so that a
+        # full collection scans only what the loop allocates (a collection of everything
+        # rclpy and numpy hold is milliseconds, a burst of late samples at 1 kHz)
+        gc.collect()
+        gc.freeze()
         node.start(stop_requested)
         if not node.paced():
             # callbacks run in the executor's C++ loop (no return to Python per message);
@@ -426,6 +486,7 @@ def run_node(prog: str, factory: Callable[[], SilNode], argv: list[str] | None =
                 spin(timeout_sec=timeout())
                 after()
         node.finish(executor)
+        node.close_part()
         executor.remove_node(node)
         executor.shutdown()
         if os.environ.get("EPW_CPU_REPORT"):
@@ -434,6 +495,7 @@ def run_node(prog: str, factory: Callable[[], SilNode], argv: list[str] | None =
         return node.exit_code
     finally:
         if node is not None:
+            node.close_part()  # (an exception: what was recorded is kept)
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()

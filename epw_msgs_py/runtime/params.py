@@ -140,6 +140,9 @@ def runtime_specs(*, warn_period: float = 1.0) -> list[Spec]:
              0.1, 86400.0),
         Spec("commander", "epw_controller", "", "comma-separated node names the drive obeys "
              "(cmd_voltage); the plant and the reference node wait only for them at start-up"),
+        Spec("record_dir", "", "", "folder for this node's bag part: everything it sends, "
+             "every sample of its views, and the inputs it logs, written in-process "
+             "(epw-bag merge joins the parts into one bag); empty = not recorded"),
         Spec("warn_period", float(warn_period), "s",
              "a repeated warning (same problem) is logged at most once per this wall time",
              0.0, 3600.0, dynamic=True),

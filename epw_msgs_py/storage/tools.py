@@ -6,6 +6,9 @@
   epw-bag recover SRC --out NEW_BAG  salvage every complete message of a bag or lone .mcap
                                      cut off by a crash into a new valid bag (with its
                                      attachments, metadata records and ros_distro)
+  epw-bag merge OUT PART [PART ...]  merge per-node bag parts (epw_msgs_py.storage.merge;
+                                     truncated ones too) into the new bag OUT; the parts
+                                     are left as they are
 
 Exit status: 0 on success, 2 on bad input (one message on stderr).
 """
@@ -24,7 +27,9 @@ from typing import Any
 import yaml
 
 from epw_msgs_py.errors import BagError
+from epw_msgs_py.storage.mcap_backends import COMPRESSIONS
 from epw_msgs_py.storage.mcap_reader import McapFile
+from epw_msgs_py.storage.merge import merge_parts
 from epw_msgs_py.storage.reader import Bag, natural_key, open_bag, ros_distro_of, topics_from_mcaps
 from epw_msgs_py.storage.reader import _parse_qos as parse_qos
 from epw_msgs_py.storage.writer import (
@@ -265,6 +270,11 @@ def _recover(args: argparse.Namespace) -> int:
     return 0
 
 
+def _merge(args: argparse.Namespace) -> int:
+    print(merge_parts(args.parts, args.out, compression=args.compression).summary())
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Command-line entry point; returns the exit status."""
     parser = argparse.ArgumentParser(prog="bag_tool.py", description=(__doc__ or "").split("\n")[0])
@@ -281,6 +291,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("source", help="bag folder or .mcap file (may be truncated)")
     p.add_argument("--out", required=True, help="new bag folder to create")
     p.set_defaults(func=_recover)
+    p = sub.add_parser("merge", help="merge per-node bag parts into one new bag")
+    p.add_argument("out", help="new bag folder to create (or an empty one)")
+    p.add_argument("parts", nargs="+", metavar="PART",
+                   help="part folders in merge order (messages of equal log times follow it)")
+    p.add_argument("--compression", choices=COMPRESSIONS, default="zstd",
+                   help="chunk compression of the merged bag (default: zstd)")
+    p.set_defaults(func=_merge)
     args = parser.parse_args(argv)
     try:
         return int(args.func(args))
