@@ -83,7 +83,6 @@ EXIT_FAULT = 4
 _STATE_TOPICS = codec.PLANT_PAYLOAD_TOPICS
 _VIEWS = tuple(i for i, t in enumerate(_STATE_TOPICS) if t not in c.CONTROL_TOPICS)
 _SIDES = ("right", "left")
-_CMD_SIDES = tuple(f"{c.DRIVE_COMMAND} ({m})" for m in c.MOTOR_JOINTS)
 
 
 def param_specs(scenario: ScenarioFile) -> list[Spec]:
@@ -123,7 +122,7 @@ class PlantNode(SilNode):
         self.recorder = RecorderWindow(
             values["recorder_window"] if self.others and self.mode == "lockstep" else 0,
             self.recorder_timeout)
-        self.gate = CommandGate(self.sup.n, self.auth, self.ts_ns, _CMD_SIDES,
+        self.gate = CommandGate(self.sup.n, self.auth, self.ts_ns, c.DRIVE_COMMAND,
                                 realtime=self.mode == "realtime")
         self.schedule = RealTimeSchedule()
         self.round_trips = RoundTrips()
@@ -237,21 +236,21 @@ class PlantNode(SilNode):
             return
         self.write_part(c.DRIVE_COMMAND, data, self.k * self.ts_ns)  # the drive's input log
         try:
-            stamp, v_d, v_q, tag = codec.decode_drive_command(data)
+            stamp, v_d, v_q, tags = codec.decode_drive_command(data)
         except ContractError as err:
-            self.warn(*self.gate.malformed(0, err))
+            self.warn(*self.gate.malformed(err))
             return
-        both = False
-        for side in (0, 1):
-            refusal = self.gate.check(side, self.k, stamp, v_d[side], v_q[side], tag[side])
-            if refusal is not None:
-                self.warn(*refusal)
-                continue
-            running = self.sup.state is DriveState.RUNNING
-            both = self.sup.command(self.k, side, v_d[side], v_q[side])
-            if running and self.sup.state is not DriveState.RUNNING:
-                self._on_fault()
-                return
+        refusal = self.gate.check(self.k, stamp, v_d, v_q, tags)
+        if refusal is not None:
+            self.warn(*refusal)
+            return
+        sup = self.sup
+        running = sup.state is DriveState.RUNNING
+        sup.command(self.k, 0, v_d[0], v_q[0])
+        both = sup.command(self.k, 1, v_d[1], v_q[1])
+        if running and sup.state is not DriveState.RUNNING:
+            self._on_fault()
+            return
         if both:
             self.round_trips.answered(self.k, time.perf_counter())
             if self.mode == "lockstep" and not self.free_run:

@@ -77,8 +77,9 @@ class RoundTrips:
         self._sent_k, self._sent_t = k, now
 
     def answered(self, k: int, now: float) -> None:
-        """Both commands of sample ``k`` are in at ``now`` (s)."""
-        if k == self._sent_k:
+        """Both commands of sample ``k`` are in at ``now`` (s).  Sample 0's round trip is
+        the graph's start-up, not the loop's: not counted."""
+        if k == self._sent_k and k > 0:
             self.values.append(now - self._sent_t)
             self._sent_k = -1
 

@@ -3,11 +3,12 @@
 
     scripts/run_sil.sh --controller-cmd "python examples/pi_controller.py" --commander pi_controller
 
-For each sample t_k it waits for the four inputs stamped t_k (``/epw/wheel_states``, both
-``/epw/<side>_motor/current``, ``/epw/wheel_reference``) and publishes both
-``/epw/<side>_motor/cmd_voltage`` stamped t_k.  Per wheel: position P plus the reference speed
--> speed PI -> i_q reference (i_d reference 0) -> current PIs -> v_q, v_d.  Topics, types and
-QoS are the contract's (``epw_msgs_py/contract.py``); README, "Bring your own controller".
+The drive protocol ``epw_drive/2``: for each sample t_k it waits for the two inputs stamped
+t_k, ``/epw/drive/state`` (wheel angles and speeds, both motors' i_d and i_q) and
+``/epw/wheel_reference``, and publishes one ``/epw/drive/cmd_voltage`` stamped t_k (both
+motors' v_d, v_q and tags).  Per wheel: position P plus the reference speed -> speed PI ->
+i_q reference (i_d reference 0) -> current PIs -> v_q, v_d.  Topics, types and QoS are the
+contract's (``epw_msgs_py/contract.py``); docs/protocol.md.
 """
 
 import hashlib
@@ -15,8 +16,8 @@ import os
 import struct
 
 import rclpy
-from geometry_msgs.msg import Vector3Stamped
 from rclpy.executors import ExternalShutdownException
+from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -24,7 +25,10 @@ from trajectory_msgs.msg import JointTrajectory
 
 QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                  durability=DurabilityPolicy.TRANSIENT_LOCAL)
-SIDES = ("right", "left")  # the joint order of wheel_states and wheel_reference
+PROTOCOL = "epw_drive/2"  # header.frame_id of the state and the command
+MOTORS = ("right_motor", "left_motor")  # the command's joint names
+# /epw/drive/state: names right_wheel, left_wheel, right_motor_current, left_motor_current;
+# position = (alpha_r, alpha_l, i_d_r, i_d_l), velocity = (w_r, w_l, i_q_r, i_q_l)
 KP_POS = 25.0  # 1/s: speed reference per rad of position error
 KP_W, KI_W = 12.0, 400.0  # A/(rad/s), A/rad: speed loop
 KP_I, KI_I = 4.0, 1500.0  # V/A, V/(A s): current loops
@@ -70,20 +74,22 @@ class PiController(Node):
         super().__init__("pi_controller")
         self.key = bytes.fromhex(os.environ.get("EPW_COMMAND_KEY", ""))
         self.loops = [WheelLoop(), WheelLoop()]
-        self.pending: dict[int, list] = {}  # stamp (ns) -> [wheel_states, i right, i left, ref]
-        self.newest = -1  # newest wheel_states stamp seen (ns)
-        inputs = [(JointState, "/epw/wheel_states"), (JointTrajectory, "/epw/wheel_reference")]
-        inputs[1:1] = [(Vector3Stamped, f"/epw/{s}_motor/current") for s in SIDES]
+        self.pending: dict[int, list] = {}  # stamp (ns) -> [state, reference]
+        self.newest = -1  # newest state stamp seen (ns)
+        inputs = [(JointState, "/epw/drive/state"), (JointTrajectory, "/epw/wheel_reference")]
         for i, (kind, topic) in enumerate(inputs):  # subscribe before publishing (handshake)
             self.create_subscription(kind, topic, lambda m, i=i: self.on_input(i, m), QOS)
-        self.pubs = [self.create_publisher(Vector3Stamped, f"/epw/{s}_motor/cmd_voltage", QOS)
-                     for s in SIDES]
+        self.pub = self.create_publisher(JointState, "/epw/drive/cmd_voltage", QOS)
 
     def on_input(self, i: int, msg) -> None:
         t = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
         if i == 0:
+            if msg.header.frame_id != PROTOCOL:
+                self.get_logger().error(f"state of protocol {msg.header.frame_id!r}, this "
+                                        f"controller speaks {PROTOCOL!r}: ignored")
+                return
             self.newest = max(self.newest, t)
-        slot = self.pending.setdefault(t, [None] * 4)
+        slot = self.pending.setdefault(t, [None] * 2)
         slot[i] = msg
         if None in slot:
             return
@@ -91,22 +97,31 @@ class PiController(Node):
             del self.pending[s]
         if t < self.newest:
             return  # behind a real-time plant: it would drop this command as late
-        ws, ref = slot[0], slot[3]
+        st, ref = slot
         p0, dt = ref.points[0], ref.points[1].time_from_start  # point 1 is one period ahead
         dt = dt.sec + dt.nanosec * 1e-9
-        for side, (loop, cur) in enumerate(zip(self.loops, slot[1:3])):
-            v_d, v_q = loop(p0.positions[side], p0.velocities[side], ws.position[side],
-                            ws.velocity[side], cur.vector.x, cur.vector.y, dt)
-            cmd = Vector3Stamped()
-            cmd.header.stamp, cmd.header.frame_id = ws.header.stamp, f"{SIDES[side]}_motor"
-            cmd.vector.x, cmd.vector.y, cmd.vector.z = v_d, v_q, tag(self.key, side, t, v_d, v_q)
-            self.pubs[side].publish(cmd)
+        cmd = JointState()
+        cmd.header.stamp, cmd.header.frame_id, cmd.name = st.header.stamp, PROTOCOL, list(MOTORS)
+        pos, vel = st.position, st.velocity  # (wheels 0, 1; currents 2, 3)
+        for side, loop in enumerate(self.loops):
+            v_d, v_q = loop(p0.positions[side], p0.velocities[side], pos[side], vel[side],
+                            pos[2 + side], vel[2 + side], dt)
+            cmd.position.append(v_d)
+            cmd.velocity.append(v_q)
+            cmd.effort.append(tag(self.key, side, t, v_d, v_q))
+        self.pub.publish(cmd)
 
 
 def main() -> None:
     rclpy.init()
     try:
-        rclpy.spin(PiController())
+        # rclpy's events executor: a callback costs a few µs of dispatch, against about
+        # 100 µs for the default executor: in real time at 1 kHz that is the margin.  Its
+        # spin() busy-waits in rclpy 7.1 (a whole core): spin_once with a timeout does not
+        executor = EventsExecutor()
+        executor.add_node(PiController())
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass  # the launcher's SIGINT at the end of the run
     finally:
