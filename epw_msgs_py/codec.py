@@ -365,8 +365,8 @@ def diagnostic_array(stamp_ns: int, level: int, name: str, message: str, hardwar
     (about 10 µs for 25 values against about 250 µs through rclpy's message objects here)."""
     sec, nsec = divmod(stamp_ns, NS)
     parts = [ENCAPSULATION, _LE_TIME.pack(sec, nsec)]
-    size = 12
-    for piece in (_cdr_string("", size), _U32[1].pack(1), bytes([level])):
+    size = 12  # the empty frame id ends at 17: the status count is padded to 20
+    for piece in (_cdr_string("", size), bytes(3) + _U32[1].pack(1), bytes([level])):
         parts.append(piece)
         size += len(piece)
     for text in (name, message, hardware_id):

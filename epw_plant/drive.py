@@ -266,6 +266,25 @@ class DriveSupervisor:
         self._cmd[side] = (v_d, v_q)
         return self._cmd[1 - side] is not None
 
+    def command_pair(self, k: int, v_d: tuple[float, float], v_q: tuple[float, float]
+                     ) -> bool:
+        """Offer one command message for sample k, both motors ((right, left) v_d, v_q in
+        V); True when sample k's command is complete.  Counted once per message: a second
+        message for the sample is one duplicate, a faulty one one invalid command (the
+        first motor's fault names it)."""
+        if self._cmd[0] is not None or self._cmd[1] is not None:
+            self.n.duplicate += 1
+            return False
+        checks = [check_command(v_d[s], v_q[s], self.p, ("right", "left")[s]) for s in (0, 1)]
+        fault = next((chk.fault for chk in checks if chk.fault is not None), None)
+        if fault is not None:
+            self.n.invalid += 1
+            self.fault(k, fault)
+            return False
+        self.n.clamped += any(chk.clamped for chk in checks)
+        self._cmd = [(v_d[0], v_q[0]), (v_d[1], v_q[1])]
+        return True
+
     def fault(self, k: int, why: str) -> bool:
         """Enter the safe stop at sample k for ``why``; False if already there."""
         if self.state is not DriveState.RUNNING:

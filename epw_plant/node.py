@@ -73,7 +73,7 @@ from epw_plant.config import PlantConfig
 from epw_plant.drive import DriveState, check_state
 from epw_plant.liveness import PeerWatch
 from epw_plant.node_params import drive_params, node_specs, plant_config_from
-from epw_plant.schedule import IDLE_WAIT, RealTimeHealth, RealTimeSchedule, RoundTrips
+from epw_plant.schedule import RealTimeHealth, RealTimeSchedule, RoundTrips
 
 FREE_RUN_BATCH = 20  # lockstep after a safe stop: samples per 1 ms timer tick
 FIRST_STEP = "first step"  # log mark: the graph is up end to end (drills wait for it)
@@ -156,6 +156,7 @@ class PlantNode(SilNode):
         self._s_fault = 0.0  # centre position at the fault (m)
         self._t_end = 0.0
         self._paced = False  # real time: the schedule runs
+        self._rt_timer: Any = None
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._free_timer: Any = None  # made at a safe stop in lockstep (none on the hot path)
         self.create_timer(0.05, self._watch, clock=self._steady)
@@ -208,22 +209,24 @@ class PlantNode(SilNode):
         # (the loop is closed end to end); a drive already faulted at start-up runs on now
 
     def _start_timer(self) -> None:
-        """(Re)start the real-time schedule: sample k is now."""
+        """(Re)start the real-time schedule: sample k is now.  The deadlines are a timer of
+        the executor's own loop (rclpy's EventsExecutor), the cheapest wait measured here
+        (``epw-bench-wait``): the commands' callbacks need no return to Python between two
+        events, as ``spin_once`` would (real time A/B, same run, 2 x 11,501 samples: 10-16
+        late + missed with the timer against 34-74 with ``spin_once``)."""
         self.schedule.anchor(time.monotonic(), self.k, self.scn.ts, self.rtf)
         self._paced = True
+        if self._rt_timer is not None:
+            self.destroy_timer(self._rt_timer)
+        self._rt_timer = self.create_timer(self.scn.ts / self.rtf, self._on_tick,
+                                           clock=self._steady)
 
-    def paced(self) -> bool:
-        return self.mode == "realtime"
-
-    def spin_timeout(self) -> float:
-        if not self._paced:
-            return IDLE_WAIT
-        return self.schedule.wait(time.monotonic(), self.k)
-
-    def after_spin(self) -> None:
+    def _on_tick(self) -> None:
         if self._paced and not self.finished:
-            if time.monotonic() >= self.schedule.next_due(self.k):
-                self.schedule.tick(self.k, time.monotonic, self._step_due)
+            # a tick a tenth of a period before its deadline counts as on time (a timer
+            # of the same clock never fires early; this only absorbs rounding)
+            early = 0.1 * self.schedule.period
+            self.schedule.tick(self.k, lambda: time.monotonic() + early, self._step_due)
 
     def _step_due(self) -> int | None:
         """One step of the real-time schedule: the new sample, None once the run is over."""
@@ -246,8 +249,7 @@ class PlantNode(SilNode):
             return
         sup = self.sup
         running = sup.state is DriveState.RUNNING
-        sup.command(self.k, 0, v_d[0], v_q[0])
-        both = sup.command(self.k, 1, v_d[1], v_q[1])
+        both = sup.command_pair(self.k, v_d, v_q)
         if running and sup.state is not DriveState.RUNNING:
             self._on_fault()
             return

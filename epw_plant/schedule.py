@@ -13,7 +13,6 @@ from __future__ import annotations
 from collections.abc import Callable
 
 MAX_CATCHUP = 50  # steps one tick may take before the schedule is re-anchored
-IDLE_WAIT = 0.05  # s: the longest wait of the spin loop between two looks at the schedule
 
 
 class RealTimeSchedule:
@@ -37,11 +36,6 @@ class RealTimeSchedule:
     def next_due(self, k: int) -> float:
         """When the step that ends sample ``k`` (to ``k + 1``) is due (s)."""
         return self.t0 + (k + 1) * self.period
-
-    def wait(self, now: float, k: int) -> float:
-        """How long the spin loop may wait at sample ``k`` before the next step (s, in
-        [0, IDLE_WAIT])."""
-        return max(0.0, min(IDLE_WAIT, self.next_due(k) - now))
 
     def tick(self, k: int, clock: Callable[[], float], step: Callable[[], int | None]) -> None:
         """Take the steps due at ``clock()`` from sample ``k``: ``step()`` advances one

@@ -77,8 +77,7 @@ def run(scn: Scenario, on_step: Callable[[StepRecord], None] | None = None,
         ref1 = reference_angles(r1, R)
         cmd = ctl.update(measurement(out), ref0, ref1)
         if k < k_lost:
-            sup.command(k, 0, cmd.v_d[0], cmd.v_q[0])
-            sup.command(k, 1, cmd.v_d[1], cmd.v_q[1])
+            sup.command_pair(k, cmd.v_d, cmd.v_q)  # one command message, as in the SIL
         x = plant.stepper.x
         act = sup.actuate(k, (x[0], x[2]), (x[1], x[3]))
         if k < n:

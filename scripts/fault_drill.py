@@ -5,6 +5,11 @@
 
 Every fault runs in its own SIL on its own ``ROS_DOMAIN_ID`` (``next_domain()``, the
 environment of ``sil_env``), its work under ``DIR/<fault>/`` (bag, node logs, plant timing).
+With ``ROS_DOMAIN_ID`` set every fault runs on that one domain: then the drill waits, before
+each fault, until the previous fault's nodes (a SIGKILLed one lingers until its DDS lease
+ends) are gone from the graph.  Recording: the SIL's default, each node's bag part merged at
+the end (``SilConfig.recorder = "parts"``); the faults about the recorder process itself run
+with ``recorder = "node"`` (``epw_msgs_py/runtime/drill.py``).
 Prints a Markdown table (fault | time to detect | outcome | messages lost | exit code |
 verdict) and the failed checks, and writes ``DIR/drill.md`` and ``DIR/drill.json`` (raw
 figures and every check per fault).  ``--quick``: a subset that runs in about 1.5 min.
@@ -13,7 +18,8 @@ Exit code 0 when every verdict is PASS, 1 otherwise, 2 for bad options.
 
 "messages lost": over the per-sample topics (one message per sample k = 0..n, stamp k Ts)
 of the nodes that ran to the end, the samples missing from the bag; outside nodes' messages
-are told from the SIL's by their exact bytes.
+(in a parts bag only the commands the plant and the operator inputs the reference node
+received) are told from the SIL's by their exact bytes.
 """
 
 from __future__ import annotations
@@ -57,10 +63,26 @@ def _scenario(d: Path, text: str) -> Path:
     return p
 
 
+PLANT_TOPICS = (*codec.PLANT_PAYLOAD_TOPICS, *codec.VOLTAGE_PAYLOAD_TOPICS, c.PLANT_STATS)
+"""Every topic the plant publishes (a plant with wait_for_subscribers waits on each)."""
+PACE_WINDOW = 150  # samples a flooded plant may run ahead of the flooder (recorder_window)
+OUTSIDERS = ("rogue", "bad_stamps", "publisher_only", "hostile")
+"""The drill's own outside nodes (and their ``_watcher`` nodes)."""
+
+
 def _start(d: Path, scn: Path | None, **kw: Any) -> SilRun:
     logs = d / "logs"
     kw.setdefault("bag", d / "bag")
     return SilRun(SilConfig(scenario=scn, **kw), logs, sil_env(logs, next_domain()), python=PY)
+
+
+def _merge_figures(sil: SilRun) -> dict[str, Any] | None:
+    """The merge of the run's bag parts (recorder ``parts``): parts, incomplete ones, total."""
+    r = sil.merge_report
+    if r is None:
+        return None
+    return {"parts": list(r.parts), "incomplete": [list(x) for x in r.incomplete],
+            "total": r.total, "notes": list(r.notes)}
 
 
 def _until(pred: Any, timeout: float, what: str, step: float = 0.005) -> float:
@@ -82,6 +104,7 @@ def _end(sil: SilRun, timeout: float = 120.0) -> dict[str, int | None]:
     sil._stop(["plant"], grace=10.0)
     sil._stop(["trajectory", "controller"])
     sil._stop(["recorder"])
+    sil.merge()  # recorder "parts": the nodes' parts into the run's bag (SilError: a FAIL)
     return {n: p.returncode for n, p in sil.procs.items()}
 
 
@@ -93,8 +116,7 @@ def _drive(sil: SilRun) -> dict[str, Any]:
 
 
 def _tracebacks(sil: SilRun) -> list[str]:
-    return [n for n in ("plant", "trajectory", "controller", "recorder")
-            if "Traceback" in sil.log(n)]
+    return [n for n in sil.procs if "Traceback" in sil.log(n)]
 
 
 def _n_of(scn: Path) -> int:
@@ -165,6 +187,18 @@ def _compare_offline(scn: Path, wheels: dict[int, tuple], problems: list[str]
             "wheel_states_notes": [p for p in problems if p.startswith("note:")]}
 
 
+def _in_bag(bag: Path, sent: dict[str, set[bytes]]) -> dict[str, list[tuple[int, bytes]]]:
+    """Per topic, the (log time, bytes) of the bag's messages that are among ``sent``."""
+    from epw_msgs_py.storage.reader import open_bag
+
+    out: dict[str, list[tuple[int, bytes]]] = {t: [] for t in sent}
+    with open_bag(bag) as b:
+        for topic, lt, data in b.messages([t for t in sent if t in b.topics]):
+            if bytes(data) in sent[topic]:
+                out[topic].append((lt, bytes(data)))
+    return out
+
+
 def _recorder_meta(bag: Path) -> dict[str, str]:
     from epw_msgs_py.runtime.recorder import METADATA_NAME
     from epw_msgs_py.storage.reader import open_bag
@@ -217,58 +251,137 @@ class Outsider:
         self.ex = EventsExecutor(context=self.ctx)
         self.ex.add_node(self.node)
         self.last: dict[str, bytes] = {}
+        self.own: set[bytes] = set()  # what it published (see :meth:`sent`)
         self.pubs: dict[str, Any] = {}
+        self.watcher: Any = None  # a second node: the plant's watcher (hold_plant)
+        self._held: list[Any] = []
+        self.events = 0  # callbacks run (spin drains them)
 
-    def be_a_peer(self) -> None:
-        """Subscribe to what the SIL's start-up handshakes ask of a node publishing on its
-        topics (a wheel_states publisher must take cmd_voltage, a cmd_voltage publisher the
-        reference and the plant's state), so that publishing does not hold the start up
-        (that trap is fault publisher_only_wheel_states)."""
-        for t in (c.RIGHT_MOTOR_CMD_VOLTAGE, c.LEFT_MOTOR_CMD_VOLTAGE, c.WHEEL_REFERENCE,
-                  c.WHEEL_STATES, c.RIGHT_MOTOR_CURRENT, c.LEFT_MOTOR_CURRENT, c.MOTOR_STATES):
-            self.watch(c.TOPICS[t])
+    def follow(self) -> None:
+        """Follow the run: the plant's state (a control topic, sent every sample) gives
+        :meth:`k`.  (The start-up handshakes name their peers, the commander and the SIL's
+        nodes, so an outside node publishing on the SIL's topics needs no subscription to
+        let a run start: fault publisher_only_wheel_states.)"""
+        self.watch(c.TOPICS[c.DRIVE_STATE])
+
+    def subscribe(self, spec: Any, callback: Any) -> Any:
+        """A raw subscription whose callback counts as an event for :meth:`spin`."""
+        def on_message(data: bytes) -> None:
+            self.events += 1
+            callback(data)
+        return self.node.create_subscription(spec.msg_class, spec.name, on_message,
+                                             spec.qos, raw=True)
 
     def watch(self, spec: Any) -> None:
-        self.node.create_subscription(spec.msg_class, spec.name,
-                                      lambda d, t=spec.name: self.last.__setitem__(t, d),
-                                      spec.qos, raw=True)
+        """Keep the latest message on ``spec``'s topic that is not this node's own (it hears
+        what it publishes there)."""
+        def keep(data: bytes, t: str = spec.name) -> None:
+            if data not in self.own:
+                self.last[t] = data
+        self.subscribe(spec, keep)
+
+    def sent(self, data: bytes) -> None:
+        """Note ``data`` as published by this node (as sent and as DDS pads it, to a
+        multiple of 4 bytes)."""
+        self.own.update((data, data + b"\0" * (-len(data) % 4)))
+
+    def hold_plant(self) -> None:
+        """Subscribe a second node of this process to every topic of the plant: a plant run
+        with ``wait_for_subscribers:=1`` serves sample 0 only once it is matched.  (A node
+        that publishes a control topic, as the rogue does, counts as a SIL peer there, not
+        as a subscriber besides them: hence a node of its own that publishes nothing.)"""
+        from rclpy.node import Node
+
+        if self.watcher is None:
+            self.watcher = Node(f"{self.node.get_name()}_watcher", context=self.ctx)
+            self.ex.add_node(self.watcher)
+        for t in PLANT_TOPICS:
+            spec = c.topic(t)
+            self._held.append(self.watcher.create_subscription(
+                spec.msg_class, t, lambda _d: None, spec.qos, raw=True))
+
+    def release_plant(self) -> None:
+        """Drop the subscriptions of :meth:`hold_plant` (the views then go unpublished
+        again, as in a run nobody watches)."""
+        for sub in self._held:
+            self.watcher.destroy_subscription(sub)
+        self._held = []
 
     def publisher(self, topic: str) -> Any:
         spec = c.TOPICS[topic]
         p = self.pubs[topic] = self.node.create_publisher(spec.msg_class, topic, spec.qos)
         return p
 
-    def k(self, topic: str = c.MOTOR_STATES) -> int:
+    def k(self, topic: str = c.DRIVE_STATE) -> int:
+        """The sample of the latest message on ``topic`` (-1 before any)."""
         data = self.last.get(topic)
-        return -1 if data is None else codec.stamp_ns(data) // TS
+        if data is None:
+            return -1
+        try:
+            return codec.stamp_ns(data) // TS
+        except codec.CdrError:  # (not the SIL's: another outside node's)
+            return -1
 
-    def spin(self, t: float = 0.001) -> None:
+    def spin(self, t: float = 0.001, most: int = 2000) -> None:
+        """Wait up to ``t`` s for a callback, then run every one pending (at most ``most``):
+        a flooder hears its own messages on the topics it follows, one a callback."""
         self.ex.spin_once(timeout_sec=t)
+        for _ in range(most):
+            before = self.events
+            self.ex.spin_once(timeout_sec=0.0)
+            if self.events == before:
+                return
 
     def close(self) -> None:
         try:
+            if self.watcher is not None:
+                self.watcher.destroy_node()
             self.node.destroy_node()
         finally:
             self.ctx.try_shutdown()
 
 
-def _start_with(d: Path, scn: Path, out: Outsider, domain: int, topics: Any) -> tuple[
-        SilRun, dict[str, Any]]:
-    """A SIL whose plant starts once the outside node's publishers on ``topics`` are matched
-    by the SIL's nodes: the outside node sees the run from sample 0."""
+def _start_with(d: Path, scn: Path, out: Outsider, domain: int, topics: Any,
+                recorder: str = "parts", pace: int = 0) -> tuple[SilRun, dict[str, Any]]:
+    """A SIL whose first sample waits until the outside node's publishers on ``topics`` are
+    matched by the SIL's nodes: the outside node sees the run from sample 0.
+
+    ``recorder="node"``: the recorder process subscribes to every topic, so the plant starts
+    once it matched them all.  ``"parts"`` (no recorder process): only the plant takes
+    ``/epw/drive/cmd_voltage``, so the plant starts first, with ``wait_for_subscribers:=1``
+    (and no recorder window): it serves sample 0 once :meth:`Outsider.hold_plant` subscribed,
+    which happens after every publisher is matched.  ``pace`` (parts): the plant's
+    ``recorder_window``: it stays that many samples ahead of the progress the outside node
+    publishes on ``/epw/recorder/progress`` at most (the flood's pacing; 0: off)."""
     logs = d / "logs"
     pubs = {t: out.publisher(t) for t in topics}
-    sil = SilRun(SilConfig(scenario=scn, bag=d / "bag"), logs, sil_env(logs, domain),
-                 python=PY, start_plant=False)
+    parts = recorder == "parts"
+    params: dict[str, dict[str, object]] = {
+        "plant": {"wait_for_subscribers": 1, "recorder_window": pace}} if parts else {}
+    sil = SilRun(SilConfig(scenario=scn, bag=d / "bag", recorder=recorder, params=params),
+                 logs, sil_env(logs, domain), python=PY, start_plant=False)
     deadline = time.monotonic() + 90
     try:
+        if parts:
+            sil.start_plant()
         while any(p.get_subscription_count() < 1 for p in pubs.values()):
             if time.monotonic() > deadline:
-                raise RuntimeError("the outside node's publishers were not matched")
+                raise RuntimeError("the outside node's publishers were not matched: "
+                                   + ", ".join(t for t, p in pubs.items()
+                                               if p.get_subscription_count() < 1))
             out.spin(0.005)
         for _ in range(40):  # (discovery from the other side)
             out.spin(0.005)
-        sil.start_plant()
+        if parts:
+            out.hold_plant()
+            while "step 0" not in sil.log("plant"):
+                if time.monotonic() > deadline or sil.procs["plant"].poll() is not None:
+                    raise RuntimeError("the plant did not serve sample 0: "
+                                       + sil.log("plant")[-400:])
+                out.spin(0.005)
+            out.release_plant()
+        else:
+            sil.start_plant()
     except BaseException:
         sil.stop()
         raise
@@ -284,14 +397,20 @@ def _kill(sil: SilRun, name: str) -> float:
 def f_rt_controller_kill(d: Path, quick: bool) -> dict[str, Any]:
     scn = _scenario(d, "{}\n")  # the paper scenario as it is
     n = _n_of(scn)
-    fig: dict[str, Any] = {"n": n, "command_timeout": 0.05}
+    fig: dict[str, Any] = {"n": n, "command_timeout": 0.05, "recorder": "parts"}
     with _start(d, scn, realtime=True) as sil:
-        t0 = _until(lambda: "step 0" in sil.log("plant"), 90, "the plant did not start")
-        time.sleep(max(0.0, t0 + 7.0 - time.monotonic()))
+        _until(lambda: "first step" in sil.log("plant"), 90, "the plant did not start")
+        # real time starts at the first step (sample 0's commands in): sample 1 is due then,
+        # so simulated time is Ts + the wall time since that log line (rtf 1)
+        t_first = drill.first_log_time(sil.log("plant"), "first step")
+        if t_first is None:
+            raise RuntimeError("no wall time on the plant's 'first step' line")
+        time.sleep(max(0.0, t_first + 7.0 - TS / NS - time.time()))
         sil.procs["controller"].send_signal(signal.SIGKILL)
-        fig["kill_t"] = time.monotonic() - t0
+        fig["kill_t"] = time.time() - t_first + TS / NS
         fig["exit"] = _end(sil)
         dr = fig["drive"] = _drive(sil)
+        fig["merge"] = _merge_figures(sil)
         fig["logs_traceback"] = _tracebacks(sil)
         m = re.search(r"command timeout ([0-9.eE+-]+) s", sil.log("plant"))
         if m:
@@ -301,46 +420,84 @@ def f_rt_controller_kill(d: Path, quick: bool) -> dict[str, Any]:
     wheels, _ = _wheels(ws[c.WHEEL_STATES])
     fig["wheel_states"] = len(wheels)
     fig["lost"] = drill.lost_by_topic(stamps, drill.PLANT_SAMPLE_TOPICS, n, TS)
-    cmds = stamps.get(c.RIGHT_MOTOR_CMD_VOLTAGE, [])
+    cmds = stamps.get(c.DRIVE_COMMAND, [])  # (the commands the plant received)
     fig["last_command_t"] = max(cmds) * 1e-9 if cmds else None
     fig.update(drill.stop_figures(wheels, fig["kill_t"], dr.get("held_t")))
     return fig
 
 
 # --- 2. rogue 1e9 V -------------------------------------------------------------------------
+def _rogue_command(kind: str, k: int, genuine: bytes | None, rng: random.Random) -> bytes:
+    """A rogue drive command with 1e9 V for sample k: ``untagged`` (tags 0), ``forged``
+    (random 48-bit tags, as the commander's look), ``half_genuine`` (the right half of the
+    commander's latest command, tag and all, the left half 1e9 V with a forged tag: the plant
+    must refuse the whole message)."""
+    if kind == "half_genuine" and genuine is not None:
+        stamp, v_d, v_q, tags = codec.decode_drive_command(genuine)
+        return codec.drive_command(stamp, (v_d[0], 0.0), (v_q[0], 1e9),
+                                   (tags[0], float(rng.getrandbits(48))))
+    tags = (0.0, 0.0) if kind == "untagged" else (float(rng.getrandbits(48)),
+                                                   float(rng.getrandbits(48)))
+    return codec.drive_command(k * TS, (0.0, 0.0), (1e9, 1e9), tags)
+
+
 def f_rogue_1e9V(d: Path, quick: bool) -> dict[str, Any]:
     scn = _scenario(d, "duration: 2.0\n" if quick else "{}\n")
     n = _n_of(scn)
-    fig: dict[str, Any] = {"n": n}
+    fig: dict[str, Any] = {"n": n, "recorder": "parts"}
     domain = next_domain()
     rogue = Outsider(domain, "rogue")
+    rng = random.Random(7)
     sent: set[bytes] = set()
+    kinds: dict[str, int] = {}
+    genuine: list[bytes] = []
     count = 0
     try:
-        rogue.be_a_peer()
-        sil, pubs = _start_with(d, scn, rogue, domain, [c.RIGHT_MOTOR_CMD_VOLTAGE])
-        pub = pubs[c.RIGHT_MOTOR_CMD_VOLTAGE]
+        rogue.follow()
+        rogue.subscribe(  # the commander's commands (not the rogue's own)
+            c.TOPICS[c.DRIVE_COMMAND],
+            lambda data: None if data in sent else genuine.append(data))
+        sil, pubs = _start_with(d, scn, rogue, domain, [c.DRIVE_COMMAND])
+        pub = pubs[c.DRIVE_COMMAND]
         with sil:
             plant = sil.procs["plant"]
             deadline = time.monotonic() + 180
             next_t = 0.0
             while plant.poll() is None and time.monotonic() < deadline:
                 rogue.spin(0.001)
-                k = rogue.k(c.WHEEL_STATES)
+                k = rogue.k()
                 if k < 1 or k > n - 100 or time.monotonic() < next_t:
                     continue
                 next_t = time.monotonic() + 0.003
-                data = codec.command(k * TS, 0, 0.0, 1e9)
+                kind = ("untagged", "forged", "half_genuine")[count % 3]
+                if kind == "half_genuine" and not genuine:
+                    kind = "forged"
+                data = _rogue_command(kind, k, genuine[-1] if genuine else None, rng)
+                del genuine[:-1]
                 pub.publish(data)
-                sent.add(data)
+                # (DDS pads a payload to a multiple of 4 bytes)
+                sent.update((data, data + b"\0" * (-len(data) % 4)))
+                kinds[kind] = kinds.get(kind, 0) + 1
                 count += 1
             fig["exit"] = _end(sil)
             fig["drive"] = _drive(sil)
+            fig["merge"] = _merge_figures(sil)
             fig["logs_traceback"] = _tracebacks(sil)
     finally:
         rogue.close()
     fig["sent"] = count
-    stamps, ws = _bag_stamps(d / "bag", {c.RIGHT_MOTOR_CMD_VOLTAGE: sent})
+    fig["kinds"] = kinds
+    bag = d / "bag"
+    plant_diag = _final_diagnostics(bag).get("epw_plant", {})
+    fig["diagnostics_refused"] = int(plant_diag["refused_commands"]) \
+        if "refused_commands" in plant_diag else None
+    got = _in_bag(bag, {c.DRIVE_COMMAND: sent})[c.DRIVE_COMMAND]
+    fig["forged_in_bag"] = len(got)
+    # the plant logs a command at its current sample: on the grid, never before the stamp
+    # the rogue read off the plant's state
+    fig["forged_logged_before_stamp"] = sum(
+        1 for lt, data in got if lt % TS or lt < codec.stamp_ns(data))
+    stamps, ws = _bag_stamps(bag, {c.DRIVE_COMMAND: sent})
     fig["lost"] = drill.lost_by_topic(stamps, drill.SAMPLE_TOPICS, n, TS)
     wheels, problems = _wheels(ws[c.WHEEL_STATES])
     fig.update(_compare_offline(scn, wheels, problems))
@@ -367,15 +524,18 @@ def _payloads_at(stamp: int) -> dict[str, bytes]:
 
 
 def _stamp_fault(d: Path, quick: bool, stamp: int) -> dict[str, Any]:
+    # about the recorder process (its bag's duration, its anomaly counts): recorder "node",
+    # which takes every topic off the graph, the outside node's messages too
     scn = _scenario(d, "duration: 2.0\n")
     n = _n_of(scn)
-    fig: dict[str, Any] = {"n": n, "scenario_duration_s": 2.0, "stamp_ns": stamp}
+    fig: dict[str, Any] = {"n": n, "scenario_duration_s": 2.0, "stamp_ns": stamp,
+                           "recorder": "node"}
     domain = next_domain()
     out = Outsider(domain, "bad_stamps")
     payloads = _payloads_at(stamp)
     try:
-        out.be_a_peer()
-        sil, pubs = _start_with(d, scn, out, domain, list(payloads))
+        out.follow()
+        sil, pubs = _start_with(d, scn, out, domain, list(payloads), recorder="node")
         with sil:
             deadline = time.monotonic() + 120
             while out.k() < 300 and time.monotonic() < deadline:
@@ -383,6 +543,7 @@ def _stamp_fault(d: Path, quick: bool, stamp: int) -> dict[str, Any]:
             if out.k() < 300:
                 raise RuntimeError("the outside node saw no sample 300")
             for t, data in payloads.items():
+                out.sent(data)
                 pubs[t].publish(data)
             fig["sent_at_k"] = out.k()
             while sil.procs["plant"].poll() is None and time.monotonic() < deadline:
@@ -484,11 +645,13 @@ def _publisher_only(d: Path, topics: tuple[str, ...]) -> dict[str, Any]:
 
 
 def f_publisher_only(d: Path, quick: bool) -> dict[str, Any]:
-    return _publisher_only(d, (c.RIGHT_MOTOR_CMD_VOLTAGE, c.LEFT_MOTOR_CMD_VOLTAGE))
+    return _publisher_only(d, (c.DRIVE_COMMAND,))
 
 
 def f_publisher_only_wheel_states(d: Path, quick: bool) -> dict[str, Any]:
-    return _publisher_only(d, (c.WHEEL_STATES,))
+    # (the name is the old one: /epw/drive/state is now the controller's input, and
+    # /epw/wheel_states a view)
+    return _publisher_only(d, (c.DRIVE_STATE, c.WHEEL_STATES))
 
 
 # --- 5. lockstep kills -----------------------------------------------------------------------
@@ -499,13 +662,18 @@ def _lockstep_kill(d: Path, who: str) -> dict[str, Any]:
     # slows every publisher, so the peers get the default peer_timeout there
     peer = 5.0 if who == "recorder" else 2.0
     params = {"plant": {"peer_timeout": peer, "recorder_timeout": 2.0}}
-    fig: dict[str, Any] = {"n": n, "killed": who, "peer_timeout": peer, "recorder_timeout": 2.0}
-    with _start(d, scn, params=params) as sil:
+    # the recorder kill is about the recorder process: recorder "node" (with "parts" there
+    # is none); the others run the default, each node writing its bag part
+    recorder = "node" if who == "recorder" else "parts"
+    fig: dict[str, Any] = {"n": n, "killed": who, "peer_timeout": peer, "recorder_timeout": 2.0,
+                           "recorder": recorder}
+    with _start(d, scn, params=params, recorder=recorder) as sil:
         _until(lambda: "first step" in sil.log("plant"), 90, "the plant did not start")
         time.sleep(0.3)
         t_kill = _kill(sil, who)
         fig["exit"] = _end(sil, timeout=120)
         dr = fig["drive"] = _drive(sil)
+        fig["merge"] = _merge_figures(sil)
         log = sil.log("plant")
         fig["logs_traceback"] = _tracebacks(sil)
     marker = "recorder stalled" if who == "recorder" else "SAFE STOP"
@@ -547,7 +715,7 @@ def f_lockstep_recorder_kill(d: Path, quick: bool) -> dict[str, Any]:
 def f_controller_restart(d: Path, quick: bool) -> dict[str, Any]:
     scn = _scenario(d, "duration: 2.0\n")
     n = _n_of(scn)
-    fig: dict[str, Any] = {"n": n, "peer_timeout": 5.0}
+    fig: dict[str, Any] = {"n": n, "peer_timeout": 5.0, "recorder": "parts"}
     with _start(d, scn) as sil:
         _until(lambda: "first step" in sil.log("plant"), 90, "the plant did not start")
         time.sleep(0.3)
@@ -558,6 +726,7 @@ def f_controller_restart(d: Path, quick: bool) -> dict[str, Any]:
         fig["restarted_after_s"] = time.monotonic() - t
         fig["exit"] = _end(sil)
         fig["drive"] = _drive(sil)
+        fig["merge"] = _merge_figures(sil)
         fig["logs_traceback"] = _tracebacks(sil)
     stamps, ws = _bag_stamps(d / "bag")
     fig["lost"] = drill.lost_by_topic(stamps, drill.SAMPLE_TOPICS, n, TS)
@@ -596,7 +765,7 @@ def f_sigterm_launcher(d: Path, quick: bool) -> dict[str, Any]:
         p = _launcher(d, ["--out", str(bag), "--scenario", str(scn)], err_out)
         try:
             deadline = time.monotonic() + 90
-            while not any(f.stat().st_size > 50_000 for f in bag.glob("*.mcap")):
+            while not _recording(err_file, bag, 50_000):
                 if p.poll() is not None or time.monotonic() > deadline:
                     raise RuntimeError("the run did not get going: "
                                        + err_file.read_text()[-500:])
@@ -618,6 +787,8 @@ def f_sigterm_launcher(d: Path, quick: bool) -> dict[str, Any]:
     fig["pids"] = pids
     m = re.search(r"logs in (\S+)", err)
     texts = [str(bag)] + ([m.group(1)] if m else [])
+    # the launcher merged the parts into the bag and removed them (its run folder stays)
+    fig["parts_left"] = sorted(str(q) for q in Path(m.group(1)).glob("parts/*")) if m else None
 
     def left() -> list[str]:
         alive = [f"{nm} {pid}" for nm, pid in pids.items() if Path(f"/proc/{pid}").exists()
@@ -643,6 +814,22 @@ def f_sigterm_launcher(d: Path, quick: bool) -> dict[str, Any]:
     fig["logs_traceback"] = [f.stem for f in logs.glob("*.log")
                              if "Traceback" in f.read_text(errors="replace")]
     return fig
+
+
+def _recording(err_file: Path, bag: Path, size: int) -> bool:
+    """True once the run's recording holds more than ``size`` bytes: the bag part of a node
+    (recorder "parts", in the run folder the launcher names on stderr) or the bag itself
+    (recorder "node")."""
+    m = re.search(r"logs in (\S+)", err_file.read_text(errors="replace"))
+    files = list(bag.glob("*.mcap")) + (list(Path(m.group(1)).glob("parts/*/*.mcap"))
+                                        if m else [])
+    for f in files:
+        try:
+            if f.stat().st_size > size:
+                return True
+        except OSError:  # (merged and removed meanwhile)
+            continue
+    return False
 
 
 def _mentioning_pid(pid: int, texts: list[str]) -> bool:
@@ -704,12 +891,12 @@ def f_cli(d: Path, quick: bool) -> dict[str, Any]:
 
 # --- 10. hostile flood -----------------------------------------------------------------------
 FAMILIES = {
-    "commands": (c.RIGHT_MOTOR_CMD_VOLTAGE, c.LEFT_MOTOR_CMD_VOLTAGE),
+    "commands": (c.DRIVE_COMMAND,),
     "operator": (c.STEERING_ANGLE, c.CMD_VEL),
-    "controller_inputs": (c.WHEEL_STATES, c.RIGHT_MOTOR_CURRENT, c.LEFT_MOTOR_CURRENT,
-                          c.WHEEL_REFERENCE),
+    "controller_inputs": (c.DRIVE_STATE, c.WHEEL_REFERENCE),  # what the controller takes
     "clock": (c.CLOCK,),
 }
+assert tuple(FAMILIES) == drill.FLOOD_FAMILIES
 
 
 def _bad_nsec(data: bytes) -> bytes:
@@ -725,8 +912,10 @@ def _garbage(rng: random.Random, fixed: bool = False) -> bytes:
 class Hostile:
     """Makes the hostile messages: kinds per topic, in rotation."""
 
-    def __init__(self, seed: int = 1, forged: bool = False, clock_jumps: bool = True) -> None:
+    def __init__(self, seed: int = 1, forged: bool = False, clock_jumps: bool = True,
+                 n: int = 0) -> None:
         self.rng = random.Random(seed)
+        self.n = n  # the run's last sample: a /clock on the grid in 0..n Ts is a genuine one
         self.clock_jumps = clock_jumps
         self.i: dict[str, int] = {}
         self.forged = forged
@@ -750,19 +939,27 @@ class Hostile:
                   "huge_stamp": HUGE_NS, "off_grid": now + 123}
         common = ["truncated", "garbage", "bad_nsec", *stamps]
         if topic in c.COMMAND_TOPICS:
-            side = 0 if topic == c.RIGHT_MOTOR_CMD_VOLTAGE else 1
-            kind = self._pick(topic, ["nan", "inf", "huge", "forged_tag", "wrong_frame",
-                                      "other_motor_frame", "replay", *common])
-            if kind == "replay" and topic in self.genuine:
-                return self.genuine[topic], False
-            base = codec.command(stamps.get(kind, now), side, 1.0, 2.0,
-                                float(rng.getrandbits(48)))
+            kind = self._pick(topic, ["nan", "inf", "huge", "forged_tag", "one_bad_tag",
+                                      "old_protocol", "wrong_names", "vector3", "replay",
+                                      *common])
+            genuine = self.genuine.get(topic)
+            if kind == "replay" and genuine is not None:
+                return genuine, False
+            tags = (float(rng.getrandbits(48)), float(rng.getrandbits(48)))
+            base = codec.drive_command(stamps.get(kind, now), (1.0, 1.0), (2.0, 2.0), tags)
+            if kind == "one_bad_tag" and genuine is not None:
+                # the commander's own message, the left motor's tag forged: refused whole
+                st, v_d, v_q, (tag_r, _tag_l) = codec.decode_drive_command(genuine)
+                return codec.drive_command(st, v_d, v_q, (tag_r, tags[1])), True
             return {
-                "nan": codec.command(now, side, math.nan, 0.0),
-                "inf": codec.command(now, side, math.inf, -math.inf),
-                "huge": codec.command(now, side, 0.0, 1e9),
-                "wrong_frame": codec.vector3_stamped(now, 0.0, 1e9),
-                "other_motor_frame": codec.command(now, 1 - side, 0.0, 1e9),
+                "nan": codec.drive_command(now, (math.nan, 0.0), (0.0, math.nan), tags),
+                "inf": codec.drive_command(now, (math.inf, 0.0), (-math.inf, 0.0), tags),
+                "huge": codec.drive_command(now, (0.0, 0.0), (1e9, 1e9), tags),
+                "old_protocol": self._joint_state(now, list(c.MOTOR_JOINTS), "epw_drive/1",
+                                                  (0.0, 1e9, 0.0, 1e9, *tags)),
+                "wrong_names": self._joint_state(now, ["left_motor", "front_motor"],
+                                                 c.PROTOCOL, (0.0, 1e9, 0.0, 1e9, *tags)),
+                "vector3": codec.vector3_stamped(now, 0.0, 1e9),  # (epw_drive/1's shape)
                 "truncated": base[:17], "garbage": _garbage(rng), "bad_nsec": _bad_nsec(base),
             }.get(kind, base), True
         if topic == c.STEERING_ANGLE:
@@ -770,7 +967,10 @@ class Hostile:
                                       "truncated", "garbage"])
             return {"nan": codec.float64(math.nan), "inf": codec.float64(math.inf),
                     "-inf": codec.float64(-math.inf), "huge": codec.float64(1e308),
-                    "out_of_range": codec.float64(9.0), "truncated": codec.float64(0.1)[:9],
+                    # (truncated to 6 bytes: DDS pads a payload to a multiple of 4, and 9
+                    # bytes padded to 12 are a valid Float64, 3e-312 rad: a plausible
+                    # operator input, which takes over the steering)
+                    "out_of_range": codec.float64(9.0), "truncated": codec.float64(0.1)[:6],
                     "garbage": _garbage(rng, fixed=True)}[kind], True
         if topic == c.CMD_VEL:
             kind = self._pick(topic, ["nan", "inf", "huge", *common])
@@ -782,27 +982,33 @@ class Hostile:
         if topic == c.CLOCK:
             kind = self._pick(topic, common if self.clock_jumps else [
                 k for k in common if k not in ("future", "huge_stamp")])
-            base = codec.clock(stamps.get(kind, now))
-            return {"truncated": base[:10], "garbage": _garbage(rng, fixed=True),
-                    "bad_nsec": _bad_nsec(base)}.get(kind, base), True
+            st = stamps.get(kind, now)
+            base = codec.clock(st)
+            # a stale or future /clock on the grid within the run has the very bytes of the
+            # plant's own for that sample: not told apart (not excludable)
+            genuine = kind in stamps and st % TS == 0 and 0 <= st <= self.n * TS
+            # (truncated to 7 bytes: 10 padded to 12 are a valid /clock, on the grid and
+            # genuine at every full second)
+            return {"truncated": base[:7], "garbage": _garbage(rng, fixed=True),
+                    "bad_nsec": _bad_nsec(base)}.get(kind, base), not genuine
         # controller inputs
-        kind = self._pick(topic, ["nan", "inf", "huge", "wrong_names", *common])
+        kind = self._pick(topic, ["nan", "inf", "huge", "wrong_names", "old_protocol",
+                                  *common])
         st = stamps.get(kind, now)
         val = {"nan": math.nan, "inf": math.inf, "huge": 1e300}.get(kind, 0.5)
-        if topic == c.WHEEL_STATES:
-            if kind == "wrong_names":
-                return self._joint_state(now, ["front_wheel", "back_wheel"]), True
-            base = _plant_like(st, val)[c.WHEEL_STATES]
-        elif topic == c.WHEEL_REFERENCE:
-            if kind == "wrong_names":
+        if topic == c.DRIVE_STATE:
+            if kind == "wrong_names":  # (the shape of /epw/wheel_states)
+                return self._joint_state(now, ["front_wheel", "back_wheel"], c.PROTOCOL,
+                                         (0.0,) * 6), True
+            if kind == "old_protocol":
+                return self._joint_state(now, list(c.STATE_JOINTS), "epw_drive/1",
+                                         (0.5,) * 12), True
+            base = _plant_like(st, val)[c.DRIVE_STATE]
+        else:  # the reference
+            if kind in ("wrong_names", "old_protocol"):
                 return self._trajectory(now + 20 * TS), True
             r = ((val, val), (val, val), (val, val))
             base = codec.reference_payloads(r, r, st, TS, 0.0, 0.0, 0.0)[0]
-        else:
-            side = 0 if topic == c.RIGHT_MOTOR_CURRENT else 1
-            if kind == "wrong_names":  # (the other motor's frame)
-                return _plant_like(now, 0.5)[codec.PLANT_PAYLOAD_TOPICS[4 - side]], True
-            base = _plant_like(st, val)[topic]
         return {"truncated": base[:20], "garbage": _garbage(rng),
                 "bad_nsec": _bad_nsec(base)}.get(kind, base), True
 
@@ -818,12 +1024,16 @@ class Hostile:
             return codec.reference_payloads(r, r, (k + 40) * TS, TS, 0.0, 0.0, 0.0)[0], True
         return _plant_like(ahead, 0.5)[topic], True
 
-    def _joint_state(self, stamp: int, names: list[str]) -> bytes:
+    def _joint_state(self, stamp: int, names: list[str], frame: str,
+                     values: tuple[float, ...]) -> bytes:
+        """A JointState: ``values`` = positions, velocities, efforts (one per name each)."""
         from rclpy.serialization import serialize_message
         from sensor_msgs.msg import JointState
 
-        m = JointState(name=names, position=[0.0, 0.0], velocity=[0.0, 0.0],
-                       effort=[0.0, 0.0])
+        n = len(names)
+        m = JointState(name=names, position=list(values[:n]), velocity=list(values[n:2 * n]),
+                       effort=list(values[2 * n:3 * n]))
+        m.header.frame_id = frame
         m.header.stamp.sec, m.header.stamp.nanosec = divmod(stamp, NS)
         return serialize_message(m)
 
@@ -844,18 +1054,25 @@ def _plant_like(stamp: int, v: float) -> dict[str, bytes]:
     return dict(zip(codec.PLANT_PAYLOAD_TOPICS, codec.plant_payloads(out, stamp)))
 
 
-def _flood(d: Path, quick: bool, forged: bool, clock_jumps: bool = True) -> dict[str, Any]:
-    duration = 3.0 if forged else 5.0
+def _flood(d: Path, quick: bool, forged: bool, clock_jumps: bool = True,
+           recorder: str = "parts") -> dict[str, Any]:
+    """``recorder="parts"`` (the SIL's default): the bag holds the hostile commands and
+    operator inputs the nodes received (their input logs) and none of the rest;
+    ``"node"``: the recorder process takes everything and counts its anomalies."""
+    # (recorder "node": the recorder's window paces the plant, not the flooder, and the
+    # plant ran at about 530 steps/s under the flood here: a longer run for the same count)
+    duration = 3.0 if forged else 5.0 if recorder == "parts" else 10.0
     scn = _scenario(d, f"duration: {duration}\n")
     n = _n_of(scn)
     goal = 500 if forged else 10_500
     families = {"controller_inputs": FAMILIES["controller_inputs"], "clock": FAMILIES["clock"]} \
         if forged else FAMILIES
     fig: dict[str, Any] = {"n": n, "per_family_goal": 500 if forged else 10_000,
-                           "families": list(families)}
+                           "families": list(families), "recorder": recorder,
+                           "forged": forged}
     domain = next_domain()
     out = Outsider(domain, "hostile")
-    gen = Hostile(forged=forged, clock_jumps=clock_jumps)
+    gen = Hostile(forged=forged, clock_jumps=clock_jumps, n=n)
     exclude: dict[str, set[bytes]] = {}
     sent = dict.fromkeys(families, 0)
     sent_topic: dict[str, int] = {}
@@ -864,19 +1081,24 @@ def _flood(d: Path, quick: bool, forged: bool, clock_jumps: bool = True) -> dict
     unsent_why: dict[str, str] = {}
     k_lo, k_hi = 100, n - 250
     try:
-        out.be_a_peer()
-        prog = c.topic(c.RECORDER_PROGRESS)
-        out.node.create_subscription(
-            prog.msg_class, prog.name,
-            lambda data: rec_k.__setitem__(0, max(rec_k[0], codec.decode_clock(data) // TS)),
-            prog.qos, raw=True)
+        out.follow()
+        if recorder == "node":  # (parts: the outside node publishes the progress itself)
+            out.subscribe(c.topic(c.RECORDER_PROGRESS), lambda data: rec_k.__setitem__(
+                0, max(rec_k[0], codec.decode_clock(data) // TS)))
         for t in c.COMMAND_TOPICS:
-            spec = c.TOPICS[t]
-            out.node.create_subscription(
-                spec.msg_class, t,
-                lambda data, t=t: None if data in exclude.get(t, ()) else
-                gen.genuine.__setitem__(t, data), spec.qos, raw=True)
-        sil, pubs = _start_with(d, scn, out, domain, [t for ts in families.values() for t in ts])
+            out.subscribe(c.TOPICS[t], lambda data, t=t: None if data in exclude.get(t, ())
+                          else gen.genuine.__setitem__(t, data))
+        # pacing: in lockstep the plant runs as fast as its loop closes, faster than this
+        # Python flooder sends (about 4,000 messages/s): the recorder process' window paces
+        # it (recorder "node"); without one (parts) the outside node takes the recorder's
+        # part in the plant's back-pressure (recorder_window), its progress the sample whose
+        # quota it has sent
+        pace = None
+        if recorder == "parts":
+            spec = c.topic(c.RECORDER_PROGRESS)
+            pace = out.node.create_publisher(spec.msg_class, spec.name, spec.qos)
+        sil, pubs = _start_with(d, scn, out, domain, [t for ts in families.values() for t in ts],
+                                recorder=recorder, pace=PACE_WINDOW if pace else 0)
         with sil:
             plant = sil.procs["plant"]
             deadline = time.monotonic() + 300
@@ -884,7 +1106,9 @@ def _flood(d: Path, quick: bool, forged: bool, clock_jumps: bool = True) -> dict
             while plant.poll() is None and time.monotonic() < deadline:
                 out.spin(0.0005)
                 k = out.k()
-                if k < k_lo or k > k_hi or k - rec_k[0] > 150:
+                if k < k_lo or k > k_hi or recorder == "node" and k - rec_k[0] > 150:
+                    if pace is not None and k >= 0:
+                        pace.publish(codec.clock(k * TS))
                     continue
                 quota = math.ceil(goal * (k - k_lo + 1) / (k_hi - k_lo + 1))
                 for fam, topics in families.items():
@@ -898,6 +1122,8 @@ def _flood(d: Path, quick: bool, forged: bool, clock_jumps: bool = True) -> dict
                             unsent[t] = unsent.get(t, 0) + 1
                             unsent_why.setdefault(t, str(err)[:120])
                             continue
+                        if t == c.DRIVE_STATE:  # (the topic it follows the run by)
+                            out.sent(data)
                         if excl:  # (DDS pads a payload to a multiple of 4 bytes)
                             exclude.setdefault(t, set()).update(
                                 (data, data + b"\0" * (-len(data) % 4)))
@@ -906,8 +1132,11 @@ def _flood(d: Path, quick: bool, forged: bool, clock_jumps: bool = True) -> dict
                         burst += 1
                         t_last = time.monotonic()
                         t_first = t_first or t_last
+                if pace is not None and all(sent[f] >= quota for f in families):
+                    pace.publish(codec.clock(k * TS))  # sample k's quota is out
             fig["exit"] = _end(sil)
             fig["drive"] = _drive(sil)
+            fig["merge"] = _merge_figures(sil)
             fig["logs_traceback"] = _tracebacks(sil)
             logs_text = {nm: sil.log(nm) for nm in ("plant", "trajectory", "controller")}
             timing = json.loads(sil.timing_file.read_text()) if sil.timing_file.exists() else {}
@@ -919,6 +1148,8 @@ def _flood(d: Path, quick: bool, forged: bool, clock_jumps: bool = True) -> dict
     fig["kinds_by_topic"] = gen.kinds
     span = (t_last - t_first) if t_first and t_last else 0.0
     fig["flood_wall_s"] = span
+    fig["paced_by"] = "the outside node (recorder_window)" if recorder == "parts" else \
+        "the recorder process"
     fig["rate_per_s"] = sum(sent.values()) / span if span > 0 else None
     fig["sil_steps_per_s"] = timing.get("steps_per_s")
     fig["logged_rejections"] = {nm: _log_rejections(t) for nm, t in logs_text.items()}
@@ -927,6 +1158,10 @@ def _flood(d: Path, quick: bool, forged: bool, clock_jumps: bool = True) -> dict
         nm: {k: v for k, v in vals.items() if k.startswith("refused_") or k in (
             "message", "anomalies", "callback_errors")}
         for nm, vals in _final_diagnostics(bag).items()}
+    # the hostile messages in the bag, per family (parts: only the logged inputs can be)
+    hostile = _in_bag(bag, {t: exclude.get(t, set()) for ts in families.values() for t in ts})
+    fig["hostile_in_bag"] = {fam: sum(len(hostile[t]) for t in ts)
+                             for fam, ts in families.items()}
     meta = _recorder_meta(bag)
     fig["recorder_anomalies"] = int(meta.get("anomalies", "0"))
     fig["recorder_callback_errors"] = int(meta.get("callback_errors", "0"))
@@ -944,12 +1179,38 @@ def f_hostile_flood(d: Path, quick: bool) -> dict[str, Any]:
     return _flood(d, quick, forged=False)
 
 
+def f_hostile_flood_recorder(d: Path, quick: bool) -> dict[str, Any]:
+    return _flood(d, quick, forged=False, recorder="node")
+
+
 def f_hostile_flood_no_clock_jumps(d: Path, quick: bool) -> dict[str, Any]:
     return _flood(d, quick, forged=False, clock_jumps=False)
 
 
 def f_hostile_forged_inputs(d: Path, quick: bool) -> dict[str, Any]:
     return _flood(d, quick, forged=True)
+
+
+def _graph_busy(domain: int, timeout: float = 20.0, settle: float = 1.5) -> list[str]:
+    """The nodes of a SIL or of the drill on ``domain`` that are still there after up to
+    ``timeout`` s (empty: the domain is free).  Looks ``settle`` s at least: a fresh
+    participant needs that long to discover the others."""
+    from rclpy.node import Node
+
+    ctx = ros_context(domain)
+    node = Node("fault_drill_graph", context=ctx)
+    t0 = time.monotonic()
+    try:
+        while True:
+            time.sleep(0.1)
+            left = sorted(n for n in node.get_node_names() if n.startswith("epw_")
+                          or n.split("_watcher")[0] in OUTSIDERS)
+            waited = time.monotonic() - t0
+            if waited >= settle and not left or waited >= timeout:
+                return left
+    finally:
+        node.destroy_node()
+        ctx.try_shutdown()
 
 
 RUNNERS = {name[2:]: fn for name, fn in globals().items() if name.startswith("f_")}
@@ -975,6 +1236,11 @@ def main(argv: list[str] | None = None) -> int:
     out = args.out or Path(tempfile.mkdtemp(prefix="epw_fault_drill_"))
     out.mkdir(parents=True, exist_ok=True)
     print(f"fault drill: {len(faults)} fault(s), report in {out}", file=sys.stderr, flush=True)
+    shared = os.environ.get("ROS_DOMAIN_ID")
+    if shared:
+        print(f"fault drill: ROS_DOMAIN_ID={shared} is set: every fault runs on that domain; "
+              "each waits until no SIL or drill node is left on it", file=sys.stderr,
+              flush=True)
     t_all = time.monotonic()
     rows, raw = [], {}
     for f in faults:
@@ -985,6 +1251,10 @@ def main(argv: list[str] | None = None) -> int:
             shutil.rmtree(d)
         t0 = time.monotonic()
         try:
+            busy = _graph_busy(int(shared)) if shared else []
+            if busy:  # (another SIL on the user's domain would mix with this fault's)
+                raise RuntimeError(f"ROS_DOMAIN_ID={shared} still holds the nodes {busy}: "
+                                   "stop them or run the drill on a free domain")
             fig = RUNNERS[f.name](d, args.quick)
         except Exception as err:  # noqa: BLE001 (the drill goes on; the row says why)
             fig = {"error": f"{type(err).__name__}: {err}",

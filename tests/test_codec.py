@@ -16,6 +16,7 @@ from std_msgs.msg import Float64, Header
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from epw_msgs_py import codec as cdr
+from epw_msgs_py import contract as c
 from epw_msgs_py import convert as cv
 from epw_msgs_py.storage.testdata import ENCODERS, sample_values
 
@@ -261,10 +262,14 @@ def test_stamp_reader_and_layout_tolerance():
     data = cdr.plant_payloads(type("O", (), {
         "wheel_angle": (1.0, 2.0), "wheel_speed": (3.0, 4.0), "wheel_torque": (5.0, 6.0),
         "rotor_angle": (0.0, 0.0), "rotor_speed": (0.0, 0.0), "cem": (0.0, 0.0),
-        "i_d": (0.0, 0.0), "i_q": (0.0, 0.0), "pose": (0.0, 0.0, 0.0), "speed": 0.0,
-        "yaw_rate": 0.0, "grade": 0.0})(), 7)[1]
+        "i_d": (0.5, 0.25), "i_q": (7.0, 8.0), "pose": (0.0, 0.0, 0.0), "speed": 0.0,
+        "yaw_rate": 0.0, "grade": 0.0})(), 7)
+    state, wheels = (data[cdr.PLANT_PAYLOAD_TOPICS.index(t)]
+                     for t in (c.DRIVE_STATE, c.WHEEL_STATES))
     want = (7, (1.0, 2.0), (3.0, 4.0))
-    assert cdr.decode_wheel_states(data) == cdr.decode_wheel_states(data + bytes(4)) == want
+    assert cdr.decode_wheel_states(wheels) == cdr.decode_wheel_states(wheels + bytes(4)) == want
+    want_state = (7, (1.0, 2.0), (3.0, 4.0), (0.5, 0.25), (7.0, 8.0))
+    assert cdr.decode_drive_state(state) == cdr.decode_drive_state(state + bytes(4)) == want_state
     assert cdr.decode_vector3_stamped(cdr.vector3_stamped(9, 1.0, 2.0) + b"\x07") == (
         9, 1.0, 2.0, 0.0)
 

@@ -219,7 +219,7 @@ def test_command_tags_verify_only_for_the_same_key_side_stamp_and_values():
 
 
 def test_controller_inputs_beyond_the_drive_bounds_are_refused():
-    from epw_controller.inputs import CURRENT, REFERENCE, WHEEL_STATES, implausible
+    from epw_controller.inputs import CURRENT, DRIVE_STATE, REFERENCE, WHEEL_STATES, implausible
 
     p = DriveParams()
     t = 2_000_000_000  # 2 s: a wheel can be at most 20 m/s * 2 s + 1 m = 41 m away
@@ -229,6 +229,17 @@ def test_controller_inputs_beyond_the_drive_bounds_are_refused():
     assert "wheel speed" in implausible(WHEEL_STATES, (t, (0.0, 0.0), (0.0, 1e9)), p, R)
     assert implausible(CURRENT, (t, 1.0, 2.0, 0.0), p, R) is None
     assert "current 1e+300 A" in implausible(CURRENT, (t, 0.0, 1e300, 0.0), p, R)
+    # the drive state (the controller's one input from the plant): wheels and currents
+    ok_st = (*ok_ws, (0.0, 0.1), (2.0, -2.0))
+    assert implausible(DRIVE_STATE, ok_st, p, R) is None
+    assert "wheel angle" in implausible(DRIVE_STATE, (t, (0.0, -42.0 / R), *ok_st[2:]), p, R)
+    assert "wheel speed" in implausible(DRIVE_STATE, (*ok_st[:2], (1e9, 0.0), *ok_st[3:]),
+                                        p, R)
+    for i_d, i_q in (((1e300, 0.0), (0.0, 0.0)), ((0.0, 0.0), (0.0, -1e300))):
+        why = implausible(DRIVE_STATE, (*ok_st[:3], i_d, i_q), p, R)
+        assert "current" in why and "1e+300 A" in why, why
+    i_max = p.current_max
+    assert implausible(DRIVE_STATE, (*ok_st[:3], (0.0, 0.0), (i_max, -i_max)), p, R) is None
     point = ((1.0, 1.0), (10.0, 10.0), (5.0, 5.0))
     assert implausible(REFERENCE, (t, 1_000_000, point, point), p, R) is None
     fast = ((1.0, 1.0), (200.0, 10.0), (5.0, 5.0))

@@ -22,7 +22,7 @@ def test_catalogue_names_and_selection():
     for must in ("rt_controller_kill", "rogue_1e9V", "negative_stamp", "huge_stamp",
                  "publisher_only", "lockstep_controller_kill", "lockstep_trajectory_kill",
                  "lockstep_recorder_kill", "controller_restart", "sigterm_launcher",
-                 "startup_failure", "cli", "hostile_flood"):
+                 "startup_failure", "cli", "hostile_flood", "hostile_flood_recorder"):
         assert must in names
     assert [f.name for f in drill.select(None, quick=False)] == names
     quick = drill.select(None, quick=True)
@@ -31,6 +31,18 @@ def test_catalogue_names_and_selection():
         "rogue_1e9V", "cli"]  # catalogue order
     with pytest.raises(ValueError, match="unknown fault 'rouge_1e9V'; did you mean rogue_1e9V"):
         drill.select(["rouge_1e9V"], quick=False)
+
+
+def test_sample_topics_are_the_contracts():
+    from epw_msgs_py import codec
+    from epw_msgs_py import contract as c
+
+    plant = (*codec.PLANT_PAYLOAD_TOPICS, *codec.VOLTAGE_PAYLOAD_TOPICS)
+    assert drill.PLANT_SAMPLE_TOPICS == plant
+    assert drill.CONTROLLER_SAMPLE_TOPICS == codec.COMMAND_PAYLOAD_TOPICS
+    assert drill.TRAJECTORY_SAMPLE_TOPICS == codec.REFERENCE_PAYLOAD_TOPICS
+    assert set(drill.SAMPLE_TOPICS) == set(c.TOPICS) - {c.STEERING_ANGLE, c.CMD_VEL}
+    assert set(drill.TAKEN_BY) == set(drill.FLOOD_FAMILIES)
 
 
 def test_missing_samples_counts_grid_stamps_once():
@@ -90,24 +102,50 @@ def test_rt_kill_verdicts():
         logs_traceback=["plant"])).verdict == "FAIL"
 
 
-def test_bit_for_bit_and_counting_verdicts():
+def _rogue_figures(**over):
     fig = {"exit": {"plant": 0}, "sent": 10, "bit_for_bit": True, "mismatch": None,
            "drive": {"state": "running", "counters": {"refused": 10, "invalid": 0}},
+           "diagnostics_refused": 10, "forged_in_bag": 10, "forged_logged_before_stamp": 0,
            "lost": {"/clock": 0}}
-    assert drill.judge("rogue_1e9V", fig).verdict == "PASS"
+    fig.update(over)
+    return fig
+
+
+def test_bit_for_bit_and_counting_verdicts():
+    row = drill.judge("rogue_1e9V", _rogue_figures())
+    assert row.verdict == "PASS", row.checks
+    assert row.outcome == "10/10 refused, 10 in the bag; drive running"
+    fig = _rogue_figures()
     fig["drive"]["counters"]["refused"] = 9
     assert drill.judge("rogue_1e9V", fig).verdict == "FAIL"
-    fig["drive"]["counters"]["refused"] = 10
-    fig.update(bit_for_bit=False, mismatch="t=0.1 s")
-    row = drill.judge("rogue_1e9V", fig)
+    # counted in the timing file but not in /diagnostics, or not in the bag (the plant's
+    # input log), or logged before the sample it was stamped for
+    for over in ({"diagnostics_refused": None}, {"diagnostics_refused": 9},
+                 {"forged_in_bag": 0}, {"forged_in_bag": 9},
+                 {"forged_logged_before_stamp": 1}, {"sent": 0, "forged_in_bag": 0}):
+        row = drill.judge("rogue_1e9V", _rogue_figures(**over))
+        assert row.verdict == "FAIL", over
+    row = drill.judge("rogue_1e9V", _rogue_figures(bit_for_bit=False, mismatch="t=0.1 s"))
     assert row.verdict == "FAIL" and "first mismatch: t=0.1 s" in drill.format_failures([row])
 
 
 def test_lockstep_kill_verdicts():
+    merge = {"parts": ["epw_plant", "epw_controller", "epw_trajectory"],
+             "incomplete": [["epw_controller", "no footer"]], "total": 30000}
     fig = {"killed": "controller", "peer_timeout": 2.0, "detect_s": 2.06,
            "drive": {"state": "held", "fault": "peer lost: controller epw_controller ..."},
-           "named_in_log": True, "lost": {"/clock": 0}, "exit": {"plant": 4}}
+           "named_in_log": True, "lost": {"/clock": 0}, "exit": {"plant": 4}, "merge": merge}
     assert drill.judge("lockstep_controller_kill", fig).verdict == "PASS"
+    # the bag not merged, a part missing, the killed part not the cut one, or another one cut
+    for m in (None, {**merge, "parts": ["epw_plant", "epw_trajectory"]},
+              {**merge, "incomplete": []},
+              {**merge, "incomplete": [["epw_plant", "x"], ["epw_controller", "y"]]}):
+        assert drill.judge("lockstep_controller_kill", {**fig, "merge": m}).verdict == "FAIL"
+    traj = {**fig, "killed": "trajectory", "named_in_log": True,
+            "drive": {"state": "held", "fault": "peer lost: reference node lost ..."}}
+    assert drill.judge("lockstep_trajectory_kill", traj).verdict == "FAIL"  # (controller's cut)
+    traj["merge"] = {**merge, "incomplete": [["epw_trajectory", "no footer"]]}
+    assert drill.judge("lockstep_trajectory_kill", traj).verdict == "PASS"
     assert drill.judge("lockstep_controller_kill", {**fig, "detect_s": 2.5}).verdict == "FAIL"
     assert drill.judge("lockstep_controller_kill", {**fig, "lost": {"/clock": 3}}
                        ).verdict == "FAIL"
@@ -118,6 +156,76 @@ def test_lockstep_kill_verdicts():
     row = drill.judge("lockstep_recorder_kill", rec)
     assert row.verdict == "PASS", row.checks
     assert row.lost.startswith("700 (clock 700")
+    assert drill.judge("lockstep_recorder_kill", {**rec, "stalled_logged": False}
+                       ).verdict == "FAIL"
+
+
+def _flood_figures(recorder="parts", **over):
+    fams = list(drill.FLOOD_FAMILIES)
+    fig = {"families": fams, "per_family_goal": 10_000, "recorder": recorder,
+           "sent_by_family": dict.fromkeys(fams, 10_500), "rate_per_s": 4000.0,
+           "exit": {"plant": 0, "controller": 0, "trajectory": 0}, "bit_for_bit": True,
+           "mismatch": None, "drive": {"state": "running", "counters": {
+               "refused": 9000, "malformed": 1400, "stale": 100}},
+           "hostile_in_bag": {"commands": 10400, "operator": 9000, "controller_inputs": 0,
+                              "clock": 0},
+           "diagnostics_final": {"epw_controller": {"refused_stale": "30",
+                                                    "refused_bad0": "7"},
+                                 "epw_trajectory": {"refused_clock": "12"}},
+           "recorder_anomalies": 0, "recorder_anomalies_by_family": {}}
+    if recorder == "node":
+        fig["exit"]["recorder"] = 0
+        fig["recorder_anomalies"] = 400
+        fig["recorder_anomalies_by_family"] = dict.fromkeys(fams, 100)
+        fig["hostile_in_bag"] = dict.fromkeys(fams, 10_000)
+    fig.update(over)
+    return fig
+
+
+def test_flood_verdicts():
+    row = drill.judge("hostile_flood", _flood_figures())
+    assert row.verdict == "PASS", row.checks
+    assert "controller 37, trajectory 12" in row.outcome and "commands 10400" in row.outcome
+    bad = [
+        {"hostile_in_bag": {"commands": 10399, "operator": 9000, "controller_inputs": 0,
+                            "clock": 0}},  # a command received, counted, not in the bag
+        {"hostile_in_bag": {"commands": 10400, "operator": 0, "controller_inputs": 0,
+                            "clock": 0}},  # the reference node logged no operator input
+        {"hostile_in_bag": {"commands": 10400, "operator": 9000, "controller_inputs": 3,
+                            "clock": 0}},  # a forged drive state in a parts bag
+        {"diagnostics_final": {"epw_trajectory": {"refused_clock": "12"}}},
+        {"exit": {"plant": 0, "controller": 1, "trajectory": 0}},
+        {"sent_by_family": {"commands": 10_500, "operator": 10_500,
+                            "controller_inputs": 900, "clock": 10_500}},
+    ]
+    for over in bad:
+        assert drill.judge("hostile_flood", _flood_figures(**over)).verdict == "FAIL", over
+    node = _flood_figures("node")
+    row = drill.judge("hostile_flood_recorder", node)
+    assert row.verdict == "PASS", row.checks
+    assert "recorder anomalies 400" in row.outcome and row.exit == "plant 0, recorder 0"
+    by_fam = {**node["recorder_anomalies_by_family"], "operator": 0}
+    assert drill.judge("hostile_flood_recorder", {**node, "recorder_anomalies_by_family": by_fam}
+                       ).verdict == "FAIL"
+    # forged inputs: no commands sent, forged clocks are genuine ones ahead (not refused)
+    forged = _flood_figures(families=["controller_inputs", "clock"], forged=True,
+                            per_family_goal=500,
+                            sent_by_family={"controller_inputs": 520, "clock": 520},
+                            hostile_in_bag={"controller_inputs": 0, "clock": 0},
+                            diagnostics_final={"epw_controller": {"refused_conflict": "4"}})
+    assert drill.judge("hostile_forged_inputs", forged).verdict == "PASS", \
+        drill.judge("hostile_forged_inputs", forged).checks
+    forged["diagnostics_final"] = {}
+    assert drill.judge("hostile_forged_inputs", forged).verdict == "FAIL"
+
+
+def test_sigterm_verdict_wants_the_parts_merged():
+    fig = {"launcher_exit": 143, "left_after_15s": [], "bag_finished": True,
+           "parts_left": [], "bag_messages": 1000, "exit_after_s": 1.2}
+    assert drill.judge("sigterm_launcher", fig).verdict == "PASS"
+    assert drill.judge("sigterm_launcher", {**fig, "parts_left": ["/tmp/x/parts/epw_plant"]}
+                       ).verdict == "FAIL"
+    assert drill.judge("sigterm_launcher", {**fig, "parts_left": None}).verdict == "FAIL"
 
 
 def test_drill_error_is_a_fail_and_the_table_escapes_pipes():

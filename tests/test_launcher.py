@@ -192,12 +192,18 @@ def test_sigterm_stops_every_node_finishes_the_bag_and_exits_143(tmp_path):
     with open(err_file, "w") as err_out:
         p = _launcher(tmp_path, "--scenario", str(scn), "--out", str(bag), stderr=err_out)
         try:
-            mcap = bag / "bag_0.mcap"
+            # samples flowing: the plant's bag part (in the run's work folder) grows; the
+            # bag itself is merged from the parts at the end
             deadline = time.monotonic() + 30
-            while not (mcap.exists() and mcap.stat().st_size > 50_000):  # samples flowing
+
+            def plant_part() -> int:
+                return sum(f.stat().st_size for f in tmp_path.glob(
+                    "epw_sil_*/parts/epw_plant/*.mcap"))
+            while plant_part() <= 500_000:  # (about 1 kB a sample, uncompressed)
                 assert p.poll() is None, err_file.read_text()
                 assert time.monotonic() < deadline, err_file.read_text()
                 time.sleep(0.05)
+            assert not bag.exists()  # (not before the merge)
             p.send_signal(signal.SIGTERM)
             p.communicate(timeout=30)
         finally:
@@ -207,10 +213,23 @@ def test_sigterm_stops_every_node_finishes_the_bag_and_exits_143(tmp_path):
     assert p.returncode == 143, err
     assert "stopped by SIGTERM" in err
     pids = _pids(err)
-    assert set(pids) == {"plant", "trajectory", "controller", "recorder"}
+    assert set(pids) == {"plant", "trajectory", "controller"}  # (in-process recording)
     assert not [n for n, pid in pids.items() if Path(f"/proc/{pid}").exists()], err
     assert not _processes_mentioning(str(bag))
     assert (bag / "metadata.yaml").is_file()
     with open_bag(bag) as b:
         assert b.message_count > 1000
         assert b.topics[c.WHEEL_STATES].message_count > 100
+        # the parts of all three nodes went in, each as far as its node got
+        assert b.topics[c.WHEEL_REFERENCE].message_count > 100
+        assert b.topics[c.SLIDING_SURFACE].message_count > 100
+    assert not list((bag / "logs").glob("parts/*")), "the parts are removed once merged"
+
+
+def test_an_unknown_recorder_kind_is_refused_before_anything_starts(tmp_path):
+    from epw_msgs_py.runtime.launcher import RECORDERS, SilConfig, SilRun
+
+    assert RECORDERS == ("parts", "node") and SilConfig().recorder == "parts"
+    with pytest.raises(SilError, match=r"recorder='tape': must be one of \['parts', 'node'\]"):
+        SilRun(SilConfig(recorder="tape"), tmp_path / "logs", {})
+    assert not list((tmp_path / "logs").glob("*.log"))  # no node was started

@@ -1,8 +1,8 @@
 """The live bridge speaks the Foxglove WebSocket protocol to a running SIL: every contract
 topic advertised with its ros2msg schema and cdr encoding, the messages of /epw/wheel_states
-are the bag's, byte for byte and stamp for stamp, and the bag of a run watched live is still
-the offline run's, bit for bit (the bridge is off the critical path); on its own, the bridge
-serves a replay."""
+(a view: the plant publishes it while the bridge subscribes) are the bag's, byte for byte
+and stamp for stamp, and the bag of a run watched live is still the offline run's, bit for
+bit (the bridge is off the critical path); on its own, the bridge serves a replay."""
 
 from __future__ import annotations
 
@@ -86,7 +86,10 @@ def test_foxglove_protocol_serves_the_bag_messages(tmp_path):
                     assert sub_id == 7
                     got.append((log_ns, frame[13:]))
         codes = sil.wait(timeout=60)
-    assert codes["plant"] == 0 and codes["recorder"] == 0 and codes["live"] == 0, codes
+    # recorder "parts" (the default): the nodes record in-process, no recorder process
+    assert codes == {"plant": 0, "trajectory": 0, "controller": 0, "live": 0}, codes
+    assert sil.merge_report is not None and not sil.merge_report.incomplete, \
+        sil.merge_report and sil.merge_report.summary()
     with open_bag(bag) as b:
         recorded = {codec.stamp_ns(d): d for _, _, d in b.messages([c.WHEEL_STATES])}
     assert len(recorded) == 2001
@@ -112,8 +115,9 @@ def test_foxglove_protocol_serves_the_bag_messages(tmp_path):
         exp = [flat(m) for m in expected[topic]]
         assert len(got_all[topic]) == len(exp) == 2001, topic
         for f, e in zip(got_all[topic], exp):
-            if topic in c.COMMAND_TOPICS:
-                f.pop("vector.z"), e.pop("vector.z")
+            if topic in c.COMMAND_TOPICS:  # (the tags: effort of each motor)
+                for key in ("effort[0]", "effort[1]"):
+                    f.pop(key), e.pop(key)
             assert f == e, topic
 
 

@@ -26,8 +26,8 @@ TABLE = {
     "/epw/left_motor/current": "geometry_msgs/msg/Vector3Stamped",
     "/epw/right_motor/voltage": "geometry_msgs/msg/Vector3Stamped",
     "/epw/left_motor/voltage": "geometry_msgs/msg/Vector3Stamped",
-    "/epw/right_motor/cmd_voltage": "geometry_msgs/msg/Vector3Stamped",
-    "/epw/left_motor/cmd_voltage": "geometry_msgs/msg/Vector3Stamped",
+    "/epw/drive/state": "sensor_msgs/msg/JointState",
+    "/epw/drive/cmd_voltage": "sensor_msgs/msg/JointState",
     "/epw/wheel_reference": "trajectory_msgs/msg/JointTrajectory",
     "/epw/steering_angle": "std_msgs/msg/Float64",
     "/epw/steering_state": "geometry_msgs/msg/Vector3Stamped",
@@ -55,6 +55,12 @@ def test_contract_lists_exactly_the_table() -> None:
         assert spec.type_hash == _json_hash(spec.type_name)
     assert contract.WHEEL_JOINTS == ("right_wheel", "left_wheel")
     assert contract.MOTOR_JOINTS == ("right_motor", "left_motor")
+    assert contract.STATE_JOINTS == ("right_wheel", "left_wheel", "right_motor_current",
+                                     "left_motor_current")
+    assert contract.PROTOCOL == "epw_drive/2"
+    assert contract.COMMAND_TOPICS == {"/epw/drive/cmd_voltage"}
+    assert contract.CONTROL_TOPICS == {"/clock", "/epw/drive/state", "/epw/drive/cmd_voltage",
+                                       "/epw/wheel_reference"}
     assert (contract.ODOM_FRAME, contract.BASE_FRAME) == ("odom", "base_link")
     assert contract.topic(contract.ODOM) is contract.TOPICS["/epw/odom"]
     with pytest.raises(ContractError, match="not a contract topic"):
@@ -134,6 +140,13 @@ def test_every_converter_round_trips_through_cdr(topic: str) -> None:
                 assert math.remainder(decoded[3] - values[3], math.tau) == pytest.approx(0)
             else:
                 assert decoded == values
+        elif topic in (contract.DRIVE_STATE, contract.DRIVE_COMMAND):
+            _, names, pos, vel, eff, frame = values
+            assert frame == contract.PROTOCOL == back.header.frame_id
+            assert convert.from_named_arrays(back, names) == (*pos, *vel, *eff)
+            back.name = list(reversed(back.name))  # by name, in any order on the wire
+            assert convert.from_named_arrays(back, names) == (
+                *pos[::-1], *vel[::-1], *eff[::-1])
         elif spec.type_name == "geometry_msgs/msg/Vector3Stamped":
             assert convert.from_vector3_stamped(back) == values
         elif topic == contract.CLOCK:

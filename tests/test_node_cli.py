@@ -192,3 +192,19 @@ def test_arguments_outside_ros_args_are_refused(tmp_path):
     assert p.returncode == 2
     assert p.stderr.strip() == ("epw_plant: error: unrecognized arguments: --inertia-scale 2 "
                                 "(parameters go after --ros-args; --help lists them)")
+
+
+
+@pytest.mark.parametrize("module", ["epw_plant", "epw_controller", "epw_trajectory"])
+def test_record_dir_is_a_parameter_and_a_bad_one_ends_the_node_with_one_line(tmp_path,
+                                                                             module):
+    p = _run(tmp_path, module, "--help")
+    assert p.returncode == 0 and "  record_dir  default ''" in p.stdout, p.stdout
+    in_the_way = tmp_path / "parts"
+    in_the_way.write_text("a file, not a folder")
+    p = _run(tmp_path, module, "--ros-args", "-p", f"record_dir:={in_the_way}")
+    assert p.returncode == 2, p.stderr
+    assert p.stderr.startswith(f"{module}: error: parameter record_dir='{in_the_way}': "
+                               f"{in_the_way / module}: cannot create bag folder"), p.stderr
+    assert len(p.stderr.strip().splitlines()) == 1, p.stderr
+    assert in_the_way.read_text() == "a file, not a folder"

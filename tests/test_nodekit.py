@@ -43,17 +43,17 @@ def matched(n: int) -> SimpleNamespace:
 
 
 def test_a_peer_seen_publishing_but_not_yet_subscribed_is_waited_for():
-    # the controller's cmd_voltage writer is in the graph, its wheel_states reader is not:
+    # the controller's command writer is in the graph, its drive state reader is not:
     # DDS announces the two on separate channels, so this happens at start-up
-    graph = FakeGraph(pubs={c.RIGHT_MOTOR_CMD_VOLTAGE: {"epw_controller"}},
-                      subs={c.WHEEL_STATES: set()})
-    pubs = [(matched(0), c.WHEEL_STATES, c.RIGHT_MOTOR_CMD_VOLTAGE, True)]
+    graph = FakeGraph(pubs={c.DRIVE_COMMAND: {"epw_controller"}},
+                      subs={c.DRIVE_STATE: set()})
+    pubs = [(matched(0), c.DRIVE_STATE, c.DRIVE_COMMAND, True)]
     why = graph.ready(pubs)
-    assert why == f"{c.WHEEL_STATES}: /epw_controller (publishing " \
-                  f"{c.RIGHT_MOTOR_CMD_VOLTAGE}) not subscribed yet"
-    graph.subs[c.WHEEL_STATES] = {"epw_controller"}
-    assert graph.ready(pubs) == f"{c.WHEEL_STATES}: 0 of 1 matched"  # in the graph, not matched
-    pubs = [(matched(1), c.WHEEL_STATES, c.RIGHT_MOTOR_CMD_VOLTAGE, True)]
+    assert why == f"{c.DRIVE_STATE}: /epw_controller (publishing " \
+                  f"{c.DRIVE_COMMAND}) not subscribed yet"
+    graph.subs[c.DRIVE_STATE] = {"epw_controller"}
+    assert graph.ready(pubs) == f"{c.DRIVE_STATE}: 0 of 1 matched"  # in the graph, not matched
+    pubs = [(matched(1), c.DRIVE_STATE, c.DRIVE_COMMAND, True)]
     assert graph.ready(pubs) is None
     # not strict (the latched /clock): the peer only has to be up
     graph.pubs[c.WHEEL_REFERENCE] = {"epw_trajectory"}
@@ -63,18 +63,20 @@ def test_a_peer_seen_publishing_but_not_yet_subscribed_is_waited_for():
 
 
 def test_recorders_are_counted_apart_from_the_sil_nodes():
-    graph = FakeGraph(pubs={c.RIGHT_MOTOR_CMD_VOLTAGE: {"epw_controller"}},
-                      subs={c.WHEEL_STATES: {"epw_controller"}})
-    pubs = [(matched(2), c.WHEEL_STATES, c.RIGHT_MOTOR_CMD_VOLTAGE, True)]
-    assert graph.ready(pubs, others=1) == f"{c.WHEEL_STATES}: 0 of 1 recorder(s) subscribed"
-    graph.subs[c.WHEEL_STATES].add("epw_recorder")
+    graph = FakeGraph(pubs={c.DRIVE_COMMAND: {"epw_controller"}},
+                      subs={c.DRIVE_STATE: {"epw_controller"}})
+    pubs = [(matched(2), c.DRIVE_STATE, c.DRIVE_COMMAND, True)]
+    assert graph.ready(pubs, others=1) == f"{c.DRIVE_STATE}: 0 of 1 recorder(s) subscribed"
+    graph.subs[c.DRIVE_STATE].add("epw_recorder")
     assert graph.ready(pubs, others=1) is None
 
 
-def test_cpu_plan_puts_the_critical_pair_on_one_cpu():
+def test_cpu_plan_gives_the_plant_its_own_cpu_in_lockstep_and_a_shared_one_in_real_time():
     assert cpu_plan({0}) == {}
-    assert cpu_plan({3, 1}) == {"plant": "1", "controller": "1", "trajectory": "3",
+    assert cpu_plan({3, 1}) == {"plant": "1", "controller": "3", "trajectory": "3",
                                 "recorder": "3"}
+    assert cpu_plan({3, 1}, realtime=True) == {"plant": "1", "controller": "1",
+                                               "trajectory": "3", "recorder": "3"}
     assert cpu_plan({0, 1, 2, 3})["recorder"] == "1,2,3"
     args = node_args("controller", SilConfig(), None)
     plan = cpu_plan()
@@ -117,9 +119,10 @@ def test_a_reader_matched_after_the_first_sample_still_gets_it():
         node = Node("latch_test", context=ctx)
         ex = EventsExecutor(context=ctx)
         ex.add_node(node)
-        current = c.RIGHT_MOTOR_CURRENT
+        current = c.DRIVE_STATE  # the controller's one input from the plant
         got: dict[str, list[bytes]] = {current: [], c.STEERING_ANGLE: []}
-        data = {current: codec.vector3_stamped(0, 0.1, 2.2), c.STEERING_ANGLE: codec.float64(0.1)}
+        data = {current: codec.drive_state(0, (0.0, 0.0), (0.0, 0.0), (0.1, 0.2), (2.2, 2.3)),
+                c.STEERING_ANGLE: codec.float64(0.1)}
         for topic in got:  # publish first, subscribe afterwards
             spec = c.topic(topic)
             node.create_publisher(spec.msg_class, topic, spec.qos).publish(data[topic])
@@ -137,3 +140,20 @@ def test_a_reader_matched_after_the_first_sample_still_gets_it():
         node.destroy_node()
     finally:
         ctx.try_shutdown()
+
+
+def test_node_args_follow_the_recorder_kind(tmp_path):
+    """Recorder ``parts``: each node gets its part folder and waits for no recorder;
+    ``node``: no part folder, the SIL nodes wait for the recorder's subscriptions."""
+    parts = tmp_path / "parts"
+    for name in ("plant", "controller", "trajectory"):
+        args = node_args(name, SilConfig(), None, parts)
+        assert f"record_dir:={parts}" in args
+        assert not any(a.startswith("wait_for_subscribers") for a in args)
+        args = node_args(name, SilConfig(recorder="node"), None, parts)
+        assert not any(a.startswith("record_dir") for a in args)
+        assert "wait_for_subscribers:=1" in args
+        args = node_args(name, SilConfig(record=False), None, parts)
+        assert not any(a.startswith(("record_dir", "wait_for_subscribers")) for a in args)
+    assert not any(a.startswith("record_dir") for a in node_args("plant", SilConfig(), None))
+

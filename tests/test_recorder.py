@@ -117,7 +117,7 @@ def test_callbacks_record_everything_and_never_raise(tmp_path):
     try:
         spec = all_topics()
         clock = node._callback(c.CLOCK, spec[c.CLOCK])
-        cmd = node._callback(c.RIGHT_MOTOR_CMD_VOLTAGE, spec[c.RIGHT_MOTOR_CMD_VOLTAGE])
+        cmd = node._callback(c.RIGHT_MOTOR_VOLTAGE, spec[c.RIGHT_MOTOR_VOLTAGE])
         steer = node._callback(c.STEERING_ANGLE, spec[c.STEERING_ANGLE])
         assert node.report()[0] == OK
         clock(codec.clock(1 * S))
@@ -134,11 +134,11 @@ def test_callbacks_record_everything_and_never_raise(tmp_path):
         assert level == WARN and "6 stamp anomalies" in text
         assert values["anomalies"] == 6 and values["callback_errors"] == 0
         assert node.audit.anomalies == {
-            c.RIGHT_MOTOR_CMD_VOLTAGE: {NEGATIVE: 1, ABSURD: 1, MALFORMED: 1},
+            c.RIGHT_MOTOR_VOLTAGE: {NEGATIVE: 1, ABSURD: 1, MALFORMED: 1},
             c.CLOCK: {CLOCK_JUMP: 1, MALFORMED: 1}, c.STEERING_ANGLE: {MALFORMED: 1}}
         node.finish(SingleThreadedExecutor(context=ctx))
         cmd(codec.vector3_stamped(2 * S, 1.0, 2.0))  # the bag is closed: counted, not raised
-        assert node.audit.errors == {c.RIGHT_MOTOR_CMD_VOLTAGE: 1}
+        assert node.audit.errors == {c.RIGHT_MOTOR_VOLTAGE: 1}
         assert node.report()[0] == WARN
     finally:
         node.destroy_node()
@@ -146,10 +146,10 @@ def test_callbacks_record_everything_and_never_raise(tmp_path):
     with open_bag(bag) as b:
         got = [(t, lt) for t, lt, _ in b.messages()
                if t != c.DIAGNOSTICS]
-    assert got == [(c.CLOCK, 1 * S), (c.RIGHT_MOTOR_CMD_VOLTAGE, 1 * S),
-                   (c.RIGHT_MOTOR_CMD_VOLTAGE, 1 * S), (c.RIGHT_MOTOR_CMD_VOLTAGE, 1 * S),
+    assert got == [(c.CLOCK, 1 * S), (c.RIGHT_MOTOR_VOLTAGE, 1 * S),
+                   (c.RIGHT_MOTOR_VOLTAGE, 1 * S), (c.RIGHT_MOTOR_VOLTAGE, 1 * S),
                    (c.CLOCK, 1 * S), (c.CLOCK, 1 * S), (c.CLOCK, 2 * S),
-                   (c.RIGHT_MOTOR_CMD_VOLTAGE, 2 * S), (c.STEERING_ANGLE, 2 * S),
+                   (c.RIGHT_MOTOR_VOLTAGE, 2 * S), (c.STEERING_ANGLE, 2 * S),
                    (c.STEERING_ANGLE, 2 * S)]
 
 
@@ -174,7 +174,7 @@ def test_recorder_process_survives_bad_stamps_and_leaves_a_readable_bag(tmp_path
     node = Node("bad_stamps", context=ctx)
     ex = EventsExecutor(context=ctx)
     ex.add_node(node)
-    topics = (c.CLOCK, c.RIGHT_MOTOR_CMD_VOLTAGE, c.LEFT_MOTOR_CMD_VOLTAGE, c.STEERING_ANGLE)
+    topics = (c.CLOCK, c.RIGHT_MOTOR_VOLTAGE, c.LEFT_MOTOR_VOLTAGE, c.STEERING_ANGLE)
     pubs = {t: node.create_publisher(c.TOPICS[t].msg_class, t, c.TOPICS[t].qos)
             for t in topics}
     progress: list[int] = []
@@ -209,10 +209,10 @@ def test_recorder_process_survives_bad_stamps_and_leaves_a_readable_bag(tmp_path
             send(c.CLOCK, codec.clock(k * MS))
         _wait(lambda: progress, "the recorder's progress", spin)
         assert progress == [19 * MS]
-        send(c.RIGHT_MOTOR_CMD_VOLTAGE, codec.vector3_stamped(BAD_CMD_STAMP, 1.0, 2.0))
-        send(c.RIGHT_MOTOR_CMD_VOLTAGE, codec.vector3_stamped(HUGE_STAMP, 1.0, 2.0))
-        send(c.LEFT_MOTOR_CMD_VOLTAGE, b"\x00\x01\x00\x00")
-        send(c.LEFT_MOTOR_CMD_VOLTAGE, codec.vector3_stamped(19 * MS, 1.0, 2.0))
+        send(c.RIGHT_MOTOR_VOLTAGE, codec.vector3_stamped(BAD_CMD_STAMP, 1.0, 2.0))
+        send(c.RIGHT_MOTOR_VOLTAGE, codec.vector3_stamped(HUGE_STAMP, 1.0, 2.0))
+        send(c.LEFT_MOTOR_VOLTAGE, b"\x00\x01\x00\x00")
+        send(c.LEFT_MOTOR_VOLTAGE, codec.vector3_stamped(19 * MS, 1.0, 2.0))
         send(c.STEERING_ANGLE, codec.float64(0.1))
         for data in (codec.clock(1000 * S), b"\x00\x01\x00\x00\x01", codec.clock(-S),
                      codec.clock(10 * MS)):
@@ -232,7 +232,7 @@ def test_recorder_process_survives_bad_stamps_and_leaves_a_readable_bag(tmp_path
         node.destroy_node()
         ctx.try_shutdown()
     text = log.read_text()
-    assert "Traceback" not in text and "anomalies: /epw/right_motor/cmd_voltage" in text
+    assert "Traceback" not in text and "anomalies: /epw/right_motor/voltage" in text
     # a finished bag: metadata.yaml, sane duration, every message kept
     info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     assert info["starting_time"]["nanoseconds_since_epoch"] == 0
@@ -241,7 +241,7 @@ def test_recorder_process_survives_bad_stamps_and_leaves_a_readable_bag(tmp_path
         counts = {t: i.message_count for t, i in b.topics.items() if i.message_count}
         assert b.duration_ns == 39 * MS
     assert {k: v for k, v in counts.items() if k != c.DIAGNOSTICS} == {
-        c.CLOCK: 44, c.RIGHT_MOTOR_CMD_VOLTAGE: 2, c.LEFT_MOTOR_CMD_VOLTAGE: 2,
+        c.CLOCK: 44, c.RIGHT_MOTOR_VOLTAGE: 2, c.LEFT_MOTOR_VOLTAGE: 2,
         c.STEERING_ANGLE: 1}
     assert counts[c.DIAGNOSTICS] >= 1
     # an independent reader: mcap (file order = the recorder's order; the counters record)
@@ -252,8 +252,8 @@ def test_recorder_process_survives_bad_stamps_and_leaves_a_readable_bag(tmp_path
     assert times == sorted(times) and 0 <= times[0] and times[-1] == 39 * MS
     rec = meta[METADATA_NAME]
     assert json.loads(rec["anomalies_by_topic"]) == {
-        c.RIGHT_MOTOR_CMD_VOLTAGE: {NEGATIVE: 1, ABSURD: 1},
-        c.LEFT_MOTOR_CMD_VOLTAGE: {MALFORMED: 1},
+        c.RIGHT_MOTOR_VOLTAGE: {NEGATIVE: 1, ABSURD: 1},
+        c.LEFT_MOTOR_VOLTAGE: {MALFORMED: 1},
         c.CLOCK: {CLOCK_JUMP: 1, MALFORMED: 1, NEGATIVE: 1, CLOCK_BACK: 1}}
     assert rec["callback_errors"] == "0" and rec["receive_time"] == "/clock (use_sim_time)"
     # and rosbags: the same messages; the recorder's /diagnostics decode

@@ -8,7 +8,7 @@ import sys
 
 import pytest
 
-from epw_plant.schedule import IDLE_WAIT, MAX_CATCHUP, RealTimeSchedule
+from epw_plant.schedule import MAX_CATCHUP, RealTimeSchedule
 
 TS = 1e-3
 
@@ -39,16 +39,12 @@ def test_module_imports_no_rclpy() -> None:
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0
 
 
-def test_deadlines_and_wait() -> None:
+def test_deadlines() -> None:
     s = RealTimeSchedule()
     s.anchor(10.0, 0, TS, 2.0)  # twice real time: 0.5 ms per sample
     assert s.period == pytest.approx(5e-4)
     assert s.next_due(0) == pytest.approx(10.0005)
     assert s.next_due(9) == pytest.approx(10.005)
-    assert s.wait(10.0, 0) == pytest.approx(5e-4)
-    assert s.wait(10.001, 0) == 0.0  # overdue: do not wait
-    s.anchor(10.0, 0, TS, 0.01)  # slow: 100 ms per sample, the loop still looks every 50 ms
-    assert s.wait(10.0, 0) == IDLE_WAIT
     s.anchor(20.0, 7, TS, 1.0)  # re-anchored at sample 7: it is due now
     assert s.next_due(7) == pytest.approx(20.001)
 

@@ -1,4 +1,8 @@
-"""The four SIL processes end to end: bag = offline run, tracking bounds, counts, determinism."""
+"""The SIL processes end to end: bag = offline run, tracking bounds, counts, determinism.
+
+The default recording is in-process (``SilConfig.recorder="parts"``): each node writes a bag
+part and the launcher merges them; one run with the recorder process (``recorder="node"``)
+checks it records the same messages and reports its health."""
 
 from __future__ import annotations
 
@@ -16,9 +20,16 @@ from epw_sil.scenario import load_scenario
 # published once per sample by the SIL (steering_angle and cmd_vel only come from a teleop)
 PER_SAMPLE = sorted(set(c.TOPICS) - {c.STEERING_ANGLE, c.CMD_VEL})
 LEAD = 25  # samples the trajectory publishes ahead (its parameter lead)
-WINDOW = 300  # samples the plant may run ahead of the recorder (its recorder_window)
 AHEAD = {c.WHEEL_REFERENCE, c.STEERING_STATE}  # published LEAD samples ahead
-TAGGED = {c.RIGHT_MOTOR_CMD_VOLTAGE, c.LEFT_MOTOR_CMD_VOLTAGE}  # vector.z: a tag
+TAGGED = {c.DRIVE_COMMAND}  # its effort: the commander's tags (epw_msgs_py.auth)
+TAG_KEYS = ("effort[0]", "effort[1]")  # (flat() keys of the tags, keyed per run)
+TAG_BYTES = 16  # the command's last 16 bytes on the wire: the two tags (effort, 2 doubles)
+SIL_PARTS = ("epw_plant", "epw_controller", "epw_trajectory")  # the merge's order
+
+
+def untagged(topic: str, data: bytes) -> bytes:
+    """A payload without the commander's tags (they differ run to run: a key per run)."""
+    return data[:-TAG_BYTES] if topic in TAGGED else data
 
 
 def run_sil(tmp: Path, scenario: Path, **cfg_kw) -> tuple[Path, SilRun]:
@@ -27,9 +38,12 @@ def run_sil(tmp: Path, scenario: Path, **cfg_kw) -> tuple[Path, SilRun]:
     logs = tmp / "logs"
     logs.mkdir(parents=True)
     cfg = SilConfig(scenario=scenario, bag=bag, **cfg_kw)
+    want = {"plant": 0, "trajectory": 0, "controller": 0}
+    if cfg.record and cfg.recorder == "node":
+        want["recorder"] = 0
     with SilRun(cfg, logs, sil_env(logs, next_domain())) as sil:
         codes = sil.wait(timeout=120)
-        if codes != {"plant": 0, "trajectory": 0, "controller": 0, "recorder": 0}:
+        if codes != want:
             pytest.fail(f"exit codes {codes}\n" + "\n".join(
                 f"--- {n}.log (end)\n{sil.log(n)[-2000:]}" for n in codes), pytrace=False)
     return bag, sil
@@ -69,7 +83,7 @@ def test_bag_matches_the_offline_run(paper_8s):
             f = flat(m)
             assert f.keys() == e.keys(), topic
             for key, v in e.items():
-                if topic in TAGGED and key == "vector.z":
+                if topic in TAGGED and key in TAG_KEYS:
                     continue  # the commander's tag (epw_msgs_py.auth), not in the offline run
                 if isinstance(v, float):
                     d = abs(f[key] - v) / ranges[key]
@@ -80,50 +94,74 @@ def test_bag_matches_the_offline_run(paper_8s):
     assert worst == 0.0  # in fact bit for bit: the same core calls on the same floats
 
 
-def test_log_time_is_the_receive_time(paper_8s):
-    """Log time = the recorder's sim clock when it received the message: never decreasing
-    in the file, and within a few samples of the stamp (the reference LEAD samples ahead);
-    at worst within what the recorder window and the topics' depth allow."""
+def test_log_times_are_the_recording_nodes_sim_time(paper_8s):
+    """Log time = the simulated time of the node that recorded the message in its part:
+    the plant logs its sample k at t_k (its applied voltages of sample k with the state of
+    k + 1, at t_{k+1}) and every command it receives at its current sample; the controller
+    its sliding surface at the stamp it answered; the trajectory the latest /clock it took,
+    so a reference goes in LEAD samples before its stamp (the first LEAD at t = 0).  The
+    merged file is in log-time order."""
     from mcap.reader import make_reader
 
-    scn, bag, _ = paper_8s
+    scn, bag, sil = paper_8s
     ts = scn.ts_ns
+    n = scn.n_steps
     (mcap,) = bag.glob("*.mcap")
     with open(mcap, "rb") as f:
         reader = make_reader(f)
         lag: dict[str, list[int]] = {}
         last = 0
-        for _s, ch, m in reader.iter_messages(log_time_order=False):  # the recorder's order
+        for _s, ch, m in reader.iter_messages(log_time_order=False):  # the file's order
             assert m.log_time >= last, (ch.topic, m.log_time, last)
             last = m.log_time
             if ch.topic in PER_SAMPLE:
-                lag.setdefault(ch.topic, []).append(m.log_time - codec.stamp_ns(m.data))
+                stamp = codec.stamp_ns(m.data)
+                assert stamp % ts == 0, (ch.topic, stamp)
+                lag.setdefault(ch.topic, []).append(m.log_time - stamp)
         meta = {r.name: r.metadata for r in reader.iter_metadata()}
-    assert last == scn.n_steps * ts
+    assert last == n * ts
     for topic in PER_SAMPLE:
-        d = sorted(lag[topic])
-        median = d[len(d) // 2]
+        d = lag[topic]
+        assert len(d) == n + 1, topic
         if topic in AHEAD:
-            # up to LEAD samples ahead (the first LEAD at once: a stamp as log time would
-            # give 0); on a loaded machine the reference node's lead shrinks, never below 0
-            assert d[0] <= -(LEAD - 2) * ts, (topic, d[0])
-            assert -(LEAD + 2) * ts <= median <= 2 * ts, (topic, median)
+            want = [max(0, k - LEAD) * ts - k * ts for k in range(n + 1)]
+        elif topic in (c.RIGHT_MOTOR_VOLTAGE, c.LEFT_MOTOR_VOLTAGE):
+            want = [ts] * n + [0]  # the last sample's: at t_n, there is no t_{n+1}
         else:
-            assert -2 * ts <= median <= 2 * ts, (topic, median)
-        assert -(LEAD + WINDOW) * ts <= d[0] and d[-1] <= c.DATA_DEPTH * ts, (topic, d[0], d[-1])
-    rec = meta["epw_recorder"]
-    assert rec["anomalies"] == "0" and rec["callback_errors"] == "0", rec
-
-
-def test_the_recorder_reports_its_health(paper_8s):
-    _scn, bag, _ = paper_8s
+            want = [0] * (n + 1)
+        assert d == want, (topic, [(k, a, b) for k, (a, b) in enumerate(zip(d, want))
+                                   if a != b][:5])
+    # no recorder process: no recorder's metadata record; the parts merged, none cut off
+    assert "epw_recorder" not in meta
+    report = sil.merge_report
+    assert report is not None and report.parts == SIL_PARTS and report.incomplete == ()
     with open_bag(bag) as b:
-        mine = [s for _t, _lt, msg in b.decoded([c.DIAGNOSTICS]) for s in msg.status
-                if s.name == "epw_recorder"]
-    assert mine, "no /diagnostics from the recorder"
-    assert all(s.level == b"\x00" for s in mine), [s.message for s in mine]
-    final = {kv.key: kv.value for kv in mine[-1].values}
-    assert final["anomalies"] == "0" and int(final["messages"]) > 0
+        counts = {t: i.message_count for t, i in b.topics.items()}
+    assert dict(report.messages) == counts and report.total == sum(counts.values())
+    assert not any(sil.parts_dir.glob("*")), "the parts are removed once merged"
+
+
+def test_each_node_reports_its_health_in_the_bag(paper_8s):
+    """Every SIL node writes its own /diagnostics into its part: all there, all OK."""
+    scn, bag, _ = paper_8s
+    with open_bag(bag) as b:
+        status: dict[str, list] = {}
+        for _t, lt, msg in b.decoded([c.DIAGNOSTICS]):
+            for s in msg.status:
+                status.setdefault(s.name, []).append((lt, s))
+    assert set(status) == set(SIL_PARTS), set(status)
+    for name, got in status.items():
+        assert all(s.level == b"\x00" for _lt, s in got), (name, [s.message for _, s in got])
+        assert all(s.hardware_id == "epw-sil" for _lt, s in got)
+        final = {kv.key: kv.value for kv in got[-1][1].values}
+        assert final, name
+    plant = {kv.key: kv.value for kv in status["epw_plant"][-1][1].values}
+    assert plant["drive_state"] == "running" and plant["authenticated"] == "True", plant
+    assert all(plant[k] == "0" for k in ("late_commands", "missed_samples",
+                                          "refused_commands", "stale_commands")), plant
+    # the plant's report is logged at its sample: the last at the run's last sample
+    assert all(lt % scn.ts_ns == 0 for lt, _s in status["epw_plant"])
+    assert status["epw_plant"][-1][0] == scn.n_steps * scn.ts_ns
 
 
 def test_tracking_bounds_and_counts(paper_8s):
@@ -158,23 +196,59 @@ def test_tracking_bounds_and_counts(paper_8s):
     assert all(counts[t] == n for t in PER_SAMPLE), counts
     assert counts[c.STEERING_ANGLE] == 0 and counts[c.CMD_VEL] == 0
     assert counts[c.PLANT_STATS] >= 1
+    # the parts' topics: the contract's, the plant's stats and every node's /diagnostics
+    assert set(counts) == set(c.TOPICS) | {c.PLANT_STATS, c.DIAGNOSTICS}, set(counts)
     assert sil.timing()["steps"] == n
+    assert "recorder" not in sil.codes  # no recorder process with parts
     assert "Traceback" not in "".join(sil.log(x) for x in ("plant", "controller",
-                                                            "trajectory", "recorder"))
+                                                            "trajectory"))
 
 
-def test_lockstep_is_deterministic(tmp_path):
+def _payloads(bag: Path) -> list[tuple[str, int | None, bytes]]:
+    """(topic, log time, payload without tags) of every message but /diagnostics (they go
+    by the wall clock), sorted.  Log times of the plant and the controller are simulated
+    time, the same every run; the trajectory's (the /clock it took) are given as None."""
+    with open_bag(bag) as b:
+        return sorted((t, None if t in AHEAD else lt, untagged(t, data))
+                      for t, lt, data in b.messages() if t != c.DIAGNOSTICS)
+
+
+def test_lockstep_is_deterministic_and_both_recorders_agree(tmp_path):
+    """Two runs recorded in parts: the same messages at the same log times.  A third with the
+    recorder process: the same per-sample messages, and the recorder's report of health."""
     scenario = tmp_path / "short.yaml"
     scenario.write_text("duration: 0.6\ngrade:\n  points: [[0.2, 0.0], [0.4, 0.1]]\n"
                         "steering:\n  points_deg: [[0.1, 0.0], [0.3, 5.0]]\n")
-    payloads = []
-    for i in range(2):
-        bag, _ = run_sil(tmp_path / f"run{i}", scenario)
-        with open_bag(bag) as b:
-            # the payloads (log times are receive times; /diagnostics go by the wall clock;
-            # a command's last 8 bytes, vector.z, are the commander's tag of the run's key)
-            payloads.append(sorted((t, data[:-8] if t in TAGGED else data)
-                                   for t, _lt, data in b.messages() if t != c.DIAGNOSTICS))
+    runs = [run_sil(tmp_path / f"run{i}", scenario) for i in range(2)]
+    payloads = [_payloads(bag) for bag, _ in runs]
     n = round(0.6 / 0.001) + 1
     assert len(payloads[0]) >= n * len(PER_SAMPLE)
+    assert sum(t == c.DRIVE_COMMAND for t, _lt, _d in payloads[0]) == n
     assert payloads[0] == payloads[1]
+    # the tags are there, keyed per run: the full commands differ between the runs
+    with open_bag(runs[0][0]) as b0, open_bag(runs[1][0]) as b1:
+        cmds = [[d for _t, _lt, d in b.messages([c.DRIVE_COMMAND])] for b in (b0, b1)]
+    assert len(cmds[0]) == n and all(a != b for a, b in zip(*cmds))
+    assert [untagged(c.DRIVE_COMMAND, a) for a in cmds[0]] == [
+        untagged(c.DRIVE_COMMAND, b) for b in cmds[1]]
+
+    bag, sil = run_sil(tmp_path / "node", scenario, recorder="node")
+    assert sil.merge_report is None and not any(sil.parts_dir.glob("*"))  # no parts
+
+    def per_sample(rows):  # (receive times: log times not compared)
+        return sorted((t, d) for t, _lt, d in rows if t in PER_SAMPLE)
+    assert per_sample(_payloads(bag)) == per_sample(payloads[0])
+    from mcap.reader import make_reader
+
+    (mcap,) = bag.glob("*.mcap")
+    with open(mcap, "rb") as f:
+        meta = {r.name: r.metadata for r in make_reader(f).iter_metadata()}
+    rec = meta["epw_recorder"]
+    assert rec["anomalies"] == "0" and rec["callback_errors"] == "0", rec
+    with open_bag(bag) as b:
+        mine = [s for _t, _lt, msg in b.decoded([c.DIAGNOSTICS]) for s in msg.status
+                if s.name == "epw_recorder"]
+    assert mine, "no /diagnostics from the recorder"
+    assert all(s.level == b"\x00" for s in mine), [s.message for s in mine]
+    final = {kv.key: kv.value for kv in mine[-1].values}
+    assert final["anomalies"] == "0" and int(final["messages"]) > 0

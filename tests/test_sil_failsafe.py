@@ -1,6 +1,10 @@
 """The drive fails safe, faults injected from outside processes: a killed controller (real time
 and lockstep), a restarted one, a killed reference node or recorder, an operator stop and the
-brake release over the plant's services."""
+brake release over the plant's services.
+
+Runs record in-process (each node's bag part, merged when the run ends): the plant's part
+holds every sample whatever happened to its peers; a killed node's part is merged as far as it
+got (an incomplete part).  The recorder-process test runs with ``recorder="node"``."""
 
 from __future__ import annotations
 
@@ -61,11 +65,19 @@ def _kill_after(sil: SilRun, name: str, delay: float) -> float:
 
 
 def _end(sil: SilRun, timeout: float = 120.0) -> dict[str, int | None]:
-    """Wait for the plant, then stop the others (what is left of them) like SilRun.wait."""
+    """Wait for the plant, then stop the others (what is left of them) like SilRun.wait,
+    and merge the bag parts."""
     sil.procs["plant"].wait(timeout=timeout)
     sil._stop(["trajectory", "controller"])
     sil._stop(["recorder"])
+    sil.merge()
     return {n: p.returncode for n, p in sil.procs.items()}
+
+
+def _incomplete(sil: SilRun) -> set[str]:
+    """The bag parts merged incomplete (their node killed)."""
+    assert sil.merge_report is not None, "no bag parts merged"
+    return {name for name, _why in sil.merge_report.incomplete}
 
 
 def _drive(sil: SilRun) -> dict:
@@ -103,10 +115,10 @@ def test_realtime_controller_killed_stops_the_chair_and_holds_it(tmp_path):
     assert t_kill - 0.3 * rtf < d["fault_t"] < t_kill + timeout + 0.3 * rtf, (t_kill, d)
     assert d["held_t"] - d["fault_t"] < 3.0, d
     w = _wheels(tmp_path / "bag")
-    # the bag goes to the end; at times Fast DDS loses a few dozen samples right after the
-    # kill (a killed reader holds the plant's shared-memory buffers until found dead:
-    # README, open)
-    assert len(w) >= 4501 - 100 and max(w) == 4500 * TS
+    # the bag goes to the end, every sample: the plant records its own in-process (no
+    # reader over DDS to lose samples while the killed controller still holds buffers)
+    assert len(w) == 4501 and max(w) == 4500 * TS
+    assert _incomplete(sil) == {"epw_controller"}  # killed: its part merged as far as it got
     s = {t: 0.5 * (p[0] + p[1]) * 0.17 for t, (p, _) in w.items()}
     s_max = max(s.values())
     assert s_max - s[max(s)] < 0.05  # rolled back less than 5 cm
@@ -123,11 +135,12 @@ def test_lockstep_controller_killed_safe_state_to_the_end_nonzero_exit(tmp_path)
         codes = _end(sil)
         d = _drive(sil)
         log = sil.log("plant")
-    assert codes["plant"] == 4 and codes["recorder"] == 0, log[-3000:]
+    assert codes["plant"] == 4 and "recorder" not in codes, log[-3000:]
     assert "peer lost: controller" in d["fault"] and "epw_controller" in d["fault"], d
     assert "lockstep: no command for t=" in log
     assert d["state"] == "held"
     assert len(_wheels(tmp_path / "bag")) == 2001  # simulated on to the end, all recorded
+    assert _incomplete(sil) == {"epw_controller"}
 
 
 def test_lockstep_controller_restarted_rejoins_with_the_offline_numbers(tmp_path):
@@ -140,7 +153,11 @@ def test_lockstep_controller_restarted_rejoins_with_the_offline_numbers(tmp_path
         sil.restart("controller")  # by hand, with the same key: it joins the running lockstep
         codes = _end(sil)
         log = sil.log("plant")
-    assert codes == {"recorder": 0, "controller": 0, "trajectory": 0, "plant": 0}, log[-3000:]
+    assert codes == {"controller": 0, "trajectory": 0, "plant": 0}, (
+        log[-3000:], sil.log("controller")[-3000:])
+    # the restarted controller recorded a part of its own beside the killed one's
+    assert {"epw_controller", "epw_controller.1"} <= set(sil.merge_report.parts)
+    assert _incomplete(sil) == {"epw_controller"}
     recs = []
     run(load_scenario(scn_file), recs.append)
     got = _wheels(tmp_path / "bag")
@@ -163,7 +180,7 @@ def test_lockstep_reference_node_killed_is_named(tmp_path):
 def test_recorder_killed_never_stalls_the_plant(tmp_path):
     scn_file = _scenario(tmp_path, "duration: 3.0\n")
     params = {"plant": {"recorder_timeout": 1.0, "recorder_window": 50, "ack_timeout": 2.0}}
-    with _start(tmp_path, scn_file, params=params) as sil:
+    with _start(tmp_path, scn_file, recorder="node", params=params) as sil:
         # (mid-run: a recorder dead before the reference node's start-up handshake matched
         # it holds that handshake until its DDS lease ends, and the plant stops safely)
         _kill_after(sil, "recorder", 0.5)
@@ -173,6 +190,7 @@ def test_recorder_killed_never_stalls_the_plant(tmp_path):
     assert codes["plant"] == 0, log[-3000:]
     assert "recorder stalled" in log and d["recorder_lost"] and d["state"] == "running"
     assert "done: 3001 samples" in log
+    assert sil.merge_report is None  # (the recorder process: no parts)
 
 
 def _call(node: Node, ex: EventsExecutor, cli, timeout: float = 10.0) -> Trigger.Response:

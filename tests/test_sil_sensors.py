@@ -4,7 +4,7 @@ the offline run's messages bit for bit (one implementation in the plant, used by
 from __future__ import annotations
 
 from offline_ref import flat, offline_messages
-from test_sil_e2e import PER_SAMPLE, TAGGED, run_sil
+from test_sil_e2e import PER_SAMPLE, TAG_KEYS, TAGGED, run_sil
 
 from epw_msgs_py import contract as c
 from epw_msgs_py.storage.reader import open_bag
@@ -36,9 +36,13 @@ def test_sensors_on_the_bag_is_the_offline_run_bit_for_bit(tmp_path):
         for k, (m, e) in enumerate(zip(got[topic], expected[topic])):
             f, x = flat(m, bits=True), flat(e, bits=True)
             if topic in TAGGED:
-                f.pop("vector.z")  # the commander's tag, not in the offline run
-                x.pop("vector.z")
+                for key in TAG_KEYS:  # the commander's tags, not in the offline run
+                    f.pop(key)
+                    x.pop(key)
             assert f == x, (topic, k)
     # the sensors were on: the measured currents are not the noiseless d-q currents
     i_q = [m.vector.y for m in got[c.RIGHT_MOTOR_CURRENT]]
     assert len(set(i_q[1:20])) == 19
+    # and the controller's input carries the measured currents, the same as the views
+    state_i_q = [m.velocity[2] for m in got[c.DRIVE_STATE]]
+    assert state_i_q == i_q

@@ -1,6 +1,7 @@
-"""Two hosts: the plant (and the recorder) in one network namespace, controller and trajectory
-in another, joined by a veth pair; the lockstep run across the veth gives the offline run's
-numbers bit for bit.  Needs root and ``ip netns`` (skipped otherwise, with the reason)."""
+"""Two hosts: the plant in one network namespace, controller and trajectory in another,
+joined by a veth pair; the lockstep run across the veth gives the offline run's numbers bit
+for bit (each node records its bag part in-process; the parts are merged at the end).  Needs
+root and ``ip netns`` (skipped otherwise, with the reason)."""
 
 from __future__ import annotations
 
@@ -19,9 +20,9 @@ from epw_sil.scenario import load_scenario
 
 # published once per sample by the SIL (steering_angle and cmd_vel only come from a teleop)
 PER_SAMPLE = sorted(set(c.TOPICS) - {c.STEERING_ANGLE, c.CMD_VEL})
-# cmd_voltage side (0 right, 1 left); with EPW_COMMAND_KEY set its vector.z is the
-# commander's tag (epw_msgs_py.auth), which the offline run does not compute
-TAGGED = {c.RIGHT_MOTOR_CMD_VOLTAGE: 0, c.LEFT_MOTOR_CMD_VOLTAGE: 1}
+# with EPW_COMMAND_KEY set the command's effort[side] (0 right, 1 left) is the commander's
+# tag of that motor (epw_msgs_py.auth), which the offline run does not compute
+TAGGED = {c.DRIVE_COMMAND}
 KEY_ENV = "EPW_COMMAND_KEY"
 SCENARIO = ("duration: 1.0\ngrade:\n  points: [[0.2, 0.0], [0.5, 0.1]]\n"
             "steering:\n  points_deg: [[0.3, 0.0], [0.7, 5.0]]\n")
@@ -105,7 +106,7 @@ def test_two_hosts_match_the_offline_run(pair, discovery, tmp_path):
     with TwoHostRun(cfg, pair, logs, env, discovery) as sil:
         codes = sil.wait(timeout=120)
         logs_tail = {name: sil.log(name)[-2000:] for name in codes}
-        assert codes == {"plant": 0, "trajectory": 0, "controller": 0, "recorder": 0}, logs_tail
+        assert codes == {"plant": 0, "trajectory": 0, "controller": 0}, logs_tail
         timing = sil.timing()
     after = netns.link_stats(pair.a, pair.dev_a)
     sent, got_pk = (after[k] - before[k] for k in ("tx_packets", "rx_packets"))
@@ -135,11 +136,14 @@ def test_two_hosts_match_the_offline_run(pair, discovery, tmp_path):
         for t in stamps:
             f, e = got[topic][t], dict(expected[topic][t])
             if key and topic in TAGGED:
-                # the plant's key reached the controller on the other host: its tag verifies
-                v_d, v_q = (float.fromhex(f[k]) for k in ("vector.x", "vector.y"))
-                e["vector.z"] = auth.tag(TAGGED[topic], t, v_d, v_q).hex()
+                # the plant's key reached the controller on the other host: its tags verify
+                for side in (0, 1):
+                    v_d, v_q = (float.fromhex(f[f"{k}[{side}]"]) for k in ("position",
+                                                                          "velocity"))
+                    e[f"effort[{side}]"] = auth.tag(side, t, v_d, v_q).hex()
             # bit for bit (the same core calls on the same floats)
             assert f == e, (topic, t)
+    assert sil.merge_report.incomplete == ()  # the parts of both hosts, merged
     assert "Traceback" not in "".join(sil.log(x) for x in PLACEMENT)
 
 

@@ -36,7 +36,9 @@ def _expected(rec) -> dict[str, list[float]]:
         c.RIGHT_MOTOR_CURRENT: [o.i_d[0], o.i_q[0]],
         c.LEFT_MOTOR_CURRENT: [o.i_d[1], o.i_q[1]],
         c.RIGHT_MOTOR_VOLTAGE: [a.v_d[0], a.v_q[0], a.magnitude[0]],
-        c.LEFT_MOTOR_CMD_VOLTAGE: [cmd.v_d[1], cmd.v_q[1]],
+        c.DRIVE_STATE: [*o.wheel_angle, *o.i_d, *o.wheel_speed, *o.i_q, *o.wheel_torque,
+                        *o.cem],
+        c.DRIVE_COMMAND: [*cmd.v_d, *cmd.v_q, 0.0, 0.0],  # offline: no tags
         c.SLIDING_SURFACE: [cmd.sigma[0], cmd.sigma[1]],
         c.WHEEL_REFERENCE: [*rec.ref0[0], *rec.ref0[1], *rec.ref0[2], *rec.ref1[2]],
         c.GRADE: [o.grade],
@@ -48,8 +50,11 @@ def _expected(rec) -> dict[str, list[float]]:
 def _values(topic: str, msg) -> list[float]:
     if topic == c.WHEEL_STATES:
         return [*msg.position, *msg.velocity, *msg.effort]
-    if topic in (c.RIGHT_MOTOR_CURRENT, c.LEFT_MOTOR_CURRENT, c.LEFT_MOTOR_CMD_VOLTAGE,
-                 c.SLIDING_SURFACE, c.GRADE):
+    if topic in (c.DRIVE_STATE, c.DRIVE_COMMAND):
+        names = c.STATE_JOINTS if topic == c.DRIVE_STATE else c.MOTOR_JOINTS
+        assert (msg.header.frame_id, list(msg.name)) == (c.PROTOCOL, list(names))
+        return [*msg.position, *msg.velocity, *msg.effort]
+    if topic in (c.RIGHT_MOTOR_CURRENT, c.LEFT_MOTOR_CURRENT, c.SLIDING_SURFACE, c.GRADE):
         n = {c.GRADE: 1}.get(topic, 2)
         return [msg.vector.x, msg.vector.y][:n]
     if topic == c.RIGHT_MOTOR_VOLTAGE:
@@ -91,7 +96,7 @@ def test_bag_reads_back_with_rosbags_every_message(short_bag):
             for con, t, raw in reader.messages():
                 yield con.topic, t, reader.deserialize(raw, con.msgtype)
 
-        assert _check_all(gen(), recs) == 10 * len(recs)
+        assert _check_all(gen(), recs) == 11 * len(recs)
 
 
 def test_bag_reads_back_with_mcap_ros2_decoder(short_bag):

@@ -10,6 +10,15 @@ Figures every fault may carry: ``exit`` (node -> exit code), ``logs_traceback`` 
 logs holding a Traceback), ``detect_s``, ``lost`` (messages missing from the bag over the
 per-sample topics of the nodes that ran to the end), ``error`` (the drill itself could not
 run the fault: always a FAIL, with the reason).
+
+Recording: the SIL's default (``SilConfig.recorder = "parts"``) has no recorder process; each
+node writes a bag part and the launcher merges them at the end.  A parts bag holds what the
+nodes publish (every sample of their views), the commands the plant receives and the
+operator inputs the reference node receives, and each node's /diagnostics; not what an
+outside node publishes on other topics.  The faults about the recorder itself run with
+``recorder = "node"`` (the recorder process takes everything off the graph): the stamp
+faults, the recorder kill, ``hostile_flood_recorder``.  A fault's figures say which
+(``recorder``).
 """
 
 from __future__ import annotations
@@ -25,16 +34,32 @@ from epw_msgs_py.errors import EpwError
 R_WHEEL = 0.17
 """Wheel radius (m): centre position = mean of the wheel angles x R."""
 
-PLANT_SAMPLE_TOPICS = ("/clock", "/epw/wheel_states", "/epw/motor_states",
-                       "/epw/right_motor/current", "/epw/left_motor/current", "/epw/odom",
-                       "/epw/grade", "/epw/right_motor/voltage", "/epw/left_motor/voltage")
-CONTROLLER_SAMPLE_TOPICS = ("/epw/right_motor/cmd_voltage", "/epw/left_motor/cmd_voltage",
-                            "/epw/sliding_surface")
+PLANT_SAMPLE_TOPICS = ("/epw/drive/state", "/clock", "/epw/wheel_states",
+                       "/epw/motor_states", "/epw/right_motor/current",
+                       "/epw/left_motor/current", "/epw/odom", "/epw/grade",
+                       "/epw/right_motor/voltage", "/epw/left_motor/voltage")
+"""The plant's per-sample topics (protocol ``epw_drive/2``): its one control output
+``/epw/drive/state``, ``/clock``, and the views.  A parts bag has every sample of the views
+whether or not anyone subscribed (each node records them in-process)."""
+CONTROLLER_SAMPLE_TOPICS = ("/epw/drive/cmd_voltage", "/epw/sliding_surface")
+"""The controller's: the command (in a parts bag through the plant's input log: the plant
+records every command it receives) and ``/epw/sliding_surface``."""
 TRAJECTORY_SAMPLE_TOPICS = ("/epw/wheel_reference", "/epw/steering_state")
 SAMPLE_TOPICS = PLANT_SAMPLE_TOPICS + CONTROLLER_SAMPLE_TOPICS + TRAJECTORY_SAMPLE_TOPICS
 """Topics with one message per sample k = 0..n, header stamp k Ts."""
 PUBLISHED_BY = {"plant": PLANT_SAMPLE_TOPICS, "controller": CONTROLLER_SAMPLE_TOPICS,
                 "trajectory": TRAJECTORY_SAMPLE_TOPICS}
+PART_OF = {"plant": "epw_plant", "controller": "epw_controller",
+           "trajectory": "epw_trajectory"}
+"""The bag part each SIL node writes (recorder ``parts``: ``<log dir>/parts/<node name>``)."""
+FLOOD_FAMILIES = ("commands", "operator", "controller_inputs", "clock")
+TAKEN_BY = {"commands": "epw_plant", "operator": "epw_trajectory",
+            "controller_inputs": "epw_controller", "clock": "epw_trajectory"}
+"""The node that subscribes to each flood family (and must count what it refuses)."""
+LOGGED_INPUTS = ("commands", "operator")
+"""Flood families whose messages a parts bag holds: the plant logs every command it
+receives, the reference node every operator input; a forged drive state, reference or
+/clock reaches no part."""
 
 STOP_WITHIN_S = 3.0
 ROLLBACK_MAX_M = 0.05
@@ -57,40 +82,50 @@ CATALOGUE: tuple[Fault, ...] = (
           f"within {STOP_WITHIN_S:g} s, rollback < {ROLLBACK_MAX_M * 100:g} cm, held to the "
           "end (speeds ~0 from held_t + 0.2 s), plant exit 4, 11,501 wheel_states"),
     Fault("rogue_1e9V",
-          "lockstep; an outside node sends 1e9 V on right cmd_voltage at the current stamp: "
-          "every one refused and counted, drive running, plant exit 0, wheel_states = "
-          "offline run bit for bit", quick=True),
+          "lockstep; an outside node sends /epw/drive/cmd_voltage with 1e9 V at the current "
+          "stamp (untagged, forged tags, or a genuine command's right half with a forged "
+          "left half): every one refused whole and counted (drive.counters and the plant's "
+          "/diagnostics), every one in the bag (the plant's input log, at a plant sample at "
+          "or after its stamp), drive running, plant exit 0, wheel_states = offline run bit "
+          "for bit", quick=True),
     Fault("negative_stamp",
-          "one message per stamped input topic with sec = -1: recorder exit 0, bag finished "
-          "and readable, bag duration = the scenario's (±1 s), each recorded and counted as "
-          "an anomaly; the SIL runs on (plant exit 0)", quick=True),
+          "recorder process (recorder=node): one message per stamped input topic with "
+          "sec = -1: recorder exit 0, bag finished and readable, bag duration = the "
+          "scenario's (±1 s), each recorded and counted as an anomaly; the SIL runs on "
+          "(plant exit 0)", quick=True),
     Fault("huge_stamp",
-          "one message per stamped input topic stamped 2^31-1 s: as negative_stamp"),
+          "recorder process: one message per stamped input topic stamped 2^31-1 s: as "
+          "negative_stamp"),
     Fault("publisher_only",
-          "an outside node holding only a cmd_voltage publisher before the start: plant "
-          "starts (no start-up timeout) and the run ends normally, plant exit 0, in normal "
-          "time (< 2x the reference run + 10 s)", quick=True),
+          "an outside node holding only a /epw/drive/cmd_voltage publisher before the start: "
+          "plant starts (no start-up timeout) and the run ends normally, plant exit 0, in "
+          "normal time (< 2x the reference run + 10 s)", quick=True),
     Fault("publisher_only_wheel_states",
-          "(beyond the brief) as publisher_only, the outside node holding only a "
-          "/epw/wheel_states publisher (the controller's input; a bag player, a second "
-          "simulator): the run still starts and ends normally, plant exit 0"),
+          "(beyond the brief) as publisher_only, the outside node holding only publishers of "
+          "/epw/drive/state (the controller's one input) and /epw/wheel_states (a view; a "
+          "bag player, a second simulator): the run still starts and ends normally, plant "
+          "exit 0"),
     Fault("lockstep_controller_kill",
           "controller SIGKILLed mid-run: detected within peer_timeout (+ one 50 ms watch "
           "period + slack), controller named in the plant log, safe state simulated to the "
-          "end (held), plant's topics complete in the bag, plant exit 4", quick=True),
+          "end (held), plant's topics complete in the bag, the bag merged from the three "
+          "parts (the killed node's cut off, reported incomplete), plant exit 4", quick=True),
     Fault("lockstep_trajectory_kill",
           "trajectory SIGKILLed mid-run: detected within peer_timeout (+ watch period + "
           "slack), 'reference node lost' named, safe state to the end, plant's topics "
-          "complete, plant exit 4"),
+          "complete, the bag merged (the killed node's part reported incomplete), plant "
+          "exit 4"),
     Fault("lockstep_recorder_kill",
-          "recorder SIGKILLed mid-run: the plant never stalls ('recorder stalled' after "
-          "recorder_timeout, all samples done), drive running, plant exit 0"),
+          "recorder process (recorder=node) SIGKILLed mid-run: the plant never stalls "
+          "('recorder stalled' after recorder_timeout, all samples done), drive running, "
+          "plant exit 0"),
     Fault("controller_restart",
           "lockstep, controller SIGKILLed and restarted within peer_timeout: run completes, "
           "every node exit 0, wheel_states = offline run bit for bit"),
     Fault("sigterm_launcher",
           "run_sil.sh on a 60 s scenario, SIGTERM mid-run: exit 143, no node process left "
-          "within 15 s, bag finished (metadata.yaml) and readable"),
+          "within 15 s, the parts merged (none left), bag finished (metadata.yaml) and "
+          "readable"),
     Fault("startup_failure",
           "run_sil.sh with a bad scenario key / --inertia-scale -1: nonzero exit, the failing "
           "node's own error line on stderr, no bag folder left", quick=True),
@@ -100,15 +135,25 @@ CATALOGUE: tuple[Fault, ...] = (
     Fault("hostile_flood",
           ">= 10,000 hostile messages per input family (commands, operator inputs, controller "
           "inputs, /clock): NaN/inf/huge values, stale/future(beyond the controller's "
-          "window)/negative/huge/malformed stamps, garbage, wrong frame ids, forged tags: "
-          "no Traceback, plant exit 0, wheel_states = offline bit for bit, refusals counted"),
+          "window)/negative/huge/malformed stamps, garbage, wrong frame ids and names, "
+          "forged tags, a genuine command with one tag forged: no Traceback, every node exit "
+          "0, wheel_states = offline bit for bit; every hostile command the plant received "
+          "refused or malformed and in the bag (its input log), the hostile operator inputs "
+          "in the bag (the reference node's), none of the other families in it, refusals in "
+          "the controller's and the reference node's /diagnostics"),
+    Fault("hostile_flood_recorder",
+          "hostile_flood with the recorder process (recorder=node; the bag is what it took "
+          "off the graph; a 10 s scenario, as the recorder, not the flooder, paces the "
+          "plant): no Traceback, every node exit 0 (the recorder too), wheel_states "
+          "= offline bit for bit, the plant's refusals counted, recorder anomalies counted "
+          "on every family"),
     Fault("hostile_flood_no_clock_jumps",
           "(beyond the brief) hostile_flood without the /clock stamps the trajectory node "
           "takes (on-grid future and 2^31-1 s): as hostile_flood"),
     Fault("hostile_forged_inputs",
-          "(beyond the brief) plausible forgeries on the unauthenticated topics: controller "
-          "inputs stamped a few samples ahead (inside its stamp_window), /clock a few samples "
-          "ahead on the grid: as hostile_flood"),
+          "(beyond the brief) plausible forgeries on the unauthenticated topics: the drive "
+          "state stamped a few samples ahead (inside the controller's stamp_window), /clock "
+          "a few samples ahead on the grid: as hostile_flood"),
 )
 BY_NAME = {f.name: f for f in CATALOGUE}
 
@@ -283,13 +328,22 @@ def _judge_rogue(fig: Mapping[str, Any], ck: _Checks) -> tuple[str, str]:
     d = fig.get("drive") or {}
     n = d.get("counters") or {}
     sent = fig.get("sent", 0)
-    ck(sent > 0, f"{sent} rogue commands sent")
-    ck(n.get("refused") == sent, f"refused {n.get('refused')} of {sent} sent")
+    ck(sent > 0, f"{sent} rogue commands sent ({fig.get('kinds') or {}})")
+    ck(n.get("refused") == sent, f"drive.counters: refused {n.get('refused')} of {sent} sent")
+    diag = fig.get("diagnostics_refused")
+    ck(diag == sent, f"plant /diagnostics: refused_commands {diag} of {sent} sent")
+    # (recorder parts: the plant records every command it receives, at its current sample)
+    got = fig.get("forged_in_bag")
+    ck(got == sent, f"{got} of {sent} rogue commands in the bag (the plant's input log)")
+    early = fig.get("forged_logged_before_stamp")
+    ck(got and early == 0, f"each logged at a plant sample at or after its stamp "
+       f"({early} before it or off the grid)")
     ck(n.get("invalid", 0) == 0 and d.get("state") == "running",
        f"drive {d.get('state')}, invalid {n.get('invalid')}")
     ck((fig.get("exit") or {}).get("plant") == 0, "plant exit 0")
     _bit_for_bit(ck, fig)
-    return "per message", f"{n.get('refused')}/{sent} refused; drive {d.get('state')}"
+    return "per message", (f"{n.get('refused')}/{sent} refused, {got} in the bag; drive "
+                           f"{d.get('state')}")
 
 
 def _judge_stamp(fig: Mapping[str, Any], ck: _Checks) -> tuple[str, str]:
@@ -352,6 +406,14 @@ def _judge_lockstep_kill(fig: Mapping[str, Any], ck: _Checks) -> tuple[str, str]
     limit = fig.get("peer_timeout", 2.0) + WATCH_PERIOD_S + DETECT_SLACK_S
     ck(detect is not None and detect <= limit,
        f"detected {_s(detect)} after the kill (limit {limit:g} s)")
+    # recorder parts: the killed node's part has no footer; the merge still takes what it
+    # wrote and says the part is incomplete
+    merge = fig.get("merge") or {}
+    parts = merge.get("parts") or []
+    cut = [name for name, _why in merge.get("incomplete") or []]
+    part = PART_OF.get(who or "", "?")
+    ck(set(parts) == set(PART_OF.values()) and cut == [part],
+       f"bag merged from the parts {parts}, incomplete {cut} (expected only {part})")
     name = {"controller": "controller", "trajectory": "reference node lost"}[who]
     ck(name in (d.get("fault") or "") and fig.get("named_in_log") is True,
        f"'{name}' named: {d.get('fault')}")
@@ -377,6 +439,8 @@ def _judge_sigterm(fig: Mapping[str, Any], ck: _Checks) -> tuple[str, str]:
     ck(fig.get("launcher_exit") == 143, f"launcher exit {fig.get('launcher_exit')}")
     left = fig.get("left_after_15s")
     ck(left == [], f"node processes left 15 s after SIGTERM: {left}")
+    left_parts = fig.get("parts_left")
+    ck(left_parts == [], f"the nodes' bag parts merged: {left_parts} left in the run folder")
     ck(fig.get("bag_finished") is True, "bag finished and readable"
        + (f": {fig.get('bag_error')}" if fig.get("bag_error") else ""))
     return (_s(fig.get("exit_after_s"), 2) + " to exit",
@@ -409,10 +473,23 @@ def _judge_cli(fig: Mapping[str, Any], ck: _Checks) -> tuple[str, str]:
     return "—", "; ".join(f"{k} exit {v.get('exit')}" for k, v in cases.items())
 
 
+def _refusals(values: Mapping[str, Any] | None) -> int:
+    """The inputs a node refused, from its final /diagnostics (``refused_*`` values)."""
+    total = 0
+    for k, v in (values or {}).items():
+        if k.startswith("refused_"):
+            try:
+                total += int(v)
+            except (TypeError, ValueError):
+                pass
+    return total
+
+
 def _judge_flood(fig: Mapping[str, Any], ck: _Checks) -> tuple[str, str]:
     d = fig.get("drive") or {}
     sent = fig.get("sent_by_family") or {}
-    for fam in fig.get("families") or ("commands", "operator", "controller_inputs", "clock"):
+    families = fig.get("families") or FLOOD_FAMILIES
+    for fam in families:
         ck(sent.get(fam, 0) >= fig.get("per_family_goal", 10_000),
            f"{fam}: {sent.get(fam, 0)} sent (goal {fig.get('per_family_goal', 10_000)})")
     codes = fig.get("exit") or {}
@@ -423,12 +500,46 @@ def _judge_flood(fig: Mapping[str, Any], ck: _Checks) -> tuple[str, str]:
     n = d.get("counters") or {}
     cmd_counted = sum(n.get(k, 0) for k in ("refused", "malformed", "stale", "future",
                                             "invalid", "duplicate"))
-    ck(cmd_counted > 0 and fig.get("recorder_anomalies", 0) > 0,
-       f"counted: plant {cmd_counted} command refusals, recorder "
-       f"{fig.get('recorder_anomalies')} anomalies")
+    if "commands" in families:
+        ck(cmd_counted > 0, f"the plant counted {cmd_counted} command refusals")
+    recorder = fig.get("recorder", "parts")
+    in_bag = fig.get("hostile_in_bag") or {}
+    diag = fig.get("diagnostics_final") or {}
+    forged = fig.get("forged", False)
+    if recorder == "parts":
+        if "commands" in families:
+            got = in_bag.get("commands")
+            taken = n.get("refused", 0) + n.get("malformed", 0)
+            ck(got and got == taken,
+               f"every hostile command the plant received is in the bag (its input log) and "
+               f"was refused or malformed: {got} in the bag, {n.get('refused')} refused + "
+               f"{n.get('malformed')} malformed")
+        if "operator" in families:
+            got = in_bag.get("operator")
+            ck(got, f"{got} hostile operator inputs in the bag (the reference node's input log)")
+        others = {f: in_bag.get(f) for f in families if f not in LOGGED_INPUTS}
+        ck(all(v == 0 for v in others.values()),
+           f"no forged state, reference or /clock in the bag (no part logs them): {others}")
+    # every node that takes a family counts what it refuses (a forged /clock on the grid is
+    # a genuine one ahead of time: nothing to refuse)
+    takers = sorted({TAKEN_BY[f] for f in families if f != "commands"
+                     and not (forged and f == "clock")})
+    refused = {t: _refusals(diag.get(t)) for t in takers}
+    if takers:
+        ck(all(refused.values()), f"refusals in the final /diagnostics: {refused}")
+    if recorder == "node":
+        by_fam = fig.get("recorder_anomalies_by_family") or {}
+        ck(fig.get("recorder_anomalies", 0) > 0 and all(by_fam.get(f) for f in families),
+           f"recorder anomalies {fig.get('recorder_anomalies')}, by family {by_fam}")
     rate = fig.get("rate_per_s")
-    outcome = (f"sent {sum(sent.values())} at {rate:.0f}/s; plant refused {cmd_counted}, "
-               f"recorder anomalies {fig.get('recorder_anomalies')}; drive {d.get('state')}"
+    counted = ", ".join(f"{t.removeprefix('epw_')} {v}" for t, v in refused.items())
+    outcome = (f"sent {sum(sent.values())} at {rate:.0f}/s; plant refused {cmd_counted}"
+               + (f", {counted}" if counted else "")
+               + (f"; in the bag: "
+                  f"{', '.join(f'{k} {v}' for k, v in in_bag.items() if v) or 'none'}"
+                  if recorder == "parts" else
+                  f"; recorder anomalies {fig.get('recorder_anomalies')}")
+               + f"; drive {d.get('state')}"
                if rate else f"drive {d.get('state')}")
     return "per message", outcome
 
@@ -448,6 +559,7 @@ _JUDGES = {
     "startup_failure": _judge_startup,
     "cli": _judge_cli,
     "hostile_flood": _judge_flood,
+    "hostile_flood_recorder": _judge_flood,
     "hostile_flood_no_clock_jumps": _judge_flood,
     "hostile_forged_inputs": _judge_flood,
 }
@@ -469,7 +581,8 @@ def judge(name: str, fig: Mapping[str, Any]) -> Row:
             f"{k} {v.get('exit')}" for k, v in (fig.get("cases") or {}).items())
     elif name == "cli":
         exit_text = ", ".join(f"{v.get('exit')}" for v in (fig.get("cases") or {}).values())
-    elif name in ("negative_stamp", "huge_stamp"):
+    elif name in ("negative_stamp", "huge_stamp", "hostile_flood_recorder",
+                  "lockstep_recorder_kill"):
         exit_text = _exit(fig, ("plant", "recorder"))
     else:
         exit_text = _exit(fig)

@@ -8,10 +8,12 @@ Speed: ``RMW_FASTRTPS_PUBLICATION_MODE=SYNCHRONOUS`` (the publishing thread send
 the latency of the asynchronous mode here) and a Fast DDS profile with a 100 ms heartbeat (the
 plant's wait for the acknowledgement of its last messages is bounded by one heartbeat period,
 3 s by default) and a 10 ms NACK suppression (without it every sample sent to every reliable
-reader restarts a timer and wakes Fast DDS's event thread).  Scheduling: plant and controller
-share one CPU, trajectory and recorder the others (:func:`cpu_plan`, ``pin=False`` to switch
-off); the recorder, and in lockstep the trajectory, run at SCHED_IDLE (the plant then paces
-itself on the recorder's progress so nothing is lost).  Each setting is left alone if already
+reader restarts a timer and wakes Fast DDS's event thread).  Scheduling: the plant on the first
+CPU (alone in lockstep, with the controller in real time), the other nodes on the others
+(:func:`cpu_plan`, ``pin=False`` to switch off); the trajectory, and the recorder process in
+lockstep, run at SCHED_IDLE (the plant then paces itself on the recorder's progress so nothing
+is lost).  Recording (``SilConfig.recorder``): by default each node writes its own bag part and
+the run merges them at the end (:meth:`SilRun.merge`).  Each setting is left alone if already
 set.
 
 An outside controller (``SilConfig.controller_cmd``) takes the controller's place: its command
@@ -247,16 +249,20 @@ class SilConfig:
     live_args: Sequence[str] = ()  # its options (--host, --port, --http-port ...)
 
 
-def cpu_plan(cpus: set[int] | None = None) -> dict[str, str]:
-    """``cpu_affinity`` per node: plant and controller, the critical path, share the first
-    CPU (a wake-up on the same CPU costs far less than one that crosses CPUs: a one-CPU
-    ping-pong runs twice as fast here), trajectory and recorder the others.  Empty with one
-    CPU."""
+def cpu_plan(cpus: set[int] | None = None, realtime: bool = False) -> dict[str, str]:
+    """``cpu_affinity`` per node.  Lockstep: the plant has the first CPU to itself,
+    controller, trajectory and recorder the others, so the plant's work after a state went
+    out (clock, views, bag part) overlaps the controller's law (2 x 11,501 samples side by
+    side here: 2965-2988 steps/s against 2083-2117 with plant and controller together).
+    Real time: plant and controller share the first CPU, the others the rest: a wake-up
+    within one CPU is more regular, and the tail is what misses deadlines (10-16 late +
+    missed in 11,501 samples against 38-78 split).  Empty with one CPU."""
     cpus = sorted(os.sched_getaffinity(0) if cpus is None else cpus)
     if len(cpus) < 2:
         return {}
     first, rest = str(cpus[0]), ",".join(map(str, cpus[1:]))
-    return {"plant": first, "controller": first, "trajectory": rest, "recorder": rest}
+    return {"plant": first, "controller": first if realtime else rest, "trajectory": rest,
+            "recorder": rest}
 
 
 def _value(v: object) -> str:
@@ -295,9 +301,9 @@ def node_args(name: str, cfg: SilConfig, timing: Path | None,
         # in lockstep the plant waits for its progress; in real time nothing does, and a
         # recorder starved at idle priority would overflow its queues and lose samples
         p["idle_priority"] = not cfg.realtime
-    if name == "trajectory" and not cfg.realtime:
+    if name == "trajectory":
         p["idle_priority"] = True  # `lead` samples ahead: it runs while the critical path waits
-    if cfg.pin and name in (plan := cpu_plan()):
+    if cfg.pin and name in (plan := cpu_plan(realtime=cfg.realtime)):
         p["cpu_affinity"] = plan[name]
     p.update(cfg.params.get(name, {}))
     out = ["--ros-args"]
@@ -311,7 +317,7 @@ def live_args(cfg: SilConfig) -> list[str]:
     recorder (SCHED_IDLE in lockstep, the CPUs beside plant and controller), then
     ``cfg.live_args``."""
     out = [] if cfg.realtime else ["--idle-priority"]
-    if cfg.pin and "recorder" in (plan := cpu_plan()):
+    if cfg.pin and "recorder" in (plan := cpu_plan(realtime=cfg.realtime)):
         out += ["--cpu-affinity", plan["recorder"]]
     return [*out, *cfg.live_args]
 

@@ -1,10 +1,11 @@
 """What every SIL node shares at run time: the entry point, the executor, throttled warnings,
 and the wait for subscribers before a node's first message.
 
-Executor: ``rclpy.experimental.events_executor.EventsExecutor`` driven by ``spin_once`` with a
-short timeout (its ``spin()`` busy-waits in rclpy 7.1 and burns a core); ``EPW_EXECUTOR=single``
-selects rclpy's SingleThreadedExecutor instead.  Signals: SIGINT, SIGTERM and SIGHUP set a flag
-the loop checks (rclpy's own handlers would shut the context down before a node could finish its
+Executor: ``rclpy.experimental.events_executor.EventsExecutor`` in its own loop
+(``spin_until_future_complete`` with a short timeout, to look at the stop flag; its ``spin()``
+busy-waits in rclpy 7.1 and burns a core): the cheapest wait measured (``epw-bench-wait``);
+``EPW_EXECUTOR=single`` selects rclpy's SingleThreadedExecutor instead.  Signals: SIGINT,
+SIGTERM and SIGHUP set a flag the loop checks (rclpy's own handlers would shut the context down before a node could finish its
 bag or wait for its last messages to be acknowledged).
 """
 
@@ -18,6 +19,7 @@ import sys
 import tempfile
 import time
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any
 
 import rclpy
@@ -113,21 +115,32 @@ class SilNode(Node):
     def open_part(self, folder: str, topics: Sequence[str]) -> None:
         """Record into a bag part ``folder/<node name>`` (``record_dir``; empty: nothing):
         :attr:`write_part` ``(topic, bytes, log time ns)`` then writes one message
-        in-process (about 1 µs; ``epw_msgs_py.storage.merge``)."""
+        in-process (about 1 µs; ``epw_msgs_py.storage.merge``).  A node started again in
+        the same run (a restart) writes a part of its own, ``<node name>.1`` and on."""
         if not folder:
             return
         from epw_msgs_py.storage.merge import PartWriter
 
+        name, i = self.get_name(), 0
+        while (Path(folder) / name).exists():
+            i += 1
+            name = f"{self.get_name()}.{i}"
         try:
-            self.part = PartWriter(folder, self.get_name(), [*topics, c.DIAGNOSTICS])
+            self.part = PartWriter(folder, name, [*topics, c.DIAGNOSTICS])
         except EpwError as err:
             raise StartupError(f"parameter record_dir={folder!r}: {err}") from err
         self.write_part = self.part.write
         self.get_logger().info(f"recording into {self.part.path}")
 
     def record(self, topic: str, data: bytes) -> None:
-        """Write ``data`` into the bag part at :meth:`record_time_ns`."""
-        self.write_part(topic, data, self.record_time_ns())
+        """Log an input as it arrived (any bytes) into the bag part at
+        :meth:`record_time_ns`; a failed write is warned about, never raised."""
+        if self.part is None:
+            return
+        try:
+            self.part.write_received(topic, data, self.record_time_ns())
+        except (EpwError, OSError) as err:
+            self.warn(f"record{topic}", f"{topic}: not recorded ({err})")
 
     def record_time_ns(self) -> int:
         """Log time of what the node records now (ns): its clock, simulated time under
@@ -179,7 +192,7 @@ class SilNode(Node):
             self.diagnostics_stamp(), level, self.get_fully_qualified_name().lstrip("/"),
             text, "epw-sil", [(k, str(v)) for k, v in values.items()])
         self._diag_pub.publish(data)
-        self.record(c.DIAGNOSTICS, data)
+        self.write_part(c.DIAGNOSTICS, data, self.record_time_ns())
 
     def diagnostics_stamp(self) -> int:
         """Stamp (ns) of this node's /diagnostics: :meth:`record_time_ns`."""
@@ -214,19 +227,6 @@ class SilNode(Node):
         self.finished = True
         if self._spin_future is not None and not self._spin_future.done():
             self._spin_future.set_result(None)
-
-    def paced(self) -> bool:
-        """True: spin event by event (``spin_once``) with :meth:`spin_timeout` and
-        :meth:`after_spin` (a node acting on wall-clock deadlines); False (default): the
-        executor runs callbacks in its own loop, returning every ``SPIN_TIMEOUT``."""
-        return False
-
-    def spin_timeout(self) -> float:
-        """How long the next ``spin_once`` may wait (s); override to pace a loop."""
-        return SPIN_TIMEOUT
-
-    def after_spin(self) -> None:
-        """Called after every ``spin_once`` (override to act on deadlines)."""
 
     def start(self, stop: Callable[[], bool]) -> None:
         """Called once before the loop spins (override); ``stop()`` tells of a signal."""
@@ -472,19 +472,12 @@ def run_node(prog: str, factory: Callable[[], SilNode], argv: list[str] | None =
         gc.collect()
         gc.freeze()
         node.start(stop_requested)
-        if not node.paced():
-            # callbacks run in the executor's C++ loop (no return to Python per message);
-            # back every SPIN_TIMEOUT to look at the stop flag
-            spin_until = executor.spin_until_future_complete
-            while not node.finished and not _stop["flag"]:
-                node._spin_future = Future()
-                spin_until(node._spin_future, timeout_sec=SPIN_TIMEOUT)
-        else:
-            spin = executor.spin_once
-            timeout, after = node.spin_timeout, node.after_spin
-            while not node.finished and not _stop["flag"]:
-                spin(timeout_sec=timeout())
-                after()
+        # callbacks (and timers) run in the executor's C++ loop, no return to Python per
+        # message; back every SPIN_TIMEOUT to look at the stop flag
+        spin_until = executor.spin_until_future_complete
+        while not node.finished and not _stop["flag"]:
+            node._spin_future = Future()
+            spin_until(node._spin_future, timeout_sec=SPIN_TIMEOUT)
         node.finish(executor)
         node.close_part()
         executor.remove_node(node)

@@ -83,6 +83,11 @@ class PartWriter:
         :meth:`Rosbag2Writer.write` (this method is replaced by it on each instance)."""
         self._w.write(topic, data, log_time_ns)  # pragma: no cover - shadowed
 
+    def write_received(self, topic: str, data: bytes, log_time_ns: int) -> None:
+        """Append an input as it arrived, whatever its bytes (not checked against the type's
+        size: a node logs what it was sent, malformed or not)."""
+        self._w.write(topic, data, log_time_ns, strict=False)
+
     def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
         """An MCAP metadata record (str -> str), carried over by the merge."""
         self._w.add_metadata(name, data)

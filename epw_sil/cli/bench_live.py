@@ -9,8 +9,15 @@ variant the plant starts once the other nodes are up (and, when watched, the bri
 what its watchers asked for).  Reports steps/s
 (the plant's own timing), the medians' ratios to ``off``, the frames and messages the
 watchers got, and whether each bag holds the same messages as the first ``off`` run: per
-contract topic, the same payloads byte for byte (lockstep is deterministic; log times are
-receive times and may differ; a command's tag is keyed per run and left out).
+contract topic, the same payloads byte for byte (lockstep is deterministic; log times may
+differ; a command's tags are keyed per run and left out).
+
+Recording is the SIL's default (``SilConfig.recorder = "parts"``): each node writes its bag
+part in-process and the launcher merges them, so no recorder process shares the CPUs with the
+bridge, and the views (wheel states, currents, voltages ...: ``epw_msgs_py.runtime.views``)
+go out on the graph only while a watcher subscribes to them.  ``bench_live(recorder="node")``
+runs the recorder process instead (every view then has a reader and is published in every
+variant).
 """
 
 from __future__ import annotations
@@ -33,8 +40,8 @@ SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
 
 
 def bag_digest(bag: Path) -> dict[str, tuple[int, str]]:
-    """Per contract topic: (message count, SHA-256 of its payloads sorted).  A command's tag
-    (``vector.z``) is left out: it is keyed with each run's own command key."""
+    """Per contract topic: (message count, SHA-256 of its payloads sorted).  A command's tags
+    (``effort``) are left out: they are keyed with each run's own command key."""
     from epw_msgs_py import codec
     from epw_msgs_py import contract as c
     from epw_msgs_py.storage.reader import open_bag
@@ -43,9 +50,8 @@ def bag_digest(bag: Path) -> dict[str, tuple[int, str]]:
     with open_bag(bag) as b:
         for topic, _, data in b.messages(sorted(set(c.TOPICS) & set(b.topics))):
             if topic in c.COMMAND_TOPICS:
-                stamp, v_d, v_q, _tag = codec.decode_command(
-                    data, 0 if topic == c.RIGHT_MOTOR_CMD_VOLTAGE else 1)
-                data = struct.pack("<qdd", stamp, v_d, v_q)
+                stamp, v_d, v_q, _tags = codec.decode_drive_command(data)
+                data = struct.pack("<q4d", stamp, *v_d, *v_q)
             per.setdefault(topic, []).append(bytes(data))
     out = {}
     for topic, items in sorted(per.items()):
@@ -122,17 +128,21 @@ def _wait_log(run: SilRun, pattern: str, node: str = "live",
         time.sleep(0.05)
 
 
-def one_run(variant: str, scenario: Path | None, work: Path) -> dict[str, Any]:
+def one_run(variant: str, scenario: Path | None, work: Path,
+            recorder: str = "parts") -> dict[str, Any]:
+    from epw_msgs_py.runtime.live.bridge import served
+
     logs = work / "logs"
     cfg = SilConfig(scenario=scenario, bag=work / "bag", live=variant != "off",
-                    live_args=["--port", "0", "--http-port", "0"])
+                    live_args=["--port", "0", "--http-port", "0"], recorder=recorder)
     watchers = None
     with SilRun(cfg, logs, sil_env(logs, next_domain()), start_plant=False) as run:
         try:
             # the same start for every variant: the plant once the others are up (its timing
             # runs from sample 0, which waits for the graph)
             _wait_log(run, r"\[epw_controller\]: ", "controller")
-            _wait_log(run, r"recording \d+ topics", "recorder")
+            if recorder == "node":
+                _wait_log(run, r"recording \d+ topics", "recorder")
             _wait_log(run, r"\[epw_trajectory\]: mode", "trajectory")
             if variant != "off":
                 _wait_log(run, r"live: serving")
@@ -140,7 +150,7 @@ def one_run(variant: str, scenario: Path | None, work: Path) -> dict[str, Any]:
                 ws = _wait_log(run, r"foxglove (ws://\S+)").group(1)
                 http = _wait_log(run, r"dashboard (http://\S+)").group(1)
                 watchers = Watchers(http, ws if variant == "watched" else None)
-                _wait_log(run, r"watching 18 topics" if variant == "watched"
+                _wait_log(run, rf"watching {len(served())} topics" if variant == "watched"
                           else r"watching [1-9]\d* topics")
             run.start_plant()
             codes = run.wait(timeout=600)
@@ -160,9 +170,11 @@ def one_run(variant: str, scenario: Path | None, work: Path) -> dict[str, Any]:
     return out
 
 
-def bench_live(scenario: Path | None, repeat: int, json_path: Path | None) -> int:
+def bench_live(scenario: Path | None, repeat: int, json_path: Path | None,
+               recorder: str = "parts") -> int:
     """Run the variants; print and (``json_path``) write the figures.  0 if every bag equals
-    the one without the bridge, 1 if one differs, 3 if runs failed (their logs are kept)."""
+    the one without the bridge, 1 if one differs, 3 if runs failed (their logs are kept).
+    ``recorder``: ``SilConfig.recorder`` of every run."""
     import shutil
     import tempfile
 
@@ -171,7 +183,7 @@ def bench_live(scenario: Path | None, repeat: int, json_path: Path | None) -> in
     for i in range(repeat):
         order = VARIANTS if i % 2 == 0 else tuple(reversed(VARIANTS))
         for v in order:
-            r = one_run(v, scenario, tmp / f"{v}{i}")
+            r = one_run(v, scenario, tmp / f"{v}{i}", recorder)
             runs.append(r)
             if "failed" in r:
                 print(f"run {i + 1} {v:8s}: FAILED {r['failed']} (logs {r['logs']})", flush=True)
@@ -189,12 +201,13 @@ def bench_live(scenario: Path | None, repeat: int, json_path: Path | None) -> in
     med = {v: statistics.median(r["steps_per_s"] for r in ok if r["variant"] == v)
            for v in VARIANTS}
     same = {v: all(r["digest"] == ref for r in ok if r["variant"] == v) for v in VARIANTS}
-    res = {"repeat": repeat, "failed_runs": failed, "steps_per_s_median": med,
+    res = {"repeat": repeat, "recorder": recorder, "failed_runs": failed,
+           "steps_per_s_median": med,
            "ratio_to_off": {v: med[v] / med["off"] for v in VARIANTS},
            "bags_equal_to_off": same,
            "runs": [{k: v for k, v in r.items() if k != "digest"} for r in runs],
            "messages_compared": sum(n for n, _ in ref.values())}
-    print(f"medians of {repeat} interleaved runs (lockstep, recording)"
+    print(f"medians of {repeat} interleaved runs (lockstep, recording: {recorder})"
           + (f", {failed} failed run(s) left out" if failed else "") + ":")
     for v in VARIANTS:
         n = sum(r["variant"] == v for r in ok)

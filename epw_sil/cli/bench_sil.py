@@ -55,7 +55,7 @@ def pingpong_role(role: str, n: int, raw: bool) -> int:
         os.sched_setaffinity(0, {int(os.environ["EPW_BENCH_CPU"])})
     rclpy.init()
     node = Node(f"bench_{role}")
-    qos = c.TOPICS[c.RIGHT_MOTOR_CMD_VOLTAGE].qos
+    qos = c.TOPICS[c.DRIVE_COMMAND].qos
     out, inp = ("/bench/ping", "/bench/pong") if role == "ping" else ("/bench/pong", "/bench/ping")
     pub = node.create_publisher(Vector3Stamped, out, qos)
     msg: object = Vector3Stamped()

@@ -210,7 +210,7 @@ def _run(args: argparse.Namespace, caught: Callable[[], int]) -> int:
         _say(f"error: {error}")
     if sig:
         _say(f"stopped by {signal.Signals(sig).name}: every node was signalled and has ended")
-    complete = kept and run.codes.get("recorder") == 0 and (bag / "metadata.yaml").is_file()
+    complete = kept and run.codes.get("recorder", 0) == 0 and (bag / "metadata.yaml").is_file()
     if complete and not sig:
         timing = run.timing() if run.timing_file.exists() else None
         try:

@@ -17,7 +17,12 @@ same bag); it subscribes best effort and volatile, so no writer waits for its
 acknowledgements or keeps history for it; it subscribes to a topic only while someone
 watches it (a Foxglove client subscribed to its channel, or a page connected): an idle bridge
 costs the SIL nothing but discovery; callbacks only store the bytes (or hand them to the
-Foxglove server, in Rust).  With ``--idle-priority`` (what ``epw-sil --live`` gives in
+Foxglove server, in Rust).  The per-sample topics besides the drive protocol's
+(``contract.CONTROL_TOPICS``: ``/clock``, ``/epw/drive/state``, ``/epw/drive/cmd_voltage``,
+the reference) are views: their node sends them only while something subscribes, looked up
+every 100 samples (``epw_msgs_py.runtime.views``), so the page's wheel states, currents and
+voltages start flowing up to 0.1 s of simulated time after it connects, and a watched view
+costs its node one DDS write a sample.  With ``--idle-priority`` (what ``epw-sil --live`` gives in
 lockstep) every thread runs at SCHED_IDLE.  Prints ``live: ...`` lines with the URLs once it
 serves; exit 0 on SIGINT/SIGTERM, 2 on a bad option or a port in use.
 """
