@@ -180,7 +180,6 @@ class ControllerNode(SilNode):
                 self._compute(stamp, slot)
 
     def _compute(self, stamp: int, slot: list[Any]) -> None:
-        self.set_sim_time(stamp)
         st, ref = slot
         meas = Measurement(st[1], st[2], st[3], st[4])
         cmd = self.ctl.update(meas, ref[2], ref[3])
@@ -192,12 +191,14 @@ class ControllerNode(SilNode):
             # behind the plant (real time, or joining): the command would come too late;
             # the law ran to keep its memory exact, the plant needs the newest sample's
             self.n_behind += 1
+            self.set_sim_time(stamp)
             return
         auth = self.auth
         tags = (0.0, 0.0) if auth is None else (
             auth.tag(0, stamp, cmd.v_d[0], cmd.v_q[0]), auth.tag(1, stamp, cmd.v_d[1], cmd.v_q[1]))
         data = codec.command_payloads(cmd, stamp, tags)
         self._publish_cmd(data[0])
+        self.set_sim_time(stamp)  # (the node's clock: after the command, off its path)
         for i, publish in self.views.due(stamp // self.ts_ns):
             publish(data[i])
         self.write_part(c.SLIDING_SURFACE, data[1], stamp)  # (the plant logs the command)

@@ -275,6 +275,16 @@ def plant_payloads(out: Any, stamp_ns: int) -> tuple[bytes, ...]:
     )
 
 
+def drive_state_payload(out: Any, stamp_ns: int) -> bytes:
+    """The first of :func:`plant_payloads` alone (``/epw/drive/state``): what the plant
+    sends before anything else of a sample."""
+    sec, nsec = divmod(stamp_ns, NS)
+    wa, ws, wt, cem, i_d, i_q = (out.wheel_angle, out.wheel_speed, out.wheel_torque, out.cem,
+                                 out.i_d, out.i_q)
+    return _STATE.pack(sec, nsec, wa[0], wa[1], i_d[0], i_d[1], ws[0], ws[1], i_q[0], i_q[1],
+                       wt[0], wt[1], cem[0], cem[1])
+
+
 def voltage_payloads(applied: Any, stamp_ns: int) -> tuple[bytes, bytes]:
     """``step_msgs.voltage_messages`` as bytes: (right, left) applied voltage."""
     sec, nsec = divmod(stamp_ns, NS)

@@ -265,10 +265,11 @@ class PlantNode(SilNode):
 
     # --- one sample ----------------------------------------------------------------------
     def _publish_state(self) -> None:
-        data = codec.plant_payloads(self.plant.output(), self.k * self.ts_ns)
+        out, stamp = self.plant.output(), self.k * self.ts_ns
         state, clock = self._pub_control
-        state(data[0])  # the critical path first: the controller waits for it
+        state(codec.drive_state_payload(out, stamp))  # first: the controller waits for it
         self.round_trips.sent(self.k, time.perf_counter())
+        data = codec.plant_payloads(out, stamp)  # (the same state bytes first)
         clock(data[1])
         for i, publish in self.views.due(self.k):
             publish(data[i])

@@ -196,3 +196,13 @@ def test_decoders_reject_what_breaks_the_contract():
         codec.decode_wheel_reference(codec.serialize(bad), 1_000_000)
     with pytest.raises(ContractError, match="not a valid"):
         codec.decode_wheel_states(b"\x00\x01\x00\x00\x01")
+
+
+@pytest.mark.parametrize("k", [0, 57, 150])
+def test_the_state_sent_first_is_the_state_of_the_sample(records, k):
+    """The plant sends ``drive_state_payload`` before the rest of ``plant_payloads``: the
+    same bytes as the payloads' first."""
+    rec = records[k]
+    t = rec.t_ns + 7
+    assert codec.drive_state_payload(rec.out, t) == codec.plant_payloads(rec.out, t)[0]
+    assert codec.drive_state_payload(rec.out, t) != codec.plant_payloads(rec.out, t + 1)[0]

@@ -5,8 +5,8 @@ Executor: ``rclpy.experimental.events_executor.EventsExecutor`` in its own loop
 (``spin_until_future_complete`` with a short timeout, to look at the stop flag; its ``spin()``
 busy-waits in rclpy 7.1 and burns a core): the cheapest wait measured (``epw-bench-wait``);
 ``EPW_EXECUTOR=single`` selects rclpy's SingleThreadedExecutor instead.  Signals: SIGINT,
-SIGTERM and SIGHUP set a flag the loop checks (rclpy's own handlers would shut the context down before a node could finish its
-bag or wait for its last messages to be acknowledged).
+SIGTERM and SIGHUP set a flag the loop checks (rclpy's own handlers would shut the context
+down before a node could finish its bag or wait for its last messages to be acknowledged).
 """
 
 from __future__ import annotations

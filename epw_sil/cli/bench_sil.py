@@ -193,7 +193,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"round trip, both on one CPU : {rt_pin:8.0f} /s ({1e6 / rt_pin:6.0f} us; reference)")
     print(f"SIL lockstep with recording : {steps:8.0f} steps/s ({last['steps']:.0f} steps, "
           f"{last['bag_messages']:.0f} messages in the bag)")
-    print(f"ratio SIL : round trip      : {steps / rt_msg:8.1%} (message objects; goal >= 50 %; "
+    print(f"ratio SIL : round trip      : {steps / rt_msg:8.1%} (message objects; goal >= 80 %, floor 60 %; "
           f"per run {', '.join(f'{r:.0%}' for r in res['ratio_vs_messages_per_run'])}), "
           f"{steps / rt_raw:.1%} (serialized), {steps / rt_pin:.1%} (one CPU)")
     print(f"real-time factor at Ts = {last['ts_s'] * 1e3:g} ms: {res['sil_real_time_factor']:.2f}"
