@@ -40,8 +40,9 @@ EDGE_ALLOWLIST: set[tuple[str, str]] = set()
 SIZE_ALLOWLIST = {
     # issue #9 asks for ONE codec module (the three it replaced overlapped); its parts
     # (layouts, encoders, readers, contract decoders, lengths by a type's structure) share
-    # the private layout builder, and a split would bring back a second CDR module
-    "epw_msgs_py/codec.py": 800,
+    # the private layout builder, and a split would bring back a second CDR module; the
+    # drive protocol's two messages and the diagnostics encoder (#16) live there too
+    "epw_msgs_py/codec.py": 850,
 }
 
 # The interface and storage speak ROS's wire vocabulary (QoS profiles, CDR serialization,

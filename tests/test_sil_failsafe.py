@@ -94,14 +94,13 @@ def _wheels(bag: Path) -> dict[int, tuple[tuple[float, float], tuple[float, floa
     return out
 
 
+@pytest.mark.flaky(reruns=0)  # at rtf 1, no rerun: real time holds (docs/realtime.md)
 def test_realtime_controller_killed_stops_the_chair_and_holds_it(tmp_path):
     # cruise at 2.3 m/s on the 10 % grade from 1.6 s; the controller dies at about 2.5 s
     scn_file = _scenario(tmp_path, "duration: 4.5\ntrajectory: {distance: 7.0, duration: 4.5}\n"
                          "grade: {points: [[0.5, 0.0], [1.0, 0.1]]}\nsteering: {points_deg: "
                          "[[0.0, 0.0]]}\n")
-    # paced at half real time: a 2-core VM that runs the lockstep at only ~1.2x real time
-    # misses 1 ms deadlines now and then, and its late commands stop the drive before the kill
-    rtf = 0.5
+    rtf = 1.0
     with _start(tmp_path, scn_file, realtime=True, rtf=rtf,
                 params={"plant": {"ack_timeout": 2.0}}) as sil:
         t_kill = rtf * _kill_after(sil, "controller", 2.5 / rtf)  # (sim time)
@@ -115,6 +114,10 @@ def test_realtime_controller_killed_stops_the_chair_and_holds_it(tmp_path):
     assert t_kill - 0.3 * rtf < d["fault_t"] < t_kill + timeout + 0.3 * rtf, (t_kill, d)
     assert d["held_t"] - d["fault_t"] < 3.0, d
     w = _wheels(tmp_path / "bag")
+    # the chair was driving at the kill: running, at cruise speed (the drive's own record)
+    k_kill = round(t_kill * 1e3)
+    assert 0.5 * (w[k_kill * TS][1][0] + w[k_kill * TS][1][1]) * 0.17 > 2.0, w[k_kill * TS]
+    assert d["fault_t"] > t_kill - 0.05, (t_kill, d)  # no safe stop before the kill
     # the bag goes to the end, every sample: the plant records its own in-process (no
     # reader over DDS to lose samples while the killed controller still holds buffers)
     assert len(w) == 4501 and max(w) == 4500 * TS

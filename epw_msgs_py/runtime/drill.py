@@ -24,12 +24,14 @@ faults, the recorder kill, ``hostile_flood_recorder``.  A fault's figures say wh
 from __future__ import annotations
 
 import difflib
-import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 from epw_msgs_py.errors import EpwError
+from epw_msgs_py.runtime.drill_report import format_failures, format_table, jsonable
+
+__all__ = ["Fault", "Row", "judge", "select", "format_table", "format_failures", "jsonable"]
 
 R_WHEEL = 0.17
 """Wheel radius (m): centre position = mean of the wheel angles x R."""
@@ -588,39 +590,3 @@ def judge(name: str, fig: Mapping[str, Any]) -> Row:
         exit_text = _exit(fig)
     verdict = "PASS" if all(ok for ok, _ in ck.items) else "FAIL"
     return Row(name, detect, outcome, _lost(fig), exit_text, verdict, ck.items)
-
-
-def _cell(text: str) -> str:
-    return text.replace("|", "\\|").replace("\n", " ")
-
-
-def format_table(rows: Sequence[Row]) -> str:
-    """The Markdown table: fault | time to detect | outcome | messages lost | exit code |
-    verdict."""
-    out = ["| fault | time to detect | outcome | messages lost | exit code | verdict |",
-           "|---|---|---|---|---|---|"]
-    for r in rows:
-        out.append("| " + " | ".join(_cell(x) for x in (
-            r.fault, r.detect, r.outcome, r.lost, r.exit, r.verdict)) + " |")
-    return "\n".join(out)
-
-
-def format_failures(rows: Sequence[Row]) -> str:
-    """The failed checks of every FAIL row (empty if none)."""
-    lines = []
-    for r in rows:
-        bad = [t for ok, t in r.checks if not ok]
-        if bad:
-            lines.append(f"- {r.fault}: " + "; ".join(bad))
-    return "\n".join(lines)
-
-
-def jsonable(v: Any) -> Any:
-    """``v`` with non-finite floats as strings (strict JSON) and tuples as lists."""
-    if isinstance(v, float) and not math.isfinite(v):
-        return repr(v)
-    if isinstance(v, Mapping):
-        return {str(k): jsonable(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple, set)):
-        return [jsonable(x) for x in v]
-    return v

@@ -7,8 +7,13 @@ Isolation: every run gets ``ROS_DOMAIN_ID`` (unless set: 10 + PID mod 200) and
 Speed: ``RMW_FASTRTPS_PUBLICATION_MODE=SYNCHRONOUS`` (the publishing thread sends; about half
 the latency of the asynchronous mode here) and a Fast DDS profile with a 100 ms heartbeat (the
 plant's wait for the acknowledgement of its last messages is bounded by one heartbeat period,
-3 s by default) and a 10 ms NACK suppression (without it every sample sent to every reliable
-reader restarts a timer and wakes Fast DDS's event thread).  Scheduling: the plant on the first
+3 s by default), a 10 ms NACK suppression (without it every sample sent to every reliable
+reader restarts a timer and wakes Fast DDS's event thread), and participant announcements
+every 100 ms for the first 3 s, then every 3 s: a participant that missed a peer's first
+announcements (one that started later) hears it within 0.1 s during start-up, and the
+steady announcements, each a burst of discovery work on every process's CPU, stay rare (real
+time A/B, 4 x 11,501 samples interleaved: 2-20 late + missed with these, 2-44 with one every
+0.5 s).  Scheduling: the plant on the first
 CPU (alone in lockstep, with the controller in real time), the other nodes on the others
 (:func:`cpu_plan`, ``pin=False`` to switch off); the trajectory, and the recorder process in
 lockstep, run at SCHED_IDLE (the plant then paces itself on the recorder's progress so nothing
@@ -65,7 +70,10 @@ FASTDDS_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
     <rtps>
       <builtin>
         <discovery_config>
-          <leaseAnnouncement><sec>0</sec><nanosec>500000000</nanosec></leaseAnnouncement>
+          <initialAnnouncements>
+            <count>30</count><period><sec>0</sec><nanosec>100000000</nanosec></period>
+          </initialAnnouncements>
+          <leaseAnnouncement><sec>3</sec><nanosec>0</nanosec></leaseAnnouncement>
         </discovery_config>
       </builtin>
     </rtps>

@@ -14,9 +14,9 @@
    scenario (default; 11.5 s at Ts = 1 ms), lockstep, recording every topic; the plant's own
    timing (first sample to last command) gives steps per second and the real-time factor.
 
-Prints the figures, the ratio SIL steps/s : round trips/s (goal >= 50 %) and the real-time
-factor (goal >= 1.0).  The parts run interleaved ``--repeat`` times; the medians count, and
-the ratio of each repetition (measured side by side) is printed too.
+Prints the figures, the ratio SIL steps/s : round trips/s (goal >= 80 %, floor 60 %) and the
+real-time factor (goal >= 1.0).  The parts run interleaved ``--repeat`` times; the medians
+count, and the ratio of each repetition (measured side by side) is printed too.
 
 ``--live``: the cost of ``epw-sil --live`` instead (:mod:`epw_sil.cli.bench_live`): the same
 recorded lockstep run without the bridge, with it idle, and with it watched (a dashboard feed
@@ -193,7 +193,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"round trip, both on one CPU : {rt_pin:8.0f} /s ({1e6 / rt_pin:6.0f} us; reference)")
     print(f"SIL lockstep with recording : {steps:8.0f} steps/s ({last['steps']:.0f} steps, "
           f"{last['bag_messages']:.0f} messages in the bag)")
-    print(f"ratio SIL : round trip      : {steps / rt_msg:8.1%} (message objects; goal >= 80 %, floor 60 %; "
+    print(f"ratio SIL : round trip      : {steps / rt_msg:8.1%} (message objects; goal >= 80 %, "
+          "floor 60 %; "
           f"per run {', '.join(f'{r:.0%}' for r in res['ratio_vs_messages_per_run'])}), "
           f"{steps / rt_raw:.1%} (serialized), {steps / rt_pin:.1%} (one CPU)")
     print(f"real-time factor at Ts = {last['ts_s'] * 1e3:g} ms: {res['sil_real_time_factor']:.2f}"
