@@ -88,6 +88,9 @@ FASTDDS_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
 """
 
 
+RT_PRIORITY = 10
+"""SCHED_FIFO priority of plant and controller in real time (``rt_priority``; where the
+system refuses it they run on the normal scheduler, with a warning)."""
 PARTS_DIR = "parts"
 """Folder of a run's log folder where the nodes write their bag parts."""
 RECORDERS = ("parts", "node")
@@ -311,6 +314,8 @@ def node_args(name: str, cfg: SilConfig, timing: Path | None,
         p["idle_priority"] = not cfg.realtime
     if name == "trajectory":
         p["idle_priority"] = True  # `lead` samples ahead: it runs while the critical path waits
+    if name in ("plant", "controller") and cfg.realtime and cfg.pin:
+        p["rt_priority"] = RT_PRIORITY
     if cfg.pin and name in (plan := cpu_plan(realtime=cfg.realtime)):
         p["cpu_affinity"] = plan[name]
     p.update(cfg.params.get(name, {}))

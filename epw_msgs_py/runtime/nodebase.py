@@ -98,13 +98,16 @@ class SilNode(Node):
             self._sim_clock = self.get_clock()
 
     def apply_scheduling(self, values: dict[str, Any]) -> None:
-        """Apply the ``cpu_affinity`` and (where declared) ``idle_priority`` parameters to
-        every thread of the process (:func:`pin_cpus`, :func:`idle_priority`)."""
+        """Apply the ``cpu_affinity``, ``rt_priority`` and (where declared) ``idle_priority``
+        parameters to every thread of the process (:func:`pin_cpus`, :func:`fifo_priority`,
+        :func:`idle_priority`)."""
         cpus = pin_cpus(values["cpu_affinity"])
         if cpus is not None:
             self.get_logger().info(f"cpu_affinity: CPUs {sorted(cpus)}")
         if values.get("idle_priority"):
             idle_priority(self.get_logger())
+        if values.get("rt_priority"):
+            fifo_priority(values["rt_priority"], self.get_logger())
 
     def set_sim_time(self, t_ns: int) -> None:
         """Set the node's clock (``use_sim_time``) to simulated time ``t_ns``."""
@@ -364,6 +367,22 @@ def idle_priority(logger: Any) -> None:
             os.sched_setscheduler(tid, os.SCHED_IDLE, os.sched_param(0))
     except (AttributeError, OSError) as err:
         logger.warning(f"idle_priority: not available here ({err})")
+
+
+def fifo_priority(priority: int, logger: Any) -> bool:
+    """Put every thread of this process (the DDS threads too) and those it starts later at
+    SCHED_FIFO ``priority``: they preempt every normal process on their CPU.  The kernel
+    still leaves normal processes 5 % of each second (``sched_rt_runtime_us``), so a
+    runaway loop cannot lock the machine.  False, with a warning, where it is refused."""
+    try:
+        for tid in _threads():
+            os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
+    except (AttributeError, OSError) as err:
+        logger.warning(f"rt_priority {priority}: not available here ({err}); running on the "
+                       "normal scheduler (real time may miss deadlines under load)")
+        return False
+    logger.info(f"rt_priority: SCHED_FIFO {priority}")
+    return True
 
 
 _stop = {"flag": False, "signal": 0}
