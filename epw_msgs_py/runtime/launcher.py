@@ -191,6 +191,19 @@ def die_with_parent() -> None:
         pass
 
 
+def schedule_child(cpus: set[int], fifo: int) -> None:
+    """In a child before exec: pin it to ``cpus`` (empty: leave it) and, with ``fifo`` > 0,
+    run it at that SCHED_FIFO priority; what the system refuses is left as it was (the
+    child then runs on the normal scheduler)."""
+    try:
+        if cpus:
+            os.sched_setaffinity(0, cpus)
+        if fifo:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(fifo))
+    except (OSError, AttributeError):
+        pass
+
+
 def domain_id() -> int:
     """``ROS_DOMAIN_ID`` for a run: the user's, else 10 + PID mod 200 (0..232 are valid)."""
     env = os.environ.get("ROS_DOMAIN_ID")
@@ -397,10 +410,21 @@ class SilRun:
         cmd = self.command(name)
         # an outside controller's command is relative to where the run was started
         cwd = None if name == "controller" and self.cfg.controller_cmd else str(ROOT)
+        prepare = die_with_parent
+        if name == "controller" and self.cfg.controller_cmd:
+            # an outside controller has none of the nodes' scheduling parameters: it gets
+            # the built-in controller's CPU and, in real time, its priority at its start
+            plan = cpu_plan(realtime=self.cfg.realtime) if self.cfg.pin else {}
+            cpus = {int(x) for x in plan.get("controller", "").split(",") if x}
+            fifo = RT_PRIORITY if self.cfg.realtime and self.cfg.pin else 0
+
+            def prepare() -> None:
+                die_with_parent()
+                schedule_child(cpus, fifo)
         with open(self.log_dir / f"{name}.log", "ab") as log:  # (a restart appends)
             self.procs[name] = subprocess.Popen(
                 cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                env=self.node_env(name), cwd=cwd, preexec_fn=die_with_parent,
+                env=self.node_env(name), cwd=cwd, preexec_fn=prepare,
             )
 
     def restart(self, name: str) -> None:
