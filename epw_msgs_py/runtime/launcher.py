@@ -327,10 +327,11 @@ def node_args(name: str, cfg: SilConfig, timing: Path | None,
         p["idle_priority"] = not cfg.realtime
     if name == "trajectory" and not cfg.realtime:
         p["idle_priority"] = True  # `lead` samples ahead: it runs while the critical path waits
-    if name in ("plant", "controller", "trajectory") and cfg.realtime and cfg.pin:
-        # the reference is on the real-time path too, `lead` samples ahead: below plant and
-        # controller (on its own CPU), above whatever else runs there (a browser, a bridge)
-        p["rt_priority"] = RT_PRIORITY if name != "trajectory" else RT_PRIORITY // 2
+    if name in ("plant", "controller") and cfg.realtime and cfg.pin:
+        p["rt_priority"] = RT_PRIORITY
+    # (in real time the trajectory keeps the normal scheduler: it is `lead` samples ahead but
+    # on the real-time path, and at SCHED_IDLE a browser on its CPU starves it; at SCHED_FIFO
+    # its own DDS threads, at its priority on its CPU, wait behind its start-up polling)
     if cfg.pin and name in (plan := cpu_plan(realtime=cfg.realtime)):
         p["cpu_affinity"] = plan[name]
     p.update(cfg.params.get(name, {}))
