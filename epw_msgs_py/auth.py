@@ -1,12 +1,12 @@
-"""Command authentication: which cmd_voltage messages come from the plant's commander.
+"""Command authentication: which drive commands come from the plant's commander.
 
 ROS 2 Jazzy from PyPI cannot tell a subscriber who sent a message: rclpy 7.1's message info
 has no publisher GID (source and receive times, sequence numbers only; checked), the
 EventsExecutor does not even deliver it, and SROS2 needs Fast DDS security plugins that the
 wheels lack.  So the drive uses the *black channel* principle of IEC 61784-3 safety
 protocols instead: the commander tags each command with a keyed MAC of (side, stamp, v_d,
-v_q), carried in the otherwise unused ``vector.z`` (a 48-bit integer, exact in a float64),
-and the plant accepts only commands whose tag verifies under the same key.
+v_q), carried in the command's ``effort`` (one per motor; a 48-bit integer, exact in a
+float64), and the plant accepts only commands whose tags verify under the same key.
 
 The key (32 hex digits) comes from the environment variable ``EPW_COMMAND_KEY`` of the plant
 and the controller only (``scripts/run_sil.sh`` makes a fresh one per run); environment
@@ -17,7 +17,7 @@ bag, a flood of forged messages) is refused and counted, and cannot take a sampl
 recorded command cannot be replayed into a later sample (the stamp is signed).  What it does
 not: traffic is not encrypted (anyone on the network sees the commands), a process that can
 read the plant's or controller's environment has the key, and a flood still costs the plant
-CPU.  Cost: 1.1 µs per tag (keyed BLAKE2b, ``timeit`` here), against about 400 µs per lockstep step.
+CPU.  Cost: 1.1 µs per tag (keyed BLAKE2b, ``timeit`` here), against about 330 µs per lockstep step.
 """
 
 from __future__ import annotations
