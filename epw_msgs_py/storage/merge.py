@@ -33,7 +33,7 @@ from epw_msgs_py.errors import BagError, ContractError
 from epw_msgs_py.storage.reader import Bag, TopicInfo, open_bag
 from epw_msgs_py.storage.writer import METADATA_FILE, ROS_DISTRO, Rosbag2Writer
 
-__all__ = ["PartWriter", "merge_parts", "MergeReport", "MergeError"]
+__all__ = ["PartWriter", "merge_parts", "MergeReport", "MergeError", "copy_attachments"]
 
 
 class MergeError(BagError):
@@ -247,6 +247,22 @@ def _keyed(bag: Bag, index: int) -> Iterator[tuple[int, int, int, str, int, byte
         n += 1
 
 
+def copy_attachments(bag: Bag, w: Rosbag2Writer, notes: list[str]) -> int:
+    """Copy every attachment of ``bag``'s MCAP files into ``w``; an unreadable one is skipped
+    with a note.  Returns how many were copied."""
+    n = 0
+    for mf in bag._mcaps:  # (the Bag does not list attachments: its files do)
+        for ref in mf.info.attachments:
+            try:
+                blob = mf.attachment_data(ref)
+            except BagError as err:
+                notes.append(f"skipped attachment: {err}")
+                continue
+            w.write_attachment(ref.name, ref.media_type, blob, ref.log_time, ref.create_time)
+            n += 1
+    return n
+
+
 def merge_parts(
     parts: Sequence[str | os.PathLike[str]],
     out: str | os.PathLike[str],
@@ -319,16 +335,7 @@ def merge_parts(
                     if name != "rosbag2":  # (the writer writes the merged bag's own)
                         w.add_metadata(name, meta)
                         n_meta += 1
-                for mf in bag._mcaps:  # (the Bag does not list attachments: its files do)
-                    for ref in mf.info.attachments:
-                        try:
-                            blob = mf.attachment_data(ref)
-                        except BagError as err:
-                            notes.append(f"skipped attachment: {err}")
-                            continue
-                        w.write_attachment(ref.name, ref.media_type, blob, ref.log_time,
-                                           ref.create_time)
-                        n_att += 1
+                n_att += copy_attachments(bag, w, notes)
     return MergeReport(
         out=dst,
         messages=MappingProxyType(counts),

@@ -29,7 +29,7 @@ import yaml
 from epw_msgs_py.errors import BagError
 from epw_msgs_py.storage.mcap_backends import COMPRESSIONS
 from epw_msgs_py.storage.mcap_reader import McapFile
-from epw_msgs_py.storage.merge import merge_parts
+from epw_msgs_py.storage.merge import copy_attachments, merge_parts
 from epw_msgs_py.storage.reader import Bag, natural_key, open_bag, ros_distro_of, topics_from_mcaps
 from epw_msgs_py.storage.reader import _parse_qos as parse_qos
 from epw_msgs_py.storage.writer import (
@@ -216,16 +216,7 @@ def recover(
                 if topic in kept:
                     w.write(topic, data, lt, pt, strict=False)  # (as it was, whatever it is)
                     n += 1
-            for mf in bag._mcaps:
-                for ref in mf.info.attachments:
-                    try:
-                        data = mf.attachment_data(ref)
-                    except BagError as err:
-                        problems.append(f"skipped attachment: {err}")
-                        continue
-                    w.write_attachment(ref.name, ref.media_type, data, ref.log_time,
-                                       ref.create_time)
-                    n_att += 1
+            n_att += copy_attachments(bag, w, problems)
             for name, meta in bag.metadata_records():
                 if name != "rosbag2":  # (the writer writes the new bag's own)
                     w.write_metadata(name, meta)
