@@ -157,3 +157,15 @@ def test_node_args_follow_the_recorder_kind(tmp_path):
         assert not any(a.startswith(("record_dir", "wait_for_subscribers")) for a in args)
     assert not any(a.startswith("record_dir") for a in node_args("plant", SilConfig(), None))
 
+
+
+def test_real_time_gives_plant_and_controller_fifo_priority_only():
+    rt = SilConfig(realtime=True)
+    for name in ("plant", "controller"):
+        assert "rt_priority:=10" in " ".join(node_args(name, rt, None))
+        assert "rt_priority" not in " ".join(node_args(name, SilConfig(), None))  # lockstep
+        assert "rt_priority" not in " ".join(node_args(name, SilConfig(realtime=True,
+                                                                        pin=False), None))
+    traj = " ".join(node_args("trajectory", rt, None))
+    assert "rt_priority" not in traj and "idle_priority" not in traj  # normal scheduler
+    assert "idle_priority:=true" in " ".join(node_args("trajectory", SilConfig(), None))
