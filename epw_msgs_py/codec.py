@@ -252,8 +252,18 @@ REFERENCE_PAYLOAD_TOPICS = (c.WHEEL_REFERENCE, c.STEERING_STATE)
 _V3_RIGHT, _V3_LEFT = _V3_SIDE
 
 
-def plant_payloads(out: Any, stamp_ns: int) -> tuple[bytes, ...]:
-    """``step_msgs.plant_messages`` as bytes: (drive state, clock, wheel_states,
+def drive_state_payload(out: Any, stamp_ns: int) -> bytes:
+    """The first of :func:`plant_payloads` (``/epw/drive/state``): what the plant sends
+    before anything else of a sample."""
+    sec, nsec = divmod(stamp_ns, NS)
+    wa, ws, wt, cem, i_d, i_q = (out.wheel_angle, out.wheel_speed, out.wheel_torque, out.cem,
+                                 out.i_d, out.i_q)
+    return _STATE.pack(sec, nsec, wa[0], wa[1], i_d[0], i_d[1], ws[0], ws[1], i_q[0], i_q[1],
+                       wt[0], wt[1], cem[0], cem[1])
+
+
+def plant_rest_payloads(out: Any, stamp_ns: int) -> tuple[bytes, ...]:
+    """The rest of :func:`plant_payloads`, after the drive state: (clock, wheel_states,
     motor_states, right current, left current, odom, grade)."""
     sec, nsec = divmod(stamp_ns, NS)
     wa, ws, wt = out.wheel_angle, out.wheel_speed, out.wheel_torque
@@ -263,8 +273,6 @@ def plant_payloads(out: Any, stamp_ns: int) -> tuple[bytes, ...]:
     half = 0.5 * yaw
     grade = out.grade
     return (
-        _STATE.pack(sec, nsec, wa[0], wa[1], i_d[0], i_d[1], ws[0], ws[1], i_q[0], i_q[1],
-                    wt[0], wt[1], cem[0], cem[1]),
         _CLOCK.pack(sec, nsec),
         _WHEELS.pack(sec, nsec, wa[0], wa[1], ws[0], ws[1], wt[0], wt[1]),
         _MOTORS.pack(sec, nsec, ra[0], ra[1], rs[0], rs[1], cem[0], cem[1]),
@@ -275,14 +283,10 @@ def plant_payloads(out: Any, stamp_ns: int) -> tuple[bytes, ...]:
     )
 
 
-def drive_state_payload(out: Any, stamp_ns: int) -> bytes:
-    """The first of :func:`plant_payloads` alone (``/epw/drive/state``): what the plant
-    sends before anything else of a sample."""
-    sec, nsec = divmod(stamp_ns, NS)
-    wa, ws, wt, cem, i_d, i_q = (out.wheel_angle, out.wheel_speed, out.wheel_torque, out.cem,
-                                 out.i_d, out.i_q)
-    return _STATE.pack(sec, nsec, wa[0], wa[1], i_d[0], i_d[1], ws[0], ws[1], i_q[0], i_q[1],
-                       wt[0], wt[1], cem[0], cem[1])
+def plant_payloads(out: Any, stamp_ns: int) -> tuple[bytes, ...]:
+    """``step_msgs.plant_messages`` as bytes: (drive state, clock, wheel_states,
+    motor_states, right current, left current, odom, grade)."""
+    return (drive_state_payload(out, stamp_ns), *plant_rest_payloads(out, stamp_ns))
 
 
 def voltage_payloads(applied: Any, stamp_ns: int) -> tuple[bytes, bytes]:

@@ -82,7 +82,6 @@ EXIT_FAULT = 4
 # codec.plant_payloads order: the controller's state first, then /clock, then the views
 _STATE_TOPICS = codec.PLANT_PAYLOAD_TOPICS
 _VIEWS = tuple(i for i, t in enumerate(_STATE_TOPICS) if t not in c.CONTROL_TOPICS)
-_SIDES = ("right", "left")
 
 
 def param_specs(scenario: ScenarioFile) -> list[Spec]:
@@ -267,15 +266,16 @@ class PlantNode(SilNode):
     def _publish_state(self) -> None:
         out, stamp = self.plant.output(), self.k * self.ts_ns
         state, clock = self._pub_control
-        state(codec.drive_state_payload(out, stamp))  # first: the controller waits for it
+        first = codec.drive_state_payload(out, stamp)
+        state(first)  # first: the controller waits for it
         self.round_trips.sent(self.k, time.perf_counter())
-        data = codec.plant_payloads(out, stamp)  # (the same state bytes first)
+        data = (first, *codec.plant_rest_payloads(out, stamp))  # = codec.plant_payloads
         clock(data[1])
         for i, publish in self.views.due(self.k):
             publish(data[i])
-        write, t = self.write_part, self.k * self.ts_ns
+        write = self.write_part
         for topic, payload in zip(_STATE_TOPICS, data):
-            write(topic, payload, t)
+            write(topic, payload, stamp)
 
     def _advance(self) -> None:
         """Apply the actuation of sample k (the supervisor's) and go to k + 1."""
