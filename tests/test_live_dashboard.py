@@ -15,10 +15,8 @@ from epw_msgs_py.runtime.launcher import SilConfig, SilRun, next_domain, ros_con
 
 pytest.importorskip("websockets.sync.client", reason="needs websockets (test extra)")
 BROWSER = find_browser()
-# real time on a shared VM: a stall can cost a check its deadline; fails only if it fails twice
-pytestmark = [pytest.mark.skipif(
-    BROWSER is None, reason="no Chromium on PATH (.ci/run installs Debian's chromium)"),
-    pytest.mark.flaky(reruns=1)]
+pytestmark = pytest.mark.skipif(
+    BROWSER is None, reason="no Chromium on PATH (.ci/run installs Debian's chromium)")
 SAFE = ("safe_stop", "held")
 
 

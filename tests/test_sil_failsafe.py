@@ -13,7 +13,6 @@ import signal
 import time
 from pathlib import Path
 
-import pytest
 from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.node import Node
 from std_srvs.srv import Trigger
@@ -24,13 +23,6 @@ from epw_msgs_py.storage.reader import open_bag
 from epw_plant.drive import DriveParams
 from epw_sil.offline import run
 from epw_sil.scenario import load_scenario
-
-# These kill and stop processes in the middle of DDS discovery. On this 2-core VM a killed
-# node stays matched until its DDS lease ends and slows what its peers send to new readers
-# (README: the drive fails safe, open items), so a run can lose the race the test sets up
-# (e.g. the plant's reference probe gets no history in time and blames the reference node).
-# A test fails only if it fails again on both reruns.
-pytestmark = pytest.mark.flaky(reruns=2)
 
 TS = 1_000_000
 
@@ -94,7 +86,6 @@ def _wheels(bag: Path) -> dict[int, tuple[tuple[float, float], tuple[float, floa
     return out
 
 
-@pytest.mark.flaky(reruns=0)  # at rtf 1, no rerun: real time holds (docs/realtime.md)
 def test_realtime_controller_killed_stops_the_chair_and_holds_it(tmp_path):
     # cruise at 2.3 m/s on the 10 % grade from 1.6 s; the controller dies at about 2.5 s
     scn_file = _scenario(tmp_path, "duration: 4.5\ntrajectory: {distance: 7.0, duration: 4.5}\n"

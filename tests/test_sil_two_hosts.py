@@ -92,7 +92,6 @@ def test_host_env_opens_discovery_to_the_other_end():
     assert PLACEMENT["plant"] == PLACEMENT["recorder"] != PLACEMENT["controller"]
 
 
-@pytest.mark.flaky(reruns=2)  # DDS discovery across the veth; see test_sil_failsafe
 @pytest.mark.parametrize("discovery", DISCOVERY)
 def test_two_hosts_match_the_offline_run(pair, discovery, tmp_path):
     scenario = tmp_path / "scenario.yaml"
