@@ -538,9 +538,12 @@ def _stamp_fault(d: Path, quick: bool, stamp: int) -> dict[str, Any]:
         sil, pubs = _start_with(d, scn, out, domain, list(payloads), recorder="node")
         with sil:
             deadline = time.monotonic() + 120
-            while out.k() < 300 and time.monotonic() < deadline:
+            # mid-run if the outside node follows the run that far, else right after the
+            # plant's end: the recorder takes messages until it is stopped either way
+            while (out.k() < 300 and sil.procs["plant"].poll() is None
+                   and time.monotonic() < deadline):
                 out.spin(0.002)
-            if out.k() < 300:
+            if out.k() < 300 and sil.procs["plant"].poll() is None:
                 raise RuntimeError("the outside node saw no sample 300")
             for t, data in payloads.items():
                 out.sent(data)
