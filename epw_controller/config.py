@@ -1,6 +1,6 @@
 """The controller's part of a scenario: sample grid, controller section, its model of the plant.
 
-Parsed from the merged scenario mapping (``epw_msgs_py.scenario_file``); ``build`` makes the
+Parsed from the merged scenario mapping (``epw_core.scenario_file``); ``build`` makes the
 SMC / FSMC.  Its Table 1 parameters are the nominal model the control law uses: the paper's
 Table 1 with the section's ``model`` overrides, never the plant's true ``plant.params`` (the
 controller node may be given others as ``params.*``).  Pure: no middleware.
@@ -12,7 +12,7 @@ import dataclasses
 from dataclasses import dataclass
 
 from epw_controller.smc import ControllerParams, SlidingModeController
-from epw_msgs_py.scenario_file import SampleGrid, ScenarioFile, parsing
+from epw_core.scenario_file import SampleGrid, ScenarioFile, parsing
 from epw_plant.config import nominal_table1
 from epw_plant.params import EPWParams
 

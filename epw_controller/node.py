@@ -4,7 +4,7 @@ For each sample it pairs, by header stamp, ``/epw/drive/state`` (wheel angles an
 both motors' i_d and i_q) with ``/epw/wheel_reference`` (the reference at t_k and t_k + Ts);
 as soon as both messages of one stamp are there it runs ``SlidingModeController.update`` and
 publishes ``/epw/drive/cmd_voltage`` (both motors' v_d, v_q and tags), stamped like its
-inputs.  ``/epw/sliding_surface`` is a view (``epw_msgs_py.runtime.views``): published only
+inputs.  ``/epw/sliding_surface`` is a view (``epw_nodekit.views``): published only
 while something subscribes.  Samples are taken in order: a complete
 sample newer than the one awaited (possible in real-time mode) supersedes the older ones.
 
@@ -39,12 +39,13 @@ from epw_controller.grouping import StampGrouping
 from epw_controller.inputs import DRIVE_STATE, REFERENCE, implausible
 from epw_controller.node_params import controller_config_from, controller_params, node_specs
 from epw_controller.smc import ControllerParams, Measurement, SlidingModeController
+from epw_core.scenario_file import ScenarioFile
 from epw_msgs_py import codec
 from epw_msgs_py import contract as c
 from epw_msgs_py.auth import CommandAuth
 from epw_msgs_py.errors import ContractError
-from epw_msgs_py.runtime.nodebase import SilNode, run_node
-from epw_msgs_py.runtime.params import (
+from epw_nodekit.nodebase import SilNode, run_node
+from epw_nodekit.params import (
     Spec,
     StartupError,
     declare,
@@ -52,8 +53,7 @@ from epw_msgs_py.runtime.params import (
     install_guard,
     name_list,
 )
-from epw_msgs_py.runtime.views import ViewSet
-from epw_msgs_py.scenario_file import ScenarioFile
+from epw_nodekit.views import ViewSet
 from epw_plant.drive import DriveParams
 
 _REF = 1  # input index of the reference
@@ -207,7 +207,7 @@ class ControllerNode(SilNode):
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m epw_controller [--ros-args ...]``; ``--help`` lists every parameter."""
-    from epw_msgs_py.runtime.params import help_specs
+    from epw_nodekit.params import help_specs
 
     return run_node("epw_controller", ControllerNode, argv, specs=lambda: help_specs(param_specs),
                     about=__doc__ or "")

@@ -12,14 +12,7 @@ from typing import Any
 
 from epw_controller.config import ControllerConfig
 from epw_controller.smc import KINDS, MAX_DELAY_COMPENSATION, ControllerParams
-from epw_msgs_py.runtime.params import (
-    Spec,
-    common_specs,
-    fitting,
-    grid_from,
-    runtime_specs,
-    section,
-)
+from epw_nodekit.params import Spec, common_specs, fitting, grid_from, runtime_specs, section
 from epw_plant.node_params import table1_from, table1_specs
 
 

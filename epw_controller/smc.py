@@ -41,9 +41,9 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 from epw_controller.fuzzy import FuzzyMap, FuzzyParams
-from epw_msgs_py.errors import EpwError
-from epw_msgs_py.scenario_file import paper_default
-from epw_msgs_py.validate import choice, integer, non_negative, positive
+from epw_core.errors import EpwError
+from epw_core.scenario_file import paper_default
+from epw_core.validate import choice, integer, non_negative, positive
 from epw_plant.integrator import rk4
 from epw_plant.params import EPWParams
 from epw_plant.pmsm import PMSM, current_rates

@@ -28,9 +28,9 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from trajectory_msgs.msg import JointTrajectory
 
+from epw_core.validate import is_integer
 from epw_msgs_py import msgdefs
 from epw_msgs_py.errors import ContractError
-from epw_msgs_py.validate import is_integer
 
 # --- joint names and frames -------------------------------------------------------------
 RIGHT_WHEEL = "right_wheel"
@@ -73,7 +73,7 @@ plant refuses commands of another version, a controller states of another versio
 CONTROL_TOPICS = frozenset({CLOCK, DRIVE_STATE, DRIVE_COMMAND, WHEEL_REFERENCE})
 """Per-sample topics the SIL's nodes act on: published every sample.  The other per-sample
 topics are views for people and tools: a node records every sample of them in its bag part
-and publishes them only while something subscribes (``epw_msgs_py.runtime.views``)."""
+and publishes them only while something subscribes (``epw_nodekit.views``)."""
 SIL_NODES = frozenset({"epw_plant", "epw_trajectory", "epw_controller"})
 """The SIL's own node names: the only peers a start-up handshake waits for."""
 COMMANDER = "epw_controller"

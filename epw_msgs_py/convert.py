@@ -38,10 +38,10 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Header
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from epw_core.validate import is_integer, is_number, is_real
 from epw_msgs_py.contract import BASE_FRAME, MOTOR_JOINTS, ODOM_FRAME, WHEEL_JOINTS
 from epw_msgs_py.errors import ContractError, DefinitionError
 from epw_msgs_py.msgdefs import split_type_name
-from epw_msgs_py.validate import is_integer, is_number, is_real
 
 __all__ = [
     "clock", "joint_state", "wheel_states", "motor_states", "vector3_stamped",

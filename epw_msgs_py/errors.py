@@ -1,18 +1,8 @@
-"""The project's one error base, :class:`EpwError`, and the interface's own errors.
-
-Every error a user can act on (a bad parameter, scenario key, message, bag or command line) is
-an ``EpwError``: catch that one class at an edge to report any of them.  It derives from
-``ValueError`` so that callers that catch ``ValueError`` keep working.  Each package defines its
-own subclasses next to the code that raises them (``ParameterError`` in ``epw_plant.params``,
-``ScenarioError`` in ``epw_msgs_py.scenario_file`` ...); messages name the field, the value and
-what is allowed (see :mod:`epw_msgs_py.validate`).
-"""
+"""The message contract's own errors (subclasses of :class:`~epw_core.errors.EpwError`)."""
 
 from __future__ import annotations
 
-
-class EpwError(ValueError):
-    """Base of every error the project raises for bad input (names field, value and rule)."""
+from epw_core.errors import EpwError
 
 
 class ContractError(EpwError):
@@ -27,7 +17,3 @@ class ContractError(EpwError):
 
 class DefinitionError(EpwError):
     """A message type name is malformed or its definition files cannot be found."""
-
-
-class BagError(EpwError):
-    """A bag cannot be written or read (missing, empty, truncated, corrupt or misused)."""

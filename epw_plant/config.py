@@ -1,6 +1,6 @@
 """The plant's part of a scenario: sample grid, grade, plant and sensors sections, Table 1.
 
-Parsed from the merged scenario mapping (``epw_msgs_py.scenario_file``, whose packaged paper
+Parsed from the merged scenario mapping (``epw_core.scenario_file``, whose packaged paper
 file holds every default); ``build`` makes the plant and its drive supervisor.  Pure: no
 middleware.
 """
@@ -11,14 +11,14 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
-from epw_msgs_py import validate
-from epw_msgs_py.scenario_file import SampleGrid, ScenarioError, ScenarioFile, parsing
+from epw_core import validate
+from epw_core.scenario_file import SampleGrid, ScenarioError, ScenarioFile, parsing
+from epw_core.signals import PiecewiseLinear
 from epw_plant.drive import DriveParams, DriveSupervisor
 from epw_plant.model import PlantModel
 from epw_plant.params import EPWParams
 from epw_plant.plant import Plant
 from epw_plant.sensors import SensorParams
-from epw_plant.signals import PiecewiseLinear
 
 PLANT_KEYS = frozenset({"inertia_scale", "v_bus_limit", "substeps", "params", "params_file"})
 SENSOR_KEYS = frozenset(f.name for f in dataclasses.fields(SensorParams))

@@ -26,8 +26,8 @@ from dataclasses import dataclass, field
 from enum import Enum
 from typing import NamedTuple
 
-from epw_msgs_py.scenario_file import paper_default
-from epw_msgs_py.validate import number, positive
+from epw_core.scenario_file import paper_default
+from epw_core.validate import number, positive
 from epw_plant.params import EPWParams, ParameterError
 
 _TABLE1 = EPWParams()  # the brake is rated from Table 1 (its one source)

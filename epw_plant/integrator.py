@@ -20,8 +20,8 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from epw_msgs_py.errors import EpwError
-from epw_msgs_py.validate import integer, positive
+from epw_core.errors import EpwError
+from epw_core.validate import integer, positive
 from epw_plant.model import N_POSE, N_STATE, BrakeForce, PlantModel, stage_rates, stored_energy
 
 StageRhs = Callable[[float, Sequence[float], "Sequence[float] | None", float, Any],

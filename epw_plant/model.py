@@ -26,20 +26,17 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 
-from epw_msgs_py.validate import positive
+from epw_core.signals import PiecewiseLinear
+from epw_core.validate import positive
 from epw_plant.chassis import (
     Chassis,
-    brake_power,
-    friction_power,
     gearbox_torque,
-    gravity_power,
     kinetic_energy,
     slope_sine,
     wheel_accelerations,
 )
 from epw_plant.params import EPWParams, ParameterError
-from epw_plant.pmsm import PMSM, copper_loss, current_rates, input_power, magnetic_energy, torque
-from epw_plant.signals import PiecewiseLinear
+from epw_plant.pmsm import PMSM, current_rates, magnetic_energy, torque
 
 N_STATE = 8
 N_POSE = 3  # x (m), y (m), heading θ (rad)
@@ -102,32 +99,15 @@ def dynamics(t: float, x: Sequence[float], u: Sequence[float], m: PlantModel,
     return [v_r, a_r, v_l, a_l, did_r, did_l, diq_r, diq_l]
 
 
-def power_terms(t: float, x: Sequence[float], u: Sequence[float], m: PlantModel,
-                f_brake: tuple[float, float] = (0.0, 0.0)) -> tuple[float, ...]:
-    """The energy audit's powers (W) in state ``x``: ``(p_in, p_copper, p_friction, p_gravity,
-    p_brake)``, both motors' input and copper loss and the chassis' terms (gravity: power
-    raised against the slope; brake: power the brakes absorb)."""
-    mot = m.motor
-    ch = m.chassis
-    v_r, v_l, i_dr, i_dl, i_qr, i_ql = x[1], x[3], x[4], x[5], x[6], x[7]
-    v_dr, v_dl, v_qr, v_ql = u
-    return (
-        input_power(v_dr, v_qr, i_dr, i_qr) + input_power(v_dl, v_ql, i_dl, i_ql),
-        copper_loss(mot, i_dr, i_qr) + copper_loss(mot, i_dl, i_ql),
-        friction_power(ch, v_r, v_l),
-        gravity_power(ch, slope_sine(m.grade(t)), v_r, v_l),
-        brake_power(*f_brake, v_r, v_l),
-    )
-
-
 def rates(t: float, y: Sequence[float], u: Sequence[float], m: PlantModel,
           brake: BrakeForce | None = None) -> tuple[float, ...]:
     """Right-hand side of state + pose, and the power terms of the energy audit.
 
     ``y`` = 8 states + pose (x, y, θ) (further entries are ignored), ``u`` the applied
     voltages, ``brake`` the parking brakes' forces while they hold. Returns the 8 of
-    :func:`dynamics`, the 3 of :func:`~epw_plant.pose.pose_rates`, then the 5 of
-    :func:`power_terms`.
+    :func:`dynamics`, the pose's 3 (x', y', θ' of :mod:`~epw_plant.pose`), then the energy
+    audit's 5 powers (W): both motors' input and copper loss, the chassis' friction, the
+    power raised against the slope, the power the brakes absorb.
     """
     return stage_rates(t, y, None, 0.0, (u, m, brake))
 

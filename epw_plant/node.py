@@ -3,11 +3,11 @@ and fails safe.
 
 Lockstep (``mode:=lockstep``, default): for k = 0 .. n it publishes sample k
 (``/epw/drive/state`` first, the controller's one input; then ``/clock``, then the views:
-wheel and motor states, currents, odometry, grade, see ``epw_msgs_py.runtime.views``), waits
+wheel and motor states, currents, odometry, grade, see ``epw_nodekit.views``), waits
 for the ``/epw/drive/cmd_voltage`` stamped t_k, applies it over one period (``Plant.step``;
 ``Plant.preview`` at the last sample) and publishes the applied voltages of sample k.  No
 timer, no sim-time wait: the run goes as fast as the loop closes, and gives the numbers of
-``epw_sil.offline.run`` bit for bit.
+``epw_sim.offline.run`` bit for bit.
 
 Real time (``mode:=realtime``): the spin loop paces sample k to ``t0 + k Ts/rtf`` (monotonic
 clock).  At each deadline the commands stamped t_k are applied if both arrived; otherwise the
@@ -52,12 +52,13 @@ from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from std_srvs.srv import Trigger
 
+from epw_core.scenario_file import ScenarioFile
 from epw_msgs_py import codec
 from epw_msgs_py import contract as c
 from epw_msgs_py.auth import KEY_ENV, CommandAuth
 from epw_msgs_py.errors import ContractError
-from epw_msgs_py.runtime.nodebase import ERROR, WARN, SilNode, run_node, stop_requested
-from epw_msgs_py.runtime.params import (
+from epw_nodekit.nodebase import ERROR, WARN, SilNode, run_node, stop_requested
+from epw_nodekit.params import (
     Spec,
     StartupError,
     declare,
@@ -65,8 +66,7 @@ from epw_msgs_py.runtime.params import (
     install_guard,
     name_list,
 )
-from epw_msgs_py.runtime.views import ViewSet
-from epw_msgs_py.scenario_file import ScenarioFile
+from epw_nodekit.views import ViewSet
 from epw_plant.backpressure import RecorderWindow
 from epw_plant.commands import CommandGate
 from epw_plant.config import PlantConfig
@@ -210,9 +210,9 @@ class PlantNode(SilNode):
     def _start_timer(self) -> None:
         """(Re)start the real-time schedule: sample k is now.  The deadlines are a timer of
         the executor's own loop (rclpy's EventsExecutor), the cheapest wait measured here
-        (``epw-bench-wait``): the commands' callbacks need no return to Python between two
-        events, as ``spin_once`` would (real time A/B, same run, 2 x 11,501 samples: 10-16
-        late + missed with the timer against 34-74 with ``spin_once``)."""
+        (``benchmarks/bench_wait.py``): the commands' callbacks need no return to Python
+        between two events, as ``spin_once`` would (real time A/B, same run, 2 x 11,501
+        samples: 10-16 late + missed with the timer against 34-74 with ``spin_once``)."""
         self.schedule.anchor(time.monotonic(), self.k, self.scn.ts, self.rtf)
         self._paced = True
         if self._rt_timer is not None:
@@ -549,7 +549,7 @@ class PlantNode(SilNode):
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m epw_plant [--ros-args ...]``; ``--help`` lists every parameter."""
-    from epw_msgs_py.runtime.params import help_specs
+    from epw_nodekit.params import help_specs
 
     return run_node("epw_plant", PlantNode, argv, specs=lambda: help_specs(param_specs),
                     about=__doc__ or "")

@@ -12,7 +12,7 @@ import dataclasses
 from collections.abc import Iterable, Mapping
 from typing import Any
 
-from epw_msgs_py.runtime.params import (
+from epw_nodekit.params import (
     Spec,
     StartupError,
     common_specs,

@@ -16,8 +16,8 @@ from typing import Any
 
 import yaml
 
-from epw_msgs_py.errors import EpwError
-from epw_msgs_py.validate import integer, number
+from epw_core.errors import EpwError
+from epw_core.validate import integer, number
 
 
 class ParameterError(EpwError):

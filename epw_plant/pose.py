@@ -8,7 +8,6 @@ y left, θ counter-clockwise) from the two wheel rim speeds.
 
 from __future__ import annotations
 
-import math
 from typing import TypeVar
 
 F = TypeVar("F")  # float, or a numpy array of samples
@@ -18,10 +17,3 @@ def twist(v_r: F, v_l: F, inv_track: float) -> tuple[F, F]:
     """Forward speed (m/s) and yaw rate (rad/s) from the wheel speeds ``v`` (m/s); floats or
     numpy arrays."""
     return 0.5 * (v_r + v_l), (v_r - v_l) * inv_track
-
-
-def pose_rates(v_r: float, v_l: float, heading: float, inv_track: float
-               ) -> tuple[float, float, float]:
-    """``(x', y', θ')`` (m/s, m/s, rad/s) at wheel speeds ``v`` (m/s) and ``heading`` (rad)."""
-    v, yaw_rate = twist(v_r, v_l, inv_track)
-    return v * math.cos(heading), v * math.sin(heading), yaw_rate

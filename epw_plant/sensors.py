@@ -36,9 +36,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from epw_msgs_py.errors import EpwError
-from epw_msgs_py.scenario_file import paper_default
-from epw_msgs_py.validate import integer, non_negative, number
+from epw_core.errors import EpwError
+from epw_core.scenario_file import paper_default
+from epw_core.validate import integer, non_negative, number
 
 _DEFAULTS = paper_default("sensors")  # the field defaults' one source
 _SQRT_2_3 = math.sqrt(2.0 / 3.0)

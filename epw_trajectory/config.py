@@ -1,6 +1,6 @@
 """The reference node's part of a scenario: sample grid, centre profile, steering, geometry.
 
-Parsed from the merged scenario mapping (``epw_msgs_py.scenario_file``); ``build`` makes the
+Parsed from the merged scenario mapping (``epw_core.scenario_file``); ``build`` makes the
 reference generator (electronic differential).  Pure: no middleware.
 """
 
@@ -9,10 +9,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from epw_msgs_py.scenario_file import SampleGrid, ScenarioError, ScenarioFile, parsing
+from epw_core.scenario_file import SampleGrid, ScenarioError, ScenarioFile, parsing
+from epw_core.signals import PiecewiseLinear
 from epw_plant.config import nominal_table1
 from epw_plant.params import EPWParams
-from epw_plant.signals import PiecewiseLinear
 from epw_trajectory.differential import ReferenceGenerator
 from epw_trajectory.quintic import CentreProfile
 from epw_trajectory.steering import SteeringParams

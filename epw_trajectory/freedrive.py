@@ -39,8 +39,8 @@ from dataclasses import dataclass, fields
 import numpy as np
 from scipy.linalg import expm
 
-from epw_msgs_py.errors import EpwError
-from epw_msgs_py.validate import in_range, is_number, is_real, number, positive
+from epw_core.errors import EpwError
+from epw_core.validate import in_range, is_number, is_real, number, positive
 from epw_trajectory.differential import WheelReference
 
 

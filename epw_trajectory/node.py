@@ -5,7 +5,7 @@ samples up to k + ``lead`` not yet sent (on the first clock samples 0 .. lead), 
 controller holds the reference of a sample well before the plant's state of that sample
 arrives: the per-sample critical path is one plant <-> controller round trip, and the
 reference node never has to be scheduled within a sample period.  References are computed
-sample by sample in order, exactly as ``epw_sil.offline.run`` does
+sample by sample in order, exactly as ``epw_sim.offline.run`` does
 (``ReferenceGenerator.step(delta_cmd)``, wheel angles in rad); when the clock jumps ahead
 (real-time catch-up) the samples in between are computed and published too; only samples
 before the first clock (joining a running SIL) are computed without being published.
@@ -33,11 +33,12 @@ from __future__ import annotations
 
 from typing import Any
 
+from epw_core.scenario_file import ScenarioFile
 from epw_msgs_py import codec
 from epw_msgs_py import contract as c
 from epw_msgs_py.errors import ContractError
-from epw_msgs_py.runtime.nodebase import SilNode, run_node
-from epw_msgs_py.runtime.params import (
+from epw_nodekit.nodebase import SilNode, run_node
+from epw_nodekit.params import (
     Spec,
     StartupError,
     declare,
@@ -45,8 +46,7 @@ from epw_msgs_py.runtime.params import (
     install_guard,
     name_list,
 )
-from epw_msgs_py.runtime.views import ViewSet
-from epw_msgs_py.scenario_file import ScenarioFile
+from epw_nodekit.views import ViewSet
 from epw_trajectory.clock import ClockFollower
 from epw_trajectory.config import TrajectoryConfig
 from epw_trajectory.differential import reference_angles
@@ -236,7 +236,7 @@ class TrajectoryNode(SilNode):
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m epw_trajectory [--ros-args ...]``; ``--help`` lists every parameter."""
-    from epw_msgs_py.runtime.params import help_specs
+    from epw_nodekit.params import help_specs
 
     return run_node("epw_trajectory", TrajectoryNode, argv, specs=lambda: help_specs(param_specs),
                     about=__doc__ or "")

@@ -10,7 +10,7 @@ import dataclasses
 from collections.abc import Mapping
 from typing import Any
 
-from epw_msgs_py.runtime.params import (
+from epw_nodekit.params import (
     Spec,
     common_specs,
     fitting,

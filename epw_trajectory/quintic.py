@@ -15,9 +15,9 @@ from functools import cached_property
 
 import numpy as np
 
-from epw_msgs_py.errors import EpwError
-from epw_msgs_py.scenario_file import paper_default
-from epw_msgs_py.validate import in_range, positive
+from epw_core.errors import EpwError
+from epw_core.scenario_file import paper_default
+from epw_core.validate import in_range, positive
 
 
 class TrajectoryError(EpwError):

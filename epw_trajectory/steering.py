@@ -14,9 +14,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import expm
 
-from epw_msgs_py.errors import EpwError
-from epw_msgs_py.scenario_file import paper_default
-from epw_msgs_py.validate import in_range, is_number, positive
+from epw_core.errors import EpwError
+from epw_core.scenario_file import paper_default
+from epw_core.validate import in_range, is_number, positive
 
 
 class SteeringError(EpwError):

@@ -6,10 +6,10 @@ import functools
 
 import numpy as np
 import pytest
+from testdata import ROSBAG2_FIXTURES
 
-from epw_msgs_py.storage.testdata import ROSBAG2_FIXTURES
-from epw_sil.offline import StepRecord, run
-from epw_sil.scenario import Scenario, load_scenario
+from epw_sim.offline import StepRecord, run
+from epw_sim.scenario import Scenario, load_scenario
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:

@@ -21,7 +21,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from epw_msgs_py.storage.mcap_records import (
+from epw_bag.mcap_records import (
     MAGIC,
     OP_ATTACHMENT,
     OP_ATTACHMENT_INDEX,

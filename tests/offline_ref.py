@@ -4,8 +4,9 @@ from __future__ import annotations
 
 from typing import Any
 
-from epw_sil import step_msgs as sm
-from epw_sil.offline import run
+import step_msgs as sm
+
+from epw_sim.offline import run
 
 
 def flat(msg: Any, prefix: str = "", bits: bool = False) -> dict[str, object]:

@@ -12,19 +12,19 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from testdata import ROSBAG2_FIXTURES as FIXTURES
 
+from epw_analysis.compare import write_comparison
+from epw_analysis.load import analyze_bag
+from epw_analysis.report import metrics_markdown, write_report
+from epw_analysis.result import AnalysisError, RunAnalysis
+from epw_analysis.series import Decimated, Envelope, Intervals
+from epw_analysis.topics import SERIES_INDEX
+from epw_bag.opener import open_bag
+from epw_bag.writer import Rosbag2Writer
 from epw_msgs_py import contract as c
-from epw_msgs_py.storage.reader import open_bag
-from epw_msgs_py.storage.testdata import ROSBAG2_FIXTURES as FIXTURES
-from epw_msgs_py.storage.writer import Rosbag2Writer
-from epw_sil.analysis.compare import write_comparison
-from epw_sil.analysis.load import analyze_bag
-from epw_sil.analysis.report import metrics_markdown, write_report
-from epw_sil.analysis.result import AnalysisError, RunAnalysis
-from epw_sil.analysis.series import Decimated, Envelope, Intervals
-from epw_sil.analysis.topics import SERIES_INDEX
 from epw_sil.cli import analyze, simulate
-from epw_sil.metrics import MetricsAccumulator
+from epw_sim.metrics import MetricsAccumulator
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -114,7 +114,7 @@ def test_report_files(fsmc_run, tmp_path):
     files = write_report(fsmc_run, tmp_path / "rep")
     names = {f.name for f in files}
     want = {f"{stem}.png" for stem, *_ in __import__(
-        "epw_sil.analysis.plots", fromlist=["FIGURES"]).FIGURES}
+        "epw_analysis.plots", fromlist=["FIGURES"]).FIGURES}
     assert want | {"fig05_reference.png", "path.png", "metrics.md", "metrics.json"} <= names
     for f in files:
         assert f.stat().st_size > (20_000 if f.suffix == ".png" else 500), f

@@ -8,14 +8,14 @@ from pathlib import Path
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from testdata import ENCODERS, sample_values
 
+from epw_analysis.diagnostics import DiagnosticsLog
+from epw_analysis.load import analyze_bag
+from epw_analysis.report import write_report
+from epw_bag.writer import Rosbag2Writer
 from epw_msgs_py import codec
 from epw_msgs_py import contract as c
-from epw_msgs_py.storage.testdata import ENCODERS, sample_values
-from epw_msgs_py.storage.writer import Rosbag2Writer
-from epw_sil.analysis.diagnostics import DiagnosticsLog
-from epw_sil.analysis.load import analyze_bag
-from epw_sil.analysis.report import write_report
 from epw_sil.cli import analyze
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -1,15 +1,17 @@
-"""The layout's rules, read from the source (ast): the package graph, where ROS may be used,
-module size.
+"""The layout's rules, read from the source (ast): the package graph, the module graph, where
+ROS may be used, module and package size.
 
-Units of the import graph are the top-level packages and the subpackages
-``epw_msgs_py.storage`` and ``epw_msgs_py.runtime``.  A unit may import only units of a lower
-layer (and itself):
+The units of the package graph are the top-level packages.  A package may import only
+packages of a lower layer (and itself):
 
-    epw_msgs_py <- epw_msgs_py.storage <- epw_msgs_py.runtime <- epw_plant
-        <- {epw_trajectory, epw_controller} <- epw_sil
+    epw_core <- epw_msgs_py <- epw_bag <- epw_nodekit
+        <- {epw_plant, epw_recorder, epw_replay, epw_teleop, epw_live}
+        <- {epw_trajectory, epw_controller} <- epw_sim <- {epw_campaign, epw_analysis}
+        <- epw_sil
 
-so the graph is acyclic by construction, the interface never depends on the physics and
-nothing but scripts and tests imports the composition layer.
+so the package graph is acyclic by construction, the interface never depends on the physics
+and nothing but scripts, benchmarks and tests imports the composition layer.  Inside the
+packages no two files import each other, directly or round a circle.
 """
 
 from __future__ import annotations
@@ -21,34 +23,33 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-PACKAGES = ("epw_msgs_py", "epw_plant", "epw_trajectory", "epw_controller", "epw_sil")
 LAYER = {
-    "epw_msgs_py": 0,
-    "epw_msgs_py.storage": 1,
-    "epw_msgs_py.runtime": 2,
-    "epw_plant": 3,
-    "epw_trajectory": 4,
-    "epw_controller": 4,
-    "epw_sil": 5,
+    "epw_core": 0,
+    "epw_msgs_py": 1,
+    "epw_bag": 2,
+    "epw_nodekit": 3,
+    "epw_plant": 4,
+    "epw_recorder": 4,
+    "epw_replay": 4,
+    "epw_teleop": 4,
+    "epw_live": 4,
+    "epw_trajectory": 5,
+    "epw_controller": 5,
+    "epw_sim": 6,
+    "epw_campaign": 7,
+    "epw_analysis": 7,
+    "epw_sil": 8,
 }
+PACKAGES = tuple(LAYER)
 MAX_LINES = 600
+MAX_PACKAGE_SHARE = 0.30  # of the product's lines
 
-# Temporary: files other helpers are changing right now (the lead removes these after the
-# merge).  The launcher's end-of-run summary imports the analysis (moving out); the others are
-# being split.
-EDGE_ALLOWLIST: set[tuple[str, str]] = set()
-SIZE_ALLOWLIST = {
-    # issue #9 asks for ONE codec module (the three it replaced overlapped); its parts
-    # (layouts, encoders, readers, contract decoders, lengths by a type's structure) share
-    # the private layout builder, and a split would bring back a second CDR module; the
-    # drive protocol's two messages and the diagnostics encoder (#16) live there too
-    "epw_msgs_py/codec.py": 850,
-}
-
-# The interface and storage speak ROS's wire vocabulary (QoS profiles, CDR serialization,
-# message classes) but never make nodes; node code lives in the runtime and the node modules.
+# The interface and the bag layer speak ROS's wire vocabulary (QoS profiles, CDR
+# serialization, message classes) but never make nodes; node code lives in the node kit, the
+# node modules and the packages that are nodes, and the composition starts them.
 INTERFACE_RCLPY = {"rclpy.qos", "rclpy.duration", "rclpy.serialization"}
 NODE_MODULES = {"node.py", "node_params.py", "__main__.py"}
+ROS_UNITS = {"epw_nodekit", "epw_recorder", "epw_replay", "epw_teleop", "epw_live", "epw_sil"}
 
 
 def _modules() -> list[Path]:
@@ -67,12 +68,7 @@ def _module_name(path: Path) -> str:
 def _unit(module: str) -> str | None:
     """The graph unit of a dotted module name (None outside the project)."""
     top = module.split(".")[0]
-    if top not in PACKAGES:
-        return None
-    for sub in ("epw_msgs_py.storage", "epw_msgs_py.runtime"):
-        if module == sub or module.startswith(sub + "."):
-            return sub
-    return top
+    return top if top in PACKAGES else None
 
 
 def _imports(path: Path) -> set[str]:
@@ -103,7 +99,7 @@ def _edges() -> dict[tuple[str, str], list[str]]:
         src = _unit(_module_name(path))
         for mod in _imports(path):
             dst = _unit(mod)
-            if dst is not None and dst != src and (_rel(path), dst) not in EDGE_ALLOWLIST:
+            if dst is not None and dst != src:
                 edges.setdefault((src, dst), []).append(_rel(path))
     return {k: sorted(set(v)) for k, v in edges.items()}
 
@@ -146,18 +142,16 @@ def test_the_package_graph_is_acyclic():
             assert (cycle := visit(u, [])) is None, " -> ".join(cycle)
 
 
-def test_only_the_runtime_and_the_node_modules_use_rclpy():
+def test_only_the_node_packages_and_the_node_modules_use_rclpy():
     wrong = []
     for path in _modules():
         unit = _unit(_module_name(path))
-        if unit == "epw_msgs_py.runtime" or path.name in NODE_MODULES:
-            continue
-        if _rel(path).startswith("epw_sil/cli/"):  # the command lines start nodes and runs
+        if unit in ROS_UNITS or path.name in NODE_MODULES:
             continue
         for mod in sorted(_imports(path)):
             if not _is_ros(mod):
                 continue
-            interface = unit in ("epw_msgs_py", "epw_msgs_py.storage")
+            interface = unit in ("epw_msgs_py", "epw_bag")
             if interface and (not mod.startswith("rclpy") or mod in INTERFACE_RCLPY
                               or any(mod.startswith(m + ".") for m in INTERFACE_RCLPY)):
                 continue
@@ -169,19 +163,79 @@ def test_the_cores_config_modules_are_pure():
     """(the nodes' part configs: readable without a ROS installation)"""
     for pkg in ("epw_plant", "epw_trajectory", "epw_controller"):
         imports = _imports(ROOT / pkg / "config.py")
-        assert not [m for m in imports if _is_ros(m) or _unit(m) == "epw_msgs_py.runtime"], pkg
+        assert not [m for m in imports if _is_ros(m) or _unit(m) == "epw_nodekit"], pkg
+
+
+def _lines(path: Path) -> int:
+    return len(path.read_text(encoding="utf-8").splitlines())
 
 
 def test_no_module_is_over_600_lines():
-    long = {_rel(p): n for p in _modules()
-            if (n := len(p.read_text(encoding="utf-8").splitlines())) > MAX_LINES}
-    offenders = {f: n for f, n in long.items() if n > SIZE_ALLOWLIST.get(f, MAX_LINES)}
-    assert not offenders, f"modules over {MAX_LINES} lines: {offenders}"
+    long = {_rel(p): n for p in _modules() if (n := _lines(p)) > MAX_LINES}
+    assert not long, f"modules over {MAX_LINES} lines: {long}"
+
+
+def test_no_package_holds_more_than_30_percent_of_the_lines():
+    per: dict[str | None, int] = {}
+    for p in _modules():
+        unit = _unit(_module_name(p))
+        per[unit] = per.get(unit, 0) + _lines(p)
+    total = sum(per.values())
+    big = {u: f"{n / total:.0%}" for u, n in per.items() if n > MAX_PACKAGE_SHARE * total}
+    assert not big, big
+
+
+def _module_edges() -> dict[str, set[str]]:
+    """Module -> the project's modules it imports.  ``from pkg import name`` counts as an
+    import of the submodule ``pkg.name`` when there is one, and of ``pkg`` (its
+    ``__init__``) only when some name taken is not a submodule."""
+    files = {_module_name(p): p for p in _modules()}
+    graph: dict[str, set[str]] = {}
+    for mod, path in files.items():
+        out: set[str] = set()
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Import):
+                out.update(a.name for a in node.names if a.name in files)
+            elif isinstance(node, ast.ImportFrom) and not node.level and node.module:
+                subs = [f"{node.module}.{a.name}" for a in node.names]
+                out.update(s for s in subs if s in files)
+                if node.module in files and any(s not in files for s in subs):
+                    out.add(node.module)
+        graph[mod] = out - {mod}
+    return graph
+
+
+def _cycle(graph: dict[str, set[str]]) -> list[str] | None:
+    state: dict[str, int] = {}  # 1 = on the path, 2 = done
+
+    def visit(u: str, path: list[str]) -> list[str] | None:
+        state[u] = 1
+        for v in sorted(graph.get(u, ())):
+            if state.get(v) == 1:
+                return [*path, u, v]
+            if v not in state and (cycle := visit(v, [*path, u])):
+                return cycle
+        state[u] = 2
+        return None
+
+    for u in sorted(graph):
+        if u not in state and (cycle := visit(u, [])):
+            return cycle
+    return None
+
+
+def test_no_import_circle_between_modules():
+    assert (cycle := _cycle(_module_edges())) is None, " -> ".join(cycle)
+
+
+def test_a_module_circle_would_be_seen():
+    assert _cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]
+    assert _cycle({"a": {"b"}, "b": set()}) is None
 
 
 @pytest.mark.parametrize("text, unit", [
-    ("epw_msgs_py.runtime.params", "epw_msgs_py.runtime"),
-    ("epw_msgs_py.storage", "epw_msgs_py.storage"),
+    ("epw_nodekit.params", "epw_nodekit"),
+    ("epw_bag.reader", "epw_bag"),
     ("epw_msgs_py.codec", "epw_msgs_py"),
     ("epw_plant.config", "epw_plant"),
     ("numpy", None),
@@ -194,8 +248,8 @@ def test_a_wrong_way_import_would_be_seen(tmp_path, monkeypatch):
     """(the checks can fail: a plant module importing the composition is an upward edge)"""
     fake = tmp_path / "epw_plant"
     fake.mkdir()
-    (fake / "bad.py").write_text("from epw_sil.scenario import Scenario\n"
+    (fake / "bad.py").write_text("from epw_sim.scenario import Scenario\n"
                                  "def f():\n    from . import node\n    import rclpy\n")
     monkeypatch.setattr(sys.modules[__name__], "ROOT", tmp_path)
-    assert ("epw_plant", "epw_sil") in _edges()
-    assert {"epw_sil.scenario", "epw_plant.node", "rclpy"} <= _imports(fake / "bad.py")
+    assert ("epw_plant", "epw_sim") in _edges()
+    assert {"epw_sim.scenario", "epw_plant.node", "rclpy"} <= _imports(fake / "bad.py")

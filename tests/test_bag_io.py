@@ -16,13 +16,13 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
+from testdata import ENCODERS, write_sample_bag
+from testdata import ROSBAG2_FIXTURES as FIXTURES
 
+from epw_bag.errors import BagError
+from epw_bag.opener import open_bag
+from epw_bag.writer import Rosbag2Writer
 from epw_msgs_py import codec, contract, convert, msgdefs
-from epw_msgs_py.errors import BagError
-from epw_msgs_py.storage.reader import open_bag
-from epw_msgs_py.storage.testdata import ENCODERS, write_sample_bag
-from epw_msgs_py.storage.testdata import ROSBAG2_FIXTURES as FIXTURES
-from epw_msgs_py.storage.writer import Rosbag2Writer
 
 _FX = pytest.mark.rosbag2_fixtures
 

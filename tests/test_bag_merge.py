@@ -1,4 +1,4 @@
-"""Per-node bag parts and their merge (epw_msgs_py.storage.merge), checked with the ``mcap``,
+"""Per-node bag parts and their merge (epw_bag.merge), checked with the ``mcap``,
 ``mcap_ros2`` and ``rosbags`` readers (independent of the project's reader)."""
 
 from __future__ import annotations
@@ -21,11 +21,12 @@ from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
+from epw_bag import tools as bag_tool
+from epw_bag.errors import BagError
+from epw_bag.merge import MergeError, PartWriter, merge_parts
+from epw_bag.writer import Rosbag2Writer
+from epw_core.errors import EpwError
 from epw_msgs_py import codec, contract
-from epw_msgs_py.errors import BagError, EpwError
-from epw_msgs_py.storage import tools as bag_tool
-from epw_msgs_py.storage.merge import MergeError, PartWriter, merge_parts
-from epw_msgs_py.storage.writer import Rosbag2Writer
 
 MS = 1_000_000
 STEPS = 200
@@ -238,7 +239,7 @@ def test_part_of_a_killed_process_merges(tmp_path: Path) -> None:
     script = textwrap.dedent(f"""
         import os, signal
         from epw_msgs_py import codec
-        from epw_msgs_py.storage.merge import PartWriter
+        from epw_bag.merge import PartWriter
         w = PartWriter({str(tmp_path)!r}, "epw_killed", ["/clock"])
         for k in range(3000):
             w.write("/clock", codec.clock(k * {MS} + 1), k * {MS} + 1)

@@ -12,13 +12,13 @@ import pytest
 import yaml
 from mcap.reader import make_reader
 from mcap.writer import Writer
+from testdata import write_sample_bag
 
+from epw_bag import tools as bag_tool
+from epw_bag.opener import open_bag
+from epw_bag.writer import Rosbag2Writer
 from epw_msgs_py import codec, contract, convert
 from epw_msgs_py.contract import normalize_profile
-from epw_msgs_py.storage import tools as bag_tool
-from epw_msgs_py.storage.reader import open_bag
-from epw_msgs_py.storage.testdata import write_sample_bag
-from epw_msgs_py.storage.writer import Rosbag2Writer
 
 F64 = b"\x00\x01\x00\x00" + bytes(8)  # std_msgs/Float64 0.0, CDR
 JAZZY_INFINITE = {"sec": 9223372036, "nsec": 854775807}  # RMW_DURATION_INFINITE (rmw time.h)

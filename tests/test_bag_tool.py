@@ -14,12 +14,12 @@ import pytest
 import yaml
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
+from testdata import ROSBAG2_FIXTURES as FIXTURES
+from testdata import write_sample_bag
 
+from epw_bag import tools as bag_tool
+from epw_bag.opener import open_bag
 from epw_msgs_py import contract
-from epw_msgs_py.storage import tools as bag_tool
-from epw_msgs_py.storage.reader import open_bag
-from epw_msgs_py.storage.testdata import ROSBAG2_FIXTURES as FIXTURES
-from epw_msgs_py.storage.testdata import write_sample_bag
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = ROOT / "scripts" / "bag_tool.py"
@@ -227,7 +227,7 @@ def test_recover_after_a_real_crash(tmp_path: Path, capsys: pytest.CaptureFixtur
     bag = tmp_path / "crash"
     code = textwrap.dedent(f"""
         import os
-        from epw_msgs_py.storage.writer import Rosbag2Writer
+        from epw_bag.writer import Rosbag2Writer
         from epw_msgs_py import contract
         from epw_msgs_py import codec, convert
         w = Rosbag2Writer({str(bag)!r}, chunk_size=8192)

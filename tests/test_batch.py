@@ -1,4 +1,4 @@
-"""The batched runs (epw_sil.batch) against the scalar core, run by run and term by term."""
+"""The batched runs (epw_sim.batch) against the scalar core, run by run and term by term."""
 
 from __future__ import annotations
 
@@ -10,13 +10,13 @@ import numpy as np
 import pytest
 
 from epw_controller.smc import ControllerParams, SlidingModeController
+from epw_core.signals import PiecewiseLinear
 from epw_plant.drive import DriveParams, check_command, check_state
 from epw_plant.integrator import limit_voltage
 from epw_plant.model import PlantModel, dynamics
 from epw_plant.params import EPWParams
-from epw_plant.signals import PiecewiseLinear
-from epw_sil.batch import RunMetrics, engine, run_batch, run_one, runner, vector
-from epw_sil.scenario import Scenario, load_scenario
+from epw_sim.batch import RunMetrics, engine, run_batch, run_one, runner, vector
+from epw_sim.scenario import Scenario, load_scenario
 
 # 1 s with everything inside: start, cruise, stop, a steering ramp, a grade ramp
 SHORT = {"duration": 1.0, "trajectory": {"duration": 1.0, "distance": 1.2},
@@ -244,8 +244,6 @@ def test_chunks_cover_every_run_once_within_their_caps(monkeypatch):
 
 
 def test_a_controller_model_apart_from_the_plant_is_batched_like_the_scalar_loop():
-    if "model" not in {f.name for f in dataclasses.fields(Scenario)}:
-        pytest.skip("scenarios have no controller.model here (issue #11 item 2 not merged)")
     base = short()
     scns = [short(controller={"model": {"M": 230.0, "R": 0.175, "L": 0.58}}),
             dataclasses.replace(base, params=base.params.replace(M=190.0, R=0.168)),
@@ -257,7 +255,7 @@ def test_a_controller_model_apart_from_the_plant_is_batched_like_the_scalar_loop
 
 
 def test_distinct_steerings_are_tabulated_together_like_the_scalar_generator():
-    from epw_sil.batch import reference
+    from epw_sim.batch import reference
     from epw_trajectory.differential import yaw_rate
     from epw_trajectory.steering import SteeringParams, SteeringShaper
 

@@ -1,4 +1,5 @@
-"""The real-time benchmark's judging (``epw-bench-realtime``): made-up run records, no ROS."""
+"""The real-time benchmark's judging (``benchmarks/bench_realtime.py``): made-up run records,
+no ROS."""
 
 from __future__ import annotations
 
@@ -6,7 +7,7 @@ import math
 
 import pytest
 
-from epw_sil.cli.bench_realtime import (
+from benchmarks.bench_realtime import (
     HEADERS,
     RunRecord,
     allowed_share,

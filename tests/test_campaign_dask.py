@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import pytest
 
-from epw_sil.campaign import execute, parse_spec, runner
-from epw_sil.campaign.execute import select
+from epw_campaign import execute, parse_spec, runner
+from epw_campaign.execute import select
 
 pytest.importorskip("distributed")
 

@@ -10,12 +10,12 @@ import pyarrow.parquet as pq
 import pytest
 import yaml
 
-from epw_sil.batch import run_one
-from epw_sil.campaign import execute, parse_spec, runner
-from epw_sil.campaign.execute import select
-from epw_sil.campaign.sampling import build
+from epw_campaign import execute, parse_spec, runner
+from epw_campaign.execute import select
+from epw_campaign.quantity import build
 from epw_sil.cli.campaign import main
-from epw_sil.scenario import load_scenario
+from epw_sim.batch import run_one
+from epw_sim.scenario import load_scenario
 
 METRICS = runner.metric_names()
 SPEC = {

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 import yaml
 
+from epw_campaign import runner
+from epw_campaign.sampling import sample
+from epw_campaign.spec import SpecError, load_spec, parse_spec
 from epw_plant.params import EPWParams
-from epw_sil.campaign import runner
-from epw_sil.campaign.sampling import sample
-from epw_sil.campaign.spec import SpecError, load_spec, parse_spec
 from epw_sil.cli.campaign import main
 
 METRICS = runner.metric_names()

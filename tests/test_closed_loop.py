@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from epw_controller.smc import Measurement, SlidingModeController
-from epw_sil.offline import run
-from epw_sil.scenario import load_scenario
+from epw_sim.offline import run
+from epw_sim.scenario import load_scenario
 
 GOLDEN = Path(__file__).parent / "golden" / "paper_fsmc.json"
 

@@ -13,12 +13,12 @@ from nav_msgs.msg import Odometry
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Header
+from testdata import ENCODERS, sample_values
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from epw_msgs_py import codec as cdr
 from epw_msgs_py import contract as c
 from epw_msgs_py import convert as cv
-from epw_msgs_py.storage.testdata import ENCODERS, sample_values
 
 FRAMES = ["", "a", "ab", "abc", "abcd", "abcde", "odom", "right_motor", "x" * 13]
 
@@ -167,7 +167,7 @@ def short_run_bag(tmp_path_factory):
 
 def test_real_bag_messages(short_run_bag):
     """Every message of a simulated run decodes to what rclpy gives."""
-    from epw_msgs_py.storage.reader import open_bag
+    from epw_bag.opener import open_bag
 
     with open_bag(short_run_bag) as bag:
         decs = {n: _reader_for(t.type) for n, t in bag.topics.items()}

@@ -15,7 +15,8 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPTS = ROOT / "scripts"
-PROJECT = ("epw_plant", "epw_trajectory", "epw_controller", "epw_sil", "epw_msgs_py", "rclpy")
+BENCHMARKS = ROOT / "benchmarks"
+PROJECT = (*sorted(p.parent.name for p in ROOT.glob("epw_*/__init__.py")), "rclpy")
 
 
 def entry_points() -> dict[str, str]:
@@ -98,6 +99,38 @@ def test_every_script_is_executable_with_one_kind_of_shebang():
             assert "_epw_venv" in imports and (
                 not first_party or imports.index("_epw_venv") < imports.index(first_party[0])
             ), p.name
+
+
+def _benchmarks() -> list[Path]:
+    return sorted(BENCHMARKS.glob("bench_*.py"))
+
+
+def test_every_benchmark_is_a_script_that_sets_up_the_checkout_first():
+    tracked = subprocess.run(["git", "ls-files", "-s", "benchmarks"], cwd=ROOT, text=True,
+                             capture_output=True).stdout
+    modes = {Path(ln.split("\t")[1]).name: ln.split()[0] for ln in tracked.splitlines()}
+    assert len(_benchmarks()) >= 9
+    for p in _benchmarks():
+        if modes:
+            assert modes.get(p.name) == "100755", f"{p.name}: git mode {modes.get(p.name)}"
+        first, *rest = p.read_text().splitlines()
+        assert first == "#!/usr/bin/env python3", p.name
+        imports = [ln.split()[1] for ln in rest if ln.startswith(("import ", "from "))]
+        first_party = [m for m in imports if m.split(".")[0] in (*PROJECT, "benchmarks")]
+        assert "_bench_setup" in imports and (
+            not first_party or imports.index("_bench_setup") < imports.index(first_party[0])
+        ), p.name
+
+
+def test_no_benchmark_is_installed():
+    assert not [n for n in entry_points() if "bench" in n]
+    text = (ROOT / "pyproject.toml").read_text()
+    packages = text[text.index("packages = ["):]
+    assert "benchmarks" not in packages[:packages.index("]")]
+
+
+def test_every_benchmark_answers_help():
+    _helps({p.name: [sys.executable, str(p)] for p in _benchmarks()})
 
 
 def test_every_script_answers_help():

@@ -16,8 +16,8 @@ from epw_controller.smc import (
 )
 from epw_plant.params import EPWParams
 from epw_plant.pmsm import PMSM
-from epw_sil.offline import run
-from epw_sil.scenario import load_scenario
+from epw_sim.offline import run
+from epw_sim.scenario import load_scenario
 
 P = EPWParams()
 TS = 1e-3

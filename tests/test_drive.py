@@ -7,6 +7,7 @@ import math
 
 import pytest
 
+from epw_core.signals import PiecewiseLinear
 from epw_msgs_py.auth import CommandAuth, new_key
 from epw_msgs_py.errors import ContractError
 from epw_plant.drive import (
@@ -21,9 +22,8 @@ from epw_plant.drive import (
 from epw_plant.model import PlantModel
 from epw_plant.params import EPWParams, ParameterError
 from epw_plant.plant import Plant
-from epw_plant.signals import PiecewiseLinear
-from epw_sil.offline import run
-from epw_sil.scenario import load_scenario
+from epw_sim.offline import run
+from epw_sim.scenario import load_scenario
 
 TS = 1e-3
 R = EPWParams().R

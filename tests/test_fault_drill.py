@@ -1,4 +1,4 @@
-"""The fault drill's decisions (epw_msgs_py.runtime.drill): catalogue, figures, verdicts, table.
+"""The fault drill's decisions (epw_sil.drill): catalogue, figures, verdicts, table.
 No SIL run: the verdicts are fed synthetic figures."""
 
 from __future__ import annotations
@@ -10,8 +10,8 @@ import sys
 
 import pytest
 
-from epw_msgs_py.runtime import drill
-from epw_msgs_py.runtime.launcher import ROOT
+from epw_sil import drill
+from epw_sil.launcher import ROOT
 
 MS = 1_000_000
 

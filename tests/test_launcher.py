@@ -13,10 +13,14 @@ import time
 from pathlib import Path
 
 import pytest
+from testdata import ENCODERS, sample_values, write_sample_bag
 
+from epw_bag.opener import open_bag
+from epw_bag.writer import Rosbag2Writer
 from epw_msgs_py import codec
 from epw_msgs_py import contract as c
-from epw_msgs_py.runtime.launcher import (
+from epw_sil.cli.sil import nonfinite_metrics, summary
+from epw_sil.launcher import (
     ROOT,
     SilError,
     bag_samples,
@@ -26,10 +30,6 @@ from epw_msgs_py.runtime.launcher import (
     next_domain,
     signal_exit_code,
 )
-from epw_msgs_py.storage.reader import open_bag
-from epw_msgs_py.storage.testdata import ENCODERS, sample_values, write_sample_bag
-from epw_msgs_py.storage.writer import Rosbag2Writer
-from epw_sil.cli.sil import nonfinite_metrics, summary
 
 
 # --- pure parts -----------------------------------------------------------------------------
@@ -227,7 +227,7 @@ def test_sigterm_stops_every_node_finishes_the_bag_and_exits_143(tmp_path):
 
 
 def test_an_unknown_recorder_kind_is_refused_before_anything_starts(tmp_path):
-    from epw_msgs_py.runtime.launcher import RECORDERS, SilConfig, SilRun
+    from epw_sil.launcher import RECORDERS, SilConfig, SilRun
 
     assert RECORDERS == ("parts", "node") and SilConfig().recorder == "parts"
     with pytest.raises(SilError, match=r"recorder='tape': must be one of \['parts', 'node'\]"):

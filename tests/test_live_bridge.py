@@ -14,11 +14,11 @@ import time
 import pytest
 from offline_ref import flat, offline_messages
 
+from epw_bag.opener import open_bag
 from epw_msgs_py import codec, msgdefs
 from epw_msgs_py import contract as c
-from epw_msgs_py.runtime.launcher import SilConfig, SilRun, next_domain, sil_env
-from epw_msgs_py.storage.reader import open_bag
-from epw_sil.scenario import load_scenario
+from epw_sil.launcher import SilConfig, SilRun, next_domain, sil_env
+from epw_sim.scenario import load_scenario
 
 ws_client = pytest.importorskip("websockets.sync.client", reason="needs websockets (test extra)")
 
@@ -127,8 +127,9 @@ def test_foxglove_serves_a_replay(tmp_path):
     import subprocess
     import sys
 
-    from epw_msgs_py.runtime.launcher import ROOT
-    from epw_msgs_py.storage.testdata import write_sample_bag
+    from testdata import write_sample_bag
+
+    from epw_sil.launcher import ROOT
 
     bag = tmp_path / "bag"
     write_sample_bag(bag, steps=500)

@@ -11,7 +11,7 @@ import pytest
 from cdp import Browser, find_browser
 
 from epw_msgs_py import contract as c
-from epw_msgs_py.runtime.launcher import SilConfig, SilRun, next_domain, ros_context, sil_env
+from epw_sil.launcher import SilConfig, SilRun, next_domain, ros_context, sil_env
 
 pytest.importorskip("websockets.sync.client", reason="needs websockets (test extra)")
 BROWSER = find_browser()

@@ -8,14 +8,14 @@ import json
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
+from epw_core.errors import EpwError
+from epw_live import layout
+from epw_live.decimate import Backlog, Latest, RtfMeter
+from epw_live.frame import FrameBuilder
+from epw_live.registry import LiveError, registry
+from epw_live.web import LAYOUT, Hub, parse_steer, same_origin
 from epw_msgs_py import codec, convert, msgdefs
 from epw_msgs_py import contract as c
-from epw_msgs_py.errors import EpwError
-from epw_msgs_py.runtime.live import layout
-from epw_msgs_py.runtime.live.decimate import Backlog, Latest, RtfMeter
-from epw_msgs_py.runtime.live.frame import FrameBuilder
-from epw_msgs_py.runtime.live.registry import LiveError, registry
-from epw_msgs_py.runtime.live.web import LAYOUT, Hub, parse_steer, same_origin
 
 MS = 1_000_000
 
@@ -164,7 +164,7 @@ def test_shipped_foxglove_layout_is_the_generated_one_and_names_only_served_topi
 
 
 def test_the_launcher_starts_the_bridge_off_the_critical_path():
-    from epw_msgs_py.runtime.launcher import SilConfig, cpu_plan, live_args
+    from epw_sil.launcher import SilConfig, cpu_plan, live_args
 
     lock = live_args(SilConfig(live=True, live_args=["--port", "0"]))
     assert lock[0] == "--idle-priority" and lock[-2:] == ["--port", "0"]
@@ -175,7 +175,7 @@ def test_the_launcher_starts_the_bridge_off_the_critical_path():
 
 
 def test_frames_never_carry_nan_into_json():
-    from epw_msgs_py.runtime.live.bridge import finite
+    from epw_live.bridge import finite
 
     doc = finite({"a": float("nan"), "b": [1.0, float("inf")], "c": {"d": -float("inf")},
                   "e": "x", "f": 2})

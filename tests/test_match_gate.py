@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import pytest
 
-from epw_msgs_py.runtime.match_gate import GateError, MatchGate
+from epw_replay.match_gate import GateError, MatchGate
 
 A, B = "/a", "/b"
 

@@ -17,7 +17,7 @@ from mcap.records import Attachment, Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap_conformance import build, variants, write_all
 
-from epw_msgs_py.storage import tools as bag_tool
+from epw_bag import tools as bag_tool
 
 GOLDEN = Path(__file__).parent / "golden" / "mcap_conformance.sha256"
 VARIANTS = list(variants())

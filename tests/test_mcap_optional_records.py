@@ -15,10 +15,10 @@ from mcap.records import Channel, Message, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import IndexType, Writer
 
-from epw_msgs_py.storage import tools as bag_tool
-from epw_msgs_py.storage.mcap_reader import McapFile
-from epw_msgs_py.storage.reader import open_bag
-from epw_msgs_py.storage.tools import format_info
+from epw_bag import tools as bag_tool
+from epw_bag.mcap_reader import McapFile
+from epw_bag.opener import open_bag
+from epw_bag.tools import format_info
 
 VARIANTS = {
     "all records": {},

@@ -9,12 +9,38 @@ import random
 import numpy as np
 import pytest
 
+from epw_core.signals import PiecewiseLinear
 from epw_plant import chassis, pmsm, pose
 from epw_plant.integrator import rk4
-from epw_plant.model import PlantModel, dynamics, power_terms, rates, stage_rates
-from epw_plant.signals import PiecewiseLinear
+from epw_plant.model import PlantModel, dynamics, rates, stage_rates
 
 MODEL = PlantModel(inertia_scale=0.7, grade=PiecewiseLinear((1.0, 2.0), (0.0, 0.15)))
+
+
+# The textbook spellings the fused right-hand side must equal (the oracles of its tests).
+def pose_rates(v_r: float, v_l: float, heading: float, inv_track: float
+               ) -> tuple[float, float, float]:
+    """``(x', y', θ')`` (m/s, m/s, rad/s) at wheel speeds ``v`` (m/s) and ``heading`` (rad)."""
+    v, yaw_rate = pose.twist(v_r, v_l, inv_track)
+    return v * math.cos(heading), v * math.sin(heading), yaw_rate
+
+
+def power_terms(t: float, x: list[float], u: list[float], m: PlantModel,
+                f_brake: tuple[float, float] = (0.0, 0.0)) -> tuple[float, ...]:
+    """The energy audit's powers (W) in state ``x``: ``(p_in, p_copper, p_friction, p_gravity,
+    p_brake)``, both motors' input and copper loss and the chassis' terms (gravity: power
+    raised against the slope; brake: power the brakes absorb)."""
+    mot = m.motor
+    ch = m.chassis
+    v_r, v_l, i_dr, i_dl, i_qr, i_ql = x[1], x[3], x[4], x[5], x[6], x[7]
+    v_dr, v_dl, v_qr, v_ql = u
+    return (
+        pmsm.input_power(v_dr, v_qr, i_dr, i_qr) + pmsm.input_power(v_dl, v_ql, i_dl, i_ql),
+        pmsm.copper_loss(mot, i_dr, i_qr) + pmsm.copper_loss(mot, i_dl, i_ql),
+        chassis.friction_power(ch, v_r, v_l),
+        chassis.gravity_power(ch, chassis.slope_sine(m.grade(t)), v_r, v_l),
+        chassis.brake_power(*f_brake, v_r, v_l),
+    )
 
 
 def _samples(n: int = 300, seed: int = 3):
@@ -32,7 +58,7 @@ def test_fused_rates_are_bit_equal_to_the_parts_composed():
     for t, y, u, f in _samples():
         got = rates(t, y, u, MODEL, (lambda *_, f=f: f) if f != (0.0, 0.0) else None)
         want = (*dynamics(t, y[:8], u, MODEL, f),
-                *pose.pose_rates(y[1], y[3], y[10], MODEL.chassis.inv_track),
+                *pose_rates(y[1], y[3], y[10], MODEL.chassis.inv_track),
                 *power_terms(t, y[:8], u, MODEL, f))
         assert got == want  # exact, not approx: one model, two spellings
 
@@ -100,7 +126,7 @@ def test_power_terms_take_arrays_of_samples():
 
 def test_pose_twist_and_rates_agree():
     v, w = pose.twist(1.2, 1.0, 1 / 0.57)
-    dx, dy, dth = pose.pose_rates(1.2, 1.0, 0.0, 1 / 0.57)
+    dx, dy, dth = pose_rates(1.2, 1.0, 0.0, 1 / 0.57)
     assert (v, w) == (1.1, dth) and dx == v and dy == 0.0
     assert w == pytest.approx(0.2 / 0.57)
 

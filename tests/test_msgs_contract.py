@@ -10,11 +10,11 @@ from pathlib import Path
 import pytest
 import yaml
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from testdata import ENCODERS, sample_values
 
+from epw_bag import metadata_yaml as _yaml
 from epw_msgs_py import codec, contract, convert, msgdefs
 from epw_msgs_py.errors import ContractError, DefinitionError
-from epw_msgs_py.storage import metadata_yaml as _yaml
-from epw_msgs_py.storage.testdata import ENCODERS, sample_values
 
 SHARE = Path(sys.prefix) / "share"
 

@@ -8,9 +8,7 @@ import sys
 import pytest
 
 from epw_controller import node as controller_node
-from epw_msgs_py.runtime import recorder as record
-from epw_msgs_py.runtime.launcher import next_domain, ros_context, sil_env
-from epw_msgs_py.runtime.params import (
+from epw_nodekit.params import (
     ROS_OWN_PARAMETERS,
     Spec,
     StartupError,
@@ -27,6 +25,8 @@ from epw_msgs_py.runtime.params import (
     wants_help,
 )
 from epw_plant import node as plant_node
+from epw_recorder import node as record
+from epw_sil.launcher import next_domain, ros_context, sil_env
 from epw_trajectory import node as trajectory_node
 
 PLANT_NAMES = [s.name for s in help_specs(plant_node.param_specs)]
@@ -144,7 +144,7 @@ def _run(tmp_path, module, *args):
     ("epw_plant", "--help", "  params.R_s [ohm]  default 2.56; a number in [0.00256, 2560] ohm"),
     ("epw_controller", "-h", "  controller.kind  default 'fsmc'; one of fsmc, smc; may change"),
     ("epw_trajectory", "--help", "  trajectory.cruise_speed [m/s]  default 2.3; a number in"),
-    ("epw_msgs_py.runtime.recorder", "--help",
+    ("epw_recorder.node", "--help",
      "  compression  default 'zstd'; one of zstd, lz4, none"),
 ])
 def test_help_prints_every_parameter_and_exits_0(tmp_path, module, flag, expected):
@@ -153,7 +153,7 @@ def test_help_prints_every_parameter_and_exits_0(tmp_path, module, flag, expecte
     assert expected in p.stdout, p.stdout
     assert p.stdout.startswith(f"usage: python -m {module} [-h]")
     assert p.stderr == ""  # no ROS started: no log line
-    if module != "epw_msgs_py.runtime.recorder":
+    if module != "epw_recorder.node":
         assert "  scenario  default ''" in p.stdout and "  ts [s]  default 0.001" in p.stdout
     assert not list(tmp_path.glob("bags"))
 
@@ -162,7 +162,7 @@ def test_help_prints_every_parameter_and_exits_0(tmp_path, module, flag, expecte
     ("epw_plant", ["-p", "params.Rs:=2.7"],
      "epw_plant: error: parameter params.Rs: not a parameter of this node; did you mean "
      "params.R_s?"),
-    ("epw_msgs_py.runtime.recorder", ["-p", "outt:=x"],
+    ("epw_recorder.node", ["-p", "outt:=x"],
      "epw_recorder: error: parameter outt: not a parameter of this node; did you mean out?"),
     ("epw_controller", ["--params-file", "{tmp}/p.yaml"],
      "epw_controller: error: parameter controller.kd: not a parameter of this node; did you "

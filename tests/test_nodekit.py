@@ -8,9 +8,9 @@ from types import SimpleNamespace
 import pytest
 
 from epw_msgs_py import contract as c
-from epw_msgs_py.runtime.launcher import SilConfig, cpu_plan, node_args
-from epw_msgs_py.runtime.nodebase import SilNode, pin_cpus
-from epw_msgs_py.runtime.params import StartupError, parse_cpus
+from epw_nodekit.nodebase import SilNode, pin_cpus
+from epw_nodekit.params import StartupError, parse_cpus
+from epw_sil.launcher import SilConfig, cpu_plan, node_args
 
 
 class FakeGraph:
@@ -112,7 +112,7 @@ def test_a_reader_matched_after_the_first_sample_still_gets_it():
     from rclpy.node import Node
 
     from epw_msgs_py import codec
-    from epw_msgs_py.runtime.launcher import next_domain, ros_context
+    from epw_sil.launcher import next_domain, ros_context
 
     ctx = ros_context(next_domain())
     try:

@@ -13,9 +13,9 @@ from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 
 from epw_controller.node import ControllerNode
-from epw_msgs_py.runtime.launcher import ROOT, next_domain, ros_context, sil_env
 from epw_plant.node import PlantNode
 from epw_plant.params import EPWParams
+from epw_sil.launcher import ROOT, next_domain, ros_context, sil_env
 from epw_trajectory.node import TrajectoryNode
 
 
@@ -36,7 +36,7 @@ from epw_trajectory.node import TrajectoryNode
          "parameter scenario='/no/such.yaml': scenario file /no/such.yaml: cannot read"),
         ("epw_controller", ["-p", "cpu_affinity:=4096"],
          "parameter cpu_affinity='4096': must be comma-separated CPU numbers among ["),
-        ("epw_msgs_py.runtime.recorder", ["-p", "cpu_affinity:=zero"],
+        ("epw_recorder.node", ["-p", "cpu_affinity:=zero"],
          "parameter cpu_affinity='zero': must be comma-separated CPU numbers among ["),
     ],
 )
@@ -55,7 +55,7 @@ def test_recorder_refuses_an_existing_bag_folder(tmp_path):
     (tmp_path / "bag").mkdir()
     (tmp_path / "bag" / "x").write_text("keep")
     env = sil_env(tmp_path, next_domain())
-    p = subprocess.run([sys.executable, "-m", "epw_msgs_py.runtime.recorder", "--ros-args", "-p",
+    p = subprocess.run([sys.executable, "-m", "epw_recorder.node", "--ros-args", "-p",
                         f"out:={tmp_path / 'bag'}"], env=env, cwd=ROOT, capture_output=True,
                        text=True, timeout=60)
     assert p.returncode == 2

@@ -8,6 +8,7 @@ import subprocess
 import sys
 
 import pytest
+import step_msgs as sm
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
@@ -17,9 +18,8 @@ from epw_msgs_py import codec
 from epw_msgs_py import contract as c
 from epw_msgs_py import convert as cv
 from epw_msgs_py.errors import ContractError
-from epw_sil import step_msgs as sm
-from epw_sil.offline import run
-from epw_sil.scenario import load_scenario
+from epw_sim.offline import run
+from epw_sim.scenario import load_scenario
 
 
 @pytest.fixture(scope="module")

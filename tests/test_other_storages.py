@@ -21,13 +21,13 @@ from typing import Any
 
 import pytest
 import yaml
+from testdata import rosbags_copy
 
-from epw_msgs_py.runtime import replay as replay_cli
-from epw_msgs_py.storage import tools
-from epw_msgs_py.storage.reader import open_bag
-from epw_msgs_py.storage.rosbags_source import RosbagsBag
-from epw_msgs_py.storage.testdata import rosbags_copy
-from epw_sil.analysis.load import analyze_bag
+from epw_analysis.load import analyze_bag
+from epw_bag import tools
+from epw_bag.opener import open_bag
+from epw_bag.rosbags_source import RosbagsBag
+from epw_replay import node as replay_cli
 from epw_sil.cli import analyze as analyze_cli
 from epw_sil.cli import simulate
 
@@ -401,8 +401,8 @@ def test_replay_of_a_sqlite3_bag_publishes_the_recorded_messages(
 
     from epw_msgs_py import contract as c
     from epw_msgs_py.convert import message_class
-    from epw_msgs_py.runtime.launcher import next_domain
-    from epw_msgs_py.runtime.replay import Player
+    from epw_replay.node import Player
+    from epw_sil.launcher import next_domain
 
     domain = next_domain()
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")

@@ -14,9 +14,9 @@ import sys
 from pathlib import Path
 from types import ModuleType
 
+from epw_analysis.load import analyze_bag
 from epw_msgs_py.auth import CommandAuth, new_key
-from epw_msgs_py.runtime.launcher import ROOT, next_domain
-from epw_sil.analysis.load import analyze_bag
+from epw_sil.launcher import ROOT, next_domain
 
 EXAMPLE = ROOT / "examples" / "pi_controller.py"
 DURATION = 2.0  # s of the paper scenario: acceleration from rest, on the 10 % grade

@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+from epw_core.signals import PiecewiseLinear
 from epw_plant.integrator import IntegratorError, PlantStepper, limit_voltage
 from epw_plant.model import PlantModel, dynamics, rates
 from epw_plant.params import EPWParams, ParameterError
 from epw_plant.pmsm import PMSM, torque
-from epw_plant.signals import PiecewiseLinear
 
 
 @pytest.mark.parametrize("name", ["M", "J", "J_w", "J_a", "R_s", "L_d", "L_q", "R", "gear_ratio"])

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from epw_controller.smc import predict_currents
-from epw_msgs_py.errors import EpwError
-from epw_msgs_py.scenario_file import ScenarioError, load_file
+from epw_core.errors import EpwError
+from epw_core.scenario_file import ScenarioError, load_file
 from epw_plant.config import PlantConfig
 from epw_plant.model import PlantModel
 from epw_plant.params import EPWParams
@@ -24,8 +24,8 @@ from epw_plant.sensors import (
     to_dq,
     to_phases,
 )
-from epw_sil.offline import run
-from epw_sil.scenario import load_scenario
+from epw_sim.offline import run
+from epw_sim.scenario import load_scenario
 
 P = EPWParams()
 TS = 1e-3

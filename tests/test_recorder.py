@@ -18,11 +18,11 @@ from rclpy.parameter import Parameter
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
+from epw_bag.opener import open_bag
 from epw_msgs_py import codec
 from epw_msgs_py import contract as c
-from epw_msgs_py.runtime.launcher import ROOT, next_domain, ros_context, sil_env
-from epw_msgs_py.runtime.nodebase import OK, WARN
-from epw_msgs_py.runtime.recorder import (
+from epw_nodekit.nodebase import OK, WARN
+from epw_recorder.node import (
     ABSURD,
     CLOCK_BACK,
     CLOCK_JUMP,
@@ -37,7 +37,7 @@ from epw_msgs_py.runtime.recorder import (
     read_stamp,
     recorder_metadata,
 )
-from epw_msgs_py.storage.reader import open_bag
+from epw_sil.launcher import ROOT, next_domain, ros_context, sil_env
 
 MS = 1_000_000
 S = 1_000_000_000
@@ -198,7 +198,7 @@ def test_recorder_process_survives_bad_stamps_and_leaves_a_readable_bag(tmp_path
 
     with open(log, "wb") as out:
         proc = subprocess.Popen(
-            [sys.executable, "-m", "epw_msgs_py.runtime.recorder", "--ros-args",
+            [sys.executable, "-m", "epw_recorder.node", "--ros-args",
              "-p", f"out:={bag}",
              "-p", "use_sim_time:=true", "-p", "stamp_tolerance:=5.0"],
             stdout=out, stderr=subprocess.STDOUT, env=env, cwd=str(ROOT))
@@ -266,8 +266,8 @@ def test_recorder_process_survives_bad_stamps_and_leaves_a_readable_bag(tmp_path
 
 
 def test_bag_writer_metadata_record(tmp_path):
-    from epw_msgs_py.errors import BagError
-    from epw_msgs_py.storage.writer import Rosbag2Writer
+    from epw_bag.errors import BagError
+    from epw_bag.writer import Rosbag2Writer
 
     with Rosbag2Writer(tmp_path / "b") as w:
         w.add_topic(c.CLOCK, "rosgraph_msgs/msg/Clock")

@@ -7,7 +7,6 @@ Results are waited for on conditions with timeouts, never with fixed sleeps.
 
 from __future__ import annotations
 
-import importlib.util
 import os
 import subprocess
 import sys
@@ -17,12 +16,12 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
+from testdata import ROSBAG2_FIXTURES
 
+from epw_bag.opener import open_bag
 from epw_msgs_py import contract as c
-from epw_msgs_py.runtime import replay as replay_cli
-from epw_msgs_py.runtime.replay import Player, ReplayError, parse_remap
-from epw_msgs_py.storage.reader import open_bag
-from epw_msgs_py.storage.testdata import ROSBAG2_FIXTURES
+from epw_replay import node as replay_cli
+from epw_replay.node import Player, ReplayError, parse_remap
 from epw_sil.cli import simulate
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -232,12 +231,6 @@ def test_cli_replays_into_a_live_subscriber(bag, ros):
 _NODES = ("epw_plant.node", "epw_controller.node")
 
 
-def _missing_nodes() -> list[str]:
-    return [m for m in _NODES if importlib.util.find_spec(m) is None]
-
-
-@pytest.mark.skipif(bool(_missing_nodes()),
-                    reason=f"needs the SIL nodes {', '.join(_missing_nodes())} (not written yet)")
 def test_recorded_reference_drives_a_fresh_plant_and_controller(bag, ros, tmp_path):
     """Replaying /epw/wheel_reference of a run into a fresh plant and controller (no
     trajectory node) reproduces that run's wheel positions."""

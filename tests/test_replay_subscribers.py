@@ -17,12 +17,12 @@ import time
 from pathlib import Path
 
 import pytest
+from testdata import write_sample_bag
 
+from epw_bag.opener import open_bag
 from epw_msgs_py.convert import message_class
-from epw_msgs_py.runtime import replay as replay_cli
-from epw_msgs_py.runtime.launcher import next_domain
-from epw_msgs_py.storage.reader import open_bag
-from epw_msgs_py.storage.testdata import write_sample_bag
+from epw_replay import node as replay_cli
+from epw_sil.launcher import next_domain
 
 ROOT = Path(__file__).resolve().parent.parent
 STEPS, DT_NS = 400, 5_000_000  # 2 s of sim time on all 16 contract topics: 6400 messages

@@ -11,15 +11,15 @@ import pytest
 
 from epw_controller.config import ControllerConfig
 from epw_controller.smc import ControllerParams
-from epw_msgs_py.errors import EpwError
-from epw_msgs_py.scenario_file import ScenarioError, load_file, paper_data, paper_default
+from epw_core.errors import EpwError
+from epw_core.scenario_file import ScenarioError, load_file, paper_data, paper_default
 from epw_plant.config import PlantConfig
 from epw_plant.drive import DEFAULT_V_LIMIT, DriveParams
 from epw_plant.integrator import PlantStepper
 from epw_plant.model import PlantModel
 from epw_plant.params import EPWParams
 from epw_plant.sensors import SensorParams
-from epw_sil.scenario import load_scenario
+from epw_sim.scenario import load_scenario
 from epw_trajectory.config import TrajectoryConfig
 from epw_trajectory.quintic import CentreProfile
 from epw_trajectory.steering import SteeringParams
@@ -150,10 +150,13 @@ NOT_SCENARIO_VALUES = {
         "the identity scale: PlantModel() is Table 1 on flat ground, not the paper scenario",
     ("epw_plant/chassis.py", "inertia_scale"):
         "the identity scale: Chassis.from_params(p) is Table 1's chassis, as PlantModel()",
-    ("scripts/fault_drill.py", "seed"):
+    ("epw_sil/faults/hostile.py", "seed"):
         "the drill's rogue publisher's random stream, not the sensors' noise",
 }
 ROOT = Path(__file__).resolve().parent.parent
+PACKAGES = sorted(p.parent.name for p in ROOT.glob("epw_*/__init__.py"))
+"""Every top-level package of the project."""
+
 
 
 def _same(a, b) -> bool:
@@ -213,8 +216,8 @@ def _restates(expr: ast.expr) -> bool:
 
 def test_no_scenario_value_is_restated_as_a_literal_default():
     names = {**_scenario_keys(paper_data()), **ALIASES}
-    files = sorted(p for d in ("epw_msgs_py", "epw_plant", "epw_trajectory", "epw_controller",
-                               "epw_sil", "scripts", "examples") for p in (ROOT / d).rglob("*.py"))
+    dirs = [*PACKAGES, "scripts", "examples", "benchmarks"]
+    files = sorted(p for d in dirs for p in (ROOT / d).rglob("*.py"))
     found = []
     for path in files:
         rel = path.relative_to(ROOT).as_posix()

@@ -16,9 +16,9 @@ from trajectory_msgs.msg import JointTrajectory
 from epw_msgs_py import codec
 from epw_msgs_py import contract as c
 from epw_msgs_py.auth import KEY_ENV, CommandAuth
-from epw_msgs_py.runtime.launcher import SilConfig, SilRun, next_domain, ros_context, sil_env
-from epw_sil.offline import run
-from epw_sil.scenario import load_scenario
+from epw_sil.launcher import SilConfig, SilRun, next_domain, ros_context, sil_env
+from epw_sim.offline import run
+from epw_sim.scenario import load_scenario
 
 TS = 1_000_000
 # the controller's input (always published) and one view (published while subscribed): the

@@ -10,8 +10,8 @@ from rclpy.node import Node
 
 from epw_msgs_py import codec
 from epw_msgs_py import contract as c
-from epw_msgs_py.runtime.launcher import SilConfig, SilRun, next_domain, ros_context, sil_env
 from epw_plant.params import EPWParams
+from epw_sil.launcher import SilConfig, SilRun, next_domain, ros_context, sil_env
 
 
 def test_cmd_vel_drives_the_chair_on_a_smooth_limited_reference(tmp_path):

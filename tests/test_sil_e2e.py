@@ -11,11 +11,11 @@ from pathlib import Path
 import pytest
 from offline_ref import flat, offline_messages
 
+from epw_bag.opener import open_bag
 from epw_msgs_py import codec
 from epw_msgs_py import contract as c
-from epw_msgs_py.runtime.launcher import SilConfig, SilRun, next_domain, sil_env
-from epw_msgs_py.storage.reader import open_bag
-from epw_sil.scenario import load_scenario
+from epw_sil.launcher import SilConfig, SilRun, next_domain, sil_env
+from epw_sim.scenario import load_scenario
 
 # published once per sample by the SIL (steering_angle and cmd_vel only come from a teleop)
 PER_SAMPLE = sorted(set(c.TOPICS) - {c.STEERING_ANGLE, c.CMD_VEL})

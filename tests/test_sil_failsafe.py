@@ -17,12 +17,12 @@ from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
+from epw_bag.opener import open_bag
 from epw_msgs_py import contract as c
-from epw_msgs_py.runtime.launcher import SilConfig, SilRun, next_domain, ros_context, sil_env
-from epw_msgs_py.storage.reader import open_bag
 from epw_plant.drive import DriveParams
-from epw_sil.offline import run
-from epw_sil.scenario import load_scenario
+from epw_sil.launcher import SilConfig, SilRun, next_domain, ros_context, sil_env
+from epw_sim.offline import run
+from epw_sim.scenario import load_scenario
 
 TS = 1_000_000
 

@@ -6,9 +6,9 @@ from __future__ import annotations
 from offline_ref import flat, offline_messages
 from test_sil_e2e import PER_SAMPLE, TAG_KEYS, TAGGED, run_sil
 
+from epw_bag.opener import open_bag
 from epw_msgs_py import contract as c
-from epw_msgs_py.storage.reader import open_bag
-from epw_sil.scenario import load_scenario
+from epw_sim.scenario import load_scenario
 
 SCENARIO = """\
 duration: 0.4

@@ -11,7 +11,7 @@ from std_msgs.msg import Float64
 
 from epw_msgs_py import codec
 from epw_msgs_py import contract as c
-from epw_msgs_py.runtime.launcher import SilConfig, SilRun, next_domain, ros_context, sil_env
+from epw_sil.launcher import SilConfig, SilRun, next_domain, ros_context, sil_env
 
 
 def test_teleop_steering_turns_the_chair_the_right_way(tmp_path):

@@ -11,8 +11,8 @@ import pytest
 
 from epw_msgs_py import contract as c
 from epw_sil.cli import simulate
-from epw_sil.offline import run
-from epw_sil.scenario import load_scenario
+from epw_sim.offline import run
+from epw_sim.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 

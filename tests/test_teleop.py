@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from epw_msgs_py.runtime import teleop
+from epw_teleop import node as teleop
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = ROOT / "scripts" / "teleop.py"

@@ -1,4 +1,4 @@
-"""The one validation rule set (epw_msgs_py.validate) and the one error base (EpwError)."""
+"""The one validation rule set (epw_core.validate) and the one error base (EpwError)."""
 
 from __future__ import annotations
 
@@ -12,17 +12,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from epw_msgs_py import validate as v
-from epw_msgs_py.errors import BagError, EpwError
+from epw_bag.errors import BagError
+from epw_core import validate as v
+from epw_core.errors import EpwError
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("epw_msgs_py", "epw_plant", "epw_trajectory", "epw_controller", "epw_sil")
+PACKAGES = sorted(p.parent.name for p in ROOT.glob("epw_*/__init__.py"))
 
 NOT_EPW_ERRORS = {
     "NetnsError": "a RuntimeError: an `ip` command failed (privileges, kernel), not bad input",
     "_UnsupportedError": "private signal of codec.py (no fast path: fall back), never raised out",
     "FuzzyParamError": "test_fuzzy pins fuzzy.py's imports to the standard library and numpy, "
-                       "so it cannot import epw_msgs_py.errors; its checks are the same rule",
+                       "so it cannot import epw_core.errors; its checks are the same rule",
 }
 """Exception classes of the project that are deliberately not EpwError subclasses, and why."""
 

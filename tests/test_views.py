@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from epw_msgs_py.runtime.views import ViewSet
+from epw_nodekit.views import ViewSet
 
 
 class FakePub:

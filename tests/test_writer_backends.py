@@ -1,4 +1,4 @@
-"""The bag writer's MCAP backends (foxglove-sdk, the mcap package, the hand-written one) write
+"""The bag writer's MCAP backends (foxglove-sdk, the mcap package) write
 the same rosbag2 bag, read back by independent readers (mcap, rosbags) and the project's."""
 
 from __future__ import annotations
@@ -13,14 +13,14 @@ import yaml
 from mcap.reader import make_reader
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
+from testdata import ENCODERS, sample_values
 
+from epw_bag.errors import BagError
+from epw_bag.mcap_backends import BACKENDS
+from epw_bag.opener import open_bag
+from epw_bag.tools import recover
+from epw_bag.writer import Rosbag2Writer
 from epw_msgs_py import codec, contract, convert
-from epw_msgs_py.errors import BagError
-from epw_msgs_py.storage.mcap_backends import BACKENDS
-from epw_msgs_py.storage.reader import open_bag
-from epw_msgs_py.storage.testdata import ENCODERS, sample_values
-from epw_msgs_py.storage.tools import recover
-from epw_msgs_py.storage.writer import Rosbag2Writer
 
 STEPS = 40
 
@@ -74,10 +74,6 @@ def test_backends_write_the_same_bag(tmp_path: Path, compression: str,
                                      records: list[tuple[str, int, bytes]]) -> None:
     views, yamls = {}, {}
     for backend in BACKENDS:
-        if backend == "hand" and compression == "lz4":
-            with pytest.raises(BagError, match="zstd or none only"):
-                Rosbag2Writer(tmp_path / "lz4hand", compression="lz4", backend="hand")
-            continue
         bag = tmp_path / backend / "run"
         _write(bag, records, compression=compression, backend=backend)
         v = views[backend] = _mcap_view(bag / "run_0.mcap")
@@ -95,8 +91,8 @@ def test_backends_write_the_same_bag(tmp_path: Path, compression: str,
             assert got == [(contract.WHEEL_STATES, k * 10**6, k * 10**6) for k in range(STEPS)]
         with open_bag(bag) as b:
             assert b.message_count == len(records) and b.complete
-    for backend, v in views.items():  # the hand-written writer as the oracle of the others
-        assert v == views.get("hand", views["mcap"]), backend
+    for backend, v in views.items():  # the mcap package's writer as the oracle of the other
+        assert v == views["mcap"], backend
         assert yamls[backend] == yamls["mcap"], backend
 
 
@@ -161,7 +157,7 @@ def test_backend_choice(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None
 CRASH = """
 import os, sys
 from epw_msgs_py import codec, convert, contract
-from epw_msgs_py.storage.writer import Rosbag2Writer
+from epw_bag.writer import Rosbag2Writer
 w = Rosbag2Writer(sys.argv[1], chunk_size=4096)
 w.add_contract_topics([contract.CLOCK])
 for k in range(int(sys.argv[2])):

@@ -23,14 +23,14 @@ import argparse
 import sys
 from pathlib import Path
 
-from epw_msgs_py.errors import EpwError
-from epw_msgs_py.validate import integer, positive
+from epw_analysis.compare import write_comparison
+from epw_analysis.load import analyze_bag, default_out_dir
+from epw_analysis.report import format_value, summary_lines, write_report
+from epw_analysis.result import AnalysisError, RunAnalysis
+from epw_core.errors import EpwError
+from epw_core.validate import integer, positive
 from epw_plant.params import EPWParams, ParameterError
-from epw_sil.analysis.compare import write_comparison
-from epw_sil.analysis.load import analyze_bag, default_out_dir
-from epw_sil.analysis.report import format_value, summary_lines, write_report
-from epw_sil.analysis.result import AnalysisError, RunAnalysis
-from epw_sil.metrics import format_table
+from epw_sim.metrics import format_table
 
 EXIT_OK, EXIT_USAGE, EXIT_NO_PROJECT_TOPICS = 0, 2, 3
 

@@ -21,10 +21,10 @@ from pathlib import Path
 
 import yaml
 
-from epw_msgs_py.errors import EpwError
-from epw_sil.campaign import report, runner, table
-from epw_sil.campaign.execute import execute, scenario_yaml, select
-from epw_sil.campaign.spec import load_spec
+from epw_campaign import report, runner, table
+from epw_campaign.execute import execute, scenario_yaml, select
+from epw_campaign.spec import load_spec
+from epw_core.errors import EpwError
 
 ROOT = Path(__file__).resolve().parents[2]
 N_WORST_FILES = 5

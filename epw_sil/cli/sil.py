@@ -4,8 +4,8 @@
             [--inertia-scale X] [--realtime [--rtf X]] [--out DIR] [--scenario FILE]
             [--teleop] [--no-pin] [--live [--live-host H] [--live-port P] [--http-port P]]
 
-This module composes the process runtime (:mod:`epw_msgs_py.runtime.launcher`: start, wait,
-stop, signals, failures) with the analysis (:mod:`epw_sil.analysis`): the runtime knows nothing
+This module composes the process runtime (:mod:`epw_sil.launcher`: start, wait,
+stop, signals, failures) with the analysis (:mod:`epw_analysis`): the runtime knows nothing
 of the analysis, so it stays below the composition layer.
 
 End: the bag folder gets ``logs/`` (every node's stderr) and ``report/summary.txt`` (the table
@@ -35,7 +35,7 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
-from epw_msgs_py.runtime.launcher import (
+from epw_sil.launcher import (
     ROOT,
     STOP_SIGNALS,
     SilConfig,
@@ -60,8 +60,8 @@ def summary(bag: Path, timing: Mapping[str, float] | None, controller: str) -> s
     """simulate.py's summary table, from the bag; SilError if it has no complete sample or
     a metric is not finite (naming the metric, the wheel and the topics it comes from)."""
     # (imported here: the nodes start without waiting the second the analysis takes to load)
-    from epw_sil.analysis.load import METRIC_TOPICS, analyze_bag
-    from epw_sil.metrics import format_table
+    from epw_analysis.load import METRIC_TOPICS, analyze_bag
+    from epw_sim.metrics import format_table
 
     run = analyze_bag(bag)
     if not run.wheels or any(v is None for w in run.wheels.values() for v in w.values()):
@@ -180,7 +180,7 @@ def _run(args: argparse.Namespace, caught: Callable[[], int]) -> int:
                 if not args.realtime:
                     _say("note: --teleop without --realtime: the lockstep run may end before "
                          "you steer")
-                teleop = subprocess.Popen([sys.executable, "-m", "epw_msgs_py.runtime.teleop"],
+                teleop = subprocess.Popen([sys.executable, "-m", "epw_teleop.node"],
                                           env=env, preexec_fn=die_with_parent)
             run.wait(args.timeout, interrupted=caught)
         except SilError as err:

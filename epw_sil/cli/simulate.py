@@ -18,11 +18,11 @@ import sys
 import time
 from pathlib import Path
 
-from epw_msgs_py.errors import EpwError
-from epw_msgs_py.scenario_file import ScenarioError
-from epw_sil.metrics import MetricsAccumulator, format_table
-from epw_sil.offline import RunResult, StepRecord, run
-from epw_sil.scenario import Scenario, load_scenario
+from epw_core.errors import EpwError
+from epw_core.scenario_file import ScenarioError
+from epw_sim.metrics import MetricsAccumulator, format_table
+from epw_sim.offline import RunResult, StepRecord, run
+from epw_sim.scenario import Scenario, load_scenario
 
 ROOT = Path(__file__).resolve().parents[2]  # the checkout (bags/ beside it)
 
@@ -80,9 +80,9 @@ class BagSink:
     """
 
     def __init__(self, out: Path, compression: str) -> None:
+        from epw_bag.writer import Rosbag2Writer
         from epw_msgs_py import codec
         from epw_msgs_py import contract as c
-        from epw_msgs_py.storage.writer import Rosbag2Writer
 
         self.codec = codec
         self.writer = Rosbag2Writer(out, compression=compression, discard_on_error=True)

@@ -6,10 +6,10 @@ scenario in one namespace, side by side in one run.  Root only.
 
 Variants, run interleaved ``--repeat`` times:
 
-- ``one_ns``: :class:`epw_msgs_py.runtime.launcher.SilRun` as ``scripts/run_sil.sh`` starts it (root
+- ``one_ns``: :class:`epw_sil.launcher.SilRun` as ``scripts/run_sil.sh`` starts it (root
   namespace, localhost discovery; Fast DDS then carries the samples over shared memory);
 - ``veth_<discovery>``: plant and recorder in namespace a, controller and trajectory in b
-  (:class:`epw_msgs_py.runtime.two_hosts.TwoHostRun`); every sample crosses the veth as UDP.
+  (:class:`epw_sil.two_hosts.TwoHostRun`); every sample crosses the veth as UDP.
 
 Prints the plant's steps/s and real-time factor per run, the veth's packet counts, and the
 medians.  The bags and logs (one folder per run) are kept under ``--out`` if given, else
@@ -26,9 +26,9 @@ import sys
 import tempfile
 from pathlib import Path
 
-from epw_msgs_py.runtime import netns
-from epw_msgs_py.runtime.launcher import SilConfig, SilRun, next_domain, sil_env
-from epw_msgs_py.runtime.two_hosts import DISCOVERY, TwoHostRun
+from epw_sil import netns
+from epw_sil.launcher import SilConfig, SilRun, next_domain, sil_env
+from epw_sil.two_hosts import DISCOVERY, TwoHostRun
 
 
 def one_run(variant: str, scenario: Path, work: Path, pair: netns.NetnsPair,

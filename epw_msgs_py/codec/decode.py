@@ -1,0 +1,136 @@
+"""The contract decoders (``decode_*``): bytes in the encoders' layout are unpacked at once,
+any other valid CDR goes through rclpy and :mod:`epw_msgs_py.convert`; ContractError."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+from rclpy.serialization import deserialize_message
+
+from epw_msgs_py import contract as c
+from epw_msgs_py import convert as cv
+from epw_msgs_py.codec.cdr import NS, CdrError, Pair, Ref, stamp_parts
+from epw_msgs_py.codec.encode import _CLOCK, _COMMAND, _F64, _STATE, _TWIST, _WHEELS, _trajectory
+from epw_msgs_py.codec.read import read_vector3_stamped
+from epw_msgs_py.errors import ContractError
+
+
+# --- contract decoders (ContractError) -----------------------------------------------------
+def _finite(vals: Sequence[float], field: str) -> None:
+    s = sum(vals)
+    if s - s != 0.0:
+        for v in vals:
+            if v - v != 0.0:
+                raise ContractError(field, v, "must be finite (no NaN or inf)")
+        raise ContractError(field, list(vals), "values too large (sum overflows)")
+
+
+def _slow(data: bytes, topic: str) -> Any:
+    cls = c.TOPICS[topic].msg_class
+    try:
+        return deserialize_message(data, cls)
+    except Exception as err:  # rclpy raises plain exceptions for bad CDR
+        raise ContractError("payload", f"{len(data)} bytes", f"not a valid {cls.__name__} "
+                            f"({err})") from err
+
+
+def _check_stamp(sec: int, nsec: int) -> int:
+    if sec < 0 or nsec >= NS:
+        raise ContractError("header.stamp", (sec, nsec), "must be sec >= 0, nanosec < 1e9")
+    return sec * NS + nsec
+
+
+def decode_clock(data: bytes) -> int:
+    """/clock -> simulation time (ns)."""
+    v = _CLOCK.match(data)
+    if v is None:
+        return cv.from_clock(_slow(data, c.CLOCK))
+    return _check_stamp(v[0], v[1])
+
+
+def decode_wheel_states(data: bytes) -> tuple[int, Pair, Pair]:
+    """/epw/wheel_states -> (stamp_ns, (α_r, α_l) rad, (ω_r, ω_l) rad/s)."""
+    v = _WHEELS.match(data)
+    if v is None:
+        stamp, pos, vel, _ = cv.from_wheel_states(_slow(data, c.WHEEL_STATES))
+        return stamp, pos, vel
+    _finite(v[2:], "wheel_states")
+    return _check_stamp(v[0], v[1]), (v[2], v[3]), (v[4], v[5])
+
+
+def decode_vector3_stamped(data: bytes) -> tuple[int, float, float, float]:
+    """Any Vector3Stamped -> (stamp_ns, x, y, z), finite."""
+    try:
+        v = read_vector3_stamped(data)
+    except CdrError:
+        return cv.from_vector3_stamped(_slow(data, c.RIGHT_MOTOR_CURRENT))
+    _finite(v[1:], "vector")
+    _check_stamp(*stamp_parts(data))
+    return v
+
+
+def _protocol_state(msg: Any, names: tuple[str, ...], what: str) -> tuple[Any, ...]:
+    """A drive-protocol JointState (another layout than the encoders') checked and flattened
+    to the encoders' slot order."""
+    if msg.header.frame_id != c.PROTOCOL:
+        raise ContractError("header.frame_id", msg.header.frame_id,
+                            f"must be the drive protocol version {c.PROTOCOL!r} ({what})")
+    st = msg.header.stamp
+    vals = cv.from_named_arrays(msg, names)
+    return (st.sec, st.nanosec, *vals)
+
+
+def decode_drive_state(data: bytes) -> tuple[int, Pair, Pair, Pair, Pair]:
+    """/epw/drive/state -> (stamp_ns, (α_r, α_l) rad, (ω_r, ω_l) rad/s, (i_d_r, i_d_l) A,
+    (i_q_r, i_q_l) A), finite; header.frame_id must be :data:`contract.PROTOCOL`."""
+    v = _STATE.match(data)
+    if v is None:
+        v = _protocol_state(_slow(data, c.DRIVE_STATE), c.STATE_JOINTS, "state")
+    _finite(v[2:10], "drive_state")
+    return _check_stamp(v[0], v[1]), (v[2], v[3]), (v[6], v[7]), (v[4], v[5]), (v[8], v[9])
+
+
+def decode_drive_command(data: bytes) -> tuple[int, Pair, Pair, Pair]:
+    """/epw/drive/cmd_voltage -> (stamp_ns, (v_d_r, v_d_l), (v_q_r, v_q_l), (tag_r, tag_l)).
+    The names must be right_motor, left_motor and the frame id the protocol version; the
+    values are *not* checked for finiteness (a NaN from the commander is a controller fault
+    for the drive to act on, not a message to drop)."""
+    v = _COMMAND.match(data)
+    if v is None:
+        v = _protocol_state(_slow(data, c.DRIVE_COMMAND), c.MOTOR_JOINTS, "command")
+    return _check_stamp(v[0], v[1]), (v[2], v[3]), (v[4], v[5]), (v[6], v[7])
+
+
+def decode_wheel_reference(data: bytes, dt_ns: int) -> tuple[int, int, Ref, Ref]:
+    """/epw/wheel_reference -> (stamp_ns, dt_ns, ref0, ref1) in rad, rad/s, rad/s²."""
+    v = _trajectory(dt_ns).match(data)
+    if v is None:
+        stamp, dt, p0, v0, a0, p1, v1, a1 = cv.from_wheel_reference(
+            _slow(data, c.WHEEL_REFERENCE))
+        return stamp, dt, (p0, v0, a0), (p1, v1, a1)
+    _finite(v[2:], "points")
+    return (
+        _check_stamp(v[0], v[1]), dt_ns,
+        ((v[2], v[3]), (v[4], v[5]), (v[6], v[7])),
+        ((v[8], v[9]), (v[10], v[11]), (v[12], v[13])),
+    )
+
+
+def decode_float64(data: bytes, field: str = "data") -> float:
+    """std_msgs/Float64 -> its finite value."""
+    v = _F64.match(data)
+    if v is None:
+        return cv.from_float64(_slow(data, c.STEERING_ANGLE), field)
+    if v[0] - v[0] != 0.0:
+        raise ContractError(field, v[0], "must be finite (no NaN or inf)")
+    return v[0]
+
+
+def decode_twist_stamped(data: bytes) -> tuple[int, float, float]:
+    """/epw/cmd_vel -> (stamp_ns, v m/s, yaw rate rad/s)."""
+    v = _TWIST.match(data)
+    if v is None:
+        return cv.from_twist_stamped(_slow(data, c.CMD_VEL))
+    _finite(v[2:], "twist")
+    return _check_stamp(v[0], v[1]), v[2], v[3]

@@ -1,1 +1,0 @@
-"""epw_msgs_py/storage."""

@@ -1,0 +1,139 @@
+"""Fault drill: inject each fault into a fresh SIL and judge the outcome against its expectation.
+
+    epw-fault-drill [--only NAME ...] [--out DIR] [--quick] [--list]
+
+Every fault runs in its own SIL on its own ``ROS_DOMAIN_ID`` (``next_domain()``, the
+environment of ``sil_env``), its work under ``DIR/<fault>/`` (bag, node logs, plant timing).
+With ``ROS_DOMAIN_ID`` set every fault runs on that one domain: then the drill waits, before
+each fault, until the previous fault's nodes (a SIGKILLed one lingers until its DDS lease
+ends) are gone from the graph.  Recording: the SIL's default, each node's bag part merged at
+the end (``SilConfig.recorder = "parts"``); the faults about the recorder process itself run
+with ``recorder = "node"`` (``epw_sil/drill.py``).
+Prints a Markdown table (fault | time to detect | outcome | messages lost | exit code |
+verdict) and the failed checks, and writes ``DIR/drill.md`` and ``DIR/drill.json`` (raw
+figures and every check per fault).  ``--quick``: a subset that runs in about 1.5 min.
+Faults, expectations and verdicts: ``epw_msgs_py/drill.py`` (``--list`` prints them).
+Exit code 0 when every verdict is PASS, 1 otherwise, 2 for bad options.
+
+"messages lost": over the per-sample topics (one message per sample k = 0..n, stamp k Ts)
+of the nodes that ran to the end, the samples missing from the bag; outside nodes' messages
+(in a parts bag only the commands the plant and the operator inputs the reference node
+received) are told from the SIL's by their exact bytes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shlex
+import sys
+import tempfile
+import time
+import traceback
+from pathlib import Path
+
+from epw_sil import drill
+from epw_sil.faults import drive_cases, hostile, probe, process_cases
+from epw_sil.faults.probe import OUTSIDERS
+from epw_sil.launcher import ros_context
+
+
+def _graph_busy(domain: int, timeout: float = 20.0, settle: float = 1.5) -> list[str]:
+    """The nodes of a SIL or of the drill on ``domain`` that are still there after up to
+    ``timeout`` s (empty: the domain is free).  Looks ``settle`` s at least: a fresh
+    participant needs that long to discover the others."""
+    from rclpy.node import Node
+
+    ctx = ros_context(domain)
+    node = Node("fault_drill_graph", context=ctx)
+    t0 = time.monotonic()
+    try:
+        while True:
+            time.sleep(0.1)
+            left = sorted(n for n in node.get_node_names() if n.startswith("epw_")
+                          or n.split("_watcher")[0] in OUTSIDERS)
+            waited = time.monotonic() - t0
+            if waited >= settle and not left or waited >= timeout:
+                return left
+    finally:
+        node.destroy_node()
+        ctx.try_shutdown()
+
+
+RUNNERS = {name[2:]: fn for mod in (drive_cases, process_cases, hostile)
+           for name, fn in vars(mod).items() if name.startswith("f_")}
+assert set(RUNNERS) == set(drill.BY_NAME), set(RUNNERS) ^ set(drill.BY_NAME)
+
+
+# --- main ------------------------------------------------------------------------------------
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--only", nargs="+", metavar="NAME", help="run only these faults")
+    ap.add_argument("--out", type=Path, help="report folder (default: a new temp folder)")
+    ap.add_argument("--quick", action="store_true", help="a subset that runs in ~1.5 min")
+    ap.add_argument("--list", action="store_true", help="list the faults and expectations")
+    ap.add_argument("--controller-cmd", metavar="CMD",
+                    help="drill an outside controller: its command line, run in each fault's "
+                         "SIL in the controller's place (see docs/protocol.md)")
+    args = ap.parse_args(argv)
+    probe.CONTROLLER["cmd"] = shlex.split(args.controller_cmd) if args.controller_cmd else None
+    try:
+        faults = drill.select(args.only, args.quick)
+    except ValueError as err:
+        ap.error(str(err))
+    if args.list:
+        for f in faults:
+            print(f"{f.name}{' (quick)' if f.quick else ''}: {f.expectation}")
+        return 0
+    out = args.out or Path(tempfile.mkdtemp(prefix="epw_fault_drill_"))
+    out.mkdir(parents=True, exist_ok=True)
+    print(f"fault drill: {len(faults)} fault(s), report in {out}", file=sys.stderr, flush=True)
+    shared = os.environ.get("ROS_DOMAIN_ID")
+    if shared:
+        print(f"fault drill: ROS_DOMAIN_ID={shared} is set: every fault runs on that domain; "
+              "each waits until no SIL or drill node is left on it", file=sys.stderr,
+              flush=True)
+    t_all = time.monotonic()
+    rows, raw = [], {}
+    for f in faults:
+        d = out / f.name
+        if d.exists():
+            import shutil
+
+            shutil.rmtree(d)
+        t0 = time.monotonic()
+        try:
+            busy = _graph_busy(int(shared)) if shared else []
+            if busy:  # (another SIL on the user's domain would mix with this fault's)
+                raise RuntimeError(f"ROS_DOMAIN_ID={shared} still holds the nodes {busy}: "
+                                   "stop them or run the drill on a free domain")
+            fig = RUNNERS[f.name](d, args.quick)
+        except Exception as err:  # noqa: BLE001 (the drill goes on; the row says why)
+            fig = {"error": f"{type(err).__name__}: {err}",
+                   "traceback": traceback.format_exc()}
+        fig["wall_s"] = fig.get("wall_s", time.monotonic() - t0)
+        fig["drill_wall_s"] = time.monotonic() - t0
+        row = drill.judge(f.name, fig)
+        rows.append(row)
+        raw[f.name] = {"expectation": f.expectation, "verdict": row.verdict,
+                       "checks": [{"ok": ok, "check": t} for ok, t in row.checks],
+                       "figures": fig}
+        print(f"  {f.name}: {row.verdict} ({fig['drill_wall_s']:.1f} s)", file=sys.stderr,
+              flush=True)
+    total = time.monotonic() - t_all
+    table = drill.format_table(rows)
+    fails = drill.format_failures(rows)
+    text = (table + f"\n\nDrill runtime: {total:.1f} s ({len(rows)} faults"
+            + (", --quick" if args.quick else "") + ")\n"
+            + (f"\nFailed checks:\n{fails}\n" if fails else ""))
+    print(text)
+    (out / "drill.md").write_text(text)
+    (out / "drill.json").write_text(json.dumps(
+        drill.jsonable({"runtime_s": total, "quick": args.quick, "faults": raw}), indent=1))
+    print(f"report: {out / 'drill.md'}, raw figures: {out / 'drill.json'}", file=sys.stderr)
+    return 0 if all(r.passed for r in rows) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
