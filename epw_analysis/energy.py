@@ -109,19 +109,19 @@ class EnergyBalance:
         if not NEEDED_TOPICS <= has:
             return None
         mo = self.motor
-        e: dict[str, float | None] = dict(self.sums)
+        s: dict[str, float] = dict(self.sums)
+        e: dict[str, float | None] = dict(s)
 
         def w_mag(r: np.ndarray) -> float:
             return float(magnetic_energy(mo, r[ID_R], r[IQ_R]) + magnetic_energy(mo, r[ID_L],
                                                                                  r[IQ_L]))
 
-        e["magnetic_change_J"] = w_mag(last) - w_mag(first)
+        mag = e["magnetic_change_J"] = w_mag(last) - w_mag(first)
         if c.MOTOR_STATES in has:
-            e["electrical_residual_J"] = (e["input_J"] - e["copper_J"] - e["mechanical_J"]
-                                          - e["magnetic_change_J"])  # type: ignore[operator]
+            e["electrical_residual_J"] = s["input_J"] - s["copper_J"] - s["mechanical_J"] - mag
             if c.WHEEL_STATES in has:
-                e["kinetic_change_J"] = (e["mechanical_J"] - e["friction_J"]  # type: ignore
-                                         - (e["gravity_work_J"] if c.GRADE in has else 0.0))
+                e["kinetic_change_J"] = (s["mechanical_J"] - s["friction_J"]
+                                         - (s["gravity_work_J"] if c.GRADE in has else 0.0))
         else:
             e["mechanical_J"] = None
         if c.WHEEL_STATES not in has:

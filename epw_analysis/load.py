@@ -191,7 +191,7 @@ def _stream(
             table[topic] = (0, dec, held_col[topic])
     held = [0.0] * NCOL
     held_cols = [col for _t, (_b, _h, col) in table.items() if col >= 0]
-    template = [0.0] * NCOL + [0]
+    template: list[Any] = [0.0] * NCOL + [0]
     pending: dict[int, list[Any]] = {}  # stamp -> the sample's row (+ topic mask)
     order: list[int] = []  # heap of the pending stamps
     newest = [-1]  # the newest stamp whose core is complete

@@ -139,7 +139,7 @@ def reindex(bag_dir: str | os.PathLike[str]) -> Path:
         raise BagError(f"{d}: cannot write {METADATA_FILE} ({err})") from err
 
 
-def _old_topic_details(old: dict[str, object]) -> dict[str, tuple[list[dict[str, Any]], str]]:
+def _old_topic_details(old: dict[str, Any]) -> dict[str, tuple[list[dict[str, Any]], str]]:
     """QoS (as rosbag2 Jazzy reads it) and type hash per topic of an old metadata.yaml, for
     the files' channels that lack them (e.g. a v4 bag: QoS only in metadata.yaml)."""
     out: dict[str, tuple[list[dict[str, Any]], str]] = {}

@@ -106,9 +106,10 @@ def _base_value(data: dict[str, Any], quantity: str) -> float:
     except KeyError:
         parts = quantity.split(".")
         tables = {("plant", "params"): table1, ("controller", "model"): nominal_table1}
-        if tuple(parts[:2]) in tables and len(parts) == 3:
+        table = tables.get((parts[0], parts[1])) if len(parts) == 3 else None
+        if table is not None:
             try:
-                base = getattr(tables[tuple(parts[:2])](ScenarioFile(data)), parts[2])
+                base = getattr(table(ScenarioFile(data)), parts[2])
             except (AttributeError, EpwError):
                 raise SpecError(f"vary {quantity}: no Table 1 parameter {parts[2]!r}") from None
         else:

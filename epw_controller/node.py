@@ -32,6 +32,8 @@ Commands carry the tag of ``EPW_COMMAND_KEY`` (``epw_msgs_py.auth``) when it is 
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Callable
 from typing import Any
 
 from epw_controller.config import ControllerConfig
@@ -95,14 +97,14 @@ class ControllerNode(SilNode):
         self._ready = False  # the subscribers of the commands are there
         self._held: list[int] | None = None  # complete samples (stamps) awaiting them
         self.n_behind = 0  # samples computed without publishing (behind the plant)
-        decoders = (
+        decoders: tuple[Callable[[bytes], Any], ...] = (
             codec.decode_drive_state,
             lambda d: codec.decode_wheel_reference(d, self.ts_ns),
         )
         for i, topic in enumerate(_TOPICS):
             self.create_subscription(
                 c.TOPICS[topic].msg_class, topic,
-                lambda data, i=i, dec=decoders[i]: self._on_input(i, dec, data),
+                functools.partial(self._on_input, i, decoders[i]),
                 c.TOPICS[topic].qos, raw=True,
             )
         # publishers after the subscriptions: a node seen publishing commands (the plant's

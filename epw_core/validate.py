@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable
 from numbers import Integral, Real
-from typing import Any, TypeVar
+from typing import Any, TypeGuard, TypeVar
 
 from epw_core.errors import EpwError
 
@@ -42,7 +42,7 @@ def is_number(value: Any) -> bool:
         return False
 
 
-def is_integer(value: Any) -> bool:
+def is_integer(value: Any) -> TypeGuard[int]:
     """True for an integral number that is not a bool (a float such as 2.0 is not)."""
     return isinstance(value, Integral) and not isinstance(value, bool)
 

@@ -39,7 +39,7 @@ import threading
 import time
 from collections import deque
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 from epw_live.decimate import RATE_HZ, Backlog, Latest, RtfMeter
 from epw_live.frame import FrameBuilder
@@ -47,6 +47,9 @@ from epw_live.registry import LiveError, LiveTopic, registry
 from epw_live.web import Command, DashboardServer, Hub
 from epw_msgs_py import codec
 from epw_msgs_py import contract as c
+
+if TYPE_CHECKING:
+    from foxglove.websocket import ServerListener
 
 NODE_NAME = "epw_live"
 DASHBOARD_TOPICS = (c.CLOCK, c.WHEEL_STATES, c.WHEEL_REFERENCE, c.RIGHT_MOTOR_VOLTAGE,
@@ -110,10 +113,10 @@ class _FoxgloveListener:
     def __init__(self, watchers: Watchers) -> None:
         self.watchers = watchers
 
-    def on_subscribe(self, _client: Any, channel: Any) -> None:
+    def on_subscribe(self, client: Any, channel: Any) -> None:
         self.watchers.subscribed(channel.topic, +1)
 
-    def on_unsubscribe(self, _client: Any, channel: Any) -> None:
+    def on_unsubscribe(self, client: Any, channel: Any) -> None:
         self.watchers.subscribed(channel.topic, -1)
 
 
@@ -234,7 +237,7 @@ class LiveBridge:
                 else:
                     if t > self.now_ns and not is_diag:
                         self.now_ns = t
-            if log is not None and channel.has_sinks():
+            if log is not None and channel is not None and channel.has_sinks():
                 log(data, log_time=max(t, 0))
             if dashboard:
                 if is_ref:
@@ -380,8 +383,9 @@ def _start_foxglove(host: str, port: int, watchers: Watchers) -> Any:
     import foxglove as fg
 
     try:
+        listener = cast("ServerListener", _FoxgloveListener(watchers))  # (a Protocol)
         return fg.start_server(name="epw-sil", host=host, port=port,
-                               server_listener=_FoxgloveListener(watchers),
+                               server_listener=listener,
                                supported_encodings=["cdr"])
     except Exception as err:  # (the SDK raises its own error type for a busy port)
         raise LiveError(f"foxglove: cannot listen on ws://{host}:{port} ({err}); choose "

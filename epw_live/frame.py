@@ -144,8 +144,8 @@ class FrameBuilder:
         elif topic == c.GRADE:
             v["grade"] = codec.decode_vector3_stamped(data)[1]
         elif topic == c.PLANT_STATS:
-            _, names, pos, _, _ = codec.JointStateDecoder()(data)
-            v["stats"] = dict(zip(names, pos))
+            _, names, stats, _, _ = codec.JointStateDecoder()(data)
+            v["stats"] = dict(zip(names, stats))
 
     def _set_side(self, key: str, side: int, value: float) -> None:
         cur = self.values[key] or [None, None]

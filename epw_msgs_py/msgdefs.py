@@ -50,7 +50,7 @@ def share_dirs(package: str) -> list[Path]:
     prefixes = [p for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
     prefixes.append(sys.prefix)
     mod = sys.modules.get(package)
-    if mod is not None and getattr(mod, "__file__", None):
+    if mod is not None and mod.__file__:
         # <prefix>/lib/pythonX.Y/site-packages/<package>/__init__.py
         prefixes.append(str(Path(mod.__file__).resolve().parents[4]))
     out: list[Path] = []

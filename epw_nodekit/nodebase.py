@@ -93,7 +93,7 @@ class SilNode(Node):
         deserialisation less."""
         source = getattr(self, "_time_source", None)
         sub = getattr(source, "_clock_sub", None)
-        if sub is not None and self.get_parameter("use_sim_time").value:
+        if source is not None and sub is not None and self.get_parameter("use_sim_time").value:
             self.destroy_subscription(sub)
             source._clock_sub = None
             self._sim_clock = self.get_clock()
@@ -386,7 +386,7 @@ def fifo_priority(priority: int, logger: Any) -> bool:
     return True
 
 
-_stop = {"flag": False, "signal": 0}
+_stop: dict[str, Any] = {"flag": False, "signal": 0}
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 """The signals that end a node cleanly (SIGHUP too: a closed terminal finishes the bag)."""
 

@@ -85,11 +85,11 @@ class Spec:
             + ("may change at run time" if self.dynamic else "read-only at run time"),
             read_only=not self.dynamic,
         )
-        if self.kind is float and self.lo is not None:
+        if self.kind is float and self.lo is not None and self.hi is not None:
             d.floating_point_range = [
                 FloatingPointRange(from_value=float(self.lo), to_value=float(self.hi), step=0.0)
             ]
-        elif self.kind is int and self.lo is not None:
+        elif self.kind is int and self.lo is not None and self.hi is not None:
             d.integer_range = [IntegerRange(from_value=int(self.lo), to_value=int(self.hi), step=1)]
         return d
 
@@ -109,7 +109,8 @@ class Spec:
             return bad
         if self.choices and value not in self.choices:
             return bad
-        if self.lo is not None and not _within(value, self.lo, self.hi):
+        if (self.lo is not None and self.hi is not None
+                and not _within(value, self.lo, self.hi)):
             return bad
         return None
 

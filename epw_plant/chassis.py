@@ -21,13 +21,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TypeVar
 
 import numpy as np
 
+from epw_core.arrays import F
 from epw_plant.params import EPWParams
-
-F = TypeVar("F")  # float, or a numpy array of samples
 
 
 @dataclass(frozen=True, slots=True)

@@ -188,7 +188,8 @@ class PlantNode(SilNode):
         # (topic -> (peer role, strict)): the controller must be subscribed to its input;
         # the node publishing references need only be up (a bag replayer publishes them
         # without taking /clock; the latched /clock reaches a late reference node anyway)
-        needs = {c.CLOCK: (c.WHEEL_REFERENCE, False), c.DRIVE_STATE: (c.DRIVE_COMMAND, True)}
+        needs: dict[str, tuple[str | None, bool]] = {
+            c.CLOCK: (c.WHEEL_REFERENCE, False), c.DRIVE_STATE: (c.DRIVE_COMMAND, True)}
         pubs = [(pub, t, *needs.get(t, (None, False))) for t, pub in self.pubs.items()]
         # a blocking wait is right here: start() runs before the executor spins, and nothing
         # may be served before the subscribers of sample 0 are there

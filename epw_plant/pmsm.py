@@ -19,11 +19,9 @@ Every function is plain arithmetic, so it takes floats or numpy arrays of sample
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TypeVar
 
+from epw_core.arrays import F
 from epw_plant.params import EPWParams
-
-F = TypeVar("F")  # float, or a numpy array of samples
 
 
 @dataclass(frozen=True, slots=True)

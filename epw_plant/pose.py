@@ -8,9 +8,7 @@ y left, θ counter-clockwise) from the two wheel rim speeds.
 
 from __future__ import annotations
 
-from typing import TypeVar
-
-F = TypeVar("F")  # float, or a numpy array of samples
+from epw_core.arrays import F
 
 
 def twist(v_r: F, v_l: F, inv_track: float) -> tuple[F, F]:

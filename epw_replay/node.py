@@ -499,8 +499,8 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     try:
         with player:
-            for p in player.problems:
-                print(f"{PROG}: warning: {p}", file=sys.stderr)
+            for problem in player.problems:
+                print(f"{PROG}: warning: {problem}", file=sys.stderr)
             node = Node(args.node_name)
             player.attach(node)
             if not args.quiet:

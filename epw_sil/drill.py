@@ -416,7 +416,7 @@ def _judge_lockstep_kill(fig: Mapping[str, Any], ck: _Checks) -> tuple[str, str]
     part = PART_OF.get(who or "", "?")
     ck(set(parts) == set(PART_OF.values()) and cut == [part],
        f"bag merged from the parts {parts}, incomplete {cut} (expected only {part})")
-    name = {"controller": "controller", "trajectory": "reference node lost"}[who]
+    name = {"controller": "controller", "trajectory": "reference node lost"}[str(who)]
     ck(name in (d.get("fault") or "") and fig.get("named_in_log") is True,
        f"'{name}' named: {d.get('fault')}")
     ck(d.get("state") == "held", f"drive {d.get('state')} at the end")

@@ -223,7 +223,7 @@ def next_domain() -> int:
     return 10 + (os.getpid() + 37 * _runs["n"]) % 200
 
 
-def ros_context(domain: int) -> object:
+def ros_context(domain: int) -> Any:
     """An initialised rclpy Context on ``domain``, localhost discovery (test nodes)."""
     import rclpy
 
@@ -281,10 +281,10 @@ def cpu_plan(cpus: set[int] | None = None, realtime: bool = False) -> dict[str, 
     Real time: plant and controller share the first CPU, the others the rest: a wake-up
     within one CPU is more regular, and the tail is what misses deadlines (10-16 late +
     missed in 11,501 samples against 38-78 split).  Empty with one CPU."""
-    cpus = sorted(os.sched_getaffinity(0) if cpus is None else cpus)
-    if len(cpus) < 2:
+    order = sorted(os.sched_getaffinity(0) if cpus is None else cpus)
+    if len(order) < 2:
         return {}
-    first, rest = str(cpus[0]), ",".join(map(str, cpus[1:]))
+    first, rest = str(order[0]), ",".join(map(str, order[1:]))
     return {"plant": first, "controller": first if realtime else rest, "trajectory": rest,
             "recorder": rest}
 

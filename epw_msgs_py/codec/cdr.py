@@ -137,7 +137,9 @@ class Layout:
     rclpy's deserializer ignores them), else None.  Both are generated once, as one C call."""
 
     def __init__(self, order: str, parts: list[tuple[str, Any]]) -> None:
-        fmt, env, slots, consts = order, {}, [], []
+        fmt, env = order, {}
+        slots: list[Any] = []
+        consts: list[Any] = []
         for kind, x in parts:
             if kind == "x":  # padding: no field
                 fmt += f"{x}x"

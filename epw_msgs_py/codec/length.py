@@ -32,7 +32,7 @@ class _UnsupportedError(Exception):
 
 
 @cache
-def _compile(cls: type) -> tuple[Ops, bool]:
+def _compile(cls: Any) -> tuple[Ops, bool]:
     """Ops for ``cls`` and whether it contains a sequence of 8-byte values.  Single nested
     messages are inlined and runs of equal-size primitives merged, to walk fast."""
     ops: list[tuple[Any, int | None]] = []
@@ -81,7 +81,7 @@ def _walk(buf: bytes, pos: int, ops: Ops, u32: struct.Struct) -> int:
 
 
 @cache
-def _ops(cls: type) -> Ops | None:
+def _ops(cls: Any) -> Ops | None:
     try:
         return _compile(cls)[0]
     except (_UnsupportedError, AttributeError, EpwError, KeyError):
@@ -108,7 +108,7 @@ def message_end(b: bytes, type_name: str) -> int | None:
 
 
 @cache
-def _plan(cls: type) -> tuple[Ops, tuple[str, ...]] | None:
+def _plan(cls: Any) -> tuple[Ops, tuple[str, ...]] | None:
     """How :func:`serialize` cuts rclpy's bytes of ``cls``: None if no 8-byte sequence is in
     it (rclpy's size is exact), else its ops and, if all such sequences are direct fields,
     their names (when none is empty, the size is exact too)."""
@@ -130,7 +130,8 @@ def serialize(msg: Any) -> bytes:
     """CDR bytes of ``msg`` (rclpy's serializer; no rclpy.init needed), cut to the message's
     exact length where rclpy returns trailing estimate bytes."""
     data = serialize_message(msg)
-    plan = _plan(type(msg))
+    cls: Any = type(msg)
+    plan = _plan(cls)
     if plan is None or data[:2] != b"\x00\x01":  # rclpy writes little endian
         return data
     if plan[1] and all(len(getattr(msg, name)) for name in plan[1]):
@@ -143,7 +144,7 @@ def serialize(msg: Any) -> bytes:
 
 
 @cache
-def fixed_length(cls: type) -> int | None:
+def fixed_length(cls: Any) -> int | None:
     """CDR length (with the 4-byte encapsulation header) of every message of type ``cls`` if
     the type has no strings or sequences, else None."""
     ops = _ops(cls)

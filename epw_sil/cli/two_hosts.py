@@ -25,6 +25,7 @@ import statistics
 import sys
 import tempfile
 from pathlib import Path
+from typing import Any
 
 from epw_sil import netns
 from epw_sil.launcher import SilConfig, SilRun, next_domain, sil_env
@@ -74,7 +75,7 @@ def main(argv: list[str] | None = None) -> int:
     scenario = base / "scenario.yaml"
     base.mkdir(parents=True, exist_ok=True)
     scenario.write_text(f"duration: {args.duration!r}\n")
-    rows: list[dict[str, object]] = []
+    rows: list[dict[str, Any]] = []
     ok = False
     try:
         with netns.veth_pair() as pair:

@@ -133,11 +133,11 @@ class Hostile:
             base = codec.clock(st)
             # a stale or future /clock on the grid within the run has the very bytes of the
             # plant's own for that sample: not told apart (not excludable)
-            genuine = kind in stamps and st % TS == 0 and 0 <= st <= self.n * TS
+            on_grid = kind in stamps and st % TS == 0 and 0 <= st <= self.n * TS
             # (truncated to 7 bytes: 10 padded to 12 are a valid /clock, on the grid and
             # genuine at every full second)
             return {"truncated": base[:7], "garbage": _garbage(rng, fixed=True),
-                    "bad_nsec": _bad_nsec(base)}.get(kind, base), not genuine
+                    "bad_nsec": _bad_nsec(base)}.get(kind, base), not on_grid
         # controller inputs
         kind = self._pick(topic, ["nan", "inf", "huge", "wrong_names", "old_protocol",
                                   *common])
