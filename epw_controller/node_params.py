@@ -27,7 +27,8 @@ def controller_specs(cfg: ControllerConfig) -> list[Spec]:
     """The scenario's controller section (all of it may change at run time)."""
     cp = cfg.controller
     return [
-        Spec("controller.kind", cp.kind, "", "robust term: fsmc (fuzzy) or smc (sign)",
+        Spec("controller.kind", cp.kind, "", "robust term: fsmc (fuzzy), smc (sign) or "
+             "ifsmc (fuzzy + integral of the surface)",
              choices=KINDS, dynamic=True),
         Spec("controller.k_right", float(cp.k_right), "1/s", "surface gain k1, right wheel",
              1e-3, 1e4, dynamic=True),
@@ -45,6 +46,15 @@ def controller_specs(cfg: ControllerConfig) -> list[Spec]:
              "samples of the drive's computation delay the law predicts the currents over "
              "(set to the plant's sensors.delay_samples), 0 = none", 0,
              MAX_DELAY_COMPENSATION, dynamic=True),
+        Spec("controller.integral_gain", float(cp.integral_gain), "V/(m/s^2)/s",
+             "ifsmc: integral gain K_i on the surface", 0.0, 1e6, dynamic=True),
+        Spec("controller.integral_limit", float(cp.integral_limit), "V",
+             "ifsmc: bound of the integral voltage", 1e-3, 1000.0, dynamic=True),
+        Spec("controller.v_inverter", float(cp.v_inverter), "V",
+             "ifsmc: inverter |v_dq| limit the integral holds at (anti-windup)", 1e-3, 1000.0,
+             dynamic=True),
+        Spec("controller.ifsmc_u_max", float(cp.ifsmc_u_max), "V",
+             "ifsmc: fuzzy output universe half-width", 1e-3, 1000.0, dynamic=True),
     ]
 
 

@@ -10,7 +10,10 @@ eq. (24)/(30) per wheel pair is::
           + (P φ_f + P L_d i_d) S'/(σ R) + U_c(σ)
 
 and eq. (31) v_d = -P Ω L_q i_q. ``U_c`` is ``-U sgn(σ)`` (``smc``, eq. 25/26) or the Table 2
-fuzzy map (``fsmc``). The controller sees only what a drive measures: wheel angles and speeds
+fuzzy map (``fsmc``); ``ifsmc`` adds to the fuzzy map an integral of σ with anti-windup at
+the inverter limit (``epw_controller.integral``, docs/controller.md).
+
+The controller sees only what a drive measures: wheel angles and speeds
 (encoders) and the d-q currents. It does not see the slope, the plant's inertia, nor its
 acceleration: S'' and e'' are obtained by differentiating the measured speed over one sample,
 e''_k = (e'_k - e'_{k-1}) / Ts (optionally low-passed with ``accel_filter_tau``). That estimate
@@ -41,6 +44,7 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 from epw_controller.fuzzy import FuzzyMap, FuzzyParams
+from epw_controller.integral import integral_step
 from epw_msgs_py.errors import EpwError
 from epw_msgs_py.scenario_file import paper_default
 from epw_msgs_py.validate import choice, integer, non_negative, positive
@@ -48,7 +52,8 @@ from epw_plant.integrator import rk4
 from epw_plant.params import EPWParams
 from epw_plant.pmsm import PMSM, current_rates
 
-KINDS = ("fsmc", "smc")
+KINDS = ("fsmc", "smc", "ifsmc")
+FUZZY_KINDS = ("fsmc", "ifsmc")  # the kinds whose robust term is the Table 2 fuzzy map
 _DEFAULTS = paper_default("controller")  # the field defaults' one source
 
 
@@ -60,7 +65,7 @@ class ControllerError(EpwError):
 class ControllerParams:
     """Tunables of the SMC/FSMC (defaults: the paper scenario's ``controller`` section)."""
 
-    kind: str = _DEFAULTS["kind"]  # fsmc | smc
+    kind: str = _DEFAULTS["kind"]  # fsmc | smc | ifsmc
     k_right: float = _DEFAULTS["k_right"]  # 1/s, surface gain k1
     k_left: float = _DEFAULTS["k_left"]  # 1/s, surface gain k2
     smc_gain: float = _DEFAULTS["smc_gain"]  # V, U1 = U2 of eq. (25)
@@ -68,16 +73,29 @@ class ControllerParams:
     fuzzy_u_max: float = _DEFAULTS["fuzzy_u_max"]  # V, output universe half-width
     accel_filter_tau: float = _DEFAULTS["accel_filter_tau"]  # s, speed-error low-pass (0: none)
     delay_compensation: int = _DEFAULTS["delay_compensation"]  # samples of the drive's delay
+    integral_gain: float = _DEFAULTS["integral_gain"]  # V/(m/s^2)/s, K_i of ifsmc
+    integral_limit: float = _DEFAULTS["integral_limit"]  # V, bound of ifsmc's |u_I|
+    v_inverter: float = _DEFAULTS["v_inverter"]  # V, inverter |v_dq| limit, ifsmc anti-windup
+    ifsmc_u_max: float = _DEFAULTS["ifsmc_u_max"]  # V, output universe of ifsmc's fuzzy map
 
     def __post_init__(self) -> None:
         choice("controller kind", self.kind, KINDS, error=ControllerError)
+        non_negative("controller integral_gain", self.integral_gain, unit="V/(m/s^2)/s",
+                     error=ControllerError)
         for name, unit in (("k_right", "1/s"), ("k_left", "1/s"), ("smc_gain", "V"),
-                           ("fuzzy_sigma_max", "m/s^2"), ("fuzzy_u_max", "V")):
+                           ("fuzzy_sigma_max", "m/s^2"), ("fuzzy_u_max", "V"),
+                           ("integral_limit", "V"), ("v_inverter", "V"), ("ifsmc_u_max", "V")):
             positive(f"controller {name}", getattr(self, name), unit=unit, error=ControllerError)
         non_negative("controller accel_filter_tau", self.accel_filter_tau, unit="s",
                      error=ControllerError)
         integer("controller delay_compensation", self.delay_compensation, lo=0,
                 hi=MAX_DELAY_COMPENSATION, error=ControllerError)
+
+
+def fuzzy_u_max(params: ControllerParams) -> float:
+    """The output universe (V) of the kind's fuzzy map: ifsmc has its own (docs/controller.md:
+    its larger surface gain damps the sampled d-q current mode that the integral excites)."""
+    return params.ifsmc_u_max if params.kind == "ifsmc" else params.fuzzy_u_max
 
 
 MAX_DELAY_COMPENSATION = 100  # samples
@@ -140,24 +158,26 @@ class SlidingModeController:
         self._pw = p.P / (p.gear_ratio * p.R)  # P Ω per wheel speed (m/s)
         self._prev: tuple[float, float, float, float] | None = None
         self._e_acc = [0.0, 0.0]
+        self._u_int = [0.0, 0.0]  # ifsmc's integral voltage u_I (V), right, left
         self._motor = PMSM.from_params(model)
         self._sent: deque[Command] = deque()  # commands still in the drive's delay
 
     def retune(self, params: ControllerParams) -> None:
-        """New gains / robust term from the next step on; the differentiator history stays,
-        so retuning mid-run does not kick the e'' estimate."""
+        """New gains / robust term from the next step on; the differentiator history and
+        the integral voltage (V) stay, so retuning mid-run does not kick the command."""
         fuzzy = (
-            FuzzyMap(FuzzyParams(sigma_max=params.fuzzy_sigma_max, u_max=params.fuzzy_u_max))
-            if params.kind == "fsmc"
+            FuzzyMap(FuzzyParams(sigma_max=params.fuzzy_sigma_max, u_max=fuzzy_u_max(params)))
+            if params.kind in FUZZY_KINDS
             else None
         )
         self.params = params
         self.fuzzy = fuzzy
 
     def reset(self) -> None:
-        """Forget the differentiator history (start of a run)."""
+        """Forget the differentiator history and the integral (start of a run)."""
         self._prev = None
         self._e_acc = [0.0, 0.0]
+        self._u_int = [0.0, 0.0]
         self._sent.clear()
 
     def predicted(self, meas: Measurement) -> Measurement:
@@ -261,4 +281,23 @@ class SlidingModeController:
         )
         v_dr = -pw * ds[0] * L_q * i_qr
         v_dl = -pw * ds[1] * L_q * i_ql
+        if self.integrates():
+            v_qr, v_ql = self.integral((sig_r, sig_l), (v_dr, v_dl), (v_qr, v_ql))
         return Command((v_dr, v_dl), (v_qr, v_ql), (sig_r, sig_l))
+
+    def integrates(self) -> bool:
+        """Whether the law has the integral term (kind ifsmc)."""
+        return self.params.kind == "ifsmc"
+
+    def integral(self, sigma: tuple[float, float], v_d: tuple[float, float],
+                 v_q: tuple[float, float]) -> tuple[float, float]:
+        """ifsmc: ``v_q`` (V) with the integral voltage u_I of this sample added; u_I then
+        steps on with the surfaces ``sigma`` (m/s²) under this command
+        (``epw_controller.integral``)."""
+        cp = self.params
+        u = self._u_int
+        out = (v_q[0] + u[0], v_q[1] + u[1])
+        k_i, lim, v_max, ts = cp.integral_gain, cp.integral_limit, cp.v_inverter, self.ts
+        self._u_int = [integral_step(u[w], sigma[w], v_d[w], out[w], k_i, ts, lim, v_max)
+                       for w in (0, 1)]
+        return out

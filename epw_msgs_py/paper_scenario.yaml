@@ -28,7 +28,7 @@ sensors:                  # what the drive measures and how late it acts (epw_pl
   delay_samples: 0        # computation delay: the command from sample k is applied at k + d
   seed: 0                 # of the sensor noise
 controller:
-  kind: fsmc              # fsmc | smc
+  kind: fsmc              # fsmc | smc | ifsmc (fsmc + integral of sigma, docs/controller.md)
   k_right: 20.0           # 1/s
   k_left: 20.0            # 1/s
   smc_gain: 3.0           # V
@@ -36,4 +36,8 @@ controller:
   fuzzy_u_max: 6.0        # V
   accel_filter_tau: 0.0   # s
   delay_compensation: 0   # samples: predict the currents over the drive's delay (sensors.delay_samples)
+  integral_gain: 300.0    # V/(m/s^2)/s, ifsmc's K_i
+  integral_limit: 40.0    # V, ifsmc's bound on the integral voltage |u_I|
+  v_inverter: 150.0       # V, the inverter's |v_dq| limit ifsmc's anti-windup holds at
+  ifsmc_u_max: 24.0       # V, ifsmc's fuzzy output universe (fsmc: fuzzy_u_max)
   model: {}               # the controller's nominal Table 1: overrides of the paper's (plant.params is the truth)

@@ -40,7 +40,7 @@ from typing import Any
 import numpy as np
 
 from epw_controller.fuzzy import FuzzyMap, FuzzyParams
-from epw_controller.smc import Measurement, SlidingModeController
+from epw_controller.smc import FUZZY_KINDS, Measurement, SlidingModeController, fuzzy_u_max
 from epw_plant.chassis import slope_sine, wheel_accelerations
 from epw_plant.drive import DriveParams
 from epw_plant.model import PlantModel
@@ -141,19 +141,37 @@ class _Controller(SlidingModeController):
             setattr(self, name, column([getattr(c, name) for c in ctls]))
         self._prev = None
         self._e_acc = [0.0, 0.0]
+        self._u_int = [0.0, 0.0]
         kinds = [p.kind for p in cps]
-        self._fsmc = np.array([k == "fsmc" for k in kinds])
-        self._all = kinds[0] if len(set(kinds)) == 1 else None
-        self._tables = (vector.FuzzyTables([fuzzy_map(p.fuzzy_sigma_max, p.fuzzy_u_max)
-                                            for p in cps]) if "fsmc" in kinds else None)
+        self._fsmc = np.array([k in FUZZY_KINDS for k in kinds])
+        self._fuzzy_all = bool(self._fsmc.all())
+        self._tables = (vector.FuzzyTables([fuzzy_map(p.fuzzy_sigma_max, fuzzy_u_max(p))
+                                            for p in cps]) if self._fsmc.any() else None)
         self._u = column([p.smc_gain for p in cps])
+        self._ifsmc = np.array([k == "ifsmc" for k in kinds])
+        self._ifsmc_all = bool(self._ifsmc.all())
 
     def robust(self, sigma: Any) -> Any:  # the scalar's branches, lane by lane
-        smc = None if self._all == "fsmc" else np.where(sigma > 0, -self._u, self._u)
+        smc = None if self._fuzzy_all else np.where(sigma > 0, -self._u, self._u)
         fz = None if self._tables is None else self._tables(sigma)
         if fz is None:
             return smc
         return fz if smc is None else np.where(self._fsmc, fz, smc)
+
+    def integrates(self) -> bool:  # some lane is an ifsmc
+        return bool(self._ifsmc.any())
+
+    def integral(self, sigma: Any, v_d: Any, v_q: Any) -> Any:  # the scalar's, lane by lane
+        cp = self.params
+        u = self._u_int
+        if self._ifsmc_all:
+            out = (v_q[0] + u[0], v_q[1] + u[1])
+        else:  # the other lanes' v_q as the scalar leaves it (no + 0.0)
+            out = tuple(np.where(self._ifsmc, v_q[w] + u[w], v_q[w]) for w in (0, 1))
+        self._u_int = [vector.integral_step(u[w], sigma[w], v_d[w], out[w], cp.integral_gain,
+                                            self.ts, cp.integral_limit, cp.v_inverter)
+                       for w in (0, 1)]
+        return out
 
 
 # Distinct references (of one centre profile) from which they are tabulated together

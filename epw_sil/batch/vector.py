@@ -10,7 +10,8 @@ and computes the same floating-point operations in the same order, so it gives t
   scales the voltages, by ``math.hypot``);
 * :func:`state_faults` — :func:`epw_plant.drive.check_state` (True where it finds a fault);
 * :func:`command_faults` — the fault half of :func:`epw_plant.drive.check_command`;
-* :class:`FuzzyTables` — :meth:`epw_controller.fuzzy.FuzzyMap.__call__` on the maps' own tables.
+* :class:`FuzzyTables` — :meth:`epw_controller.fuzzy.FuzzyMap.__call__` on the maps' own tables;
+* :func:`integral_step` — :func:`epw_controller.integral.integral_step` (ifsmc's integral).
 
 The physics (motor, chassis, control law) needs no twin: those functions are plain arithmetic
 and take the arrays as they are (see :mod:`epw_sil.batch.engine`).
@@ -145,3 +146,13 @@ class FuzzyTables:
             val = self.y[self.ix, i] + self.d[self.ix, i] * (t - i)
         pos = np.where(inside, val, np.where(t >= self.nm1, -self.sat, np.nan))
         return np.where(neg, np.where(inside, -val, self.sat), pos)
+
+
+def integral_step(u: Array, sigma: Array, v_d: Array, v_q: Array, k_i: Array | float,
+                  ts: float, limit: Array | float, v_max: Array | float) -> Array:
+    """ifsmc's integral voltage (V) of the next sample for N lanes, as the scalar twin: held
+    where the command is beyond ``v_max`` and the increment would deepen it, else stepped
+    and clipped to ±``limit`` (np.clip of a float is min(max(...)): the same bits)."""
+    hold = (sigma * v_q < 0.0) & (v_d * v_d + v_q * v_q > v_max * v_max)
+    stepped = np.clip(u - k_i * ts * sigma, -limit, limit)
+    return np.where(hold, u, stepped)

@@ -1,6 +1,6 @@
 """Run a scenario in-process (the nodes' core code, no middleware) and record it as a rosbag2 bag.
 
-    epw-simulate [--scenario FILE] [--controller {fsmc,smc}] [--inertia-scale X]
+    epw-simulate [--scenario FILE] [--controller {fsmc,smc,ifsmc}] [--inertia-scale X]
                  [--ts SECONDS] [--encoder-lines N] [--delay-samples D]
                  [--accel-filter-tau S] [--delay-compensation D]
                  [--out DIR] [--compression {zstd,lz4,none}] [--no-bag]
@@ -18,6 +18,7 @@ import sys
 import time
 from pathlib import Path
 
+from epw_controller.smc import KINDS
 from epw_msgs_py.errors import EpwError
 from epw_msgs_py.scenario_file import ScenarioError
 from epw_sil.metrics import MetricsAccumulator, format_table
@@ -34,7 +35,7 @@ class UsageError(EpwError):
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--scenario", type=Path, help="scenario YAML merged over the paper's")
-    ap.add_argument("--controller", choices=("fsmc", "smc"), help="robust term (default: file)")
+    ap.add_argument("--controller", choices=KINDS, help="robust term (default: file)")
     ap.add_argument("--inertia-scale", type=float, help="scale of Je in the plant only")
     ap.add_argument("--ts", type=float, help="sample period (s)")
     ap.add_argument("--encoder-lines", type=int, metavar="N",
