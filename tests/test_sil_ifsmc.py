@@ -1,0 +1,42 @@
+"""ifsmc in the SIL: a short lockstep run (integral active against a flux error, on the
+typical drive's sensors and compensated delay) gives the offline run's messages bit for bit."""
+
+from __future__ import annotations
+
+from offline_ref import flat, offline_messages
+from test_sil_e2e import PER_SAMPLE, TAG_KEYS, TAGGED, run_sil
+
+from epw_msgs_py.storage.reader import open_bag
+from epw_sil.scenario import load_scenario
+
+SCENARIO = """\
+duration: 0.5
+grade: {points: [[0.1, 0.0], [0.3, 0.1]]}
+sensors: {encoder_lines: 2500, current_noise: 0.05, delay_samples: 1, seed: 7}
+controller: {kind: ifsmc, delay_compensation: 1, accel_filter_tau: 0.002, ifsmc_u_max: 6.0,
+             integral_gain: 100.0}
+plant: {params: {phi_f: 0.054}}
+"""
+
+
+def test_ifsmc_on_the_bag_is_the_offline_run_bit_for_bit(tmp_path):
+    scenario = tmp_path / "ifsmc.yaml"
+    scenario.write_text(SCENARIO)
+    bag, _ = run_sil(tmp_path, scenario)
+    scn = load_scenario(scenario)
+    assert scn.controller.kind == "ifsmc"
+    expected = offline_messages(scn)
+    n = scn.n_steps + 1
+    with open_bag(bag) as b:
+        got: dict[str, list] = {}
+        for topic, _lt, msg in b.decoded(PER_SAMPLE):
+            got.setdefault(topic, []).append(msg)
+    for topic in PER_SAMPLE:
+        assert len(got.get(topic, ())) == n, topic
+        for k, (m, e) in enumerate(zip(got[topic], expected[topic])):
+            f, x = flat(m, bits=True), flat(e, bits=True)
+            if topic in TAGGED:
+                for key in TAG_KEYS:  # the commander's tags, not in the offline run
+                    f.pop(key)
+                    x.pop(key)
+            assert f == x, (topic, k)
