@@ -8,7 +8,8 @@
   verdict, median and max of error, voltage, chattering);
 - ``hist.png``: the distribution of the error and the voltage metric;
 - ``scatter.png``: the error against each varied quantity, coloured by verdict;
-- the worst runs (by error), each with the command that re-runs it alone.
+- the worst runs (by error), each with the command that re-runs it alone;
+- with a ``controller.kind`` grid, the controllers side by side (``compare``).
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ import numpy as np
 import pyarrow as pa
 from scipy import stats
 
+from epw_sil.campaign import compare
 from epw_sil.campaign.sampling import column
 from epw_sil.campaign.spec import Spec
 from epw_sil.campaign.table import VERDICTS
@@ -265,6 +267,7 @@ def write_report(table: pa.Table, spec: Spec, out: Path, rerun: str) -> Path:
         for m in shown:
             head += [f"median {label(m)}", f"max {label(m)}"]
         lines += [f"## By `{p}`", ""] + _md_table(head, by_value(table, p, shown)) + [""]
+    lines += compare.section(table, spec, out)
     files = _plots(table, spec, params, out)
     lines += ["## Distribution", "", f"![distribution of {err} and {volt}](hist.png)", ""]
     if "scatter.png" in files:

@@ -1,13 +1,13 @@
 name: envelope
-description: 'FSMC on the paper scenario; every physical Table 1 parameter of the
-  plant scaled by an independent U(0.8, 1.2) factor (the controller''s model stays
-  nominal) and the grade ramp''s end (5.5 s) drawn from U(0, 0.15).
+description: 'FSMC, SMC and IFSMC on the paper scenario, each over the same draws;
+  every physical Table 1 parameter of the plant scaled by an independent U(0.8, 1.2)
+  factor (the controller''s model stays nominal) and the grade ramp''s end (5.5 s)
+  drawn from U(0, 0.15).
 
   '
 seed: 2026
 runs: 200
 batch_size: 100
-controller: fsmc
 vary:
   plant.params.M:
     scale:
@@ -63,6 +63,11 @@ vary:
     uniform:
     - 0.0
     - 0.15
+  controller.kind:
+    grid:
+    - fsmc
+    - smc
+    - ifsmc
 bounds:
   max_abs_e_m:
     max: 0.0005

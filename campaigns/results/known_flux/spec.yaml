@@ -1,8 +1,8 @@
 name: known_flux
-description: 'FSMC and SMC on the paper scenario, each over the same draws; every
-  physical Table 1 parameter of the plant but phi_f scaled by an independent U(0.8,
-  1.2) factor (the controller''s model stays nominal) and the grade ramp''s end (5.5
-  s) drawn from U(0, 0.15).
+description: 'FSMC, SMC and IFSMC on the paper scenario, each over the same draws;
+  every physical Table 1 parameter of the plant but phi_f scaled by an independent
+  U(0.8, 1.2) factor (the controller''s model stays nominal) and the grade ramp''s
+  end (5.5 s) drawn from U(0, 0.15).
 
   '
 seed: 2026
@@ -62,6 +62,7 @@ vary:
     grid:
     - fsmc
     - smc
+    - ifsmc
 bounds:
   max_abs_e_m:
     max: 0.0005

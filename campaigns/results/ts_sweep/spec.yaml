@@ -1,13 +1,12 @@
 name: ts_sweep
-description: 'FSMC on the paper scenario (11.5 s, 10 % grade, right turn) with the
-  sample period Ts swept from 1 to 10 ms in 0.5 ms steps; plant and controller at
-  Table 1.
+description: 'FSMC, SMC and IFSMC on the paper scenario (11.5 s, 10 % grade, right
+  turn) with the sample period Ts swept from 1 to 10 ms in 0.5 ms steps; plant and
+  controller at Table 1.
 
   '
 seed: 0
 runs: 1
 batch_size: 4
-controller: fsmc
 vary:
   ts:
     grid:
@@ -30,6 +29,11 @@ vary:
     - 0.009
     - 0.0095
     - 0.01
+  controller.kind:
+    grid:
+    - fsmc
+    - smc
+    - ifsmc
 bounds:
   max_abs_e_m:
     max: 0.001
