@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The three benchmarks of two checkouts, interleaved (A B B A per round), with this checkout's
-# venv: `benchmarks/ab.sh OTHER_CHECKOUT [ROUNDS]`. The medians of the two sides are the
-# before/after ratios a change reports (one run of each is too noisy on a shared VM).
+# venv: `benchmarks/ab.sh OTHER_CHECKOUT [ROUNDS]`. The medians of the two sides give the
+# ratio of one checkout to the other (one run of each is too noisy on a shared machine).
 # A checkout whose benchmarks are still scripts/bench_*.py runs those.
 set -euo pipefail
 if [ $# -lt 1 ] || [ "${1:0:1}" = "-" ]; then

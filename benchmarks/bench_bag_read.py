@@ -6,7 +6,7 @@ bag of every contract topic (default 10,742 samples: 161,130 messages, as the pa
 - reading every message in log-time order;
 - salvage of the same file cut off at 19 points: complete messages each reader gives.
 
-Usage: scripts/bench_bag_read.py [--steps N] [--repeat K]
+Usage: benchmarks/bench_bag_read.py [--steps N] [--repeat K]
 """
 
 import argparse

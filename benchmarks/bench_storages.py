@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Analysis time of one bag in each storage, side by side.
 
-    python scripts/bench_storages.py [--bag BAG] [--rounds N]
+    benchmarks/bench_storages.py [--bag BAG] [--rounds N]
 
 The bag (default: the paper scenario simulated into a temporary folder, MCAP as the project
 writes it) is copied by rosbags' writer into sqlite3, sqlite3 with MESSAGE zstd compression

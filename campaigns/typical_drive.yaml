@@ -2,7 +2,7 @@
 # 2,500-line encoder (x4), current sensors with 0.05 A of noise per phase, one sample of
 # computation delay, compensated (controller.delay_compensation 1), e'' low-passed over 2 ms.
 # ifsmc with the gains the discrete analysis finds stable with that delay and filter
-# (docs/controller.md): ifsmc_u_max 6 V, integral_gain 100 V/(m/s^2)/s. The runs go through
+# (docs/ifsmc.md): ifsmc_u_max 6 V, integral_gain 100 V/(m/s^2)/s. The runs go through
 # the scalar loop (the batch does not model sensors).
 name: typical_drive
 description: >

@@ -7,7 +7,7 @@ Statistics agree with the message indexes (read from the data section; about 16 
 message), else the records are scanned from the start.  In tolerant mode the scan stops quietly
 at the first incomplete record and still salvages the complete messages of a cut-off chunk.
 
-Why hand-written (``scripts/bench_bag_read.py``, 171,872 messages, one run): reading every
+Why hand-written (``benchmarks/bench_bag_read.py``, 171,872 messages, one run): reading every
 message in log-time order takes 0.80 s here and 11.1 s with the ``mcap`` package's (1.6)
 ``make_reader`` (13.8x); of the file cut at 5, 10, ... 95 % its seeking reader gives no message,
 its streaming reader (the exception caught) 2.0 % fewer than this one (it drops the cut

@@ -264,7 +264,7 @@ def _merge(args: argparse.Namespace) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Command-line entry point; returns the exit status."""
-    parser = argparse.ArgumentParser(prog="bag_tool.py", description=(__doc__ or "").split("\n")[0])
+    parser = argparse.ArgumentParser(prog="epw-bag", description=(__doc__ or "").split("\n\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("info", help="summarize a bag like `ros2 bag info`")
     p.add_argument("bag", help="bag folder or .mcap file")

@@ -1,4 +1,4 @@
-"""Monte Carlo / grid campaigns over scenario quantities (``epw-campaign``, issue #11).
+"""Monte Carlo / grid campaigns over scenario quantities (``epw-campaign``).
 
 ``spec`` parses and validates a campaign file, ``sampling`` draws its runs (seeded numpy
 ``Generator``), ``runner`` runs them through the batched core on a backend (local processes

@@ -78,7 +78,7 @@ class SampledLoop:
         self.ctl = SlidingModeController(model, ctl, ts)
         if ctl.kind == "smc":  # the relay as its sampled gain (module doc)
             k = relay_gain(model, ts)
-            self.ctl.robust = lambda s: -k * s  # type: ignore[method-assign]
+            self.ctl.robust = lambda sigma: -k * sigma  # type: ignore[method-assign]
         self.filtered = ctl.accel_filter_tau > 0
         self.integral = ctl.kind == "ifsmc"
         n = 8 + 4 + (2 if self.filtered else 0) + (2 if self.integral else 0)
@@ -86,7 +86,7 @@ class SampledLoop:
         self.w_ref = cruise.speed / self.R_m  # the reference wheel speed (rad/s)
 
     # --- the map ------------------------------------------------------------------------
-    def step(self, x: Sequence[float]) -> Array:
+    def step(self, x: Sequence[float] | Array) -> Array:
         """x_{k+1} from x_k (the layout in the module doc)."""
         x = list(map(float, x))
         ctl = self.ctl
@@ -128,8 +128,8 @@ class SampledLoop:
         """The plant over one sample under held voltages ``u`` (RK4, ``substeps``)."""
         m, n = self.plant, self.substeps
         h = self.ts / n
-        y = np.array(s)
-        f: Callable[[Array], Array] = lambda z: np.array(dynamics(0.0, z, u, m))  # noqa: E731
+        y: Array = np.array(s, dtype=float)
+        f: Callable[[Array], Array] = lambda z: np.array(dynamics(0.0, list(z), u, m))  # noqa: E731
         for _ in range(n):
             k1 = f(y)
             k2 = f(y + 0.5 * h * k1)

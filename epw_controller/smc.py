@@ -1,7 +1,7 @@
 """Sliding-mode position control of both wheels through the q-axis voltage (paper section 3).
 
 Per wheel, e = S - S_ref (m). Relative degree 3 from v_q to S, so the surface is
-``σ = k² e + 2 k e' + e''`` (m/s²) and σ' contains e''' (NOTES.md: eq. 20-24/30 write second
+``σ = k² e + 2 k e' + e''`` (m/s²) and σ' contains e''' (docs/model.md: eq. 20-24/30 write second
 derivatives where third ones belong). With Je S''' + Ce S'' = (R P φ_f / L_q)(v_q - R_s i_q -
 P Ω (φ_f + L_d i_d)) (non-salient reading of eq. 20, slope torque unmodelled), the corrected
 eq. (24)/(30) per wheel pair is::
@@ -11,7 +11,7 @@ eq. (24)/(30) per wheel pair is::
 
 and eq. (31) v_d = -P Ω L_q i_q. ``U_c`` is ``-U sgn(σ)`` (``smc``, eq. 25/26) or the Table 2
 fuzzy map (``fsmc``); ``ifsmc`` adds to the fuzzy map an integral of σ with anti-windup at
-the inverter limit (``epw_controller.integral``, docs/controller.md).
+the inverter limit (``epw_controller.integral``, docs/ifsmc.md).
 
 The controller sees only what a drive measures: wheel angles and speeds
 (encoders) and the d-q currents. It does not see the slope, the plant's inertia, nor its
@@ -93,7 +93,7 @@ class ControllerParams:
 
 
 def fuzzy_u_max(params: ControllerParams) -> float:
-    """The output universe (V) of the kind's fuzzy map: ifsmc has its own (docs/controller.md:
+    """The output universe (V) of the kind's fuzzy map: ifsmc has its own (docs/ifsmc.md:
     its larger surface gain damps the sampled d-q current mode that the integral excites)."""
     return params.ifsmc_u_max if params.kind == "ifsmc" else params.fuzzy_u_max
 

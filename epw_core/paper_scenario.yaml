@@ -1,4 +1,4 @@
-# The paper's section-4 scenario (Mecifi et al. 2021), as corrected in ../shared/paper/NOTES.md.
+# The paper's section-4 scenario (Mecifi et al. 2021), as corrected in docs/model.md.
 # Units: SI unless the key says otherwise (steering_deg points are in degrees).
 ts: 0.001                 # s, controller sample period = plant hold interval
 duration: 11.5            # s, simulated time
@@ -28,7 +28,7 @@ sensors:                  # what the drive measures and how late it acts (epw_pl
   delay_samples: 0        # computation delay: the command from sample k is applied at k + d
   seed: 0                 # of the sensor noise
 controller:
-  kind: fsmc              # fsmc | smc | ifsmc (fsmc + integral of sigma, docs/controller.md)
+  kind: fsmc              # fsmc | smc | ifsmc (fsmc + integral of sigma, docs/ifsmc.md)
   k_right: 20.0           # 1/s
   k_left: 20.0            # 1/s
   smc_gain: 3.0           # V

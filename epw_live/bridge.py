@@ -124,7 +124,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(prog="epw-live", description=(__doc__ or "").split("\n\n")[0])
     ap.add_argument("--host", default="127.0.0.1",
                     help="address to listen on (default loopback; 0.0.0.0 opens both servers "
-                         "to the network: see README 'Watch it live')")
+                         "to the network: see docs/live.md)")
     ap.add_argument("--port", type=int, default=8765, help="Foxglove WebSocket port (0: any)")
     ap.add_argument("--http-port", type=int, default=8080, help="dashboard port (0: any)")
     ap.add_argument("--no-foxglove", action="store_true", help="no Foxglove server")

@@ -1,5 +1,5 @@
 """The wheelchair + two PMSM model, composed of its physical parts: eq. (10)/(11) with the
-corrections of NOTES.md.
+corrections of docs/model.md.
 
 State ``x`` (paper order, SI): ``[S_r, dS_r, S_l, dS_l, i_d_r, i_d_l, i_q_r, i_q_l]``
 (wheel displacements m, wheel speeds m/s, d-q currents A). Input ``u``:

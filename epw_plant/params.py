@@ -2,7 +2,7 @@
 
 All values SI. The gear ratio σ is called ``gear_ratio`` so it cannot be confused with the
 sliding surface. Ratings (``P_n`` ... ``Cem_n``) are for checks and warnings only, never clamps
-(Table 1 is not self-consistent; see ``../shared/paper/NOTES.md``).
+(Table 1 is not self-consistent; see ``docs/model.md``).
 """
 
 from __future__ import annotations

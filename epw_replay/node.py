@@ -388,7 +388,7 @@ class Player:
 
 # --- the epw-replay command ---------------------------------------------------------
 EXIT_OK, EXIT_USAGE, EXIT_NO_SUBSCRIBERS = 0, 2, 4
-PROG = "replay.py"
+PROG = "epw-replay"
 
 
 class _Parser(argparse.ArgumentParser):

@@ -1,4 +1,4 @@
-"""The fault drill's decisions (``scripts/fault_drill.py``): which faults there are, what each
+"""The fault drill's decisions (``epw-fault-drill``): which faults there are, what each
 must show, the verdict from a run's raw figures, and the Markdown table.
 
 Pure: no middleware, no processes.  The script runs each fault in a fresh SIL and collects a
@@ -103,7 +103,7 @@ CATALOGUE: tuple[Fault, ...] = (
           "plant starts (no start-up timeout) and the run ends normally, plant exit 0, in "
           "normal time (< 2x the reference run + 10 s)", quick=True),
     Fault("publisher_only_wheel_states",
-          "(beyond the brief) as publisher_only, the outside node holding only publishers of "
+          "as publisher_only, the outside node holding only publishers of "
           "/epw/drive/state (the controller's one input) and /epw/wheel_states (a view; a "
           "bag player, a second simulator): the run still starts and ends normally, plant "
           "exit 0"),
@@ -150,10 +150,10 @@ CATALOGUE: tuple[Fault, ...] = (
           "= offline bit for bit, the plant's refusals counted, recorder anomalies counted "
           "on every family"),
     Fault("hostile_flood_no_clock_jumps",
-          "(beyond the brief) hostile_flood without the /clock stamps the trajectory node "
+          "hostile_flood without the /clock stamps the trajectory node "
           "takes (on-grid future and 2^31-1 s): as hostile_flood"),
     Fault("hostile_forged_inputs",
-          "(beyond the brief) plausible forgeries on the unauthenticated topics: the drive "
+          "plausible forgeries on the unauthenticated topics: the drive "
           "state stamped a few samples ahead (inside the controller's stamp_window), /clock "
           "a few samples ahead on the grid: as hostile_flood"),
 )

@@ -1,6 +1,7 @@
-"""Start the SIL as separate processes (plant, trajectory, controller, recorder), wait for the
-end, stop them cleanly; used by ``epw-sil`` (:mod:`epw_sil.cli.sil`, ``scripts/run_sil.sh``),
-``scripts/bench_sil.py`` and the tests.
+"""Start the SIL as separate processes (plant, trajectory, controller; a recorder process with
+``SilConfig.recorder = "node"``), wait for the end, stop them cleanly; used by ``epw-sil``
+(:mod:`epw_sil.cli.sil`, ``scripts/run_sil.sh``), the fault drill, the benchmarks and the
+tests.
 
 Isolation: every run gets ``ROS_DOMAIN_ID`` (unless set: 10 + PID mod 200) and
 ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, so parallel runs and tests never see each other.

@@ -186,7 +186,7 @@ def _qos(topic_name: str) -> Any:
 
 
 def _parse(argv: Sequence[str]) -> argparse.Namespace:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="epw-teleop", description=__doc__.split("\n\n")[0])
     ap.add_argument("--topic", default=DEFAULT_TOPIC, help="std_msgs/Float64 topic (rad)")
     ap.add_argument("--step-deg", type=float, default=DEFAULT_STEP_DEG, help="deg per key")
     ap.add_argument("--max-deg", type=float, default=DEFAULT_MAX_DEG, help="|delta| limit, deg")

@@ -1,6 +1,6 @@
 """Electronic differential: per-wheel references from the centre profile and the steering.
 
-Corrected geometry (NOTES.md): with turn radius r = l / tan δ (l the chair length) the yaw rate
+Corrected geometry (docs/model.md): with turn radius r = l / tan δ (l the chair length) the yaw rate
 is ω = v tan δ / l and the wheels, a track width L apart, run at v ± (L/2) ω, i.e.
 w_outer,inner = w_V (1 ± (L/2) tan δ / l). REP-103: δ > 0 turns left, so the right wheel is
 the outer one. The reference heading θ = ∫ω dt is integrated with Simpson's rule, so the wheel

@@ -1,4 +1,4 @@
-"""Multi-phase quintic reference of the chair's centre (section 4, corrected by NOTES.md).
+"""Multi-phase quintic reference of the chair's centre (section 4, corrected in docs/model.md).
 
 Three phases: accelerate from rest to ``cruise_speed``, cruise, decelerate to rest at
 ``distance`` after ``duration``. Each transition is the quintic polynomial that meets position,

@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# The SIL on the paper scenario as four processes (plant, trajectory, controller, recorder):
+# The SIL on the paper scenario as three processes (plant, trajectory, controller), each
+# recording its own bag part, merged into one bag at the end:
 #   scripts/run_sil.sh [--controller {fsmc,smc} | --controller-cmd "CMD" [--commander NAME]]
 #                      [--inertia-scale X] [--realtime [--rtf X]] [--out DIR] [--scenario FILE]
 #                      [--teleop] [--live [--live-host H] [--live-port P] [--http-port P]]

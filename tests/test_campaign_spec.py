@@ -55,7 +55,7 @@ def test_cli_bad_spec_is_one_line_exit_2(tmp_path, capsys):
     path.write_text(yaml.safe_dump({"vary": {"plant.params.M": {"uniform": [2, 1]}}}))
     assert main([str(path), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err.strip()
-    assert err.startswith("campaign.py: error: vary plant.params.M.uniform=[2, 1]")
+    assert err.startswith("epw-campaign: error: vary plant.params.M.uniform=[2, 1]")
     assert "\n" not in err and "Traceback" not in err
     assert not (tmp_path / "o").exists()
     assert main([str(tmp_path / "missing.yaml"), "--out", str(tmp_path / "o")]) == 2

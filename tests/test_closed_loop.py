@@ -42,7 +42,7 @@ def test_smc_tracks_and_fsmc_removes_the_chattering(paper_run):
 
 
 def test_slope_moves_torque_but_not_tracking(paper_run):
-    # NOTES.md: the paper's "no effect" claim is wrong for torque; the motors hold at the end
+    # docs/model.md: the paper's "no effect" claim is wrong for torque; the motors hold at the end
     r = paper_run("fsmc")
     i_hold = r.scn.params.holding_current(0.10)
     assert r.i_q[-1] == pytest.approx([i_hold, i_hold], rel=0.02)

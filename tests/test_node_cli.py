@@ -94,7 +94,7 @@ def test_help_lines_carry_unit_default_and_range():
                                "ohm; read-only at run time\n      stator resistance")
     kind = Spec("controller.kind", "fsmc", "", "robust term", choices=("fsmc", "smc"),
                 dynamic=True)
-    assert "controller.kind  default 'fsmc'; one of fsmc, smc; may change at run time" in \
+    assert "controller.kind  default 'fsmc'; one of fsmc, smc, ifsmc; may change at run time" in \
         spec_help(kind)
     text = format_help("epw_x", "The x node.\n\nMore.", [spec, kind], scenario=False)
     assert text.splitlines()[0].startswith("usage: python -m epw_x [-h] [--ros-args")
@@ -142,7 +142,7 @@ def _run(tmp_path, module, *args):
 
 @pytest.mark.parametrize(("module", "flag", "expected"), [
     ("epw_plant", "--help", "  params.R_s [ohm]  default 2.56; a number in [0.00256, 2560] ohm"),
-    ("epw_controller", "-h", "  controller.kind  default 'fsmc'; one of fsmc, smc; may change"),
+    ("epw_controller", "-h", "  controller.kind  default 'fsmc'; one of fsmc, smc, ifsmc; may change"),
     ("epw_trajectory", "--help", "  trajectory.cruise_speed [m/s]  default 2.3; a number in"),
     ("epw_recorder.node", "--help",
      "  compression  default 'zstd'; one of zstd, lz4, none"),

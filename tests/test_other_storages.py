@@ -334,7 +334,7 @@ def test_anything_else_is_one_clear_line(
             (tools.main, ["info", "--tolerant", str(bad)], "bag_tool.py info: error: "),
             (analyze_cli.main, [str(bad), "--out", str(tmp_path / "rep"), "--no-figures",
                                 "--no-progress"], "analyze.py: error: "),
-            (replay_cli.main, [str(bad)], "replay.py: error: ")]
+            (replay_cli.main, [str(bad)], "epw-replay: error: ")]
     for main, argv, prefix in runs:
         assert main(argv) == 2, (main, case)
         err = capsys.readouterr().err

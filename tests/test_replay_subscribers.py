@@ -121,7 +121,7 @@ def test_a_subscriber_started_first_receives_every_message_in_order(bag, monkeyp
 def test_bad_values_give_one_line_and_exit_2(bag, capsys, args, text):
     assert replay_cli.main([str(bag), *args]) == replay_cli.EXIT_USAGE
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("replay.py: error: ") and text in err[0], err
+    assert len(err) == 1 and err[0].startswith("epw-replay: error: ") and text in err[0], err
 
 
 def test_values_argparse_cannot_read_give_one_line_and_exit_2(bag):
@@ -130,7 +130,7 @@ def test_values_argparse_cannot_read_give_one_line_and_exit_2(bag):
                        capture_output=True, text=True, timeout=60)
     assert p.returncode == 2 and p.stdout == ""
     lines = p.stderr.strip().splitlines()
-    assert lines == ["replay.py: error: argument --wait-for-subscribers: invalid int value: "
+    assert lines == ["epw-replay: error: argument --wait-for-subscribers: invalid int value: "
                      "'two' (--help lists the options)"], p.stderr
 
 
@@ -146,7 +146,7 @@ def test_too_few_subscribers_within_the_timeout_exit_4_and_nothing_is_played(bag
     assert p.returncode == replay_cli.EXIT_NO_SUBSCRIBERS, p.stderr
     assert "published" not in p.stdout
     first, second = p.stderr.splitlines()
-    assert first == (f"replay.py: error: {lonely}: matched 0 of 0 subscription(s) seen in the "
+    assert first == (f"epw-replay: error: {lonely}: matched 0 of 0 subscription(s) seen in the "
                      "graph (at least 1 wanted): timed out"), p.stderr
     waited = re.fullmatch(r"replay\.py: error: fewer than --wait-for-subscribers 1 matched on "
                           r"1 topic\(s\) after ([0-9.]+) s; nothing played", second)

@@ -35,7 +35,7 @@ class UsageError(EpwError):
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
-    ap = argparse.ArgumentParser(prog="campaign.py", description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="epw-campaign", description=__doc__.split("\n\n")[0])
     ap.add_argument("spec", type=Path, help="campaign spec (YAML; see campaigns/)")
     ap.add_argument("--out", type=Path, required=True, help="output folder (new or empty)")
     ap.add_argument("--backend", choices=runner.BACKENDS, default="local")
@@ -70,7 +70,7 @@ def main(argv: list[str] | None = None) -> int:
                          runs=args.runs)
         runs = select(spec, args.only)
     except EpwError as exc:
-        print(f"campaign.py: error: {exc}", file=sys.stderr)
+        print(f"epw-campaign: error: {exc}", file=sys.stderr)
         return 2
     from tqdm import tqdm
 
@@ -84,7 +84,7 @@ def main(argv: list[str] | None = None) -> int:
                       scheduler=args.scheduler, on_done=bar.update)
     except EpwError as exc:
         bar.close()
-        print(f"campaign.py: error: {exc}", file=sys.stderr)
+        print(f"epw-campaign: error: {exc}", file=sys.stderr)
         return 2
     bar.close()
     wall = time.perf_counter() - t0

@@ -1,6 +1,7 @@
 """Fault drill: inject each fault into a fresh SIL and judge the outcome against its expectation.
 
     epw-fault-drill [--only NAME ...] [--out DIR] [--quick] [--list]
+                    [--controller-cmd CMD [--commander NAME]]
 
 Every fault runs in its own SIL on its own ``ROS_DOMAIN_ID`` (``next_domain()``, the
 environment of ``sil_env``), its work under ``DIR/<fault>/`` (bag, node logs, plant timing).
@@ -12,8 +13,12 @@ with ``recorder = "node"`` (``epw_sil/drill.py``).
 Prints a Markdown table (fault | time to detect | outcome | messages lost | exit code |
 verdict) and the failed checks, and writes ``DIR/drill.md`` and ``DIR/drill.json`` (raw
 figures and every check per fault).  ``--quick``: a subset that runs in about 1.5 min.
-Faults, expectations and verdicts: ``epw_msgs_py/drill.py`` (``--list`` prints them).
+Faults, expectations and verdicts: ``epw_sil/drill.py`` (``--list`` prints them).
 Exit code 0 when every verdict is PASS, 1 otherwise, 2 for bad options.
+
+``--controller-cmd``: drill a controller you bring (``docs/protocol.md``) in every fault's SIL
+instead of the project's.  The faults that compare the run with the offline FSMC bit for bit
+judge the project's controller: another one fails those checks by design.
 
 "messages lost": over the per-sample topics (one message per sample k = 0..n, stamp k Ts)
 of the nodes that ran to the end, the samples missing from the bag; outside nodes' messages
@@ -68,7 +73,7 @@ assert set(RUNNERS) == set(drill.BY_NAME), set(RUNNERS) ^ set(drill.BY_NAME)
 
 # --- main ------------------------------------------------------------------------------------
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="epw-fault-drill", description=__doc__.split("\n\n")[0])
     ap.add_argument("--only", nargs="+", metavar="NAME", help="run only these faults")
     ap.add_argument("--out", type=Path, help="report folder (default: a new temp folder)")
     ap.add_argument("--quick", action="store_true", help="a subset that runs in ~1.5 min")
@@ -76,8 +81,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--controller-cmd", metavar="CMD",
                     help="drill an outside controller: its command line, run in each fault's "
                          "SIL in the controller's place (see docs/protocol.md)")
+    ap.add_argument("--commander", metavar="NAME",
+                    help="the outside controller's node name (default epw_controller)")
     args = ap.parse_args(argv)
+    if args.commander is not None and args.controller_cmd is None:
+        ap.error("--commander names the node of --controller-cmd: give both")
     probe.CONTROLLER["cmd"] = shlex.split(args.controller_cmd) if args.controller_cmd else None
+    probe.CONTROLLER["commander"] = args.commander
     try:
         faults = drill.select(args.only, args.quick)
     except ValueError as err:

@@ -85,7 +85,7 @@ def summary(bag: Path, timing: Mapping[str, float] | None, controller: str) -> s
 
 
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
-    ap = argparse.ArgumentParser(prog="run_sil.sh", description=(__doc__ or "").split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="epw-sil", description=(__doc__ or "").split("\n\n")[0])
     which = ap.add_mutually_exclusive_group()
     which.add_argument("--controller", choices=("fsmc", "smc"))
     which.add_argument("--controller-cmd", metavar="CMD",
@@ -105,7 +105,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
                     help="do not pin the nodes to CPUs (see cpu_plan)")
     ap.add_argument("--live", action="store_true",
                     help="also start the live bridge: Foxglove WebSocket and the dashboard "
-                         "(README 'Watch it live'); use with --realtime to watch at leisure")
+                         "(docs/live.md); use with --realtime to watch at leisure")
     ap.add_argument("--live-host", default="127.0.0.1",
                     help="address the live servers listen on (default loopback)")
     ap.add_argument("--live-port", type=int, default=8765, help="Foxglove WebSocket port")

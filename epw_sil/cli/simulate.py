@@ -33,7 +33,7 @@ class UsageError(EpwError):
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="epw-simulate", description=__doc__.split("\n\n")[0])
     ap.add_argument("--scenario", type=Path, help="scenario YAML merged over the paper's")
     ap.add_argument("--controller", choices=KINDS, help="robust term (default: file)")
     ap.add_argument("--inertia-scale", type=float, help="scale of Je in the plant only")

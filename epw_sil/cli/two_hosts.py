@@ -57,7 +57,7 @@ def one_run(variant: str, scenario: Path, work: Path, pair: netns.NetnsPair,
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="epw-two-hosts", description=__doc__.split("\n\n")[0])
     ap.add_argument("--duration", type=float, default=1.0, help="simulated seconds per run")
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--discovery", default="static_peers",

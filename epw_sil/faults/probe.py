@@ -38,14 +38,16 @@ OUTSIDERS = ("rogue", "bad_stamps", "publisher_only", "hostile")
 """The drill's own outside nodes (and their ``_watcher`` nodes)."""
 
 
-CONTROLLER: dict[str, list[str] | None] = {"cmd": None}
-"""The controller under test: ``None`` for the project's, else an outside controller's
-command line (``epw-fault-drill --controller-cmd``), in every fault's SIL."""
+CONTROLLER: dict[str, Any] = {"cmd": None, "commander": None}
+"""The controller under test: ``cmd`` None for the project's, else an outside controller's
+command line, and ``commander`` its node name when it is not ``epw_controller``
+(``epw-fault-drill --controller-cmd CMD [--commander NAME]``), in every fault's SIL."""
 
 
 def sil_config(scn: Path | None, **kw: Any) -> SilConfig:
     """A fault's SIL configuration, with the controller under test."""
-    return SilConfig(scenario=scn, controller_cmd=CONTROLLER["cmd"], **kw)
+    return SilConfig(scenario=scn, controller_cmd=CONTROLLER["cmd"],
+                     commander=CONTROLLER["commander"], **kw)
 
 
 def _start(d: Path, scn: Path | None, **kw: Any) -> SilRun:

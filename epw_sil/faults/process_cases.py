@@ -37,6 +37,8 @@ def _launcher(d: Path, args: list[str], stderr: Any) -> subprocess.Popen[bytes]:
     cmd = CONTROLLER["cmd"]
     if cmd:
         args = [*args, "--controller-cmd", shlex.join(cmd)]
+        if CONTROLLER["commander"]:
+            args += ["--commander", CONTROLLER["commander"]]
     return subprocess.Popen([PY, "-m", "epw_sil.cli.sil", *args], env=env, cwd=d,
                             stdout=subprocess.DEVNULL, stderr=stderr)
 

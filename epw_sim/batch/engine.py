@@ -194,7 +194,7 @@ def _references(scns: Sequence[Scenario]) -> tuple[np.ndarray, np.ndarray | None
     left) and ref1's accelerations; and the lane -> column index (None: one column)."""
     keys: dict[tuple[Any, ...], int] = {}
     idx = []
-    firsts = []
+    firsts: list[Any] = []
     for s in scns:  # what ReferenceGenerator and the loop read of a scenario
         key = reference_key(s)
         if key not in keys:

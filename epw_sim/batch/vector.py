@@ -95,7 +95,7 @@ def state_faults(x: Array, bound: Array) -> NDArray[np.bool_]:
     """Per lane (columns of ``x``): ``check_state`` finds a fault — some entry not finite or
     beyond its bound (``bound`` = the float maximum for an entry that need only be finite)."""
     with np.errstate(invalid="ignore"):
-        return ~(np.abs(x) <= bound).all(axis=0)  # NaN fails <=, so does inf
+        return np.asarray(~(np.abs(x) <= bound).all(axis=0))  # NaN fails <=, so does inf
 
 
 def command_faults(mag: Array, v_fault: Array | float) -> NDArray[np.bool_]:
@@ -103,7 +103,7 @@ def command_faults(mag: Array, v_fault: Array | float) -> NDArray[np.bool_]:
     finds a fault in some motor's command — not finite (then |V| is NaN or inf) or |V| beyond
     ``v_fault``."""
     with np.errstate(invalid="ignore"):
-        return ~(mag <= v_fault).all(axis=0)
+        return np.asarray(~(mag <= v_fault).all(axis=0))
 
 
 class FuzzyTables:
