@@ -142,9 +142,10 @@ def _run(tmp_path, module, *args):
 
 @pytest.mark.parametrize(("module", "flag", "expected"), [
     ("epw_plant", "--help", "  params.R_s [ohm]  default 2.56; a number in [0.00256, 2560] ohm"),
-    ("epw_controller", "-h", "  controller.kind  default 'fsmc'; one of fsmc, smc, ifsmc; may change"),
+    ("epw_controller", "-h",
+     "  controller.kind  default 'fsmc'; one of fsmc, smc, ifsmc; may change"),
     ("epw_trajectory", "--help", "  trajectory.cruise_speed [m/s]  default 2.3; a number in"),
-    ("epw_recorder.node", "--help",
+    ("epw_recorder", "--help",
      "  compression  default 'zstd'; one of zstd, lz4, none"),
 ])
 def test_help_prints_every_parameter_and_exits_0(tmp_path, module, flag, expected):
