@@ -29,9 +29,11 @@ sample, K = 1/(G Ts) with G = R P φ_f/(L_q a) (the nominal surface gain), is wh
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -54,6 +56,31 @@ class Cruise:
 
     speed: float = 2.3
     grade: float = 0.0
+
+
+class CruiseVoltage(NamedTuple):
+    """The steady state that holds a cruise: q current (A), d and q voltages and |v_dq| (V)."""
+
+    i_q: float
+    v_d: float
+    v_q: float
+    magnitude: float
+
+
+def cruise_voltage(plant: EPWParams, cruise: Cruise) -> CruiseVoltage:
+    """What the true ``plant`` needs per motor to hold ``cruise`` straight ahead: the
+    steady state (i_d = 0, every derivative 0) of its model, solved with scipy.  If
+    ``magnitude`` exceeds the inverter's limit, no law can hold that cruise."""
+    m = PlantModel(plant, _INERTIA_SCALE, lambda _t: cruise.grade)
+    v = cruise.speed
+
+    def residual(z: Array) -> list[float]:
+        i_q, v_d, v_q = (float(x) for x in z)
+        dx = dynamics(0.0, [0.0, v, 0.0, v, 0.0, 0.0, i_q, i_q], (v_d, v_d, v_q, v_q), m)
+        return [dx[1], dx[4], dx[6]]
+
+    i_q, v_d, v_q = (float(x) for x in optimize.fsolve(residual, [1.0, 0.0, 100.0]))
+    return CruiseVoltage(i_q, v_d, v_q, math.hypot(v_d, v_q))
 
 
 def relay_gain(model: EPWParams, ts: float) -> float:

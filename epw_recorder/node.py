@@ -1,7 +1,7 @@
 """Recorder: every contract topic, ``/epw/plant/stats`` and ``/diagnostics`` into a rosbag2
 MCAP bag.
 
-    python -m epw_recorder.node [--ros-args -p out:=DIR -p compression:=zstd|lz4|none
+    python -m epw_recorder [--ros-args -p out:=DIR -p compression:=zstd|lz4|none
                                   -p topics:=/clock,/epw/wheel_states ...]
 
 Subscriptions are serialized (``raw=True``): the CDR bytes go to the bag untouched, whatever
@@ -384,10 +384,9 @@ class RecorderNode(SilNode):
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m epw_recorder.node [--ros-args ...]``; ``--help`` lists every
-    parameter."""
+    """``python -m epw_recorder [--ros-args ...]``; ``--help`` lists every parameter."""
     return run_node("epw_recorder", RecorderNode, argv, specs=own_specs, about=__doc__ or "",
-                    scenario=False, command="epw_recorder.node")
+                    scenario=False)
 
 
 if __name__ == "__main__":

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from test_batch import _batched, assert_same, short
 
-from epw_controller.discrete import SampledLoop
+from epw_controller.discrete import Cruise, SampledLoop, cruise_voltage
 from epw_controller.integral import integral_step
 from epw_controller.smc import ControllerError, ControllerParams
 from epw_plant.params import EPWParams
@@ -155,3 +155,22 @@ def test_the_2ms_anomaly_is_a_linear_instability_window():
     # and the simulation: at 2 ms the grade's cruise oscillates, at 1.5 ms it does not
     m15, m20 = run_one(paper(ts=0.0015)), run_one(paper(ts=0.002))
     assert m20.tv_vq > 10 * m15.tv_vq and m20.max_abs_e_m > 10 * m15.max_abs_e_m
+
+
+def test_the_cruise_voltage_is_the_steady_state_of_the_paper_run(paper_run):
+    """The steady state that holds 2.3 m/s on the paper's 10 % grade is where the paper run
+    sits on the grade before the turn (i_d = 0: the law keeps it), and its voltages are
+    the d-q machine's at that current: v_d = -ω_e L_q i_q, v_q = R_s i_q + ω_e φ_f."""
+    p = EPWParams()
+    cv = cruise_voltage(p, Cruise(2.3, 0.10))
+    w_e = p.P / (p.gear_ratio * p.R) * 2.3
+    assert cv.v_d == pytest.approx(-w_e * p.L_q * cv.i_q, rel=1e-9)
+    assert cv.v_q == pytest.approx(p.R_s * cv.i_q + w_e * p.phi_f, rel=1e-9)
+    run = paper_run("fsmc")
+    k = int(np.searchsorted(run.t, 6.0))  # cruise on the full grade, before the turn
+    assert run.vel[k] == pytest.approx([2.3, 2.3], abs=1e-6)
+    assert run.i_q[k] == pytest.approx([cv.i_q, cv.i_q], rel=1e-4)
+    assert run.v_mag[k] == pytest.approx([cv.magnitude, cv.magnitude], rel=1e-5)
+    # a heavier draw on a steeper grade needs more, a lighter one less
+    assert cruise_voltage(p.replace(M=1.2 * p.M), Cruise(2.3, 0.15)).magnitude > cv.magnitude
+    assert cruise_voltage(p.replace(M=0.8 * p.M), Cruise(2.3, 0.05)).magnitude < cv.magnitude

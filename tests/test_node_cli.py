@@ -94,7 +94,7 @@ def test_help_lines_carry_unit_default_and_range():
                                "ohm; read-only at run time\n      stator resistance")
     kind = Spec("controller.kind", "fsmc", "", "robust term", choices=("fsmc", "smc"),
                 dynamic=True)
-    assert "controller.kind  default 'fsmc'; one of fsmc, smc, ifsmc; may change at run time" in \
+    assert "controller.kind  default 'fsmc'; one of fsmc, smc; may change at run time" in \
         spec_help(kind)
     text = format_help("epw_x", "The x node.\n\nMore.", [spec, kind], scenario=False)
     assert text.splitlines()[0].startswith("usage: python -m epw_x [-h] [--ros-args")
@@ -154,7 +154,7 @@ def test_help_prints_every_parameter_and_exits_0(tmp_path, module, flag, expecte
     assert expected in p.stdout, p.stdout
     assert p.stdout.startswith(f"usage: python -m {module} [-h]")
     assert p.stderr == ""  # no ROS started: no log line
-    if module != "epw_recorder.node":
+    if module != "epw_recorder":
         assert "  scenario  default ''" in p.stdout and "  ts [s]  default 0.001" in p.stdout
     assert not list(tmp_path.glob("bags"))
 

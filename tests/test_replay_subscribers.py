@@ -148,6 +148,6 @@ def test_too_few_subscribers_within_the_timeout_exit_4_and_nothing_is_played(bag
     first, second = p.stderr.splitlines()
     assert first == (f"epw-replay: error: {lonely}: matched 0 of 0 subscription(s) seen in the "
                      "graph (at least 1 wanted): timed out"), p.stderr
-    waited = re.fullmatch(r"replay\.py: error: fewer than --wait-for-subscribers 1 matched on "
+    waited = re.fullmatch(r"epw-replay: error: fewer than --wait-for-subscribers 1 matched on "
                           r"1 topic\(s\) after ([0-9.]+) s; nothing played", second)
     assert waited and float(waited.group(1)) >= 0.5, p.stderr
