@@ -166,8 +166,13 @@ def cbreak_terminal(fd: int) -> Iterator[None]:
         termios.tcsetattr(fd, termios.TCSADRAIN, saved)
 
 
-def _raise_exit(signum: int, _frame: Any) -> None:
-    raise SystemExit(128 + signum)
+_stop = {"signal": 0}
+
+
+def _on_stop(signum: int, _frame: Any) -> None:
+    # a flag, not an exception: an exception raised inside rclpy's publish (its handle's
+    # context manager) can leave the handle in use, and destroy_node would wait for it
+    _stop["signal"] = signum
 
 
 def _show(out: TextIO, text: str) -> None:
@@ -223,10 +228,10 @@ def _run(argv: list[str]) -> int:
         return 2
     state: TeleopState = args.state
     out = sys.stdout
-    # own SIGINT (KeyboardInterrupt), SIGTERM and SIGHUP (pane closed) so the terminal is
-    # restored by the finally clauses; rclpy must not install its handlers
-    signal.signal(signal.SIGTERM, _raise_exit)
-    signal.signal(signal.SIGHUP, _raise_exit)
+    # own SIGINT, SIGTERM and SIGHUP (pane closed): each sets a flag the loop checks, so the
+    # terminal is restored by the finally clauses; rclpy must not install its handlers
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, _on_stop)
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("epw_teleop")
     try:
@@ -243,7 +248,7 @@ def _run(argv: list[str]) -> int:
             publish()
             next_pub = time.monotonic() + period
             try:
-                while not state.quit:
+                while not state.quit and not _stop["signal"]:
                     now = time.monotonic()
                     if now >= next_pub:
                         publish()
@@ -267,12 +272,10 @@ def _run(argv: list[str]) -> int:
                     if changed:
                         publish()
                         _show(out, state.status())
-            except KeyboardInterrupt:
-                return 130
             finally:
                 out.write("\n")
                 out.flush()
-        return 0
+        return 128 + _stop["signal"] if _stop["signal"] else 0
     finally:
         node.destroy_node()
         rclpy.try_shutdown()

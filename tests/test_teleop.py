@@ -132,6 +132,17 @@ class Pty:
     def send(self, data: bytes) -> None:
         os.write(self.master, data)
 
+    def wait(self, timeout: float) -> int:
+        """The exit code, reading the terminal meanwhile as a real one does (a child blocked
+        writing to a full pty, e.g. DDS warnings on stderr, could not finish otherwise)."""
+        deadline = time.monotonic() + timeout
+        while self.proc.poll() is None:
+            if time.monotonic() > deadline:
+                raise subprocess.TimeoutExpired(self.proc.args, timeout)
+            select.select([self.master], [], [], 0.05)
+            self.drain()
+        return self.proc.returncode
+
     def close(self) -> None:
         if self.proc.poll() is None:
             self.proc.kill()
@@ -199,7 +210,7 @@ def test_teleop_in_a_pty(ros: tuple) -> None:
         key(b" ", 0.0)  # recentre
         assert max(abs(v) for v in values) <= 2.5 * DEG + 1e-12
         term.send(b"q")
-        assert term.proc.wait(10) == 0
+        assert term.wait(10) == 0
         term.drain()
         assert termios.tcgetattr(term.slave) == term.attrs  # terminal restored
         text = term.output.decode()
@@ -208,14 +219,15 @@ def test_teleop_in_a_pty(ros: tuple) -> None:
         term.close()
 
 
-def test_teleop_sigint_restores_terminal(ros: tuple) -> None:
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP])
+def test_teleop_stop_signals_restore_terminal(ros: tuple, sig: int) -> None:
     values, spin_until, env = ros
     term = Pty([], env)
     try:
         spin_until(lambda: bool(values), term)
         assert not termios.tcgetattr(term.slave)[3] & termios.ECHO  # cbreak while running
-        term.proc.send_signal(signal.SIGINT)
-        assert term.proc.wait(10) == 130
+        term.proc.send_signal(sig)
+        assert term.wait(10) == 128 + sig
         assert termios.tcgetattr(term.slave) == term.attrs
     finally:
         term.close()
