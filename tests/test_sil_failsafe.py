@@ -46,6 +46,38 @@ def _until(pred, timeout: float, what: str) -> None:
         time.sleep(0.01)
 
 
+class SimClock:
+    """The run's /clock seen from a test node: waits that are triggered by simulated time,
+    not by the wall clock (a loaded machine runs the plant late, not the test early)."""
+
+    def __init__(self, sil: SilRun) -> None:
+        from rosgraph_msgs.msg import Clock
+
+        self.ctx = ros_context(int(sil.env["ROS_DOMAIN_ID"]))
+        self.node = Node("sim_clock_watcher", context=self.ctx)
+        self.ex = EventsExecutor(context=self.ctx)
+        self.ex.add_node(self.node)
+        self.t = -1.0
+        spec = c.topic(c.CLOCK)
+
+        def on_clock(msg: Clock) -> None:
+            self.t = msg.clock.sec + msg.clock.nanosec * 1e-9
+
+        self.node.create_subscription(Clock, spec.name, on_clock, spec.qos)
+
+    def wait_until(self, t_sim: float, timeout: float = 60.0) -> float:
+        """Spin until the run's simulated time is at least ``t_sim`` s; the time seen."""
+        deadline = time.monotonic() + timeout
+        while self.t < t_sim:
+            assert time.monotonic() < deadline, f"the run did not reach t = {t_sim} s"
+            self.ex.spin_once(timeout_sec=0.01)
+        return self.t
+
+    def close(self) -> None:
+        self.node.destroy_node()
+        self.ctx.try_shutdown()
+
+
 def _kill_after(sil: SilRun, name: str, delay: float) -> float:
     """SIGKILL node ``name`` ``delay`` s of wall time after the plant's first step; returns
     the wall time from that step to the kill (s)."""
@@ -94,15 +126,22 @@ def test_realtime_controller_killed_stops_the_chair_and_holds_it(tmp_path):
     rtf = 1.0
     with _start(tmp_path, scn_file, realtime=True, rtf=rtf,
                 params={"plant": {"ack_timeout": 2.0}}) as sil:
-        t_kill = rtf * _kill_after(sil, "controller", 2.5 / rtf)  # (sim time)
+        clock = SimClock(sil)
+        try:
+            clock.wait_until(2.5)  # (sim time: the kill lands at cruise whatever the load)
+            sil.procs["controller"].send_signal(signal.SIGKILL)
+            t_kill = clock.t
+        finally:
+            clock.close()
         codes = _end(sil)
         d = _drive(sil)
         log = sil.log("plant")
     assert codes["plant"] == 4, log[-3000:]
     assert d["state"] == "held" and "command timeout" in d["fault"], d
     timeout = DriveParams().command_timeout
-    # detected within the timeout of the kill (sim time; 0.3 s of wall-clock slack)
-    assert t_kill - 0.3 * rtf < d["fault_t"] < t_kill + timeout + 0.3 * rtf, (t_kill, d)
+    # detected within the timeout of the kill (sim time; the clock seen may lag the plant by
+    # a few samples in flight, and 0.3 s of wall-clock slack)
+    assert t_kill - 0.05 < d["fault_t"] < t_kill + timeout + 0.3 * rtf, (t_kill, d)
     assert d["held_t"] - d["fault_t"] < 3.0, d
     w = _wheels(tmp_path / "bag")
     # the chair was driving at the kill: running, at cruise speed (the drive's own record)
@@ -202,20 +241,17 @@ def _call(node: Node, ex: EventsExecutor, cli, timeout: float = 10.0) -> Trigger
 def test_operator_stop_then_release_over_the_services(tmp_path):
     scn_file = _scenario(tmp_path, "duration: 5.0\n")
     with _start(tmp_path, scn_file, realtime=True, record=False) as sil:
-        ctx = ros_context(int(sil.env["ROS_DOMAIN_ID"]))
-        node = Node("operator", context=ctx)
-        ex = EventsExecutor(context=ctx)
-        ex.add_node(node)
+        clock = SimClock(sil)
+        node, ex = clock.node, clock.ex
         stop = node.create_client(Trigger, c.SAFE_STOP)
         release = node.create_client(Trigger, c.RELEASE_BRAKE)
         try:
             _until(lambda: "step 0" in sil.log("plant"), 60, "the plant did not start")
-            t0 = time.monotonic()
-            deadline = t0 + 10.0
+            deadline = time.monotonic() + 10.0
             while not (stop.service_is_ready() and release.service_is_ready()):
                 assert time.monotonic() < deadline, "the plant's services did not come up"
                 ex.spin_once(timeout_sec=0.05)
-            time.sleep(max(0.0, 3.0 - (time.monotonic() - t0)))  # 1.6 m/s: >1 s to stop
+            clock.wait_until(3.0)  # (sim time) 1.6 m/s: more than 1 s to stop
             r = _call(node, ex, stop)
             assert r.success, r.message
             r = _call(node, ex, release)  # at once: still stopping, refused
@@ -224,8 +260,7 @@ def test_operator_stop_then_release_over_the_services(tmp_path):
             r = _call(node, ex, release)
             assert r.success, r.message
         finally:
-            node.destroy_node()
-            ctx.try_shutdown()
+            clock.close()
         codes = _end(sil)
         d = _drive(sil)
         log = sil.log("plant")
