@@ -15,6 +15,12 @@ N``), watching the graph for a discovery window first; the decision is
 :class:`~epw_replay.match_gate.MatchGate`'s.  At the end the player waits until
 reliable subscribers acknowledged everything (:meth:`Player.drain`).
 
+While it plays, every ``ack_every`` messages of a topic that a reliable subscription has
+matched, it waits (at most ``ack_timeout`` s) until that subscription acknowledged them, and
+shifts its schedule by the wait: for reliable subscribers ``rate`` is a maximum, and a slow one
+loses nothing to the writer's history (the rule: :mod:`epw_replay.ack_pace`); how long it
+waited is in :class:`PlayStats` and in the command's last lines.
+
 The player never spins the node: it only publishes, so it can share a node whose executor
 runs elsewhere.  Isolate test runs with ``ROS_DOMAIN_ID`` and
 ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``.
@@ -23,7 +29,7 @@ The command (:func:`main`; ``--help`` for the options):
 
     epw-replay BAG [--rate R] [--clock [HZ]] [--topics T [T ...]] [--remap OLD:=NEW ...]
                [--loop] [--start-offset S] [--wait-for-subscribers N] [--match-timeout S]
-               [--discovery S] [-d/--delay S]
+               [--discovery S] [-d/--delay S] [--ack-every N] [--ack-timeout S]
 
 Exit status: 0 played, 2 bad arguments or unreadable bag, 4 fewer than
 ``--wait-for-subscribers`` subscribers matched within ``--match-timeout`` (nothing played).
@@ -47,7 +53,6 @@ from rclpy.qos import QoSProfile
 from epw_bag.errors import BagError
 from epw_bag.opener import open_bag
 from epw_bag.reader import Bag
-from epw_core.errors import EpwError
 from epw_core.validate import (
     non_negative,  # noqa: E402
     positive,
@@ -55,47 +60,13 @@ from epw_core.validate import (
 from epw_msgs_py import contract as c
 from epw_msgs_py.convert import message_class
 from epw_msgs_py.errors import DefinitionError
+from epw_replay.ack_pace import AckPacer, PaceError
 from epw_replay.match_gate import GateError, GateResult, MatchGate
+from epw_replay.plan import ReplayError, TopicPlan, parse_remap, qos_for
 
 __all__ = ["ReplayError", "Player", "PlayStats", "parse_remap", "TopicPlan", "main"]
 
 NS_PER_S = 1_000_000_000
-
-
-class ReplayError(EpwError):
-    """Replay options that cannot be used with this bag (names what to change)."""
-
-
-def parse_remap(items: Iterable[str]) -> dict[str, str]:
-    """``["OLD:=NEW", ...]`` -> ``{OLD: NEW}``; both must be absolute topic names."""
-    out: dict[str, str] = {}
-    for item in items:
-        old, sep, new = item.partition(":=")
-        old, new = old.strip(), new.strip()
-        if not sep or not old or not new:
-            raise ReplayError(f"remap {item!r}: write it as OLD:=NEW, e.g. "
-                              "/epw/wheel_reference:=/replay/wheel_reference")
-        for name in (old, new):
-            if not name.startswith("/") or " " in name:
-                raise ReplayError(f"remap {item!r}: {name!r} must be an absolute topic name "
-                                  "(starting with '/', no spaces)")
-        if old in out and out[old] != new:
-            raise ReplayError(f"remap {item!r}: {old} is already remapped to {out[old]}")
-        out[old] = new
-    return out
-
-
-@dataclass(frozen=True)
-class TopicPlan:
-    """How one recorded topic is replayed."""
-
-    recorded: str
-    published: str
-    type: str
-    qos: QoSProfile
-    qos_source: str
-    """'contract', 'bag' or 'default'."""
-    messages: int
 
 
 @dataclass
@@ -111,23 +82,17 @@ class PlayStats:
     max_lag_s: float = 0.0
     """Largest delay behind the schedule at a publish (s): the player could not keep up."""
     stopped: bool = False
+    pacer: AckPacer | None = None
+    """The waits for reliable subscribers' acknowledgements (per topic)."""
 
     @property
     def total(self) -> int:
         return sum(self.published.values())
 
-
-def _qos_for(name: str, info: Any) -> tuple[QoSProfile, str]:
-    spec = c.TOPICS.get(name)
-    if spec is not None:
-        return spec.qos, "contract"
-    profiles = getattr(info, "offered_qos_profiles", ()) or ()
-    if profiles:
-        try:
-            return c.qos_from_profile(profiles[0]), "bag"
-        except (ValueError, KeyError, TypeError):
-            pass
-    return QoSProfile(depth=10), "default"
+    @property
+    def ack_wait_s(self) -> float:
+        """Wall seconds spent waiting for reliable subscribers (the schedule shifted by it)."""
+        return self.pacer.waited_s if self.pacer is not None else 0.0
 
 
 class Player:
@@ -136,7 +101,9 @@ class Player:
     ``rate`` (> 0) scales time (2.0 = twice as fast); ``topics``: recorded names to play
     (default all); ``remap``: recorded name -> published name; ``loop``: start over at the
     end until stopped; ``start_offset`` (s): skip that much of the bag's beginning;
-    ``clock_hz``: publish ``/clock`` at this rate of bag time (None: no clock).
+    ``clock_hz``: publish ``/clock`` at this rate of bag time (None: no clock);
+    ``ack_every``: wait for reliable subscribers every that many messages of a topic (None:
+    half the writer's depth, at most 500; 0: never); ``ack_timeout`` (s): one wait's bound.
     """
 
     def __init__(
@@ -149,8 +116,12 @@ class Player:
         loop: bool = False,
         start_offset: float = 0.0,
         clock_hz: float | None = None,
+        ack_every: int | None = None,
+        ack_timeout: float = 2.0,
     ) -> None:
         self.rate = positive("rate", rate, error=ReplayError)
+        self.ack_every = ack_every
+        self.ack_timeout = ack_timeout
         self.start_offset = non_negative("start_offset", start_offset, unit="s",
                                          error=ReplayError)
         if clock_hz is not None:
@@ -167,6 +138,11 @@ class Player:
         except BaseException:
             self.bag.close()
             raise
+        try:
+            self._new_pacer()  # (the options checked before anything is played)
+        except PaceError as err:
+            self.bag.close()
+            raise ReplayError(str(err)) from err
         self.problems = list(self.bag.problems)
         self._pubs: dict[str, Any] = {}
         self._clock_pub: Any = None
@@ -199,7 +175,7 @@ class Player:
                 raise ReplayError(f"--remap: {name} ({info.type}) and {by_target[target]} "
                                   f"({have[by_target[target]].type}) would share {target}")
             by_target[target] = name
-            qos, src = _qos_for(name, info)
+            qos, src = qos_for(name, info)
             plans.append(TopicPlan(name, target, info.type, qos, src, info.message_count))
         if self.clock_hz is not None and c.CLOCK in by_target:
             raise ReplayError(f"--clock: {by_target[c.CLOCK]} is remapped onto {c.CLOCK}; "
@@ -298,6 +274,40 @@ class Player:
                 return gate.result(now)
             stop.wait(poll)
 
+    def _new_pacer(self) -> AckPacer:
+        depths = {p.published: int(p.qos.depth) for p in self.plans}
+        if self.clock_hz is not None:
+            depths[c.CLOCK] = c.topic(c.CLOCK).depth
+        return AckPacer(depths, every=self.ack_every, timeout=self.ack_timeout)
+
+    def _reliable_reader(self, topic: str, pub: Any) -> bool:
+        """Whether a reliable subscription of ``topic`` is matched to ``pub`` now."""
+        from rclpy.qos import ReliabilityPolicy
+
+        if pub.get_subscription_count() == 0:
+            return False
+        return any(i.qos_profile.reliability == ReliabilityPolicy.RELIABLE
+                   for i in self._node.get_subscriptions_info_by_topic(topic))
+
+    def _hold(self, pacer: AckPacer, topic: str, pub: Any, stop: threading.Event) -> float:
+        """Wait until ``pub``'s reliable subscribers acknowledged everything (at most
+        ``ack_timeout`` s, in slices so ``stop`` is heard); the seconds waited."""
+        from rclpy.duration import Duration
+
+        if not self._reliable_reader(topic, pub):
+            return 0.0
+        t = time.monotonic()
+        end = t + pacer.timeout
+        acked = False
+        while not acked and not stop.is_set():
+            left = end - time.monotonic()
+            if left <= 0:
+                break
+            acked = pub.wait_for_all_acked(Duration(nanoseconds=round(min(left, 0.1) * 1e9)))
+        waited = time.monotonic() - t
+        pacer.waited(topic, waited, acked or stop.is_set())
+        return waited
+
     def _publish_clock(self, t_ns: int) -> None:
         from builtin_interfaces.msg import Time
         from rosgraph_msgs.msg import Clock
@@ -313,6 +323,7 @@ class Player:
             raise ReplayError("attach(node) must be called before play()")
         stop = stop or threading.Event()
         stats = PlayStats(published={p.published: 0 for p in self.plans})
+        stats.pacer = pacer = self._new_pacer()
         route = {p.recorded: (self._pubs[p.published], p.published) for p in self.plans}
         start = self.bag.start_ns
         t_wall0 = time.monotonic()
@@ -336,6 +347,8 @@ class Player:
                         self._publish_clock(next_clock)
                         stats.clock_messages += 1
                         next_clock += clock_step
+                        if pacer.published(c.CLOCK):
+                            t0 += self._hold(pacer, c.CLOCK, self._clock_pub, stop)
                 if not self._wait(stop, due):
                     stats.stopped = True
                     break
@@ -346,6 +359,8 @@ class Player:
                 pub.publish(data)
                 stats.published[name] += 1
                 last = lt
+                if pacer.published(name):  # (the schedule shifted by the wait)
+                    t0 += self._hold(pacer, name, pub, stop)
             stats.loops += 1
             stats.bag_s += (last - first) / NS_PER_S
             if stats.stopped or not self.loop:
@@ -432,6 +447,14 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                          "(each loop), as ros2 bag play --delay")
     ap.add_argument("--wait-subscribers", type=float, default=None, metavar="S",
                     help="deprecated: the same as --wait-for-subscribers 1 --match-timeout S")
+    ap.add_argument("--ack-every", type=int, default=None, metavar="N",
+                    help="for a topic with a reliable subscriber, wait for its "
+                         "acknowledgements every N messages (default: half the writer's "
+                         "depth, at most 500; must be below the depth; 0: never wait, a slow "
+                         "subscriber loses what the writer's history overwrites)")
+    ap.add_argument("--ack-timeout", type=float, default=2.0, metavar="S",
+                    help="one wait's bound (default 2 s); a subscriber that does not "
+                         "acknowledge within it ends the waits on that topic (reported)")
     ap.add_argument("--node-name", default="epw_replay")
     ap.add_argument("--quiet", action="store_true",
                     help="print only warnings and errors")
@@ -485,6 +508,7 @@ def main(argv: list[str] | None = None) -> int:
         player = Player(
             args.bag, rate=args.rate, topics=args.topics, remap=parse_remap(args.remap),
             loop=args.loop, start_offset=args.start_offset, clock_hz=args.clock,
+            ack_every=args.ack_every, ack_timeout=args.ack_timeout,
         )
     except ReplayError as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
@@ -524,7 +548,23 @@ def main(argv: list[str] | None = None) -> int:
         print(f"published {stats.total} messages (+{stats.clock_messages} /clock) in "
               f"{stats.wall_s:.3f} s for {stats.bag_s:.3f} s of bag over {stats.loops} loop(s); "
               f"max lag {stats.max_lag_s * 1e3:.1f} ms" + (" (stopped)" if stats.stopped else ""))
+    _report_waits(stats, args.quiet)
     return EXIT_OK
+
+
+def _report_waits(stats: PlayStats, quiet: bool) -> None:
+    """How long the replay waited for reliable subscribers (a warning for a timed-out one)."""
+    pacer = stats.pacer
+    if pacer is None:
+        return
+    for p in pacer.topics.values():
+        if p.timed_out:
+            print(f"{PROG}: warning: {p.describe(pacer.timeout)}", file=sys.stderr)
+        elif p.waits and not quiet:
+            print(p.describe(pacer.timeout))
+    if not quiet:
+        print(f"waited {pacer.waited_s:.3f} s in {pacer.waits} pause(s) for reliable "
+              "subscribers' acknowledgements")
 
 
 if __name__ == "__main__":
