@@ -1,16 +1,28 @@
 """``epw-live``: the live bridge, a Foxglove WebSocket server and the browser dashboard.
 
     python -m epw_live [--host 127.0.0.1] [--port 8765] [--http-port 8080]
-        [--no-foxglove] [--no-dashboard] [--wheel-radius M] [--domain-id N]
+        [--no-foxglove] [--no-dashboard] [--read-only] [--allow-network] [--token-file F]
+        [--allow-origin ORIGIN ...] [--wheel-radius M] [--domain-id N]
 
 Attaches to whatever runs on ``ROS_DOMAIN_ID`` (a SIL, ``epw-replay``), localhost discovery
 unless ``ROS_AUTOMATIC_DISCOVERY_RANGE`` says otherwise.  Serves every contract topic, the
-plant's stats and ``/diagnostics`` (:mod:`.registry`) over the Foxglove WebSocket protocol
-(foxglove-sdk: schema ``ros2msg``, message encoding ``cdr``: the subscriptions' raw bytes,
+plant's stats, ``/diagnostics`` and the 3D scene (:mod:`.registry`) over the Foxglove WebSocket
+protocol (foxglove-sdk: schema ``ros2msg``, message encoding ``cdr``: the subscriptions' raw bytes,
 log time = the message's header stamp, simulated time) on ``ws://HOST:PORT``; and the page on
 ``http://HOST:HTTP_PORT`` (:mod:`.web`), its frames built at 30 Hz (:mod:`.decimate`,
 :mod:`.frame`).  The page's steering goes to ``/epw/steering_angle`` (contract QoS), its stop
 to the plant's ``/epw/plant/safe_stop`` (std_srvs/Trigger).
+
+Operating from Foxglove: the server offers client publishing on ``/epw/steering_angle``
+(std_msgs/Float64) and ``/epw/cmd_vel`` (geometry_msgs/Twist, as Foxglove's Teleop panel
+sends it, or TwistStamped; published as the contract's TwistStamped, stamp 0 = now, for the
+free-drive mode) and the service ``/epw/plant/safe_stop`` (std_srvs/srv/Trigger).  Every
+front-end's input goes through the same check (:mod:`.inputs`) and the same method of
+:class:`LiveBridge` (``steer``, ``drive``, ``safe_stop``).  The server then listens on a
+loopback port of its own behind :mod:`.gate` on ``HOST:PORT``, which refuses other origins
+and, with a token, clients without it; ``--read-only`` serves as before (no inputs, no gate).
+A host other than loopback needs ``--allow-network`` and a token (``EPW_LIVE_TOKEN`` or
+``--token-file``), which the dashboard then asks for too; the bridge prints what it exposes.
 
 Off the critical path: the bridge publishes nothing on its own (a run with it records the
 same bag); it subscribes best effort and volatile, so no writer waits for its
@@ -43,8 +55,9 @@ from typing import TYPE_CHECKING, Any, cast
 
 from epw_live.decimate import RATE_HZ, Backlog, Latest, RtfMeter
 from epw_live.frame import FrameBuilder
+from epw_live.inputs import ClientInputs, Command
 from epw_live.registry import LiveError, LiveTopic, registry
-from epw_live.web import Command, DashboardServer, Hub
+from epw_live.web import DashboardServer, Hub
 from epw_msgs_py import codec
 from epw_msgs_py import contract as c
 
@@ -60,8 +73,9 @@ RING = 128  # recent references and wheel states kept (the reference runs `lead`
 
 
 def served() -> dict[str, LiveTopic]:
-    """Every contract topic, the plant's stats and ``/diagnostics``, with their schemas."""
-    names = [*c.TOPICS, c.PLANT_STATS, c.DIAGNOSTICS]
+    """Every contract topic, the plant's stats, ``/diagnostics`` and the 3D scene's markers,
+    with their schemas."""
+    names = [*c.TOPICS, c.PLANT_STATS, c.DIAGNOSTICS, *c.SCENE_TOPICS]
     return registry((n, c.topic(n).type_name) for n in names)
 
 
@@ -108,10 +122,15 @@ class Watchers:
 
 
 class _FoxgloveListener:
-    """foxglove-sdk's ServerListener: counts the subscriptions per topic."""
+    """foxglove-sdk's ServerListener: counts the subscriptions per topic; with ``inputs``,
+    takes the operator inputs clients publish (checked there) and hands them to ``act``."""
 
-    def __init__(self, watchers: Watchers) -> None:
+    def __init__(self, watchers: Watchers, inputs: ClientInputs | None = None,
+                 act: Any = None, log: Any = None) -> None:
         self.watchers = watchers
+        self.inputs = inputs
+        self.act = act
+        self.log = log
 
     def on_subscribe(self, client: Any, channel: Any) -> None:
         self.watchers.subscribed(channel.topic, +1)
@@ -119,12 +138,52 @@ class _FoxgloveListener:
     def on_unsubscribe(self, client: Any, channel: Any) -> None:
         self.watchers.subscribed(channel.topic, -1)
 
+    def _refused(self, text: str) -> None:
+        if self.log is not None:
+            self.log.warning(f"foxglove input refused: {text}", throttle_duration_sec=2.0)
+
+    def on_client_advertise(self, client: Any, channel: Any) -> None:
+        if self.inputs is None:
+            return
+        why = self.inputs.advertise(client.id, channel.id, channel.topic, channel.encoding,
+                                    channel.schema_name)
+        if why is not None:
+            self._refused(why)
+        elif self.log is not None and not channel.topic.startswith("/_epw_gate/"):
+            self.log.info(f"foxglove client {client.id} publishes {channel.topic} "
+                          f"({channel.schema_name})")
+
+    def on_client_unadvertise(self, client: Any, client_channel_id: int) -> None:
+        if self.inputs is not None:
+            self.inputs.unadvertise(client.id, client_channel_id)
+
+    def on_message_data(self, client: Any, client_channel_id: int, data: bytes) -> None:
+        if self.inputs is None or self.act is None:
+            return
+        got = self.inputs.message(client.id, client_channel_id, bytes(data))
+        if isinstance(got, str):
+            self._refused(got)
+        else:
+            self.act(got)
+
 
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(prog="epw-live", description=(__doc__ or "").split("\n\n")[0])
     ap.add_argument("--host", default="127.0.0.1",
-                    help="address to listen on (default loopback; 0.0.0.0 opens both servers "
-                         "to the network: see docs/live.md)")
+                    help="address to listen on (default loopback; another one, such as "
+                         "0.0.0.0, needs --allow-network and a token: see docs/live.md)")
+    ap.add_argument("--allow-network", action="store_true",
+                    help="allow a --host other than loopback (with a token)")
+    ap.add_argument("--token-file", type=argparse.FileType("r"), metavar="FILE",
+                    help="the token clients must give (default: $EPW_LIVE_TOKEN; none on "
+                         "loopback): Foxglove ws://HOST:PORT/?token=..., the dashboard "
+                         "http://HOST:HTTP_PORT/?token=...")
+    ap.add_argument("--allow-origin", action="append", default=[], metavar="ORIGIN",
+                    help="also let in browser pages of ORIGIN (scheme://host[:port]; the "
+                         "Foxglove web app's is always allowed)")
+    ap.add_argument("--read-only", action="store_true",
+                    help="no operator inputs from Foxglove (no client publishing, no "
+                         "services, no gate)")
     ap.add_argument("--port", type=int, default=8765, help="Foxglove WebSocket port (0: any)")
     ap.add_argument("--http-port", type=int, default=8080, help="dashboard port (0: any)")
     ap.add_argument("--no-foxglove", action="store_true", help="no Foxglove server")
@@ -149,7 +208,32 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         ap.error(f"--domain-id {args.domain_id}: must be 0 to 232")
     if args.no_foxglove and args.no_dashboard:
         ap.error("--no-foxglove and --no-dashboard: nothing left to serve")
+    token = os.environ.get("EPW_LIVE_TOKEN") or None
+    if args.token_file is not None:
+        token = args.token_file.read().strip() or None
+        args.token_file.close()
+        if token is None:
+            ap.error("--token-file: the file is empty")
+    if token is not None and len(token) < 16:
+        ap.error(f"the token has {len(token)} characters: must have at least 16 "
+                 "(e.g. python -c 'import secrets; print(secrets.token_urlsafe())')")
+    args.token = token
+    if not is_loopback(args.host) and not (args.allow_network and token):
+        ap.error(f"--host {args.host}: not a loopback address; opening the bridge to a network "
+                 "needs --allow-network and a token (EPW_LIVE_TOKEN or --token-file)")
     return args
+
+
+def is_loopback(host: str) -> bool:
+    """Whether ``host`` (a name or an address) is a loopback address only."""
+    import ipaddress
+    import socket
+
+    try:
+        infos = socket.getaddrinfo(host, None)
+    except OSError:
+        return False
+    return bool(infos) and all(ipaddress.ip_address(i[4][0]).is_loopback for i in infos)
 
 
 class LiveBridge:
@@ -189,6 +273,8 @@ class LiveBridge:
         spec = c.TOPICS[c.STEERING_ANGLE]
         self._steer = node.create_publisher(Float64, spec.name, spec.qos)
         self._float64 = Float64
+        spec = c.TOPICS[c.CMD_VEL]
+        self._cmd_vel = node.create_publisher(spec.msg_class, spec.name, spec.qos)
         self._stop = node.create_client(Trigger, c.SAFE_STOP)
         self._trigger = Trigger
         node.create_timer(1.0 / RATE_HZ, self.tick)
@@ -279,29 +365,52 @@ class LiveBridge:
         frame["steer_sent"] = self.steer_sent
         self.hub.publish(json.dumps(finite(frame), allow_nan=False, default=str))
 
-    def _act(self, kind: str, value: float | None) -> None:
-        log = self.node.get_logger()
-        if kind == "steer" and value is not None:
-            self._steer.publish(self._float64(data=float(value)))
-            self.steer_sent = value
-            log.info(f"steering from the page: {value:+.3f} rad")
+    def _act(self, kind: str, value: Any) -> None:
+        if kind == "steer":
+            self.steer(value)
+        elif kind == "drive":
+            self.drive(*value)
         elif kind == "stop":
-            log.warning("safe stop requested from the page")
-            if not self._stop.service_is_ready():
-                self.stop_status = {"state": "unavailable",
-                                    "message": f"{c.SAFE_STOP} is not offered (no plant?)"}
-                return
-            self.stop_status = {"state": "requested", "message": ""}
-            future = self._stop.call_async(self._trigger.Request())
+            self.safe_stop(value)
 
-            def done(f: Any) -> None:
-                try:
-                    r = f.result()
-                    self.stop_status = {"state": "answered", "success": bool(r.success),
-                                        "message": r.message}
-                except Exception as err:  # (the plant went away before answering)
-                    self.stop_status = {"state": "failed", "message": str(err)}
-            future.add_done_callback(done)
+    # --- the operator inputs: one method each, whatever the front-end ---------------------
+    def steer(self, delta: float) -> None:
+        """Publish a checked steering angle (rad) on ``/epw/steering_angle``."""
+        self._steer.publish(self._float64(data=float(delta)))
+        if self.steer_sent is None or abs(delta - self.steer_sent) > 1e-9:
+            self.node.get_logger().info(f"steering: {delta:+.3f} rad",
+                                        throttle_duration_sec=1.0)
+        self.steer_sent = delta
+
+    def drive(self, v: float, w: float) -> None:
+        """Publish a checked velocity command on ``/epw/cmd_vel`` (stamp 0: "now")."""
+        self._cmd_vel.publish(codec.twist_stamped(0, v, w))
+        self.node.get_logger().info(f"cmd_vel: v={v:+.3f} m/s, w={w:+.3f} rad/s",
+                                    throttle_duration_sec=1.0)
+
+    def safe_stop(self, done: Any = None) -> None:
+        """Call the plant's safe stop; ``done(answer)`` (if given) gets the answer dict that
+        the page shows too (``state`` unavailable / answered / failed)."""
+        self.node.get_logger().warning("safe stop requested")
+
+        def answer(status: dict[str, Any]) -> None:
+            self.stop_status = status
+            if done is not None:
+                done(status)
+        if not self._stop.service_is_ready():
+            answer({"state": "unavailable",
+                    "message": f"{c.SAFE_STOP} is not offered (no plant?)"})
+            return
+        self.stop_status = {"state": "requested", "message": ""}
+        future = self._stop.call_async(self._trigger.Request())
+
+        def finished(f: Any) -> None:
+            try:
+                r = f.result()
+                answer({"state": "answered", "success": bool(r.success), "message": r.message})
+            except Exception as err:  # (the plant went away before answering)
+                answer({"state": "failed", "message": str(err)})
+        future.add_done_callback(finished)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -327,6 +436,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     hub = None if args.no_dashboard else Hub()
     web: DashboardServer | None = None
     server: Any = None
+    gate: Any = None
     rclpy.init(args=["epw-live"], signal_handler_options=_no_signals())
     node = Node(NODE_NAME)
     try:
@@ -340,14 +450,22 @@ def main(argv: Sequence[str] | None = None) -> int:
         bridge = LiveBridge(node, served(), foxglove=not args.no_foxglove, hub=hub,
                             wheel_radius=args.wheel_radius)
         try:
-            if not args.no_foxglove:
-                server = _start_foxglove(args.host, args.port, bridge.watchers)
+            if not args.no_foxglove and args.read_only:
+                server = _start_foxglove(args.host, args.port, _FoxgloveListener(
+                    bridge.watchers))
                 _say(f"foxglove ws://{args.host}:{server.port} "
-                     f"({len(bridge.topics)} topics, ros2msg + cdr)")
+                     f"({len(bridge.topics)} topics, ros2msg + cdr; read-only)")
+            elif not args.no_foxglove:
+                server, gate = _start_operated(args, bridge)
+                _say(f"foxglove ws://{args.host}:{gate.port} "
+                     f"({len(bridge.topics)} topics, ros2msg + cdr; inputs "
+                     f"{c.STEERING_ANGLE}, {c.CMD_VEL}; service {c.SAFE_STOP})")
             if hub is not None:
-                web = DashboardServer(args.host, args.http_port, bridge.commands.put, hub)
+                web = DashboardServer(args.host, args.http_port, bridge.commands.put, hub,
+                                      token=args.token)
                 web.start()
                 _say(f"dashboard {web.url}")
+            _say_exposed(args)
         except LiveError as err:
             print(f"epw-live: error: {err}", file=sys.stderr)
             return 2
@@ -362,6 +480,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     finally:
         if web is not None:
             web.close()
+        if gate is not None:
+            gate.close()
         if server is not None:
             server.stop()
         node.destroy_node()
@@ -379,14 +499,86 @@ def _say(text: str) -> None:
     print(f"live: {text}", file=sys.stderr, flush=True)
 
 
-def _start_foxglove(host: str, port: int, watchers: Watchers) -> Any:
+def _start_foxglove(host: str, port: int, listener: _FoxgloveListener,
+                   **operated: Any) -> Any:
     import foxglove as fg
 
     try:
-        listener = cast("ServerListener", _FoxgloveListener(watchers))  # (a Protocol)
         return fg.start_server(name="epw-sil", host=host, port=port,
-                               server_listener=listener,
-                               supported_encodings=["cdr"])
+                               server_listener=cast("ServerListener", listener),  # (Protocol)
+                               supported_encodings=["cdr"], **operated)
     except Exception as err:  # (the SDK raises its own error type for a busy port)
         raise LiveError(f"foxglove: cannot listen on ws://{host}:{port} ({err}); choose "
                         "another port (epw-live --port, epw-sil --live-port)") from None
+
+
+STOP_ANSWER_S = 5.0  # s a Foxglove safe-stop call waits for the plant's answer
+
+
+def _start_operated(args: argparse.Namespace, bridge: LiveBridge) -> tuple[Any, Any]:
+    """The Foxglove server with client publishing and the safe-stop service, on a loopback
+    port of its own, and the gate on ``--host:--port`` in front of it."""
+    import secrets
+
+    import foxglove as fg
+    from foxglove.websocket import Capability
+    from rclpy.serialization import serialize_message
+    from std_srvs.srv import Trigger
+
+    from epw_live.gate import FOXGLOVE_ORIGINS, Gate
+
+    secret = secrets.token_urlsafe(24)
+    inputs = ClientInputs(secret)
+    log = bridge.node.get_logger()
+    listener = _FoxgloveListener(bridge.watchers, inputs, bridge.commands.put, log)
+
+    def on_stop(request: Any) -> bytes:
+        """A Foxglove safe-stop call: through the bridge's one stop; the plant's answer."""
+        if not inputs.allowed(request.client_id):
+            raise RuntimeError("refused: this client was not let in by the gate")
+        got: dict[str, Any] = {}
+        answered = threading.Event()
+
+        def done(status: dict[str, Any]) -> None:
+            got.update(status)
+            answered.set()
+        bridge.commands.put(("stop", done))
+        if not answered.wait(STOP_ANSWER_S):
+            raise RuntimeError(f"{c.SAFE_STOP}: no answer within {STOP_ANSWER_S:g} s")
+        if got.get("state") != "answered":
+            raise RuntimeError(f"{c.SAFE_STOP}: {got.get('state')}: {got.get('message')}")
+        return bytes(serialize_message(Trigger.Response(success=bool(got["success"]),
+                                                        message=str(got["message"]))))
+
+    def part(name: str, text: str) -> Any:
+        return fg.MessageSchema(encoding="cdr", schema=fg.Schema(
+            name=name, encoding="ros2msg", data=text.encode()))
+
+    service = fg.Service(c.SAFE_STOP, schema=fg.ServiceSchema(
+        "std_srvs/srv/Trigger", request=part("std_srvs/srv/Trigger_Request", ""),
+        response=part("std_srvs/srv/Trigger_Response", "bool success\nstring message\n")),
+        handler=on_stop)
+    server = _start_foxglove("127.0.0.1", 0, listener,
+                             capabilities=[Capability.ClientPublish, Capability.Services],
+                             services=[service])
+    try:
+        gate = Gate(args.host, args.port, server.port, token=args.token,
+                    origins=[*FOXGLOVE_ORIGINS, *args.allow_origin], secret=secret)
+    except LiveError:
+        server.stop()
+        raise
+    return server, gate
+
+
+def _say_exposed(args: argparse.Namespace) -> None:
+    """What the bridge gives to whoever reaches its ports."""
+    where = "this machine only (loopback)" if is_loopback(args.host) else \
+        f"the network on {args.host}, to clients with the token"
+    _say(f"exposed to {where}: every served topic, read-only" + (
+        "" if args.no_foxglove or args.read_only else
+        f"; from Foxglove: {c.STEERING_ANGLE}, {c.CMD_VEL} (Twist) and {c.SAFE_STOP}") + (
+        "" if args.no_dashboard else
+        f"; from the dashboard: {c.STEERING_ANGLE} and {c.SAFE_STOP}"))
+    if args.token:
+        _say("clients must give the token (ws://HOST:PORT/?token=..., "
+             "http://HOST:HTTP_PORT/?token=...); other origins are refused")

@@ -11,13 +11,16 @@ and commands are rare POSTs.  Each client has a short queue; a slow one loses fr
 never holds the bridge's timer.  Commands need ``Content-Type: application/json`` and, if the
 browser sends an ``Origin``, the page's own: another web site open in the same browser cannot
 steer or stop the chair (a cross-site POST of JSON needs a CORS preflight this server never
-grants).
+grants).  With a token (``epw-live --allow-network``), ``/events`` and the commands need it
+too: ``?token=`` on the URL or ``Authorization: Bearer`` (the page, opened as
+``http://HOST:PORT/?token=...``, passes it on); the page and its assets do not.  The steering
+value is checked by :func:`epw_live.inputs.check_steer`, as Foxglove's.
 """
 
 from __future__ import annotations
 
+import hmac
 import json
-import math
 import queue
 import threading
 from collections.abc import Callable
@@ -25,9 +28,12 @@ from http import HTTPStatus
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
 from typing import Any
-from urllib.parse import urlsplit
+from urllib.parse import parse_qs, urlsplit
 
+from epw_live.inputs import MAX_DELTA, Command, check_steer
 from epw_live.registry import LiveError
+
+__all__ = ["MAX_DELTA", "Command", "DashboardServer", "Hub", "parse_steer", "same_origin"]
 
 HERE = Path(__file__).resolve().parent
 STATIC = HERE / "static"
@@ -35,9 +41,7 @@ LAYOUT = HERE / "foxglove_layout.json"
 TYPES = {".html": "text/html; charset=utf-8", ".js": "text/javascript; charset=utf-8",
          ".css": "text/css; charset=utf-8", ".json": "application/json", ".png": "image/png",
          ".svg": "image/svg+xml"}
-MAX_DELTA = 1.0  # rad: the slider's range; the trajectory node limits δ further (delta_max)
 KEEPALIVE_S = 5.0
-Command = tuple[str, float | None]
 
 
 class Hub:
@@ -83,11 +87,7 @@ def parse_steer(body: bytes) -> float:
         delta = doc["delta"]
     except (ValueError, KeyError, TypeError, UnicodeDecodeError) as err:
         raise LiveError(f'steer: body must be {{"delta": <rad>}} ({err})') from None
-    if isinstance(delta, bool) or not isinstance(delta, (int, float)) \
-            or not math.isfinite(delta) or abs(delta) > MAX_DELTA:
-        raise LiveError(f"steer: delta={delta!r}: must be a finite number in "
-                        f"[-{MAX_DELTA}, {MAX_DELTA}] rad")
-    return float(delta)
+    return check_steer(delta)
 
 
 def same_origin(origin: str | None, host: str | None) -> bool:
@@ -116,9 +116,23 @@ class _Handler(BaseHTTPRequestHandler):
     def _json(self, status: int, doc: dict[str, Any]) -> None:
         self._send(status, json.dumps(doc).encode(), "application/json")
 
+    def _authorized(self) -> bool:
+        """True without a token, or when the request carries it (query or header)."""
+        token = self.server.token
+        if token is None:
+            return True
+        given = (parse_qs(urlsplit(self.path).query).get("token") or [""])[0]
+        auth = self.headers.get("Authorization") or ""
+        if not given and auth.lower().startswith("bearer "):
+            given = auth[7:].strip()
+        return hmac.compare_digest(given.encode(), token.encode())
+
     def do_GET(self) -> None:
         path = urlsplit(self.path).path
         if path == "/events":
+            if not self._authorized():
+                self._json(HTTPStatus.FORBIDDEN, {"error": "no valid token"})
+                return
             self._events()
             return
         if path in ("/", "/index.html"):
@@ -140,6 +154,9 @@ class _Handler(BaseHTTPRequestHandler):
         n = int(self.headers.get("Content-Length") or 0)
         body = self.rfile.read(min(n, 4096)) if n > 0 else b""
         ctype = (self.headers.get("Content-Type") or "").split(";")[0].strip()
+        if not self._authorized():
+            self._json(HTTPStatus.FORBIDDEN, {"error": "no valid token"})
+            return
         if ctype != "application/json" or not same_origin(self.headers.get("Origin"),
                                                           self.headers.get("Host")):
             self._json(HTTPStatus.FORBIDDEN, {"error": "commands need Content-Type "
@@ -190,13 +207,14 @@ class DashboardServer(ThreadingHTTPServer):
     allow_reuse_address = True
 
     def __init__(self, host: str, port: int, on_command: Callable[[Command], None],
-                 hub: Hub | None = None) -> None:
+                 hub: Hub | None = None, token: str | None = None) -> None:
         try:
             super().__init__((host, port), _Handler)
         except OSError as err:
             raise LiveError(f"dashboard: cannot listen on http://{host}:{port} ({err.strerror}"
                             "); choose another --http-port") from None
         self.on_command = on_command
+        self.token = token
         self.hub = hub or Hub()
         self.assets = frozenset(p.name for p in STATIC.iterdir() if p.is_file())
         self._thread: threading.Thread | None = None

@@ -3,6 +3,8 @@
 "use strict";
 
 const $ = (id) => document.getElementById(id);
+// the bridge's token when it is open to a network (the page opened as /?token=...)
+const TOKEN = new URLSearchParams(location.search).get("token");
 const { TimePlot, PathPlot } = window.EpwPlot;
 const R = "#2b6cb0", L = "#c05621";
 const plots = {
@@ -84,7 +86,7 @@ requestAnimationFrame(frameLoop);
 window.addEventListener("resize", () => Object.values(plots).forEach((p) => (p.dirty = true)));
 
 function connect() {
-  const es = new EventSource("/events");
+  const es = new EventSource(TOKEN ? "/events?token=" + encodeURIComponent(TOKEN) : "/events");
   es.onopen = () => badge($("conn"), "live", "OK");
   es.onmessage = (ev) => {
     try { show(JSON.parse(ev.data)); } catch (e) { live.errors += 1; }
@@ -94,8 +96,9 @@ function connect() {
 connect();
 
 async function post(path, body) {
-  const r = await fetch(path, { method: "POST", headers: { "Content-Type": "application/json" },
-                                body: JSON.stringify(body || {}) });
+  const headers = { "Content-Type": "application/json" };
+  if (TOKEN) headers["Authorization"] = "Bearer " + TOKEN;
+  const r = await fetch(path, { method: "POST", headers, body: JSON.stringify(body || {}) });
   return r.json();
 }
 

@@ -2,7 +2,8 @@
 
     epw-sil [--controller {fsmc,smc} | --controller-cmd "CMD" [--commander NAME]]
             [--inertia-scale X] [--realtime [--rtf X]] [--out DIR] [--scenario FILE]
-            [--teleop] [--no-pin] [--live [--live-host H] [--live-port P] [--http-port P]]
+            [--teleop] [--no-pin] [--live [--live-host H] [--live-port P] [--http-port P]
+            [--live-allow-network] [--live-token-file F]]
 
 This module composes the process runtime (:mod:`epw_sil.launcher`: start, wait,
 stop, signals, failures) with the analysis (:mod:`epw_analysis`): the runtime knows nothing
@@ -107,7 +108,13 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
                     help="also start the live bridge: Foxglove WebSocket and the dashboard "
                          "(docs/live.md); use with --realtime to watch at leisure")
     ap.add_argument("--live-host", default="127.0.0.1",
-                    help="address the live servers listen on (default loopback)")
+                    help="address the live servers listen on (default loopback; another "
+                         "needs --live-allow-network and a token)")
+    ap.add_argument("--live-allow-network", action="store_true",
+                    help="let the live bridge listen on a --live-host other than loopback; "
+                         "it needs a token: EPW_LIVE_TOKEN or --live-token-file (docs/live.md)")
+    ap.add_argument("--live-token-file", metavar="FILE",
+                    help="the token the live bridge's clients must give")
     ap.add_argument("--live-port", type=int, default=8765, help="Foxglove WebSocket port")
     ap.add_argument("--http-port", type=int, default=8080, help="dashboard port")
     return ap.parse_args(argv)
@@ -160,7 +167,10 @@ def _run(args: argparse.Namespace, caught: Callable[[], int]) -> int:
                     controller_cmd=shlex.split(args.controller_cmd) if args.controller_cmd
                     else None, live=args.live,
                     live_args=["--host", args.live_host, "--port", str(args.live_port),
-                               "--http-port", str(args.http_port)])
+                               "--http-port", str(args.http_port),
+                               *(["--allow-network"] if args.live_allow_network else []),
+                               *(["--token-file", str(Path(args.live_token_file).resolve())]
+                                 if args.live_token_file else [])])
     bag = cfg.bag
     assert bag is not None
     work = Path(tempfile.mkdtemp(prefix="epw_sil_"))
