@@ -328,6 +328,8 @@ def _conclude(
     run.envelope = st.env if run.samples else None
     if c.ODOM in has and run.samples:
         run.path_xy = st.path.array()
+    if run.samples:
+        run.ref_path_xy = st.ref_path.array()
     run.slope_intervals = st.slope.result()
     run.slope_change_intervals = st.slope_change.result()
     run.steering_intervals = st.steer.result()

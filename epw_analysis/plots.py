@@ -1,4 +1,8 @@
-"""Figures of one or several analysed runs: the paper's Figures 5 to 15 and the path.
+"""Figures of one or several analysed runs: the paper's Figures 5 to 15, the path and the scene.
+
+The scene (``scene.png``) is the 3D view's picture from above, to scale: the chair's outline
+(body and wheels sized from Table 1, :func:`epw_plant.scene.chair_outline`) along its path, the
+path (``/epw/odom``) and the reference path (the pose the reference wheel speeds drive).
 
 Matplotlib's object API on the Agg canvas (no pyplot, no global backend switch).  Each time
 figure has one panel per wheel (right above left), the series drawn from the runs' min/max
@@ -22,8 +26,10 @@ from epw_analysis.diagnostics import LEVEL_NAMES, TRACKED_KEYS
 from epw_analysis.result import RunAnalysis
 from epw_analysis.topics import SERIES_INDEX
 from epw_msgs_py import contract as c
+from epw_plant.params import EPWParams
+from epw_plant.scene import ChairShape, chair_outline
 
-__all__ = ["run_figures", "diagnostics_figure", "drive_node", "FIGURES"]
+__all__ = ["run_figures", "diagnostics_figure", "drive_node", "scene_figure", "FIGURES"]
 
 DPI = 110
 WHEEL_COLOURS = {"r": "tab:blue", "l": "tab:red"}
@@ -224,6 +230,58 @@ def _path_figure(runs: Sequence[RunAnalysis], out: Path) -> Path | None:
     return path
 
 
+SCENE_EVERY_S = 2.0  # s of the run between two chair outlines in the scene figure
+
+
+def scene_figure(runs: Sequence[RunAnalysis], out: Path,
+                 params: EPWParams | None = None) -> Path | None:
+    """``scene.png``: from above, to scale, each run's path and reference path, and the
+    first run's chair every SCENE_EVERY_S and at the end; None without odometry."""
+    paths = [r for r in runs if r.path_xy is not None and len(r.path_xy)]
+    if not paths:
+        return None
+    shape = ChairShape.of(params or EPWParams())
+    fig = Figure(figsize=(10.5, 5.0), dpi=DPI, layout="constrained")
+    FigureCanvasAgg(fig)
+    ax = fig.subplots()
+    for i, run in enumerate(paths):
+        p = run.path_xy
+        assert p is not None
+        colour = "black" if len(paths) == 1 else RUN_COLOURS[i % len(RUN_COLOURS)]
+        suffix = "" if len(paths) == 1 else f" ({run.label})"
+        ref = run.ref_path_xy
+        if ref is not None and len(ref):
+            ax.plot(ref[:, 1], ref[:, 2], color="tab:orange", lw=2.0, ls="--",
+                    label=f"reference path{suffix}", zorder=1)
+        ax.plot(p[:, 1], p[:, 2], color=colour, lw=1.0, label=f"path{suffix}", zorder=2)
+        if i:
+            continue
+        t = p[:, 0]
+        marks = np.arange(t[0], t[-1], SCENE_EVERY_S)
+        rows = [int(np.searchsorted(t, m)) for m in marks] + [len(t) - 1]
+        for k, j in enumerate(dict.fromkeys(min(r, len(t) - 1) for r in rows)):
+            x, y, yaw = p[j, 1], p[j, 2], p[j, 3] if p.shape[1] > 3 else 0.0
+            body, *wheels = chair_outline(shape, x, y, yaw)
+            bx, by = zip(*body)
+            ax.fill(bx, by, color="tab:blue", alpha=0.35, lw=0.8, ec="tab:blue", zorder=3,
+                    label="chair (Table 1: l, L, R)" if k == 0 else None)
+            for wheel in wheels:
+                wx, wy = zip(*wheel)
+                ax.fill(wx, wy, color="black", zorder=4)
+            ax.annotate(f"{t[j]:.1f} s", (x, y), xytext=(0, 14), textcoords="offset points",
+                        ha="center", fontsize=7)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x (m, odom frame)")
+    ax.set_ylabel("y (m, odom frame, left)")
+    ax.grid(True, alpha=0.3)
+    fig.suptitle(f"Scene from above, to scale: the chair, its path and the reference path\n"
+                 f"{_subtitle(runs)}", fontsize=11)
+    ax.legend(fontsize=8, loc="best")
+    path = out / "scene.png"
+    fig.savefig(path)
+    return path
+
+
 def run_figures(runs: Sequence[RunAnalysis], out: Path) -> list[Path]:
     """Write every figure the runs have data for into ``out``; returns the files."""
     runs = [r for r in runs if r.envelope is not None]
@@ -236,9 +294,10 @@ def run_figures(runs: Sequence[RunAnalysis], out: Path) -> list[Path]:
         usable = [r for r in runs if _has(r, series)]
         if usable:
             written.append(_wheel_figure(usable, out, stem, title, series, ylabel, ref))
-    p = _path_figure(runs, out)
-    if p is not None:
-        written.append(p)
+    for figure in (_path_figure, scene_figure):
+        p = figure(runs, out)
+        if p is not None:
+            written.append(p)
     return written
 
 

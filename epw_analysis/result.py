@@ -50,7 +50,10 @@ class RunAnalysis:
     realtime: dict[str, Any] | None = None
     envelope: Envelope | None = None
     path_xy: np.ndarray | None = None
-    """Decimated odometry path, rows (t s, x m, y m)."""
+    """Decimated odometry path, rows (t s, x m, y m, yaw rad)."""
+    ref_path_xy: np.ndarray | None = None
+    """Decimated reference path (the pose the reference wheel speeds drive from the origin),
+    rows (t s, x m, y m, yaw rad)."""
     slope_intervals: list[tuple[float, float]] = field(default_factory=list)
     slope_change_intervals: list[tuple[float, float]] = field(default_factory=list)
     steering_intervals: list[tuple[float, float]] = field(default_factory=list)

@@ -27,6 +27,7 @@ from epw_analysis.topics import (
     IQ_R,
     OX,
     OY,
+    OYAW,
     POS_L,
     POS_R,
     RA_L,
@@ -69,7 +70,10 @@ class SamplePass:
         self.prev_row: np.ndarray | None = None
         self.prev_t: float | None = None
         self.env = Envelope(len(SERIES), buckets)
-        self.path = Decimated(3)
+        self.path = Decimated(4)
+        self.ref_path = Decimated(4)
+        self.track = params.L
+        self._ref_pose: tuple[float, float, float, float, float, float] | None = None
         self.slope = Intervals()
         self.slope_change = Intervals()
         self.steer = Intervals()
@@ -125,6 +129,23 @@ class SamplePass:
             self._make_acc()
         self.flush_block()
 
+    def _feed_reference_path(self, t: np.ndarray, vr: np.ndarray) -> None:
+        """The pose the reference rim speeds ``vr`` (m/s, right and left) drive, from the
+        origin (as ``epw_plant.scene.ReferencePose``, forward Euler per sample)."""
+        v = 0.5 * (vr[:, 0] + vr[:, 1])
+        w = (vr[:, 0] - vr[:, 1]) / self.track
+        t0, x0, y0, yaw0, v0, w0 = self._ref_pose or (float(t[0]), 0.0, 0.0, 0.0, 0.0, 0.0)
+        dt = np.diff(t, prepend=t0)
+        v_prev = np.r_[v0, v[:-1]]  # each step at the previous sample's speeds
+        w_prev = np.r_[w0, w[:-1]]
+        yaw = yaw0 + np.cumsum(w_prev * dt)
+        heading = yaw - w_prev * dt  # (the heading during the step)
+        x = x0 + np.cumsum(v_prev * np.cos(heading) * dt)
+        y = y0 + np.cumsum(v_prev * np.sin(heading) * dt)
+        self.ref_path.feed(np.column_stack((t, x, y, yaw)))
+        self._ref_pose = (float(t[-1]), float(x[-1]), float(y[-1]), float(yaw[-1]),
+                          float(v[-1]), float(w[-1]))
+
     # -- per block (numpy)
     def flush_block(self) -> None:
         """Reduce the samples taken since the last block."""
@@ -151,7 +172,8 @@ class SamplePass:
         ))
         self.env.feed(t, cols)
         if c.ODOM in has:
-            self.path.feed(np.column_stack((t, a[:, OX], a[:, OY])))
+            self.path.feed(np.column_stack((t, a[:, OX], a[:, OY], a[:, OYAW])))
+        self._feed_reference_path(t, vr)
         g = a[:, GRADE_C]
         self.slope.feed(t, np.abs(g) > 1e-12)
         self.steer.feed(t, np.abs(delta) > 1e-12)

@@ -6,9 +6,13 @@ foxglove-sdk's layout classes from the contract's topic names.
 Panels (the paper's key plots): wheel angles and speeds against the reference, the tracking
 error in mm (a user script: the reference at each wheel state's stamp, the wheel radius
 measured from the odometry as in :mod:`.frame`), v_d and v_q, i_q, the path (x, y) from
-``/epw/odom``, the steering angle, and the plant's ``/diagnostics``.  Series use the header
-stamp (simulated time).  ``tests/test_live_parts.py`` checks that the shipped file is this
-output and names only served topics.
+``/epw/odom``, the steering angle, and the plant's ``/diagnostics``; beside the plots a 3D panel
+of the scene (``/epw/scene/chair``: the chair and its path, ``/epw/scene/reference``: the
+reference path, in ``odom``: :mod:`epw_plant.scene`), a Teleop panel on ``/epw/cmd_vel``
+(geometry_msgs/Twist, for the free-drive mode) and a safe-stop button
+(``/epw/plant/safe_stop``).  Series use the header stamp (simulated time).
+``tests/test_live_parts.py`` checks that the shipped file is this output and names only served
+topics.
 """
 
 from __future__ import annotations
@@ -104,6 +108,46 @@ def _pair(title: str, right: str, left: str, ref_right: str | None = None,
     return _plot(title, s)
 
 
+SCENE_TOPICS = (c.SCENE_CHAIR, c.SCENE_REFERENCE)
+
+
+def scene_panel() -> Any:
+    """The 3D panel: the scene's markers in ``odom``, seen from above and behind."""
+    import foxglove.layouts as fl
+
+    return fl.ThreeDeePanel(title="3D: the chair, its path, the reference path (odom)",
+                            config=fl.ThreeDeeConfig(
+        follow_tf=c.ODOM_FRAME, fixed_frame=c.ODOM_FRAME, follow_mode="follow-none",
+        camera_state=fl.ThreeDeeCameraState(distance=14.0, phi=50.0, theta_offset=-90.0,
+                                            target=(8.0, 0.0, 0.0), perspective=True),
+        topics={t: fl.BaseRendererRosMarkerTopicSettings(visible=True) for t in SCENE_TOPICS},
+        layers={"grid": fl.BaseRendererGridLayerSettings()}))
+
+
+def teleop_panel() -> Any:
+    """Foxglove's Teleop panel on ``/epw/cmd_vel`` (free-drive mode: ``-p mode:=cmd_vel``)."""
+    import foxglove.layouts as fl
+
+    return fl.TeleopPanel(title=f"drive ({c.CMD_VEL}, free-drive mode)", config=fl.TeleopConfig(
+        topic=c.CMD_VEL, publish_rate=10.0,
+        up_button=fl.TeleopButton(field="linear-x", value=1.0),
+        down_button=fl.TeleopButton(field="linear-x", value=-0.5),
+        left_button=fl.TeleopButton(field="angular-z", value=0.5),
+        right_button=fl.TeleopButton(field="angular-z", value=-0.5),
+        stop_button=fl.TeleopButton(field="linear-x", value=0.0),
+        auto_send_stop_on_release=True))
+
+
+def stop_panel() -> Any:
+    """A button calling the plant's safe stop."""
+    import foxglove.layouts as fl
+
+    return fl.ServiceCallPanel(title="safe stop", config=fl.ServiceCallConfig(
+        service_name=c.SAFE_STOP, request_payload="{}", button_text="STOP",
+        button_color="#c53030", button_tooltip="active short circuit, then the parking brake",
+        timeout_seconds=5.0))
+
+
 def build() -> Any:
     """The layout (a ``foxglove.layouts.Layout``)."""
     import foxglove.layouts as fl
@@ -138,11 +182,19 @@ def build() -> Any:
         return fl.SplitContainer(direction="row",
                                  items=[fl.SplitItem(content=p) for p in panels])
 
+    plots = fl.SplitContainer(direction="column", items=[
+        fl.SplitItem(content=row(angles, speeds, error)),
+        fl.SplitItem(content=row(volts, iq, steer)),
+        fl.SplitItem(content=row(path, diag)),
+    ])
+    operator = fl.SplitContainer(direction="column", items=[
+        fl.SplitItem(content=scene_panel(), proportion=3),
+        fl.SplitItem(content=row(teleop_panel(), stop_panel()), proportion=1),
+    ])
     return fl.Layout(
-        content=fl.SplitContainer(direction="column", items=[
-            fl.SplitItem(content=row(angles, speeds, error)),
-            fl.SplitItem(content=row(volts, iq, steer)),
-            fl.SplitItem(content=row(path, diag)),
+        content=fl.SplitContainer(direction="row", items=[
+            fl.SplitItem(content=plots, proportion=3),
+            fl.SplitItem(content=operator, proportion=2),
         ]),
         user_scripts={"tracking_error": fl.UserScript(name="tracking error (mm)",
                                                       source_code=TRACKING_ERROR_SCRIPT)},
@@ -164,7 +216,9 @@ def topics_used(doc: Any) -> set[str]:
     def walk(x: Any) -> None:
         if isinstance(x, dict):
             for k, v in x.items():
-                if k in ("value", "topicPath") and isinstance(v, str):
+                if k == "topics" and isinstance(v, dict):  # (a 3D panel's, by name)
+                    out.update(t for t in v if t.startswith("/"))
+                elif k in ("value", "topicPath", "topic") and isinstance(v, str):
                     m = _TOPIC.match(v)
                     if m and not m.group(1).startswith("/foxglove_script/"):
                         out.add(m.group(1))

@@ -27,6 +27,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from trajectory_msgs.msg import JointTrajectory
+from visualization_msgs.msg import MarkerArray
 
 from epw_core.validate import is_integer
 from epw_msgs_py import msgdefs
@@ -249,11 +250,36 @@ AUXILIARY_TOPICS: dict[str, TopicSpec] = {
 }
 """Topics beside the data contract: the plant's timing counters and recorder flow control."""
 
+SCENE_CHAIR = "/epw/scene/chair"
+SCENE_REFERENCE = "/epw/scene/reference"
+SCENE_DEPTH = 100
+_MARKERS = "visualization_msgs/msg/MarkerArray"
+SCENE_TOPICS: dict[str, TopicSpec] = {
+    s.name: s
+    for s in (
+        _spec(
+            SCENE_CHAIR, _MARKERS, MarkerArray,
+            "the 3D scene from the plant, ~30 Hz of simulated time, frame odom: ns chair "
+            "(0 body, 1 right wheel, 2 left wheel, sized from Table 1) and ns path (the "
+            "chair's path, LINE_STRIP); epw_plant.scene", depth=SCENE_DEPTH,
+        ),
+        _spec(
+            SCENE_REFERENCE, _MARKERS, MarkerArray,
+            "the 3D scene from the reference node, ~30 Hz of simulated time, frame odom: ns "
+            "reference (the reference path, LINE_STRIP); epw_plant.scene", depth=SCENE_DEPTH,
+        ),
+    )
+}
+"""Views for 3D viewers (Foxglove's 3D panel, RViz): published while subscribed, always in the
+bag; not per sample."""
+
 
 def topic(name: str) -> TopicSpec:
     """The spec of topic ``name``; ContractError if it is not part of the contract."""
     try:
-        return TOPICS[name] if name in TOPICS else AUXILIARY_TOPICS[name]
+        if name in TOPICS:
+            return TOPICS[name]
+        return AUXILIARY_TOPICS[name] if name in AUXILIARY_TOPICS else SCENE_TOPICS[name]
     except KeyError:
         known = sorted(TOPICS)
         raise ContractError("topic", name, f"not a contract topic (known: {known})") from None

@@ -73,6 +73,7 @@ from epw_plant.config import PlantConfig
 from epw_plant.drive import DriveState, check_state
 from epw_plant.liveness import PeerWatch
 from epw_plant.node_params import drive_params, node_specs, plant_config_from
+from epw_plant.scene import ChairScene
 from epw_plant.schedule import RealTimeHealth, RealTimeSchedule, RoundTrips
 
 FREE_RUN_BATCH = 20  # lockstep after a safe stop: samples per 1 ms timer tick
@@ -141,6 +142,10 @@ class PlantNode(SilNode):
                      for t in (*_STATE_TOPICS, c.RIGHT_MOTOR_VOLTAGE, c.LEFT_MOTOR_VOLTAGE)}
         self.pubs[c.PLANT_STATS] = self.create_publisher(
             c.topic(c.PLANT_STATS).msg_class, c.PLANT_STATS, c.topic(c.PLANT_STATS).qos)
+        scene = c.topic(c.SCENE_CHAIR)
+        self.pubs[c.SCENE_CHAIR] = self.create_publisher(scene.msg_class, scene.name, scene.qos)
+        self.scene = ChairScene(scn.params, scn.ts, c.ODOM_FRAME)
+        self.scene_view = ViewSet([(0, self.pubs[c.SCENE_CHAIR])])
         p = self.pubs
         self._pub_control = (p[c.DRIVE_STATE].publish, p[c.CLOCK].publish)
         self.views = ViewSet([(i, p[_STATE_TOPICS[i]]) for i in _VIEWS])
@@ -277,6 +282,11 @@ class PlantNode(SilNode):
         write = self.write_part
         for topic, payload in zip(_STATE_TOPICS, data):
             write(topic, payload, stamp)
+        if self.scene.due(self.k):  # (~30 Hz of simulated time: a viewer's rate)
+            markers = self.scene.payload(self.k, stamp, out.pose)
+            for _i, publish in self.scene_view.due(self.k):
+                publish(markers)
+            write(c.SCENE_CHAIR, markers, stamp)
 
     def _advance(self) -> None:
         """Apply the actuation of sample k (the supervisor's) and go to k + 1."""

@@ -47,6 +47,7 @@ from epw_nodekit.params import (
     name_list,
 )
 from epw_nodekit.views import ViewSet
+from epw_plant.scene import ReferenceScene
 from epw_trajectory.clock import ClockFollower
 from epw_trajectory.config import TrajectoryConfig
 from epw_trajectory.differential import reference_angles
@@ -107,12 +108,16 @@ class TrajectoryNode(SilNode):
         self.pub_state = mk(c.TOPICS[c.STEERING_STATE].msg_class, c.STEERING_STATE,
                             c.TOPICS[c.STEERING_STATE].qos)
         self.views = ViewSet([(1, self.pub_state)])  # the steering state: a view
+        spec = c.topic(c.SCENE_REFERENCE)
+        self.pub_scene = mk(spec.msg_class, spec.name, spec.qos)
+        self.scene = ReferenceScene(scn.params.L, scn.ts, c.ODOM_FRAME)
+        self.scene_view = ViewSet([(0, self.pub_scene)])
         self.start_diagnostics(lambda: self.problem_report(
             "running" if self._ready else "waiting for /clock",
             {"mode": self.mode, "next_sample": self.clock.next,
              "steering": "teleop" if self.teleop is not None else "scenario"}))
         self.open_part(values["record_dir"], [c.WHEEL_REFERENCE, c.STEERING_STATE,
-                                              c.STEERING_ANGLE, c.CMD_VEL])
+                                              c.STEERING_ANGLE, c.CMD_VEL, c.SCENE_REFERENCE])
         self.get_logger().info(f"mode {self.mode}: {self.n + 1} samples")
 
     def _apply(self, changes: dict[str, Any]) -> str | None:
@@ -221,6 +226,7 @@ class TrajectoryNode(SilNode):
             delta_cmd = self.scn.steering(t) if self.teleop is None else self.teleop
             delta, rate = gen.delta, gen.delta_rate
             r0, r1 = gen.step(delta_cmd)
+        markers = self.scene.step(j, j * self.ts_ns, r0.velocity[0], r0.velocity[1])
         if publish:
             ref, state = codec.reference_payloads(
                 reference_angles(r0, R), reference_angles(r1, R), j * self.ts_ns, self.ts_ns,
@@ -232,6 +238,10 @@ class TrajectoryNode(SilNode):
             t = max(self.clock.now_ns, 0)
             self.write_part(c.WHEEL_REFERENCE, ref, t)
             self.write_part(c.STEERING_STATE, state, t)
+            if markers is not None:
+                for _i, publish_scene in self.scene_view.due(j):
+                    publish_scene(markers)
+                self.write_part(c.SCENE_REFERENCE, markers, t)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -56,11 +56,13 @@ def test_foxglove_protocol_serves_the_bag_messages(tmp_path):
             info = json.loads(ws.recv(timeout=10))
             assert info["op"] == "serverInfo", info
             channels: dict[str, dict] = {}
-            while len(channels) < len(c.TOPICS) + 2:
+            while len(channels) < len(c.TOPICS) + 2 + len(c.SCENE_TOPICS):
                 msg = json.loads(ws.recv(timeout=10))
                 if msg["op"] == "advertise":
                     channels.update({ch["topic"]: ch for ch in msg["channels"]})
             assert set(c.TOPICS) | {c.DIAGNOSTICS, c.PLANT_STATS} <= set(channels)
+            for name in c.SCENE_TOPICS:  # the 3D scene, advertised live
+                assert channels[name]["schemaName"] == "visualization_msgs/msg/MarkerArray"
             ch = channels[c.WHEEL_STATES]
             assert (ch["encoding"], ch["schemaName"], ch["schemaEncoding"]) == \
                 ("cdr", "sensor_msgs/msg/JointState", "ros2msg")

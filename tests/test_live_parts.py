@@ -156,11 +156,32 @@ def test_hub_drops_frames_for_a_slow_client_without_blocking():
 def test_shipped_foxglove_layout_is_the_generated_one_and_names_only_served_topics():
     shipped = json.loads(LAYOUT.read_text())
     assert shipped == json.loads(layout.layout_json())
-    served = {*c.TOPICS, c.PLANT_STATS, c.DIAGNOSTICS}
+    served = {*c.TOPICS, c.PLANT_STATS, c.DIAGNOSTICS, *c.SCENE_TOPICS}
     topics = layout.topics_used(shipped)
     assert topics and topics <= served, topics - served
     assert {c.WHEEL_STATES, c.WHEEL_REFERENCE, c.ODOM, c.RIGHT_MOTOR_VOLTAGE,
-            c.RIGHT_MOTOR_CURRENT} <= topics
+            c.RIGHT_MOTOR_CURRENT, c.CMD_VEL, *c.SCENE_TOPICS} <= topics
+    # the 3D panel beside the plots, with the scene's topics in frame odom; the operator's
+    panels = {}
+
+    def walk(x):
+        if isinstance(x, dict):
+            if x.get("type") == "panel":
+                panels.setdefault(x["panelType"], []).append(x["config"])
+            for v in x.values():
+                walk(v)
+        elif isinstance(x, list):
+            for v in x:
+                walk(v)
+    walk(shipped)
+    (three_d,) = panels["ThreeDee"]
+    assert set(three_d["topics"]) == set(c.SCENE_TOPICS)
+    assert three_d["followTf"] == three_d["fixedFrame"] == c.ODOM_FRAME
+    (teleop,) = panels["Teleop"]
+    assert teleop["topic"] == c.CMD_VEL and teleop["publishRate"] >= 5
+    (stop,) = panels["ServiceCall"]
+    assert stop["serviceName"] == c.SAFE_STOP
+    assert len(panels["Plot"]) >= 7
 
 
 def test_the_launcher_starts_the_bridge_off_the_critical_path():

@@ -196,8 +196,11 @@ def test_tracking_bounds_and_counts(paper_8s):
     assert all(counts[t] == n for t in PER_SAMPLE), counts
     assert counts[c.STEERING_ANGLE] == 0 and counts[c.CMD_VEL] == 0
     assert counts[c.PLANT_STATS] >= 1
-    # the parts' topics: the contract's, the plant's stats and every node's /diagnostics
-    assert set(counts) == set(c.TOPICS) | {c.PLANT_STATS, c.DIAGNOSTICS}, set(counts)
+    # the parts' topics: the contract's, the plant's stats, every node's /diagnostics and the
+    # 3D scene (one frame every 33 samples)
+    assert set(counts) == set(c.TOPICS) | {c.PLANT_STATS, c.DIAGNOSTICS, *c.SCENE_TOPICS}, \
+        set(counts)
+    assert counts[c.SCENE_CHAIR] == counts[c.SCENE_REFERENCE] == (n - 1) // 33 + 1, counts
     assert sil.timing()["steps"] == n
     assert "recorder" not in sil.codes  # no recorder process with parts
     assert "Traceback" not in "".join(sil.log(x) for x in ("plant", "controller",
