@@ -76,7 +76,7 @@ class AckPacer:
     :func:`every_for`; 0: never); ``timeout`` (s, > 0 unless ``every`` is 0): one wait's bound."""
 
     def __init__(self, depths: Mapping[str, int], *, every: int | None = None,
-                 timeout: float = 2.0) -> None:
+                 timeout: float = 10.0) -> None:
         self.timeout = non_negative("--ack-timeout", timeout, unit="s", error=PaceError)
         self.topics = {t: TopicPace(t, every_for(d, every)) for t, d in depths.items()}
         if self.timeout == 0 and any(p.every for p in self.topics.values()):

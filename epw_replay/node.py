@@ -117,7 +117,7 @@ class Player:
         start_offset: float = 0.0,
         clock_hz: float | None = None,
         ack_every: int | None = None,
-        ack_timeout: float = 2.0,
+        ack_timeout: float = 10.0,
     ) -> None:
         self.rate = positive("rate", rate, error=ReplayError)
         self.ack_every = ack_every
@@ -402,6 +402,34 @@ class Player:
 
 
 # --- the epw-replay command ---------------------------------------------------------
+HEARTBEAT_NS = 2_000_000
+"""The writers' heartbeat period when the replay waits for acknowledgements (2 ms): a reliable
+reader acknowledges what it holds in answer to a heartbeat, so a wait ends within a period of
+the reader having caught up (with Fast DDS's default, 3 s, the first wait alone took 2-3 s)."""
+FAST_DDS_PROFILE = f"""<?xml version="1.0" encoding="UTF-8" ?>
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <data_writer profile_name="epw_replay_writer" is_default_profile="true">
+    <times>
+      <heartbeatPeriod><sec>0</sec><nanosec>{HEARTBEAT_NS}</nanosec></heartbeatPeriod>
+    </times>
+  </data_writer>
+</profiles>
+"""
+
+
+def _fast_heartbeats() -> Path | None:
+    """Give this process's DDS writers the short heartbeat (a Fast DDS XML profile through
+    FASTRTPS_DEFAULT_PROFILES_FILE), unless the user set a profile file; the file to remove."""
+    if os.environ.get("FASTRTPS_DEFAULT_PROFILES_FILE"):
+        return None
+    import tempfile
+
+    fd, name = tempfile.mkstemp(prefix="epw_replay_", suffix=".xml")
+    with os.fdopen(fd, "w") as f:
+        f.write(FAST_DDS_PROFILE)
+    os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = name
+    return Path(name)
+
 EXIT_OK, EXIT_USAGE, EXIT_NO_SUBSCRIBERS = 0, 2, 4
 PROG = "epw-replay"
 
@@ -452,8 +480,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                          "acknowledgements every N messages (default: half the writer's "
                          "depth, at most 500; must be below the depth; 0: never wait, a slow "
                          "subscriber loses what the writer's history overwrites)")
-    ap.add_argument("--ack-timeout", type=float, default=2.0, metavar="S",
-                    help="one wait's bound (default 2 s); a subscriber that does not "
+    ap.add_argument("--ack-timeout", type=float, default=10.0, metavar="S",
+                    help="one wait's bound (default 10 s); a subscriber that does not "
                          "acknowledge within it ends the waits on that topic (reported)")
     ap.add_argument("--node-name", default="epw_replay")
     ap.add_argument("--quiet", action="store_true",
@@ -517,6 +545,7 @@ def main(argv: list[str] | None = None) -> int:
     from rclpy.node import Node
 
     stop = threading.Event()
+    profile = _fast_heartbeats() if args.ack_every != 0 else None
     # args=[]: our OLD:=NEW options must not be read as (deprecated) ROS remap rules
     rclpy.init(args=[], signal_handler_options=rclpy.SignalHandlerOptions.NO)
     signal.signal(signal.SIGINT, lambda *_: stop.set())
@@ -526,6 +555,9 @@ def main(argv: list[str] | None = None) -> int:
             for problem in player.problems:
                 print(f"{PROG}: warning: {problem}", file=sys.stderr)
             node = Node(args.node_name)
+            if profile is not None:
+                profile.unlink()  # (read when the first node made the DDS participant)
+                profile = None
             player.attach(node)
             if not args.quiet:
                 for p in player.plans:
@@ -544,6 +576,8 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_USAGE
     finally:
         rclpy.try_shutdown()
+        if profile is not None:
+            profile.unlink(missing_ok=True)
     if not args.quiet:
         print(f"published {stats.total} messages (+{stats.clock_messages} /clock) in "
               f"{stats.wall_s:.3f} s for {stats.bag_s:.3f} s of bag over {stats.loops} loop(s); "
