@@ -409,6 +409,7 @@ the reader having caught up (with Fast DDS's default, 3 s, the first wait alone 
 FAST_DDS_PROFILE = f"""<?xml version="1.0" encoding="UTF-8" ?>
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <data_writer profile_name="epw_replay_writer" is_default_profile="true">
+    <qos><publishMode><kind>SYNCHRONOUS</kind></publishMode></qos>
     <times>
       <heartbeatPeriod><sec>0</sec><nanosec>{HEARTBEAT_NS}</nanosec></heartbeatPeriod>
     </times>
@@ -419,7 +420,8 @@ FAST_DDS_PROFILE = f"""<?xml version="1.0" encoding="UTF-8" ?>
 
 def _fast_heartbeats() -> Path | None:
     """Give this process's DDS writers the short heartbeat (a Fast DDS XML profile through
-    FASTRTPS_DEFAULT_PROFILES_FILE), unless the user set a profile file; the file to remove."""
+    FASTRTPS_DEFAULT_PROFILES_FILE; synchronous publication, rmw's default, kept), unless the
+    user set a profile file; the file to remove."""
     if os.environ.get("FASTRTPS_DEFAULT_PROFILES_FILE"):
         return None
     import tempfile
