@@ -14,6 +14,7 @@ import pytest
 
 from epw_msgs_py import codec
 from epw_msgs_py import contract as c
+from epw_plant.node import EXIT_FAULT
 from epw_sil.launcher import SilConfig, SilRun, next_domain, sil_env
 
 ws_client = pytest.importorskip("websockets.sync.client", reason="needs websockets (test extra)")
@@ -111,7 +112,9 @@ def test_teleop_twist_turns_the_chair_and_the_safe_stop_service_stops_it(tmp_pat
         codes = sil.wait(timeout=60)
         live_log = sil.log("live")
         plant_log = sil.log("plant")
-    assert codes["plant"] == 0, plant_log[-3000:]
+    # the run ends held in the safe state (nobody released the brake): the plant says so
+    assert codes["plant"] == EXIT_FAULT and "ended in the safe state" in plant_log, \
+        (codes, plant_log[-3000:])
     assert isinstance(answer, bytes), f"the safe stop was not answered: {answer!r}"
     sid, call, n = struct.unpack_from("<III", answer, 1)
     assert (sid, call, answer[13:13 + n]) == (stop["id"], 9, b"cdr")
