@@ -163,15 +163,14 @@ class PathTrace:
 
     def add(self, t: float, x: float, y: float) -> list[tuple[float, float, float]]:
         """Add the pose at time ``t`` (s); the path with the newest point last."""
-        if t - self._last_t >= self.spacing - 1e-9 or not self.points:
+        if t - self._last_t >= self.spacing - 1e-9:
             if len(self.points) >= self.limit:
                 self.points = self.points[::2]
                 self.spacing *= 2.0
             self.points.append((x, y, 0.0))
             self._last_t = t
-        else:
-            self.points[-1] = (x, y, 0.0)
-        return self.points
+            return self.points
+        return [*self.points, (x, y, 0.0)]
 
 
 @dataclass

@@ -19,13 +19,16 @@ out (a reader stopped, not just slow) ends the pacing of that topic: the replay 
 
 from __future__ import annotations
 
+import os
+import tempfile
 from collections.abc import Mapping
 from dataclasses import dataclass
+from pathlib import Path
 
 from epw_core.errors import EpwError
 from epw_core.validate import integer, non_negative
 
-__all__ = ["AckPacer", "PaceError", "TopicPace", "every_for"]
+__all__ = ["AckPacer", "PaceError", "TopicPace", "every_for", "fast_heartbeats"]
 
 DEFAULT_EVERY = 500
 """The most messages between two waits (when half the writer's depth is more)."""
@@ -109,3 +112,32 @@ class AckPacer:
     def report(self) -> list[str]:
         """One line per topic that waited."""
         return [p.describe(self.timeout) for p in self.topics.values() if p.waits]
+
+
+HEARTBEAT_NS = 2_000_000
+"""The writers' heartbeat period when the replay waits for acknowledgements (2 ms): a reliable
+reader acknowledges what it holds in answer to a heartbeat, so a wait ends within a period of
+the reader having caught up (with Fast DDS's default, 3 s, the first wait alone took 2-3 s)."""
+FAST_DDS_PROFILE = f"""<?xml version="1.0" encoding="UTF-8" ?>
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <data_writer profile_name="epw_replay_writer" is_default_profile="true">
+    <qos><publishMode><kind>SYNCHRONOUS</kind></publishMode></qos>
+    <times>
+      <heartbeatPeriod><sec>0</sec><nanosec>{HEARTBEAT_NS}</nanosec></heartbeatPeriod>
+    </times>
+  </data_writer>
+</profiles>
+"""
+
+
+def fast_heartbeats() -> Path | None:
+    """Give this process's DDS writers the short heartbeat (a Fast DDS XML profile through
+    FASTRTPS_DEFAULT_PROFILES_FILE; synchronous publication, rmw's default, kept), unless the
+    user set a profile file; the file to remove."""
+    if os.environ.get("FASTRTPS_DEFAULT_PROFILES_FILE"):
+        return None
+    fd, name = tempfile.mkstemp(prefix="epw_replay_", suffix=".xml")
+    with os.fdopen(fd, "w") as f:
+        f.write(FAST_DDS_PROFILE)
+    os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = name
+    return Path(name)

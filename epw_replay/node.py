@@ -60,7 +60,7 @@ from epw_core.validate import (
 from epw_msgs_py import contract as c
 from epw_msgs_py.convert import message_class
 from epw_msgs_py.errors import DefinitionError
-from epw_replay.ack_pace import AckPacer, PaceError
+from epw_replay.ack_pace import AckPacer, PaceError, fast_heartbeats
 from epw_replay.match_gate import GateError, GateResult, MatchGate
 from epw_replay.plan import ReplayError, TopicPlan, parse_remap, qos_for
 
@@ -402,36 +402,6 @@ class Player:
 
 
 # --- the epw-replay command ---------------------------------------------------------
-HEARTBEAT_NS = 2_000_000
-"""The writers' heartbeat period when the replay waits for acknowledgements (2 ms): a reliable
-reader acknowledges what it holds in answer to a heartbeat, so a wait ends within a period of
-the reader having caught up (with Fast DDS's default, 3 s, the first wait alone took 2-3 s)."""
-FAST_DDS_PROFILE = f"""<?xml version="1.0" encoding="UTF-8" ?>
-<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
-  <data_writer profile_name="epw_replay_writer" is_default_profile="true">
-    <qos><publishMode><kind>SYNCHRONOUS</kind></publishMode></qos>
-    <times>
-      <heartbeatPeriod><sec>0</sec><nanosec>{HEARTBEAT_NS}</nanosec></heartbeatPeriod>
-    </times>
-  </data_writer>
-</profiles>
-"""
-
-
-def _fast_heartbeats() -> Path | None:
-    """Give this process's DDS writers the short heartbeat (a Fast DDS XML profile through
-    FASTRTPS_DEFAULT_PROFILES_FILE; synchronous publication, rmw's default, kept), unless the
-    user set a profile file; the file to remove."""
-    if os.environ.get("FASTRTPS_DEFAULT_PROFILES_FILE"):
-        return None
-    import tempfile
-
-    fd, name = tempfile.mkstemp(prefix="epw_replay_", suffix=".xml")
-    with os.fdopen(fd, "w") as f:
-        f.write(FAST_DDS_PROFILE)
-    os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = name
-    return Path(name)
-
 EXIT_OK, EXIT_USAGE, EXIT_NO_SUBSCRIBERS = 0, 2, 4
 PROG = "epw-replay"
 
@@ -547,7 +517,7 @@ def main(argv: list[str] | None = None) -> int:
     from rclpy.node import Node
 
     stop = threading.Event()
-    profile = _fast_heartbeats() if args.ack_every != 0 else None
+    profile = fast_heartbeats() if args.ack_every != 0 else None
     # args=[]: our OLD:=NEW options must not be read as (deprecated) ROS remap rules
     rclpy.init(args=[], signal_handler_options=rclpy.SignalHandlerOptions.NO)
     signal.signal(signal.SIGINT, lambda *_: stop.set())
