@@ -39,7 +39,7 @@ from epw_msgs_py import contract as c
 from epw_nodekit.nodebase import OK, WARN, Report, SilNode, run_node
 from epw_nodekit.params import Spec, StartupError, affinity_spec, declare, idle_spec
 
-HEADERLESS = {"std_msgs/msg/Float64"}
+HEADERLESS = {"std_msgs/msg/Float64", "visualization_msgs/msg/MarkerArray"}  # (stamps per marker)
 METADATA_NAME = "epw_recorder"
 """Name of the MCAP metadata record with the recorder's counters."""
 FOREIGN_CLOCK = {c.DIAGNOSTICS}
@@ -181,9 +181,10 @@ def recorder_metadata(audit: StampAudit, counts: dict[str, int], clock: str,
 
 
 def all_topics() -> dict[str, c.TopicSpec]:
-    """What is recorded by default: the contract's topics, the plant's stats, diagnostics."""
+    """What is recorded by default: the contract's topics, the plant's stats, diagnostics and
+    the 3D scene."""
     return {**c.TOPICS, c.PLANT_STATS: c.topic(c.PLANT_STATS),
-            c.DIAGNOSTICS: c.AUXILIARY_TOPICS[c.DIAGNOSTICS]}
+            c.DIAGNOSTICS: c.AUXILIARY_TOPICS[c.DIAGNOSTICS], **c.SCENE_TOPICS}
 
 
 def own_specs() -> list[Spec]:
@@ -191,7 +192,7 @@ def own_specs() -> list[Spec]:
         Spec("out", "", "", "bag folder to create (must not exist); empty = "
              "bags/sil_<date>_<time>"),
         Spec("topics", "", "", "comma-separated topics to record; empty = all contract topics, "
-             "/epw/plant/stats and /diagnostics"),
+             "/epw/plant/stats, /diagnostics and the 3D scene"),
         Spec("compression", "zstd", "", "MCAP chunk compression", choices=("zstd", "lz4", "none")),
         Spec("drain_quiet", 0.3, "s", "on a signal, stop once no message came for this long",
              0.01, 60.0),

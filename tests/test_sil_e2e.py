@@ -21,6 +21,7 @@ from epw_sim.scenario import load_scenario
 PER_SAMPLE = sorted(set(c.TOPICS) - {c.STEERING_ANGLE, c.CMD_VEL})
 LEAD = 25  # samples the trajectory publishes ahead (its parameter lead)
 AHEAD = {c.WHEEL_REFERENCE, c.STEERING_STATE}  # published LEAD samples ahead
+CLOCK_LOGGED = AHEAD | {c.SCENE_REFERENCE}  # logged at the /clock the reference node took
 TAGGED = {c.DRIVE_COMMAND}  # its effort: the commander's tags (epw_msgs_py.auth)
 TAG_KEYS = ("effort[0]", "effort[1]")  # (flat() keys of the tags, keyed per run)
 TAG_BYTES = 16  # the command's last 16 bytes on the wire: the two tags (effort, 2 doubles)
@@ -212,7 +213,7 @@ def _payloads(bag: Path) -> list[tuple[str, int | None, bytes]]:
     by the wall clock), sorted.  Log times of the plant and the controller are simulated
     time, the same every run; the trajectory's (the /clock it took) are given as None."""
     with open_bag(bag) as b:
-        return sorted((t, None if t in AHEAD else lt, untagged(t, data))
+        return sorted((t, None if t in CLOCK_LOGGED else lt, untagged(t, data))
                       for t, lt, data in b.messages() if t != c.DIAGNOSTICS)
 
 
