@@ -257,7 +257,7 @@ def scene_figure(runs: Sequence[RunAnalysis], out: Path,
         if i:
             continue
         t = p[:, 0]
-        marks = np.arange(t[0], t[-1], SCENE_EVERY_S)
+        marks = np.arange(t[0], t[-1] - 0.75 * SCENE_EVERY_S, SCENE_EVERY_S)  # (+ the end)
         rows = [int(np.searchsorted(t, m)) for m in marks] + [len(t) - 1]
         for k, j in enumerate(dict.fromkeys(min(r, len(t) - 1) for r in rows)):
             x, y, yaw = p[j, 1], p[j, 2], p[j, 3] if p.shape[1] > 3 else 0.0
