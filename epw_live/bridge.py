@@ -348,10 +348,10 @@ class LiveBridge:
         self.reconcile()
         while True:
             try:
-                kind, value = self.commands.get_nowait()
+                kind, value, source = self.commands.get_nowait()
             except queue.Empty:
                 break
-            self._act(kind, value)
+            self._act(kind, value, source)
         if self.hub is None or not self.hub.clients:
             return
         changed = self.latest.take()
@@ -365,33 +365,33 @@ class LiveBridge:
         frame["steer_sent"] = self.steer_sent
         self.hub.publish(json.dumps(finite(frame), allow_nan=False, default=str))
 
-    def _act(self, kind: str, value: Any) -> None:
+    def _act(self, kind: str, value: Any, source: str) -> None:
         if kind == "steer":
-            self.steer(value)
+            self.steer(value, source)
         elif kind == "drive":
-            self.drive(*value)
+            self.drive(value[0], value[1], source)
         elif kind == "stop":
-            self.safe_stop(value)
+            self.safe_stop(value, source)
 
     # --- the operator inputs: one method each, whatever the front-end ---------------------
-    def steer(self, delta: float) -> None:
+    def steer(self, delta: float, source: str = "") -> None:
         """Publish a checked steering angle (rad) on ``/epw/steering_angle``."""
         self._steer.publish(self._float64(data=float(delta)))
         if self.steer_sent is None or abs(delta - self.steer_sent) > 1e-9:
-            self.node.get_logger().info(f"steering: {delta:+.3f} rad",
-                                        throttle_duration_sec=1.0)
+            self.node.get_logger().info(f"steering from {source or 'an operator'}: "
+                                        f"{delta:+.3f} rad", throttle_duration_sec=1.0)
         self.steer_sent = delta
 
-    def drive(self, v: float, w: float) -> None:
+    def drive(self, v: float, w: float, source: str = "") -> None:
         """Publish a checked velocity command on ``/epw/cmd_vel`` (stamp 0: "now")."""
         self._cmd_vel.publish(codec.twist_stamped(0, v, w))
-        self.node.get_logger().info(f"cmd_vel: v={v:+.3f} m/s, w={w:+.3f} rad/s",
-                                    throttle_duration_sec=1.0)
+        self.node.get_logger().info(f"cmd_vel from {source or 'an operator'}: v={v:+.3f} m/s, "
+                                    f"w={w:+.3f} rad/s", throttle_duration_sec=1.0)
 
-    def safe_stop(self, done: Any = None) -> None:
+    def safe_stop(self, done: Any = None, source: str = "") -> None:
         """Call the plant's safe stop; ``done(answer)`` (if given) gets the answer dict that
         the page shows too (``state`` unavailable / answered / failed)."""
-        self.node.get_logger().warning("safe stop requested")
+        self.node.get_logger().warning(f"safe stop requested from {source or 'an operator'}")
 
         def answer(status: dict[str, Any]) -> None:
             self.stop_status = status
@@ -542,7 +542,7 @@ def _start_operated(args: argparse.Namespace, bridge: LiveBridge) -> tuple[Any, 
         def done(status: dict[str, Any]) -> None:
             got.update(status)
             answered.set()
-        bridge.commands.put(("stop", done))
+        bridge.commands.put(("stop", done, f"Foxglove client {request.client_id}"))
         if not answered.wait(STOP_ANSWER_S):
             raise RuntimeError(f"{c.SAFE_STOP}: no answer within {STOP_ANSWER_S:g} s")
         if got.get("state") != "answered":

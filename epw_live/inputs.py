@@ -38,9 +38,9 @@ from epw_msgs_py.errors import ContractError
 MAX_DELTA = 1.0  # rad: the slider's range; the trajectory node limits δ further (delta_max)
 MAX_SPEED = 5.0  # m/s: |linear.x| accepted; the free-drive limits (v_max) apply after
 MAX_YAW_RATE = 5.0  # rad/s: |angular.z| accepted; freedrive.omega_max applies after
-Command = tuple[str, Any]
-"""``("steer", δ)``, ``("drive", (v, ω))``, ``("stop", done)`` (done: None or a callback
-taking the answer dict)."""
+Command = tuple[str, Any, str]
+"""``("steer", δ, source)``, ``("drive", (v, ω), source)``, ``("stop", done, source)``
+(done: None or a callback taking the answer dict; source: who sent it, for the log)."""
 
 GATE_TOPIC = "/_epw_gate/"
 """Prefix of the channel the gate advertises for a client it let in (+ the secret)."""
@@ -84,13 +84,14 @@ def decode_twist(data: bytes) -> tuple[float, float]:
 
 def decode_input(topic: str, schema: str, data: bytes) -> Command:
     """One client message on an input channel -> its checked command; LiveError if refused."""
+    source = "Foxglove"
     try:
         if topic == c.STEERING_ANGLE:
-            return ("steer", check_steer(codec.decode_float64(data, "steering_angle")))
+            return ("steer", check_steer(codec.decode_float64(data, "steering_angle")), source)
         if schema == TWIST:
-            return ("drive", check_drive(*decode_twist(data)))
+            return ("drive", check_drive(*decode_twist(data)), source)
         _stamp, v, w = codec.decode_twist_stamped(data)
-        return ("drive", check_drive(v, w))
+        return ("drive", check_drive(v, w), source)
     except ContractError as err:
         raise LiveError(f"{topic}: {err}") from None
 

@@ -42,6 +42,7 @@ TYPES = {".html": "text/html; charset=utf-8", ".js": "text/javascript; charset=u
          ".css": "text/css; charset=utf-8", ".json": "application/json", ".png": "image/png",
          ".svg": "image/svg+xml"}
 KEEPALIVE_S = 5.0
+PAGE = "the page"  # (the commands' source, in the bridge's log)
 
 
 class Hub:
@@ -164,9 +165,9 @@ class _Handler(BaseHTTPRequestHandler):
             return
         try:
             if path == "/api/steer":
-                cmd: Command = ("steer", parse_steer(body))
+                cmd: Command = ("steer", parse_steer(body), PAGE)
             elif path == "/api/stop":
-                cmd = ("stop", None)
+                cmd = ("stop", None, PAGE)
             else:
                 self._json(HTTPStatus.NOT_FOUND, {"error": f"no command {path}"})
                 return

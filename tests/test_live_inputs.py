@@ -47,11 +47,11 @@ def test_inputs_decode_twist_twist_stamped_and_float64():
     assert decode_twist(twist(-0.3, 0.2, big=True)) == (-0.3, 0.2)
     with pytest.raises(LiveError, match="not a CDR geometry_msgs/Twist"):
         decode_twist(b"\x00\x01\x00\x00" + bytes(8))
-    assert decode_input(c.CMD_VEL, TWIST, twist(1.0, 0.5)) == ("drive", (1.0, 0.5))
+    assert decode_input(c.CMD_VEL, TWIST, twist(1.0, 0.5)) == ("drive", (1.0, 0.5), "Foxglove")
     assert decode_input(c.CMD_VEL, "geometry_msgs/msg/TwistStamped",
-                        codec.twist_stamped(0, 0.7, -0.1)) == ("drive", (0.7, -0.1))
+                        codec.twist_stamped(0, 0.7, -0.1)) == ("drive", (0.7, -0.1), "Foxglove")
     assert decode_input(c.STEERING_ANGLE, "std_msgs/msg/Float64",
-                        codec.float64(0.1)) == ("steer", 0.1)
+                        codec.float64(0.1)) == ("steer", 0.1, "Foxglove")
     with pytest.raises(LiveError, match="delta=2.0"):
         decode_input(c.STEERING_ANGLE, "std_msgs/msg/Float64", codec.float64(2.0))
     with pytest.raises(LiveError, match=r"/epw/steering_angle: "):
@@ -69,7 +69,7 @@ def test_client_channels_need_the_gate_an_input_topic_and_a_schema():
                                                        "sensor_msgs/msg/JointState")
     assert "must be one of" in inputs.advertise(1, 5, c.CMD_VEL, "json", TWIST)
     assert inputs.advertise(1, 3, c.CMD_VEL, "cdr", TWIST) is None
-    assert inputs.message(1, 3, twist(1.0, 0.5)) == ("drive", (1.0, 0.5))
+    assert inputs.message(1, 3, twist(1.0, 0.5)) == ("drive", (1.0, 0.5), "Foxglove")
     assert "linear.x=9.0" in inputs.message(1, 3, twist(9.0, 0.0))
     assert "not an accepted input channel" in inputs.message(2, 3, twist(1.0, 0.5))
     assert inputs.accepted["drive"] == 1

@@ -124,7 +124,7 @@ def test_teleop_twist_turns_the_chair_and_the_safe_stop_service_stops_it(tmp_pat
     resp = deserialize_message(answer[13 + n:], Trigger.Response)
     assert resp.success, resp.message
     assert "operator stop (service)" in plant_log, plant_log[-3000:]
-    assert "safe stop requested" in live_log
+    assert "safe stop requested from Foxglove client" in live_log
     # the chair turned left at about 1 m/s and 0.5 rad/s before the stop (R, L: Table 1)
     from epw_plant.params import EPWParams
 
