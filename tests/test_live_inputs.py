@@ -126,3 +126,26 @@ def test_the_gate_frame_is_a_masked_advertise_of_the_secret_channel():
     assert doc["op"] == "advertise"
     (ch,) = doc["channels"]
     assert ch["id"] == GATE_CHANNEL_ID and ch["topic"] == GATE_TOPIC + "s3cret"
+
+
+def test_a_network_host_needs_the_flag_and_a_token(tmp_path, monkeypatch, capsys):
+    from epw_live.bridge import is_loopback, parse_args
+
+    monkeypatch.delenv("EPW_LIVE_TOKEN", raising=False)
+    assert is_loopback("127.0.0.1") and is_loopback("localhost") and not is_loopback("0.0.0.0")
+    for argv in (["--host", "0.0.0.0"], ["--host", "0.0.0.0", "--allow-network"]):
+        with pytest.raises(SystemExit) as e:
+            parse_args(argv)
+        assert e.value.code == 2
+        assert "needs --allow-network and a token" in capsys.readouterr().err
+    token = tmp_path / "token"
+    token.write_text("short\n")
+    with pytest.raises(SystemExit):
+        parse_args(["--token-file", str(token)])
+    assert "at least 16" in capsys.readouterr().err
+    token.write_text("x" * 24 + "\n")
+    args = parse_args(["--host", "0.0.0.0", "--allow-network", "--token-file", str(token)])
+    assert args.token == "x" * 24
+    monkeypatch.setenv("EPW_LIVE_TOKEN", "y" * 20)
+    assert parse_args(["--host", "0.0.0.0", "--allow-network"]).token == "y" * 20
+    assert parse_args([]).token == "y" * 20  # (a token on loopback too: the gate asks for it)
