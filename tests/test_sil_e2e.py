@@ -21,6 +21,7 @@ from epw_sim.scenario import load_scenario
 PER_SAMPLE = sorted(set(c.TOPICS) - {c.STEERING_ANGLE, c.CMD_VEL})
 LEAD = 25  # samples the trajectory publishes ahead (its parameter lead)
 AHEAD = {c.WHEEL_REFERENCE, c.STEERING_STATE}  # published LEAD samples ahead
+CLOCK_LOGGED = AHEAD | {c.SCENE_REFERENCE}  # logged at the /clock the reference node took
 TAGGED = {c.DRIVE_COMMAND}  # its effort: the commander's tags (epw_msgs_py.auth)
 TAG_KEYS = ("effort[0]", "effort[1]")  # (flat() keys of the tags, keyed per run)
 TAG_BYTES = 16  # the command's last 16 bytes on the wire: the two tags (effort, 2 doubles)
@@ -196,8 +197,11 @@ def test_tracking_bounds_and_counts(paper_8s):
     assert all(counts[t] == n for t in PER_SAMPLE), counts
     assert counts[c.STEERING_ANGLE] == 0 and counts[c.CMD_VEL] == 0
     assert counts[c.PLANT_STATS] >= 1
-    # the parts' topics: the contract's, the plant's stats and every node's /diagnostics
-    assert set(counts) == set(c.TOPICS) | {c.PLANT_STATS, c.DIAGNOSTICS}, set(counts)
+    # the parts' topics: the contract's, the plant's stats, every node's /diagnostics and the
+    # 3D scene (one frame every 33 samples)
+    assert set(counts) == set(c.TOPICS) | {c.PLANT_STATS, c.DIAGNOSTICS, *c.SCENE_TOPICS}, \
+        set(counts)
+    assert counts[c.SCENE_CHAIR] == counts[c.SCENE_REFERENCE] == (n - 1) // 33 + 1, counts
     assert sil.timing()["steps"] == n
     assert "recorder" not in sil.codes  # no recorder process with parts
     assert "Traceback" not in "".join(sil.log(x) for x in ("plant", "controller",
@@ -209,7 +213,7 @@ def _payloads(bag: Path) -> list[tuple[str, int | None, bytes]]:
     by the wall clock), sorted.  Log times of the plant and the controller are simulated
     time, the same every run; the trajectory's (the /clock it took) are given as None."""
     with open_bag(bag) as b:
-        return sorted((t, None if t in AHEAD else lt, untagged(t, data))
+        return sorted((t, None if t in CLOCK_LOGGED else lt, untagged(t, data))
                       for t, lt, data in b.messages() if t != c.DIAGNOSTICS)
 
 
