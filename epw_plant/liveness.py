@@ -11,7 +11,12 @@ later, on a loaded machine more than ``peer_timeout``.)
 To tell a silent reference node from a silent controller without a subscription on the
 per-sample path, the node subscribes to the (transient local) reference only while a peer
 looks lost (:meth:`PeerWatch.wants_probe`) and feeds what it receives to
-:meth:`PeerWatch.reference`.  Times are explicit inputs (s of one wall clock), stamps in ns.
+:meth:`PeerWatch.reference`, and when the probe matched a writer to
+:meth:`PeerWatch.probe_matched`.  A probe that matched a writer and got nothing within
+PROBE_QUIET s speaks of a dead writer (a killed node stays known to DDS until its lease
+ends, and keeps no history); one that matched no writer yet says nothing (a new reader's
+discovery takes seconds on a loaded machine), and the controller is named then.  Times are
+explicit inputs (s of one wall clock), stamps in ns.
 """
 
 from __future__ import annotations
@@ -33,6 +38,7 @@ class PeerWatch:
         self.probing = False  # the reference probe is subscribed
         self.ref_seen = -1  # newest reference stamp the probe saw (ns)
         self.ref_rx = 0.0  # when the probe last received one (s)
+        self.matched_at: float | None = None  # when the probe first matched a writer (s)
 
     def start(self, now: float) -> None:
         self.t_start = self.t_progress = now
@@ -55,6 +61,11 @@ class PeerWatch:
         if stamp is not None:
             self.ref_seen = max(self.ref_seen, stamp)
 
+    def probe_matched(self, now: float) -> None:
+        """The probe matched a reference writer at ``now`` (its history, if any, follows)."""
+        if self.matched_at is None:
+            self.matched_at = now
+
     def wants_probe(self, now: float) -> bool:
         """True (once) when the node should subscribe to the reference: half the
         :attr:`timeout` has passed without a step."""
@@ -66,14 +77,18 @@ class PeerWatch:
     def peer_lost(self, now: float, now_ns: int) -> bool:
         """Lockstep: no step for :attr:`timeout` s at sample time ``now_ns``, and the probe
         is not still receiving the reference node's history (oldest first; it gets until
-        it goes quiet for PROBE_QUIET s, or two timeouts in all).  A probe that got nothing
-        has nothing to wait for: a dead writer keeps no history."""
+        it goes quiet for PROBE_QUIET s, or two timeouts in all).  A probe that matched a
+        writer and got nothing for PROBE_QUIET s has nothing to wait for (a dead writer keeps
+        no history); one that matched none yet waits up to two timeouts for discovery."""
         waited = now - self.t_progress
         timeout = self.timeout
         if waited <= timeout:
             return False
-        if waited >= 2 * timeout or self.ref_seen < 0 or self.ref_seen >= now_ns:
+        if waited >= 2 * timeout or self.ref_seen >= now_ns:
             return True
+        if self.ref_seen < 0:  # (no probe, or start-up, where nothing flowed yet: no wait)
+            return not (self.probing and self.has_stepped) or (
+                self.matched_at is not None and now - self.matched_at >= PROBE_QUIET)
         return now - self.ref_rx >= PROBE_QUIET
 
     def no_first_command(self, now: float, armed: bool) -> bool:
@@ -90,7 +105,9 @@ class PeerWatch:
         if not ours:
             names = ",".join(sorted(commanders)) or "any"
             return f"controller ({names}) is gone: no commander publishes cmd_voltage"
-        if not reference_up or (self.probing and self.ref_seen < now_ns):
+        unknown = (self.probing and self.has_stepped and self.ref_seen < 0
+                   and self.matched_at is None)
+        if not reference_up or (self.probing and self.ref_seen < now_ns and not unknown):
             last = "none" if self.ref_seen < 0 else f"up to t={self.ref_seen * 1e-9:.3f} s"
             return (f"reference node lost (references seen: {last}): the controller "
                     f"{','.join(ours)} has no input for t={now_ns * 1e-9:.3f} s")

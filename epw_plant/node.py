@@ -50,6 +50,7 @@ from typing import Any
 
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
+from rclpy.event_handler import SubscriptionEventCallbacks
 from std_srvs.srv import Trigger
 
 from epw_core.scenario_file import ScenarioFile
@@ -408,7 +409,13 @@ class PlantNode(SilNode):
             except Exception:  # noqa: BLE001 (a malformed reference says nothing)
                 stamp = None
             self.watch.reference(stamp, time.perf_counter())
-        self.create_subscription(spec.msg_class, spec.name, on_ref, spec.qos, raw=True)
+
+        def on_matched(status: Any) -> None:
+            if status.current_count > 0:
+                self.watch.probe_matched(time.perf_counter())
+        self.create_subscription(
+            spec.msg_class, spec.name, on_ref, spec.qos, raw=True,
+            event_callbacks=SubscriptionEventCallbacks(matched=on_matched))
 
     def _commanding(self) -> set[str]:
         """Names of the nodes publishing commands (from the ROS graph)."""

@@ -33,11 +33,30 @@ def test_progress_keeps_the_peer_alive() -> None:
     assert w.peer_lost(w.t_progress + 5.1, 0)
 
 
-def test_lost_when_the_probe_got_nothing() -> None:
+def test_lost_when_the_probe_matched_a_writer_and_got_nothing() -> None:
     w = watch()
     assert w.wants_probe(103.0)
+    w.probe_matched(103.2)  # a killed writer is still known to DDS: it matches, sends nothing
     assert not w.peer_lost(105.0, 7 * TS_NS)
     assert w.peer_lost(105.01, 7 * TS_NS)
+    assert w.missing({"epw_controller"}, frozenset(), True, 7 * TS_NS).startswith(
+        "reference node lost (references seen: none)")
+
+
+def test_a_probe_that_matched_no_writer_yet_says_nothing() -> None:
+    """(a loaded machine: the new reader's discovery takes seconds) the watch waits up to two
+    timeouts, then names the controller, not the reference node it could not hear"""
+    w = watch()
+    assert w.wants_probe(103.0)
+    assert not w.peer_lost(105.01, 7 * TS_NS)
+    assert not w.peer_lost(109.99, 7 * TS_NS)
+    assert w.peer_lost(110.0, 7 * TS_NS)
+    assert w.missing({"epw_controller"}, frozenset(), True, 7 * TS_NS).startswith(
+        "controller epw_controller sent no valid command")
+    w.probe_matched(104.0)  # matched later, still nothing: the writer is dead
+    assert w.peer_lost(105.01, 7 * TS_NS)
+    assert w.missing({"epw_controller"}, frozenset(), True, 7 * TS_NS).startswith(
+        "reference node lost")
 
 
 def test_waits_while_the_probe_streams_history() -> None:
@@ -100,6 +119,7 @@ def test_sample_zero_waits_the_startup_timeout() -> None:
     assert not w.peer_lost(119.9, 0)
     assert w.wants_probe(110.1)
     assert w.peer_lost(120.01, 0)  # the probe got nothing
+    w.probe_matched(110.5)  # (it had found the reference writer, which sent nothing)
     w.stepped(121.0)
     assert w.timeout == 5.0
     assert not w.peer_lost(126.0, TS_NS)

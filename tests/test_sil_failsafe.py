@@ -239,7 +239,9 @@ def _call(node: Node, ex: EventsExecutor, cli, timeout: float = 10.0) -> Trigger
 
 
 def test_operator_stop_then_release_over_the_services(tmp_path):
-    scn_file = _scenario(tmp_path, "duration: 5.0\n")
+    # stop at 3 s, held about 1.5 s later, released: 8 s leaves the release call seconds
+    # before the plant's end, however late a loaded machine answers
+    scn_file = _scenario(tmp_path, "duration: 8.0\n")
     with _start(tmp_path, scn_file, realtime=True, record=False) as sil:
         clock = SimClock(sil)
         node, ex = clock.node, clock.ex
