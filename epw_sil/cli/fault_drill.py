@@ -3,13 +3,14 @@
     epw-fault-drill [--only NAME ...] [--out DIR] [--quick] [--list]
                     [--controller-cmd CMD [--commander NAME]]
 
-Every fault runs in its own SIL on its own ``ROS_DOMAIN_ID`` (``next_domain()``, the
-environment of ``sil_env``), its work under ``DIR/<fault>/`` (bag, node logs, plant timing).
-With ``ROS_DOMAIN_ID`` set every fault runs on that one domain: then the drill waits, before
-each fault, until the previous fault's nodes (a SIGKILLed one lingers until its DDS lease
-ends) are gone from the graph.  Recording: the SIL's default, each node's bag part merged at
-the end (``SilConfig.recorder = "parts"``); the faults about the recorder process itself run
-with ``recorder = "node"`` (``epw_sil/drill.py``).
+Every fault runs in its own SIL on a graph of its own: a ``ROS_DOMAIN_ID`` the drill chooses
+(``next_domain()``: one that no DDS participant of this host uses, a new one for every run of
+a fault), whatever the user's environment says: a ``ROS_DOMAIN_ID`` set in the shell is
+ignored (the drill says so, and never uses that domain), so a fault never meets the nodes of
+the fault before it, of another SIL, or of the user's graph.  Its work goes under
+``DIR/<fault>/`` (bag, node logs, plant timing).  Recording: the SIL's default, each node's
+bag part merged at the end (``SilConfig.recorder = "parts"``); the faults about the recorder
+process itself run with ``recorder = "node"`` (``epw_sil/drill.py``).
 Prints a Markdown table (fault | time to detect | outcome | messages lost | exit code |
 verdict) and the failed checks, and writes ``DIR/drill.md`` and ``DIR/drill.json`` (raw
 figures and every check per fault).  ``--quick``: a subset that runs in about 1.5 min.
@@ -40,31 +41,7 @@ from pathlib import Path
 
 from epw_sil import drill
 from epw_sil.faults import drive_cases, hostile, probe, process_cases
-from epw_sil.faults.probe import OUTSIDERS
-from epw_sil.launcher import ros_context
-
-
-def _graph_busy(domain: int, timeout: float = 20.0, settle: float = 1.5) -> list[str]:
-    """The nodes of a SIL or of the drill on ``domain`` that are still there after up to
-    ``timeout`` s (empty: the domain is free).  Looks ``settle`` s at least: a fresh
-    participant needs that long to discover the others."""
-    from rclpy.node import Node
-
-    ctx = ros_context(domain)
-    node = Node("fault_drill_graph", context=ctx)
-    t0 = time.monotonic()
-    try:
-        while True:
-            time.sleep(0.1)
-            left = sorted(n for n in node.get_node_names() if n.startswith("epw_")
-                          or n.split("_watcher")[0] in OUTSIDERS)
-            waited = time.monotonic() - t0
-            if waited >= settle and not left or waited >= timeout:
-                return left
-    finally:
-        node.destroy_node()
-        ctx.try_shutdown()
-
+from epw_sil.launcher import own_domains
 
 RUNNERS = {name[2:]: fn for mod in (drive_cases, process_cases, hostile)
            for name, fn in vars(mod).items() if name.startswith("f_")}
@@ -99,10 +76,11 @@ def main(argv: list[str] | None = None) -> int:
     out = args.out or Path(tempfile.mkdtemp(prefix="epw_fault_drill_"))
     out.mkdir(parents=True, exist_ok=True)
     print(f"fault drill: {len(faults)} fault(s), report in {out}", file=sys.stderr, flush=True)
-    shared = os.environ.get("ROS_DOMAIN_ID")
-    if shared:
-        print(f"fault drill: ROS_DOMAIN_ID={shared} is set: every fault runs on that domain; "
-              "each waits until no SIL or drill node is left on it", file=sys.stderr,
+    user = os.environ.get("ROS_DOMAIN_ID")
+    own_domains(int(user) if user and user.isdigit() else None)
+    if user:
+        print(f"fault drill: ROS_DOMAIN_ID={user} of your environment is ignored: every "
+              "fault runs on a free domain of its own (never yours)", file=sys.stderr,
               flush=True)
     t_all = time.monotonic()
     rows, raw = [], {}
@@ -114,10 +92,6 @@ def main(argv: list[str] | None = None) -> int:
             shutil.rmtree(d)
         t0 = time.monotonic()
         try:
-            busy = _graph_busy(int(shared)) if shared else []
-            if busy:  # (another SIL on the user's domain would mix with this fault's)
-                raise RuntimeError(f"ROS_DOMAIN_ID={shared} still holds the nodes {busy}: "
-                                   "stop them or run the drill on a free domain")
             fig = RUNNERS[f.name](d, args.quick)
         except Exception as err:  # noqa: BLE001 (the drill goes on; the row says why)
             fig = {"error": f"{type(err).__name__}: {err}",
@@ -135,7 +109,9 @@ def main(argv: list[str] | None = None) -> int:
     table = drill.format_table(rows)
     fails = drill.format_failures(rows)
     text = (table + f"\n\nDrill runtime: {total:.1f} s ({len(rows)} faults"
-            + (", --quick" if args.quick else "") + ")\n"
+            + (", --quick" if args.quick else "") + "); each fault on a free ROS domain of its "
+            "own" + (f" (ROS_DOMAIN_ID={user} of the environment ignored)" if user else "")
+            + "\n"
             + (f"\nFailed checks:\n{fails}\n" if fails else ""))
     print(text)
     (out / "drill.md").write_text(text)

@@ -107,12 +107,16 @@ class Outsider:
                 return
 
     def close(self) -> None:
+        """Leave the graph: the executor, the nodes, then the context (its DDS participant
+        goes with it: nothing of this node lingers into the next fault)."""
         try:
+            self.ex.shutdown(timeout_sec=1.0)
             if self.watcher is not None:
                 self.watcher.destroy_node()
             self.node.destroy_node()
         finally:
             self.ctx.try_shutdown()
+            self.ctx.destroy()  # (rcl's context fini: the participant leaves now, not at GC)
 
 
 def _start_with(d: Path, scn: Path, out: Outsider, domain: int, topics: Any,
