@@ -25,7 +25,11 @@ Measurements the plant cannot have made and references no reference node would s
 the drive's self-check bounds, ``epw_controller.inputs``) are refused; a second, different
 message for a stamp is reported as a conflicting publisher.
 
-Commands carry the tag of ``EPW_COMMAND_KEY`` (``epw_msgs_py.auth``) when it is set.
+With ``EPW_COMMAND_KEY`` set (``epw_msgs_py.auth``) commands carry its tags, and a drive
+state or reference whose tag does not verify (not from the plant or the reference node:
+forged, or recorded in another run) is refused before anything else, counted
+(``refused_forged0`` / ``refused_forged1`` in ``/diagnostics``); without it inputs are taken
+untagged and the node warns once.
 
 ``controller.*`` parameters may change while running (the differentiator history is kept).
 """
@@ -44,7 +48,7 @@ from epw_controller.smc import ControllerParams, Measurement, SlidingModeControl
 from epw_core.scenario_file import ScenarioFile
 from epw_msgs_py import codec
 from epw_msgs_py import contract as c
-from epw_msgs_py.auth import CommandAuth
+from epw_msgs_py.auth import KEY_ENV, AuthError, CommandAuth
 from epw_msgs_py.errors import ContractError
 from epw_nodekit.nodebase import SilNode, run_node
 from epw_nodekit.params import (
@@ -97,9 +101,10 @@ class ControllerNode(SilNode):
         self._ready = False  # the subscribers of the commands are there
         self._held: list[int] | None = None  # complete samples (stamps) awaiting them
         self.n_behind = 0  # samples computed without publishing (behind the plant)
+        auth = self.auth
         decoders: tuple[Callable[[bytes], Any], ...] = (
-            codec.decode_drive_state,
-            lambda d: codec.decode_wheel_reference(d, self.ts_ns),
+            lambda d: codec.decode_drive_state(d, auth),
+            lambda d: codec.decode_wheel_reference(d, self.ts_ns, auth),
         )
         for i, topic in enumerate(_TOPICS):
             self.create_subscription(
@@ -121,6 +126,9 @@ class ControllerNode(SilNode):
         self.open_part(values["record_dir"], [c.SLIDING_SURFACE])
         self.get_logger().info(f"{scn.controller.kind}: k = ({scn.controller.k_right:g}, "
                                f"{scn.controller.k_left:g}) 1/s, Ts {scn.ts * 1e3:g} ms")
+        if auth is None:
+            self.get_logger().warning(f"{KEY_ENV} is not set: inputs are not authenticated "
+                                      "and commands carry no tags")
 
     def _apply(self, changes: dict[str, Any]) -> str | None:
         if "warn_period" in changes:
@@ -138,6 +146,9 @@ class ControllerNode(SilNode):
         topic = _TOPICS[i]
         try:
             msg = decode(data)
+        except AuthError as err:
+            self.warn(f"forged{i}", f"{topic}: message refused: {err}")
+            return
         except ContractError as err:
             self.warn(f"bad{i}", f"{topic}: message rejected ({err}); waiting for a valid one")
             return

@@ -1,4 +1,5 @@
-"""Command authentication: which drive commands come from the plant's commander.
+"""Input authentication: which commands come from the plant's commander, which drive states
+from the plant, which references from the reference node.
 
 ROS 2 Jazzy from PyPI cannot tell a subscriber who sent a message: rclpy 7.1's message info
 has no publisher GID (source and receive times, sequence numbers only; checked), the
@@ -12,12 +13,24 @@ The key (32 hex digits) comes from the environment variable ``EPW_COMMAND_KEY`` 
 and the controller only (``scripts/run_sil.sh`` makes a fresh one per run); environment
 variables, unlike ROS parameters, cannot be read over the ROS graph.
 
+The same key tags every per-sample input a node acts on, each kind of message under its own
+domain byte (a tag of one kind never verifies as another): the plant's drive state
+(``/epw/drive/state``: :data:`STATE`, over the stamp and the 10 values before the tag, in the
+message's order; the tag in the right motor current's effort), which the controller takes
+and the reference node takes its time from, and the reference (``/epw/wheel_reference``:
+:data:`REFERENCE`, over the stamp, the sample period and the 12 values; the tag is point
+0's effort).  Replay protection: the stamp is signed and a node takes each sample once and
+in order (the controller's stamp window, the reference node's clock never going back), and
+the key is new every run.
+
 What it protects: a command from any other node (a stray teleop, a test publisher, a replayed
 bag, a flood of forged messages) is refused and counted, and cannot take a sample's slot; a
 recorded command cannot be replayed into a later sample (the stamp is signed).  What it does
 not: traffic is not encrypted (anyone on the network sees the commands), a process that can
 read the plant's or controller's environment has the key, and a flood still costs the plant
-CPU.  Cost: 1.1 µs per tag (keyed BLAKE2b, ``timeit`` here), against about 330 µs per lockstep step.
+CPU.  Cost: 1.1 µs per command tag, 1.3 µs per state or reference tag (keyed BLAKE2b,
+``timeit`` here); a lockstep sample makes or checks 7 tags (about 9 µs) against about
+330 µs per step.
 """
 
 from __future__ import annotations
@@ -32,6 +45,14 @@ from epw_msgs_py.errors import ContractError
 
 KEY_ENV = "EPW_COMMAND_KEY"
 _MSG = struct.Struct("<Bqdd")
+STATE, REFERENCE = 2, 3
+"""Domain bytes of the drive state's and the reference's tags (0 and 1: the commands' sides)."""
+_STATE = struct.Struct("<Bq10d")
+_REFERENCE = struct.Struct("<Bqq12d")
+
+
+class AuthError(ContractError):
+    """A message whose tag does not verify under the run's key (forged, or from another run)."""
 
 
 def new_key() -> str:
@@ -67,3 +88,17 @@ class CommandAuth:
     def verify(self, side: int, stamp_ns: int, v_d: float, v_q: float, tag: float) -> bool:
         """True if ``tag`` is the commander's tag of this command."""
         return tag == self.tag(side, stamp_ns, v_d, v_q)
+
+    def _mac(self, data: bytes) -> float:
+        mac = hashlib.blake2b(data, key=self._key, digest_size=6).digest()
+        return float(int.from_bytes(mac, "little"))
+
+    def state_tag(self, stamp_ns: int, values: tuple[float, ...]) -> float:
+        """The plant's tag of a drive state: ``values`` = the 10 values before the tag in the
+        message's order (positions of the 4 joints, their velocities, the 2 wheel torques)."""
+        return self._mac(_STATE.pack(STATE, stamp_ns, *values))
+
+    def reference_tag(self, stamp_ns: int, dt_ns: int, values: tuple[float, ...]) -> float:
+        """The reference node's tag of a reference: ``values`` = point 0's positions,
+        velocities, accelerations, then point 1's (right, left each)."""
+        return self._mac(_REFERENCE.pack(REFERENCE, stamp_ns, dt_ns, *values))

@@ -66,10 +66,12 @@ GRADE = "/epw/grade"
 
 COMMAND_TOPICS = frozenset({DRIVE_COMMAND})
 
-PROTOCOL = "epw_drive/2"
+PROTOCOL = "epw_drive/3"
 """Version of the drive protocol (``/epw/drive/state`` in, ``/epw/drive/cmd_voltage`` out),
 carried in the ``header.frame_id`` of both messages (JointState has no frame of its own); a
-plant refuses commands of another version, a controller states of another version."""
+plant refuses commands of another version, a controller states of another version.  Version
+3: the state carries the plant's tag (``epw_msgs_py.auth``) where version 2 had the motors'
+Cem (on ``/epw/motor_states``)."""
 CONTROL_TOPICS = frozenset({CLOCK, DRIVE_STATE, DRIVE_COMMAND, WHEEL_REFERENCE})
 """Per-sample topics the SIL's nodes act on: published every sample.  The other per-sample
 topics are views for people and tools: a node records every sample of them in its bag part
@@ -173,7 +175,8 @@ TOPICS: dict[str, TopicSpec] = {
             "PROTOCOL; names right_wheel, left_wheel, right_motor_current, "
             "left_motor_current; wheels: position = wheel angle alpha (rad), velocity "
             "(rad/s), effort = torque on the wheel (N*m); currents: position = i_d (A), "
-            "velocity = i_q (A), effort = the motor's Cem (N*m)",
+            "velocity = i_q (A), effort = the plant's tag (right; epw_msgs_py.auth, 0 when "
+            "inputs are not authenticated) and 0 (left)",
         ),
         _spec(
             DRIVE_COMMAND, "sensor_msgs/msg/JointState", JointState,
@@ -186,7 +189,9 @@ TOPICS: dict[str, TopicSpec] = {
             WHEEL_REFERENCE, "trajectory_msgs/msg/JointTrajectory", JointTrajectory,
             "joints right_wheel, left_wheel; point 0 (time_from_start 0): positions (rad), "
             "velocities (rad/s), accelerations (rad/s^2) of the reference at the header stamp; "
-            "point 1 (time_from_start = Ts): the same one sample period ahead",
+            "point 1 (time_from_start = Ts): the same one sample period ahead; point 0's "
+            "effort = [the reference node's tag] (epw_msgs_py.auth; 0 when inputs are not "
+            "authenticated)",
         ),
         _spec(
             STEERING_ANGLE, "std_msgs/msg/Float64", Float64,

@@ -267,7 +267,7 @@ class PlantNode(SilNode):
     def _publish_state(self) -> None:
         out, stamp = self.plant.output(), self.k * self.ts_ns
         state, clock = self._pub_control
-        first = codec.drive_state_payload(out, stamp)
+        first = codec.drive_state_payload(out, stamp, self.auth)  # (tagged)
         state(first)  # first: the controller waits for it
         self.round_trips.sent(self.k, time.perf_counter())
         data = (first, *codec.plant_rest_payloads(out, stamp))  # = codec.plant_payloads

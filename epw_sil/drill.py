@@ -55,9 +55,11 @@ PART_OF = {"plant": "epw_plant", "controller": "epw_controller",
            "trajectory": "epw_trajectory"}
 """The bag part each SIL node writes (recorder ``parts``: ``<log dir>/parts/<node name>``)."""
 FLOOD_FAMILIES = ("commands", "operator", "controller_inputs", "clock")
-TAKEN_BY = {"commands": "epw_plant", "operator": "epw_trajectory",
-            "controller_inputs": "epw_controller", "clock": "epw_trajectory"}
-"""The node that subscribes to each flood family (and must count what it refuses)."""
+TAKEN_BY: dict[str, tuple[str, ...]] = {
+    "commands": ("epw_plant",), "operator": ("epw_trajectory",),
+    "controller_inputs": ("epw_controller", "epw_trajectory"), "clock": ()}
+"""The nodes that act on each flood family (and must count what they refuse): the reference
+node takes its time from the drive state, no node acts on /clock."""
 LOGGED_INPUTS = ("commands", "operator")
 """Flood families whose messages a parts bag holds: the plant logs every command it
 receives, the reference node every operator input; a forged drive state, reference or
@@ -153,9 +155,12 @@ CATALOGUE: tuple[Fault, ...] = (
           "hostile_flood without the /clock stamps the trajectory node "
           "takes (on-grid future and 2^31-1 s): as hostile_flood"),
     Fault("hostile_forged_inputs",
-          "plausible forgeries on the unauthenticated topics: the drive "
-          "state stamped a few samples ahead (inside the controller's stamp_window), /clock "
-          "a few samples ahead on the grid: as hostile_flood"),
+          "plausible forgeries of the inputs the nodes act on: drive states stamped a few "
+          "samples ahead (inside the controller's stamp_window: only their tags tell them), "
+          "references past the reference node's lead, /clock a few samples ahead on the "
+          "grid (no node acts on it): every forged state and reference refused and counted "
+          "(the controller's and the reference node's /diagnostics), every node exit 0, "
+          "wheel_states = offline bit for bit, no legitimate sample lost"),
 )
 BY_NAME = {f.name: f for f in CATALOGUE}
 
@@ -507,7 +512,13 @@ def _judge_flood(fig: Mapping[str, Any], ck: _Checks) -> tuple[str, str]:
     recorder = fig.get("recorder", "parts")
     in_bag = fig.get("hostile_in_bag") or {}
     diag = fig.get("diagnostics_final") or {}
-    forged = fig.get("forged", False)
+    if fig.get("forged", False):  # every forged state and reference refused as such
+        ctl, traj = diag.get("epw_controller") or {}, diag.get("epw_trajectory") or {}
+        got = {"controller states": ctl.get("refused_forged0"),
+               "controller references": ctl.get("refused_forged1"),
+               "reference node time bases": traj.get("refused_time_forged")}
+        ck(all(str(v).isdigit() and int(v) > 0 for v in got.values()),
+           f"forgeries refused as such (tags that do not verify), in /diagnostics: {got}")
     if recorder == "parts":
         if "commands" in families:
             got = in_bag.get("commands")
@@ -522,10 +533,8 @@ def _judge_flood(fig: Mapping[str, Any], ck: _Checks) -> tuple[str, str]:
         others = {f: in_bag.get(f) for f in families if f not in LOGGED_INPUTS}
         ck(all(v == 0 for v in others.values()),
            f"no forged state, reference or /clock in the bag (no part logs them): {others}")
-    # every node that takes a family counts what it refuses (a forged /clock on the grid is
-    # a genuine one ahead of time: nothing to refuse)
-    takers = sorted({TAKEN_BY[f] for f in families if f != "commands"
-                     and not (forged and f == "clock")})
+    # every node that takes a family counts what it refuses (no node takes /clock)
+    takers = sorted({t for f in families if f != "commands" for t in TAKEN_BY[f]})
     refused = {t: _refusals(diag.get(t)) for t in takers}
     if takers:
         ck(all(refused.values()), f"refusals in the final /diagnostics: {refused}")

@@ -1,7 +1,12 @@
 """The reference node: per-wheel references for every sample, ``lead`` samples ahead of the plant.
 
-On ``/clock`` t_k it publishes ``/epw/wheel_reference`` (and ``/epw/steering_state``) of the
-samples up to k + ``lead`` not yet sent (on the first clock samples 0 .. lead), so the
+Its time base is the plant's drive state (``/epw/drive/state``, stamped t_k, sent every sample
+like ``/clock``, which cannot carry a tag): with ``EPW_COMMAND_KEY`` set a state whose tag
+does not verify (``epw_msgs_py.auth``: forged, or from another run) is refused and counted
+(``refused_time_forged`` in ``/diagnostics``), and the references it publishes carry its own
+tags, which the controller verifies.  On the plant's state t_k (its "clock") it publishes
+``/epw/wheel_reference`` (and ``/epw/steering_state``) of the samples up to k + ``lead`` not
+yet sent (on the first clock samples 0 .. lead), so the
 controller holds the reference of a sample well before the plant's state of that sample
 arrives: the per-sample critical path is one plant <-> controller round trip, and the
 reference node never has to be scheduled within a sample period.  References are computed
@@ -36,6 +41,7 @@ from typing import Any
 from epw_core.scenario_file import ScenarioFile
 from epw_msgs_py import codec
 from epw_msgs_py import contract as c
+from epw_msgs_py.auth import KEY_ENV, AuthError, CommandAuth
 from epw_msgs_py.errors import ContractError
 from epw_nodekit.nodebase import SilNode, run_node
 from epw_nodekit.params import (
@@ -91,16 +97,21 @@ class TrajectoryNode(SilNode):
 
         self._ready = False  # the subscribers of the references are there
         self._waiting = False  # for them (a clock came)
+        try:
+            self.auth = CommandAuth.from_env()
+        except ContractError as err:
+            raise StartupError(f"environment {err}") from err
         self.clock = ClockFollower(self.ts_ns, self.n, self.lead,
-                                   round(values["clock_jump_max"] * 1e9), c.CLOCK)
+                                   round(values["clock_jump_max"] * 1e9), c.DRIVE_STATE)
         self.teleop: float | None = None
         self._cmd_vel_warned = False
-        for topic, cb in ((c.CLOCK, self._on_clock), (c.STEERING_ANGLE, self._on_steering),
+        for topic, cb in ((c.DRIVE_STATE, self._on_clock),
+                          (c.STEERING_ANGLE, self._on_steering),
                           (c.CMD_VEL, self._on_cmd_vel)):
             spec = c.TOPICS[topic]
             self.create_subscription(spec.msg_class, topic, cb, spec.qos, raw=True)
         # publishers after the subscriptions: a node seen publishing references (the plant's
-        # test for "the reference node is up") has its /clock subscription already
+        # test for "the reference node is up") has its time base's subscription already
         mk = self.create_publisher
         self.pub_ref = mk(c.TOPICS[c.WHEEL_REFERENCE].msg_class, c.WHEEL_REFERENCE,
                           c.TOPICS[c.WHEEL_REFERENCE].qos)
@@ -108,12 +119,16 @@ class TrajectoryNode(SilNode):
                             c.TOPICS[c.STEERING_STATE].qos)
         self.views = ViewSet([(1, self.pub_state)])  # the steering state: a view
         self.start_diagnostics(lambda: self.problem_report(
-            "running" if self._ready else "waiting for /clock",
+            "running" if self._ready else f"waiting for {c.DRIVE_STATE}",
             {"mode": self.mode, "next_sample": self.clock.next,
+             "authenticated": self.auth is not None,
              "steering": "teleop" if self.teleop is not None else "scenario"}))
         self.open_part(values["record_dir"], [c.WHEEL_REFERENCE, c.STEERING_STATE,
                                               c.STEERING_ANGLE, c.CMD_VEL])
         self.get_logger().info(f"mode {self.mode}: {self.n + 1} samples")
+        if self.auth is None:
+            self.get_logger().warning(f"{KEY_ENV} is not set: its time base is not "
+                                      "authenticated and the references carry no tags")
 
     def _apply(self, changes: dict[str, Any]) -> str | None:
         if "warn_period" in changes:
@@ -177,10 +192,14 @@ class TrajectoryNode(SilNode):
             self.warn("vel_bad", f"{c.CMD_VEL}: message rejected ({err})")
 
     def _on_clock(self, data: bytes) -> None:
+        """The time base: the plant's drive state of sample k (verified with a key)."""
         try:
-            now = codec.decode_clock(data)
+            now = codec.decode_drive_state(data, self.auth)[0]
+        except AuthError as err:
+            self.warn("time_forged", f"{c.DRIVE_STATE}: refused as a time base: {err}")
+            return
         except ContractError as err:
-            self.warn("clock_bad", f"{c.CLOCK}: message rejected ({err})")
+            self.warn("time_bad", f"{c.DRIVE_STATE}: refused as a time base ({err})")
             return
         refusal = self.clock.take(now)
         if refusal is not None:
@@ -224,7 +243,7 @@ class TrajectoryNode(SilNode):
         if publish:
             ref, state = codec.reference_payloads(
                 reference_angles(r0, R), reference_angles(r1, R), j * self.ts_ns, self.ts_ns,
-                delta_cmd, delta, rate,
+                delta_cmd, delta, rate, self.auth,
             )
             self.pub_ref.publish(ref)
             if self.views.due(j):

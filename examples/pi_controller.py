@@ -3,9 +3,10 @@
 
     scripts/run_sil.sh --controller-cmd "python examples/pi_controller.py" --commander pi_controller
 
-The drive protocol ``epw_drive/2``: for each sample t_k it waits for the two inputs stamped
+The drive protocol ``epw_drive/3``: for each sample t_k it waits for the two inputs stamped
 t_k, ``/epw/drive/state`` (wheel angles and speeds, both motors' i_d and i_q) and
-``/epw/wheel_reference``, and publishes one ``/epw/drive/cmd_voltage`` stamped t_k (both
+``/epw/wheel_reference``, each verified under the run's key when it has one (``verified``: a
+forged input is dropped), and publishes one ``/epw/drive/cmd_voltage`` stamped t_k (both
 motors' v_d, v_q and tags).  Per wheel: position P plus the reference speed -> speed PI ->
 i_q reference (i_d reference 0) -> current PIs -> v_q, v_d.  Topics, types and QoS are the
 contract's (``epw_msgs_py/contract.py``); docs/protocol.md.
@@ -25,23 +26,41 @@ from trajectory_msgs.msg import JointTrajectory
 
 QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                  durability=DurabilityPolicy.TRANSIENT_LOCAL)
-PROTOCOL = "epw_drive/2"  # header.frame_id of the state and the command
+PROTOCOL = "epw_drive/3"  # header.frame_id of the state and the command
 MOTORS = ("right_motor", "left_motor")  # the command's joint names
 # /epw/drive/state: names right_wheel, left_wheel, right_motor_current, left_motor_current;
-# position = (alpha_r, alpha_l, i_d_r, i_d_l), velocity = (w_r, w_l, i_q_r, i_q_l)
+# position = (alpha_r, alpha_l, i_d_r, i_d_l), velocity = (w_r, w_l, i_q_r, i_q_l),
+# effort = (torque_r, torque_l, the plant's tag, 0)
 KP_POS = 25.0  # 1/s: speed reference per rad of position error
 KP_W, KI_W = 12.0, 400.0  # A/(rad/s), A/rad: speed loop
 KP_I, KI_I = 4.0, 1500.0  # V/A, V/(A s): current loops
 I_MAX, V_MAX = 10.0, 140.0  # A, V: below the drive's limits (the inverter clamps at 150 V)
 
 
-def tag(key: bytes, side: int, stamp_ns: int, v_d: float, v_q: float) -> float:
-    """The plant's check on a command (epw_msgs_py.auth): keyed BLAKE2b, 6 bytes, of
-    (side: 0 right / 1 left, stamp in ns, v_d, v_q) as an integer in a float; 0 without a key."""
-    if not key:
-        return 0.0
-    data = struct.pack("<Bqdd", side, stamp_ns, v_d, v_q)
+def mac(key: bytes, data: bytes) -> float:
+    """The run's tag (epw_msgs_py.auth): keyed BLAKE2b, 6 bytes, as an integer in a float."""
     return float(int.from_bytes(hashlib.blake2b(data, key=key, digest_size=6).digest(), "little"))
+
+
+def tag(key: bytes, side: int, stamp_ns: int, v_d: float, v_q: float) -> float:
+    """The plant's check on a command: (side: 0 right / 1 left, stamp in ns, v_d, v_q);
+    0 without a key."""
+    return mac(key, struct.pack("<Bqdd", side, stamp_ns, v_d, v_q)) if key else 0.0
+
+
+def verified(key: bytes, i: int, t: int, msg) -> bool:
+    """Input ``i`` (0 the state, 1 the reference) stamped ``t`` carries its sender's tag (no
+    key: every input passes)."""
+    if not key:
+        return True
+    if i == 0:  # domain 2: the stamp, then the 10 values before the tag
+        data = struct.pack("<Bq10d", 2, t, *msg.position, *msg.velocity, *msg.effort[:2])
+        return msg.effort[2] == mac(key, data)
+    p0, p1 = msg.points  # domain 3: the stamp, the period, the 12 values of both points
+    dt = p1.time_from_start.sec * 10**9 + p1.time_from_start.nanosec
+    data = struct.pack("<Bqq12d", 3, t, dt, *p0.positions, *p0.velocities, *p0.accelerations,
+                       *p1.positions, *p1.velocities, *p1.accelerations)
+    return len(p0.effort) == 1 and p0.effort[0] == mac(key, data)
 
 
 class PI:
@@ -76,6 +95,7 @@ class PiController(Node):
         self.loops = [WheelLoop(), WheelLoop()]
         self.pending: dict[int, list] = {}  # stamp (ns) -> [state, reference]
         self.newest = -1  # newest state stamp seen (ns)
+        self.forged = 0  # inputs dropped: their tags did not verify
         inputs = [(JointState, "/epw/drive/state"), (JointTrajectory, "/epw/wheel_reference")]
         for i, (kind, topic) in enumerate(inputs):  # subscribe before publishing (handshake)
             self.create_subscription(kind, topic, lambda m, i=i: self.on_input(i, m), QOS)
@@ -83,6 +103,11 @@ class PiController(Node):
 
     def on_input(self, i: int, msg) -> None:
         t = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+        if not verified(self.key, i, t, msg):
+            self.forged += 1
+            self.get_logger().warning(f"input {i} stamped {t} ns: tag does not verify, "
+                                      f"dropped ({self.forged} so far)", throttle_duration_sec=1.0)
+            return
         if i == 0:
             if msg.header.frame_id != PROTOCOL:
                 self.get_logger().error(f"state of protocol {msg.header.frame_id!r}, this "

@@ -28,8 +28,8 @@ def plant_messages(out: PlantOutput, stamp_ns: int) -> Messages:
     return [
         (c.DRIVE_STATE, cv.joint_state(
             stamp_ns, c.STATE_JOINTS, (wa[0], wa[1], out.i_d[0], out.i_d[1]),
-            (ws[0], ws[1], out.i_q[0], out.i_q[1]), (wt[0], wt[1], out.cem[0], out.cem[1]),
-            c.PROTOCOL)),
+            (ws[0], ws[1], out.i_q[0], out.i_q[1]), (wt[0], wt[1], 0.0, 0.0),
+            c.PROTOCOL)),  # (effort[2]: the plant's tag, 0 without a key)
         (c.CLOCK, cv.clock(stamp_ns)),
         (c.WHEEL_STATES, cv.wheel_states(stamp_ns, out.wheel_angle, out.wheel_speed,
                                          out.wheel_torque)),
@@ -74,7 +74,9 @@ def reference_messages(
 ) -> Messages:
     """The trajectory node's output: references at t_k and t_k + Ts, and its steering state
     (x = command taken, y = shaped δ applied, z = δ' (rad, rad, rad/s))."""
+    ref = cv.wheel_reference(stamp_ns, dt_ns, *ref0, *ref1)
+    ref.points[0].effort = [0.0]  # the reference node's tag (0 without a key)
     return [
-        (c.WHEEL_REFERENCE, cv.wheel_reference(stamp_ns, dt_ns, *ref0, *ref1)),
+        (c.WHEEL_REFERENCE, ref),
         (c.STEERING_STATE, cv.vector3_stamped(stamp_ns, delta_cmd, delta, delta_rate)),
     ]

@@ -57,7 +57,7 @@ def test_contract_lists_exactly_the_table() -> None:
     assert contract.MOTOR_JOINTS == ("right_motor", "left_motor")
     assert contract.STATE_JOINTS == ("right_wheel", "left_wheel", "right_motor_current",
                                      "left_motor_current")
-    assert contract.PROTOCOL == "epw_drive/2"
+    assert contract.PROTOCOL == "epw_drive/3"
     assert contract.COMMAND_TOPICS == {"/epw/drive/cmd_voltage"}
     assert contract.CONTROL_TOPICS == {"/clock", "/epw/drive/state", "/epw/drive/cmd_voltage",
                                        "/epw/wheel_reference"}

@@ -17,6 +17,7 @@ from trajectory_msgs.msg import JointTrajectory
 from epw_msgs_py import codec
 from epw_msgs_py import contract as c
 from epw_msgs_py import convert as cv
+from epw_msgs_py.auth import CommandAuth
 from epw_msgs_py.errors import ContractError
 from epw_sim.offline import run
 from epw_sim.scenario import load_scenario
@@ -78,9 +79,14 @@ def test_small_encoders_match_convert():
     cmd = cv.joint_state(11, c.MOTOR_JOINTS, (1.0, -2.0), (3.0, 4.5), (0.25, -0.5), c.PROTOCOL)
     _same(codec.drive_command(11, (1.0, -2.0), (3.0, 4.5), (0.25, -0.5)), c.DRIVE_COMMAND, cmd)
     state = cv.joint_state(12, c.STATE_JOINTS, (1.0, 2.0, 0.1, 0.2), (3.0, 4.0, 5.0, 6.0),
-                           (7.0, 8.0, 0.5, 0.6), c.PROTOCOL)
-    _same(codec.drive_state(12, (1.0, 2.0), (3.0, 4.0), (0.1, 0.2), (5.0, 6.0), (7.0, 8.0),
-                            (0.5, 0.6)), c.DRIVE_STATE, state)
+                           (7.0, 8.0, 0.0, 0.0), c.PROTOCOL)
+    _same(codec.drive_state(12, (1.0, 2.0), (3.0, 4.0), (0.1, 0.2), (5.0, 6.0), (7.0, 8.0)),
+          c.DRIVE_STATE, state)
+    auth = CommandAuth("00" * 16)
+    tagged = codec.drive_state(12, (1.0, 2.0), (3.0, 4.0), (0.1, 0.2), (5.0, 6.0), (7.0, 8.0),
+                               auth)
+    state.effort[2] = auth.state_tag(12, (1.0, 2.0, 0.1, 0.2, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0))
+    _same(tagged, c.DRIVE_STATE, state)
 
 
 @pytest.mark.parametrize("values", [[], [("k", "v")], [("a", ""), ("bcd", "efgh"), ("", "x")]])

@@ -139,7 +139,7 @@ def test_bad_messages_are_refused_and_the_run_goes_on(tmp_path):
     assert refused in plant, plant
     assert 1 <= plant.count(refused) < sent  # throttled
     assert ("/epw/drive/cmd_voltage: message rejected (header.frame_id='epw_drive/1': must be "
-            "the drive protocol version 'epw_drive/2' (command))") in plant, plant
+            "the drive protocol version 'epw_drive/3' (command))") in plant, plant
     drive = json.loads(sil.timing_file.read_text())["drive"]
     assert drive["state"] == "running"
     # one count per message (both motors in it): 6 refused, 1 stale, 2 malformed a burst

@@ -21,15 +21,24 @@ from epw_sim.scenario import load_scenario
 PER_SAMPLE = sorted(set(c.TOPICS) - {c.STEERING_ANGLE, c.CMD_VEL})
 LEAD = 25  # samples the trajectory publishes ahead (its parameter lead)
 AHEAD = {c.WHEEL_REFERENCE, c.STEERING_STATE}  # published LEAD samples ahead
-TAGGED = {c.DRIVE_COMMAND}  # its effort: the commander's tags (epw_msgs_py.auth)
-TAG_KEYS = ("effort[0]", "effort[1]")  # (flat() keys of the tags, keyed per run)
-TAG_BYTES = 16  # the command's last 16 bytes on the wire: the two tags (effort, 2 doubles)
+TAGGED = {  # flat() keys of the tags (epw_msgs_py.auth, keyed per run), by topic
+    c.DRIVE_COMMAND: ("effort[0]", "effort[1]"),  # the commander's
+    c.DRIVE_STATE: ("effort[2]",),  # the plant's
+    c.WHEEL_REFERENCE: ("points[0].effort[0]",),  # the reference node's
+}
 SIL_PARTS = ("epw_plant", "epw_controller", "epw_trajectory")  # the merge's order
 
 
 def untagged(topic: str, data: bytes) -> bytes:
-    """A payload without the commander's tags (they differ run to run: a key per run)."""
-    return data[:-TAG_BYTES] if topic in TAGGED else data
+    """A payload with its tags zeroed (they differ run to run: a key per run)."""
+    if topic == c.DRIVE_COMMAND:  # (the last 16 bytes: effort, 2 doubles)
+        return data[:-16] + bytes(16)
+    if topic == c.DRIVE_STATE:  # (effort[2], then effort[3] = 0)
+        return data[:-16] + bytes(8) + data[-8:]
+    if topic == c.WHEEL_REFERENCE:  # (re-encoded untagged)
+        stamp, dt, ref0, ref1 = codec.decode_wheel_reference(data, 1_000_000)
+        return codec.reference_payloads(ref0, ref1, stamp, dt, 0.0, 0.0, 0.0)[0]
+    return data
 
 
 def run_sil(tmp: Path, scenario: Path, **cfg_kw) -> tuple[Path, SilRun]:
@@ -83,8 +92,8 @@ def test_bag_matches_the_offline_run(paper_8s):
             f = flat(m)
             assert f.keys() == e.keys(), topic
             for key, v in e.items():
-                if topic in TAGGED and key in TAG_KEYS:
-                    continue  # the commander's tag (epw_msgs_py.auth), not in the offline run
+                if key in TAGGED.get(topic, ()):
+                    continue  # a tag (epw_msgs_py.auth), keyed per run: 0 in the offline run
                 if isinstance(v, float):
                     d = abs(f[key] - v) / ranges[key]
                     worst = max(worst, d)

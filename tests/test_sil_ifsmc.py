@@ -4,7 +4,7 @@ typical drive's sensors and compensated delay) gives the offline run's messages 
 from __future__ import annotations
 
 from offline_ref import flat, offline_messages
-from test_sil_e2e import PER_SAMPLE, TAG_KEYS, TAGGED, run_sil
+from test_sil_e2e import PER_SAMPLE, TAGGED, run_sil
 
 from epw_bag.opener import open_bag
 from epw_sim.scenario import load_scenario
@@ -35,8 +35,7 @@ def test_ifsmc_on_the_bag_is_the_offline_run_bit_for_bit(tmp_path):
         assert len(got.get(topic, ())) == n, topic
         for k, (m, e) in enumerate(zip(got[topic], expected[topic])):
             f, x = flat(m, bits=True), flat(e, bits=True)
-            if topic in TAGGED:
-                for key in TAG_KEYS:  # the commander's tags, not in the offline run
-                    f.pop(key)
-                    x.pop(key)
+            for key in TAGGED.get(topic, ()):  # the tags, keyed per run (0 offline)
+                f.pop(key)
+                x.pop(key)
             assert f == x, (topic, k)

@@ -23,6 +23,7 @@ PER_SAMPLE = sorted(set(c.TOPICS) - {c.STEERING_ANGLE, c.CMD_VEL})
 # with EPW_COMMAND_KEY set the command's effort[side] (0 right, 1 left) is the commander's
 # tag of that motor (epw_msgs_py.auth), which the offline run does not compute
 TAGGED = {c.DRIVE_COMMAND}
+UNCHECKED_TAGS = {c.DRIVE_STATE: ("effort[2]",), c.WHEEL_REFERENCE: ("points[0].effort[0]",)}
 KEY_ENV = "EPW_COMMAND_KEY"
 SCENARIO = ("duration: 1.0\ngrade:\n  points: [[0.2, 0.0], [0.5, 0.1]]\n"
             "steering:\n  points_deg: [[0.3, 0.0], [0.7, 5.0]]\n")
@@ -134,6 +135,9 @@ def test_two_hosts_match_the_offline_run(pair, discovery, tmp_path):
         assert sorted(got.get(topic, {})) == stamps, topic
         for t in stamps:
             f, e = got[topic][t], dict(expected[topic][t])
+            for tag_key in UNCHECKED_TAGS.get(topic, ()):  # (verified by their takers)
+                f.pop(tag_key)
+                e.pop(tag_key)
             if key and topic in TAGGED:
                 # the plant's key reached the controller on the other host: its tags verify
                 for side in (0, 1):

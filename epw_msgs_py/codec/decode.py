@@ -10,6 +10,7 @@ from rclpy.serialization import deserialize_message
 
 from epw_msgs_py import contract as c
 from epw_msgs_py import convert as cv
+from epw_msgs_py.auth import KEY_ENV, AuthError, CommandAuth
 from epw_msgs_py.codec.cdr import NS, CdrError, Pair, Ref, stamp_parts
 from epw_msgs_py.codec.encode import _CLOCK, _COMMAND, _F64, _STATE, _TWIST, _WHEELS, _trajectory
 from epw_msgs_py.codec.read import read_vector3_stamped
@@ -81,14 +82,20 @@ def _protocol_state(msg: Any, names: tuple[str, ...], what: str) -> tuple[Any, .
     return (st.sec, st.nanosec, *vals)
 
 
-def decode_drive_state(data: bytes) -> tuple[int, Pair, Pair, Pair, Pair]:
+def decode_drive_state(data: bytes, auth: CommandAuth | None = None
+                       ) -> tuple[int, Pair, Pair, Pair, Pair]:
     """/epw/drive/state -> (stamp_ns, (α_r, α_l) rad, (ω_r, ω_l) rad/s, (i_d_r, i_d_l) A,
-    (i_q_r, i_q_l) A), finite; header.frame_id must be :data:`contract.PROTOCOL`."""
+    (i_q_r, i_q_l) A), finite; header.frame_id must be :data:`contract.PROTOCOL`; with
+    ``auth`` the plant's tag must verify (:class:`~epw_msgs_py.auth.AuthError`)."""
     v = _STATE.match(data)
     if v is None:
         v = _protocol_state(_slow(data, c.DRIVE_STATE), c.STATE_JOINTS, "state")
     _finite(v[2:10], "drive_state")
-    return _check_stamp(v[0], v[1]), (v[2], v[3]), (v[6], v[7]), (v[4], v[5]), (v[8], v[9])
+    stamp = _check_stamp(v[0], v[1])
+    if auth is not None and v[12] != auth.state_tag(stamp, v[2:12]):
+        raise AuthError("effort[2] (tag)", v[12], "must be the plant's tag of this drive "
+                        f"state under the run's {KEY_ENV}: forged, or from another run")
+    return stamp, (v[2], v[3]), (v[6], v[7]), (v[4], v[5]), (v[8], v[9])
 
 
 def decode_drive_command(data: bytes) -> tuple[int, Pair, Pair, Pair]:
@@ -102,19 +109,29 @@ def decode_drive_command(data: bytes) -> tuple[int, Pair, Pair, Pair]:
     return _check_stamp(v[0], v[1]), (v[2], v[3]), (v[4], v[5]), (v[6], v[7])
 
 
-def decode_wheel_reference(data: bytes, dt_ns: int) -> tuple[int, int, Ref, Ref]:
-    """/epw/wheel_reference -> (stamp_ns, dt_ns, ref0, ref1) in rad, rad/s, rad/s²."""
+def decode_wheel_reference(data: bytes, dt_ns: int, auth: CommandAuth | None = None
+                           ) -> tuple[int, int, Ref, Ref]:
+    """/epw/wheel_reference -> (stamp_ns, dt_ns, ref0, ref1) in rad, rad/s, rad/s²; with
+    ``auth`` the reference node's tag (point 0's effort) must verify
+    (:class:`~epw_msgs_py.auth.AuthError`)."""
     v = _trajectory(dt_ns).match(data)
     if v is None:
-        stamp, dt, p0, v0, a0, p1, v1, a1 = cv.from_wheel_reference(
-            _slow(data, c.WHEEL_REFERENCE))
-        return stamp, dt, (p0, v0, a0), (p1, v1, a1)
-    _finite(v[2:], "points")
-    return (
-        _check_stamp(v[0], v[1]), dt_ns,
-        ((v[2], v[3]), (v[4], v[5]), (v[6], v[7])),
-        ((v[8], v[9]), (v[10], v[11]), (v[12], v[13])),
-    )
+        msg = _slow(data, c.WHEEL_REFERENCE)
+        stamp, dt, p0, v0, a0, p1, v1, a1 = cv.from_wheel_reference(msg)
+        effort = msg.points[0].effort
+        tag = float(effort[0]) if len(effort) == 1 else 0.0
+        values: tuple[float, ...] = (*p0, *v0, *a0, *p1, *v1, *a1)
+    else:
+        values = v[2:8] + v[9:15]
+        _finite(values, "points")
+        stamp, dt, tag = _check_stamp(v[0], v[1]), dt_ns, v[8]
+    if auth is not None and tag != auth.reference_tag(stamp, dt, values):
+        raise AuthError("points[0].effort (tag)", tag, "must be the reference node's tag of "
+                        f"this reference under the run's {KEY_ENV}: forged, or from another "
+                        "run")
+    w = values
+    return (stamp, dt, ((w[0], w[1]), (w[2], w[3]), (w[4], w[5])),
+            ((w[6], w[7]), (w[8], w[9]), (w[10], w[11])))
 
 
 def decode_float64(data: bytes, field: str = "data") -> float:

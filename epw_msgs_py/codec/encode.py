@@ -9,6 +9,7 @@ from functools import cache
 from typing import Any
 
 from epw_msgs_py import contract as c
+from epw_msgs_py.auth import CommandAuth
 from epw_msgs_py.codec.cdr import (
     _LE_TIME,
     _U32,
@@ -34,8 +35,9 @@ def _vector3_stamped(frame: str) -> Layout:
 @cache
 def _trajectory(dt_ns: int) -> Layout:
     b = _Builder().header("").strings(c.WHEEL_JOINTS).u32(2)
-    for sec, nsec in ((0, 0), divmod(dt_ns, NS)):
-        b.doubles(2).doubles(2).doubles(2).u32(0)  # positions, velocities, accelerations, effort
+    for i, (sec, nsec) in enumerate(((0, 0), divmod(dt_ns, NS))):
+        b.doubles(2).doubles(2).doubles(2)  # positions, velocities, accelerations
+        b.doubles(1) if i == 0 else b.u32(0)  # effort: point 0's is the tag (auth)
         b.u32(sec).u32(nsec)  # time_from_start
     return b.build()
 
@@ -81,14 +83,11 @@ REFERENCE_PAYLOAD_TOPICS = (c.WHEEL_REFERENCE, c.STEERING_STATE)
 _V3_RIGHT, _V3_LEFT = _V3_SIDE
 
 
-def drive_state_payload(out: Any, stamp_ns: int) -> bytes:
+def drive_state_payload(out: Any, stamp_ns: int, auth: CommandAuth | None = None) -> bytes:
     """The first of :func:`plant_payloads` (``/epw/drive/state``): what the plant sends
-    before anything else of a sample."""
-    sec, nsec = divmod(stamp_ns, NS)
-    wa, ws, wt, cem, i_d, i_q = (out.wheel_angle, out.wheel_speed, out.wheel_torque, out.cem,
-                                 out.i_d, out.i_q)
-    return _STATE.pack(sec, nsec, wa[0], wa[1], i_d[0], i_d[1], ws[0], ws[1], i_q[0], i_q[1],
-                       wt[0], wt[1], cem[0], cem[1])
+    before anything else of a sample; tagged under ``auth`` (tag 0 without)."""
+    wa, ws, wt, i_d, i_q = out.wheel_angle, out.wheel_speed, out.wheel_torque, out.i_d, out.i_q
+    return drive_state(stamp_ns, wa, ws, i_d, i_q, wt, auth)
 
 
 def plant_rest_payloads(out: Any, stamp_ns: int) -> tuple[bytes, ...]:
@@ -112,10 +111,11 @@ def plant_rest_payloads(out: Any, stamp_ns: int) -> tuple[bytes, ...]:
     )
 
 
-def plant_payloads(out: Any, stamp_ns: int) -> tuple[bytes, ...]:
+def plant_payloads(out: Any, stamp_ns: int, auth: CommandAuth | None = None
+                   ) -> tuple[bytes, ...]:
     """``step_msgs.plant_messages`` as bytes: (drive state, clock, wheel_states,
     motor_states, right current, left current, odom, grade)."""
-    return (drive_state_payload(out, stamp_ns), *plant_rest_payloads(out, stamp_ns))
+    return (drive_state_payload(out, stamp_ns, auth), *plant_rest_payloads(out, stamp_ns))
 
 
 def voltage_payloads(applied: Any, stamp_ns: int) -> tuple[bytes, bytes]:
@@ -142,16 +142,16 @@ def command_payloads(cmd: Any, stamp_ns: int, tags: tuple[float, float] = (0.0, 
 
 def reference_payloads(
     ref0: Ref, ref1: Ref, stamp_ns: int, dt_ns: int, delta_cmd: float, delta: float,
-    delta_rate: float,
+    delta_rate: float, auth: CommandAuth | None = None,
 ) -> tuple[bytes, bytes]:
-    """``step_msgs.reference_messages`` as bytes: (wheel_reference, steering_state)."""
+    """``step_msgs.reference_messages`` as bytes: (wheel_reference, steering_state); the
+    reference tagged under ``auth`` (point 0's effort; 0 without)."""
     sec, nsec = divmod(stamp_ns, NS)
     (p0, v0, a0), (p1, v1, a1) = ref0, ref1
+    values = (p0[0], p0[1], v0[0], v0[1], a0[0], a0[1], p1[0], p1[1], v1[0], v1[1], a1[0], a1[1])
+    tag = 0.0 if auth is None else auth.reference_tag(stamp_ns, dt_ns, values)
     return (
-        _trajectory(dt_ns).pack(
-            sec, nsec, p0[0], p0[1], v0[0], v0[1], a0[0], a0[1],
-            p1[0], p1[1], v1[0], v1[1], a1[0], a1[1],
-        ),
+        _trajectory(dt_ns).pack(sec, nsec, *values[:6], tag, *values[6:]),
         _V3.pack(sec, nsec, delta_cmd, delta, delta_rate),
     )
 
@@ -163,11 +163,14 @@ def drive_command(stamp_ns: int, v_d: Pair, v_q: Pair, tags: Pair = (0.0, 0.0)) 
 
 
 def drive_state(stamp_ns: int, angle: Pair, speed: Pair, i_d: Pair, i_q: Pair,
-                torque: Pair = (0.0, 0.0), cem: Pair = (0.0, 0.0)) -> bytes:
-    """One ``/epw/drive/state`` (the plant's is in :func:`plant_payloads`)."""
+                torque: Pair = (0.0, 0.0), auth: CommandAuth | None = None) -> bytes:
+    """One ``/epw/drive/state`` (the plant's is in :func:`plant_payloads`), tagged under
+    ``auth`` (tag 0 without): the right motor current's effort; the left one's is 0."""
     sec, nsec = divmod(stamp_ns, NS)
-    return _STATE.pack(sec, nsec, angle[0], angle[1], i_d[0], i_d[1], speed[0], speed[1],
-                       i_q[0], i_q[1], torque[0], torque[1], cem[0], cem[1])
+    values = (angle[0], angle[1], i_d[0], i_d[1], speed[0], speed[1], i_q[0], i_q[1],
+              torque[0], torque[1])
+    tag = 0.0 if auth is None else auth.state_tag(stamp_ns, values)
+    return _STATE.pack(sec, nsec, *values, tag, 0.0)
 
 
 def vector3_stamped(stamp_ns: int, x: float, y: float, z: float = 0.0) -> bytes:

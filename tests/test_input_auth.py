@@ -1,0 +1,113 @@
+"""The inputs' tags (epw_msgs_py.auth): the plant's drive state and the reference node's
+reference verify under the run's key only, as sent; the documented few lines agree."""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import struct
+
+import pytest
+
+from epw_msgs_py import codec
+from epw_msgs_py import contract as c
+from epw_msgs_py import convert as cv
+from epw_msgs_py.auth import AuthError, CommandAuth
+from epw_msgs_py.errors import ContractError
+from epw_sil.launcher import ROOT
+
+KEY = "0123456789abcdef" * 2
+AUTH = CommandAuth(KEY)
+OTHER = CommandAuth("f" * 32)
+TS = 1_000_000
+REF = (((1.0, 2.0), (3.0, 4.0), (5.0, 6.0)), ((1.5, 2.5), (3.5, 4.5), (5.5, 6.5)))
+
+
+def _state(stamp: int = 7 * TS, auth: CommandAuth | None = AUTH, speed: float = 3.0) -> bytes:
+    return codec.drive_state(stamp, (1.0, 2.0), (speed, 4.0), (0.5, 0.25), (7.0, 8.0),
+                             (0.1, 0.2), auth)
+
+
+def _reference(stamp: int = 7 * TS, auth: CommandAuth | None = AUTH) -> bytes:
+    return codec.reference_payloads(*REF, stamp, TS, 0.0, 0.0, 0.0, auth)[0]
+
+
+def test_a_tagged_state_verifies_under_its_key_only():
+    want = (7 * TS, (1.0, 2.0), (3.0, 4.0), (0.5, 0.25), (7.0, 8.0))
+    assert codec.decode_drive_state(_state()) == want  # (no key: not looked at)
+    assert codec.decode_drive_state(_state(), AUTH) == want
+    for data, auth in ((_state(), OTHER), (_state(auth=None), AUTH), (_state(auth=OTHER), AUTH)):
+        with pytest.raises(AuthError, match=r"effort\[2\] \(tag\).*forged, or from another run"):
+            codec.decode_drive_state(data, auth)
+    assert issubclass(AuthError, ContractError)  # (a node never dies of it)
+
+
+def test_a_changed_value_or_stamp_does_not_verify():
+    good = _state()  # (the plant's tag: bytes -16..-8)
+    forged = _state(speed=3.5)[:-16] + good[-16:]  # another speed, the genuine tag
+    with pytest.raises(AuthError):
+        codec.decode_drive_state(forged, AUTH)
+    later = _state(stamp=8 * TS)[:-16] + good[-16:]  # replayed into another sample
+    with pytest.raises(AuthError):
+        codec.decode_drive_state(later, AUTH)
+    ref_later = _reference(stamp=8 * TS, auth=None)
+    with pytest.raises(AuthError, match=r"points\[0\]\.effort \(tag\)"):
+        codec.decode_wheel_reference(ref_later, TS, AUTH)
+
+
+def test_a_tagged_reference_verifies_fast_and_slow():
+    want = (7 * TS, TS, *REF)
+    assert codec.decode_wheel_reference(_reference(), TS, AUTH) == want
+    with pytest.raises(AuthError):
+        codec.decode_wheel_reference(_reference(), TS, OTHER)
+    # the same message from rclpy (the slow path): point 0's effort is the tag
+    stamp, dt, ref0, ref1 = want
+    msg = cv.wheel_reference(stamp, dt, *ref0, *ref1)
+    with pytest.raises(AuthError):  # untagged
+        codec.decode_wheel_reference(codec.serialize(msg), TS, AUTH)
+    values = tuple(v for point in REF for pair in point for v in pair)
+    msg.points[0].effort = [AUTH.reference_tag(stamp, dt, values)]
+    assert codec.decode_wheel_reference(codec.serialize(msg), TS, AUTH) == want
+
+
+def test_tags_of_one_kind_never_verify_as_another():
+    values = (1.0, 2.0, 0.5, 0.25, 3.0, 4.0, 7.0, 8.0, 0.1, 0.2)
+    state = AUTH.state_tag(7 * TS, values)
+    ref = AUTH.reference_tag(7 * TS, TS, (*values, 0.0, 0.0))
+    cmd = AUTH.tag(0, 7 * TS, 1.0, 2.0)
+    assert len({state, ref, cmd}) == 3
+    assert all(0 < t < 2**48 and t == int(t) for t in (state, ref, cmd))
+
+
+def _mac(key: bytes, data: bytes) -> float:  # docs/protocol.md, "Verifying what it reads"
+    return float(int.from_bytes(hashlib.blake2b(data, key=key, digest_size=6).digest(),
+                                "little"))
+
+
+def test_the_documented_lines_and_the_example_verify_the_same():
+    from rclpy.serialization import deserialize_message
+    from sensor_msgs.msg import JointState
+    from trajectory_msgs.msg import JointTrajectory
+
+    spec = importlib.util.spec_from_file_location("pi_controller",
+                                                  ROOT / "examples" / "pi_controller.py")
+    assert spec is not None and spec.loader is not None
+    pi = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(pi)
+    assert pi.PROTOCOL == c.PROTOCOL
+    key = bytes.fromhex(KEY)
+    st = deserialize_message(_state(), JointState)
+    ref = deserialize_message(_reference(), JointTrajectory)
+    t = 7 * TS
+    assert st.effort[2] == _mac(key, struct.pack("<Bq10d", 2, t, *st.position, *st.velocity,
+                                                 *st.effort[:2]))
+    p0, p1 = ref.points
+    assert list(p0.effort) == [_mac(key, struct.pack(
+        "<Bqq12d", 3, t, TS, *p0.positions, *p0.velocities, *p0.accelerations,
+        *p1.positions, *p1.velocities, *p1.accelerations))]
+    assert pi.verified(key, 0, t, st) and pi.verified(key, 1, t, ref)
+    assert pi.verified(b"", 0, t, st)  # no key: nothing to verify
+    forged = deserialize_message(_state(auth=OTHER), JointState)
+    assert not pi.verified(key, 0, t, forged)
+    assert not pi.verified(key, 1, t, deserialize_message(_reference(auth=None),
+                                                          JointTrajectory))
