@@ -40,7 +40,7 @@ PLANT_SAMPLE_TOPICS = ("/epw/drive/state", "/clock", "/epw/wheel_states",
                        "/epw/motor_states", "/epw/right_motor/current",
                        "/epw/left_motor/current", "/epw/odom", "/epw/grade",
                        "/epw/right_motor/voltage", "/epw/left_motor/voltage")
-"""The plant's per-sample topics (protocol ``epw_drive/2``): its one control output
+"""The plant's per-sample topics (protocol ``epw_drive/3``): its one control output
 ``/epw/drive/state``, ``/clock``, and the views.  A parts bag has every sample of the views
 whether or not anyone subscribed (each node records them in-process)."""
 CONTROLLER_SAMPLE_TOPICS = ("/epw/drive/cmd_voltage", "/epw/sliding_surface")

@@ -3,8 +3,10 @@
 (:mod:`epw_sil.cli.sil`, ``scripts/run_sil.sh``), the fault drill, the benchmarks and the
 tests.
 
-Isolation: every run gets ``ROS_DOMAIN_ID`` (unless set: 10 + PID mod 200) and
-``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, so parallel runs and tests never see each other.
+Isolation: every run gets ``ROS_DOMAIN_ID`` (unless set: 10 + PID mod 200; the tests and the
+drill: :func:`next_domain`, a domain no participant of this host uses, the drill whatever the
+user's ``ROS_DOMAIN_ID``) and ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, so parallel runs
+and tests never see each other.
 Speed: ``RMW_FASTRTPS_PUBLICATION_MODE=SYNCHRONOUS`` (the publishing thread sends; about half
 the latency of the asynchronous mode here) and a Fast DDS profile with a 100 ms heartbeat (the
 plant's wait for the acknowledgement of its last messages is bounded by one heartbeat period,

@@ -13,6 +13,7 @@ from typing import Any
 
 from epw_msgs_py import codec
 from epw_msgs_py import contract as c
+from epw_msgs_py.auth import CommandAuth
 from epw_sil import drill
 from epw_sil.faults.outsider import Outsider, _start_with
 from epw_sil.faults.probe import (
@@ -68,6 +69,7 @@ class Hostile:
         self.forged = forged
         self.kinds: dict[str, dict[str, int]] = {}
         self.genuine: dict[str, bytes] = {}  # the latest SIL message seen per topic
+        self.own_key = CommandAuth(self.rng.randbytes(16).hex())  # (a forger's: not the run's)
 
     def _pick(self, topic: str, kinds: list[str]) -> str:
         i = self.i[topic] = self.i.get(topic, -1) + 1
@@ -160,16 +162,19 @@ class Hostile:
                 "bad_nsec": _bad_nsec(base)}.get(kind, base), True
 
     def _forged(self, topic: str, k: int) -> tuple[bytes, bool]:
-        """Plausible values stamped a few samples ahead (inside the controller's window)."""
-        kind = self._pick(topic, ["ahead"])
-        del kind
+        """Plausible values stamped a few samples ahead (inside the controller's window),
+        untagged or tagged under a key of the forger's own, in turn."""
+        kind = self._pick(topic, ["untagged", "own_key"])
+        auth = self.own_key if kind == "own_key" else None
         ahead = (k + self.rng.randint(2, 6)) * TS
         if topic == c.CLOCK:  # (the very bytes of a later genuine /clock: not excludable)
             return codec.clock((k + self.rng.randint(3, 8)) * TS), False
         if topic == c.WHEEL_REFERENCE:  # past the trajectory node's lead (25 samples)
             r = ((1.0, 1.0), (2.0, 2.0), (0.0, 0.0))
-            return codec.reference_payloads(r, r, (k + 40) * TS, TS, 0.0, 0.0, 0.0)[0], True
-        return _plant_like(ahead, 0.5)[topic], True
+            return codec.reference_payloads(r, r, (k + 40) * TS, TS, 0.0, 0.0, 0.0,
+                                            auth)[0], True
+        v = (0.5, 0.5)
+        return codec.drive_state(ahead, v, v, v, v, v, auth), True
 
     def _joint_state(self, stamp: int, names: list[str], frame: str,
                      values: tuple[float, ...]) -> bytes:
