@@ -207,14 +207,21 @@ def test_flood_verdicts():
     by_fam = {**node["recorder_anomalies_by_family"], "operator": 0}
     assert drill.judge("hostile_flood_recorder", {**node, "recorder_anomalies_by_family": by_fam}
                        ).verdict == "FAIL"
-    # forged inputs: no commands sent, forged clocks are genuine ones ahead (not refused)
+    # forged inputs: no commands sent; every forged state and reference refused as forged
+    # by the controller, the states by the reference node (its time base); /clock: no taker
+    diag = {"epw_controller": {"refused_forged0": "260", "refused_forged1": "260"},
+            "epw_trajectory": {"refused_time_forged": "260"}}
     forged = _flood_figures(families=["controller_inputs", "clock"], forged=True,
                             per_family_goal=500,
                             sent_by_family={"controller_inputs": 520, "clock": 520},
                             hostile_in_bag={"controller_inputs": 0, "clock": 0},
-                            diagnostics_final={"epw_controller": {"refused_conflict": "4"}})
+                            diagnostics_final=diag)
     assert drill.judge("hostile_forged_inputs", forged).verdict == "PASS", \
         drill.judge("hostile_forged_inputs", forged).checks
+    for key in ("refused_forged1", "refused_time_forged"):
+        less = {n: {k: v for k, v in vals.items() if k != key} for n, vals in diag.items()}
+        assert drill.judge("hostile_forged_inputs", {**forged, "diagnostics_final": less}
+                           ).verdict == "FAIL", key
     forged["diagnostics_final"] = {}
     assert drill.judge("hostile_forged_inputs", forged).verdict == "FAIL"
 
