@@ -233,3 +233,33 @@ def test_an_unknown_recorder_kind_is_refused_before_anything_starts(tmp_path):
     with pytest.raises(SilError, match=r"recorder='tape': must be one of \['parts', 'node'\]"):
         SilRun(SilConfig(recorder="tape"), tmp_path / "logs", {})
     assert not list((tmp_path / "logs").glob("*.log"))  # no node was started
+
+
+def _udp_table(path, ports):
+    head = "  sl  local_address rem_address   st tx_queue rx_queue tr tm->when retrnsmt   uid\n"
+    rows = "".join(f"   {i}: 0100007F:{p:04X} 00000000:0000 07 00000000:00000000 00:00000000 "
+                   "00000000     0\n" for i, p in enumerate(ports))
+    path.write_text(head + rows)
+    return path
+
+
+def test_a_domain_is_in_use_while_a_socket_holds_one_of_its_ports(tmp_path):
+    from epw_sil.launcher import domain_in_use
+
+    table = _udp_table(tmp_path / "udp", [7400 + 250 * 42 + 11, 53])
+    assert domain_in_use(42, [table])
+    assert not domain_in_use(41, [table]) and not domain_in_use(43, [table])
+    assert not domain_in_use(42, [tmp_path / "missing"])  # (unreadable: free)
+
+
+def test_next_domain_ignores_the_users_domain_once_owned(monkeypatch):
+    from epw_sil import launcher
+
+    monkeypatch.setattr(launcher, "_runs", {"n": 0, "own": False, "avoid": set()})
+    monkeypatch.setenv("ROS_DOMAIN_ID", "97")
+    assert launcher.next_domain() == 97  # (a user's domain: the tests share it)
+    launcher.own_domains(97)
+    assert "ROS_DOMAIN_ID" not in os.environ
+    seen = [launcher.next_domain() for _ in range(300)]
+    assert 97 not in seen and all(10 <= d < 210 for d in seen)
+    assert all(a != b for a, b in zip(seen, seen[1:]))  # a new graph every call
