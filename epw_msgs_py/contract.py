@@ -73,9 +73,11 @@ plant refuses commands of another version, a controller states of another versio
 3: the state carries the plant's tag (``epw_msgs_py.auth``) where version 2 had the motors'
 Cem (on ``/epw/motor_states``)."""
 CONTROL_TOPICS = frozenset({CLOCK, DRIVE_STATE, DRIVE_COMMAND, WHEEL_REFERENCE})
-"""Per-sample topics the SIL's nodes act on: published every sample.  The other per-sample
-topics are views for people and tools: a node records every sample of them in its bag part
-and publishes them only while something subscribes (``epw_nodekit.views``)."""
+"""Per-sample topics published every sample: those the SIL's nodes act on, and ``/clock`` for
+tools under ``use_sim_time`` (no SIL node acts on it: it cannot carry a tag; the reference
+node takes its time from the drive state).  The other per-sample topics are views for people
+and tools: a node records every sample of them in its bag part and publishes them only while
+something subscribes (``epw_nodekit.views``)."""
 SIL_NODES = frozenset({"epw_plant", "epw_trajectory", "epw_controller"})
 """The SIL's own node names: the only peers a start-up handshake waits for."""
 COMMANDER = "epw_controller"

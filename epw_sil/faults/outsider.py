@@ -130,10 +130,13 @@ def _start_with(d: Path, scn: Path, out: Outsider, domain: int, topics: Any,
     (and no recorder window): it serves sample 0 once :meth:`Outsider.hold_plant` subscribed,
     which happens after every publisher is matched.  ``pace`` (parts): the plant's
     ``recorder_window``: it stays that many samples ahead of the progress the outside node
-    publishes on ``/epw/recorder/progress`` at most (the flood's pacing; 0: off)."""
+    publishes on ``/epw/recorder/progress`` at most (the flood's pacing; 0: off).  ``/clock``
+    has no subscriber without the recorder process (no SIL node acts on it): its publisher is
+    not waited for then."""
     logs = d / "logs"
     pubs = {t: out.publisher(t) for t in topics}
     parts = recorder == "parts"
+    waited = {t: p for t, p in pubs.items() if not (parts and t == c.CLOCK)}
     params: dict[str, dict[str, object]] = {
         "plant": {"wait_for_subscribers": 1, "recorder_window": pace}} if parts else {}
     sil = SilRun(sil_config(scn, bag=d / "bag", recorder=recorder, params=params),
@@ -142,10 +145,10 @@ def _start_with(d: Path, scn: Path, out: Outsider, domain: int, topics: Any,
     try:
         if parts:
             sil.start_plant()
-        while any(p.get_subscription_count() < 1 for p in pubs.values()):
+        while any(p.get_subscription_count() < 1 for p in waited.values()):
             if time.monotonic() > deadline:
                 raise RuntimeError("the outside node's publishers were not matched: "
-                                   + ", ".join(t for t, p in pubs.items()
+                                   + ", ".join(t for t, p in waited.items()
                                                if p.get_subscription_count() < 1))
             out.spin(0.005)
         for _ in range(40):  # (discovery from the other side)
