@@ -9,8 +9,8 @@ protocols instead: the commander tags each command with a keyed MAC of (side, st
 v_q), carried in the command's ``effort`` (one per motor; a 48-bit integer, exact in a
 float64), and the plant accepts only commands whose tags verify under the same key.
 
-The key (32 hex digits) comes from the environment variable ``EPW_COMMAND_KEY`` of the plant
-and the controller only (``scripts/run_sil.sh`` makes a fresh one per run); environment
+The key (32 hex digits) comes from the environment variable ``EPW_COMMAND_KEY`` of the plant,
+the reference node and the controller only (``scripts/run_sil.sh`` makes a fresh one per run); environment
 variables, unlike ROS parameters, cannot be read over the ROS graph.
 
 The same key tags every per-sample input a node acts on, each kind of message under its own
@@ -27,8 +27,9 @@ What it protects: a command from any other node (a stray teleop, a test publishe
 bag, a flood of forged messages) is refused and counted, and cannot take a sample's slot; a
 recorded command cannot be replayed into a later sample (the stamp is signed).  What it does
 not: traffic is not encrypted (anyone on the network sees the commands), a process that can
-read the plant's or controller's environment has the key, and a flood still costs the plant
-CPU.  Cost: 1.1 µs per command tag, 1.3 µs per state or reference tag (keyed BLAKE2b,
+read a SIL node's environment has the key, and a flood still costs the nodes CPU.  Not
+tagged: the operator inputs (``/epw/steering_angle``, ``/epw/cmd_vel``) and
+``/epw/recorder/progress``.  Cost: 1.1 µs per command tag, 1.3 µs per state or reference tag (keyed BLAKE2b,
 ``timeit`` here); a lockstep sample makes or checks 7 tags (about 9 µs) against about
 330 µs per step.
 """
