@@ -10,8 +10,8 @@ v_q), carried in the command's ``effort`` (one per motor; a 48-bit integer, exac
 float64), and the plant accepts only commands whose tags verify under the same key.
 
 The key (32 hex digits) comes from the environment variable ``EPW_COMMAND_KEY`` of the plant,
-the reference node and the controller only (``scripts/run_sil.sh`` makes a fresh one per run); environment
-variables, unlike ROS parameters, cannot be read over the ROS graph.
+the reference node and the controller only (``scripts/run_sil.sh`` makes a fresh one per
+run); environment variables, unlike ROS parameters, cannot be read over the ROS graph.
 
 The same key tags every per-sample input a node acts on, each kind of message under its own
 domain byte (a tag of one kind never verifies as another): the plant's drive state
@@ -29,9 +29,13 @@ recorded command cannot be replayed into a later sample (the stamp is signed).  
 not: traffic is not encrypted (anyone on the network sees the commands), a process that can
 read a SIL node's environment has the key, and a flood still costs the nodes CPU.  Not
 tagged: the operator inputs (``/epw/steering_angle``, ``/epw/cmd_vel``) and
-``/epw/recorder/progress``.  Cost: 1.1 µs per command tag, 1.3 µs per state or reference tag (keyed BLAKE2b,
-``timeit`` here); a lockstep sample makes or checks 7 tags (about 9 µs) against about
-330 µs per step.
+``/epw/recorder/progress``.
+
+Cost (``timeit``, keyed BLAKE2b, on a loaded 2-core machine): a command tag 1.3 µs; tagging a
+drive state adds 1.3 µs to its encoding, verifying it 2.9 µs to its decoding; a reference
+1.5 µs and 1.8 µs.  Per sample, over the three nodes, about 10 µs, of which 4.2 µs on the
+plant -> controller path (the reference goes out 25 samples ahead), against about 330 µs per
+lockstep step.
 """
 
 from __future__ import annotations

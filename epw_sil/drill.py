@@ -514,9 +514,8 @@ def _judge_flood(fig: Mapping[str, Any], ck: _Checks) -> tuple[str, str]:
     diag = fig.get("diagnostics_final") or {}
     if fig.get("forged", False):  # every forged state and reference refused as such
         ctl, traj = diag.get("epw_controller") or {}, diag.get("epw_trajectory") or {}
-        got = {"controller states": ctl.get("refused_forged0"),
-               "controller references": ctl.get("refused_forged1"),
-               "reference node time bases": traj.get("refused_time_forged")}
+        got = {"controller states": ctl.get("refused_forged0"), "controller references":
+               ctl.get("refused_forged1"), "time bases": traj.get("refused_time_forged")}
         ck(all(str(v).isdigit() and int(v) > 0 for v in got.values()),
            f"forgeries refused as such (tags that do not verify), in /diagnostics: {got}")
     if recorder == "parts":

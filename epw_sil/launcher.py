@@ -60,6 +60,12 @@ from typing import Any
 
 from epw_core.errors import EpwError
 from epw_msgs_py.auth import KEY_ENV, new_key
+from epw_sil.domains import (  # noqa: F401 (the launcher API of the tests and the drill)
+    domain_id,
+    domain_in_use,
+    next_domain,
+    own_domains,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 NODES = ("live", "recorder", "controller", "trajectory", "plant")
@@ -205,65 +211,6 @@ def schedule_child(cpus: set[int], fifo: int) -> None:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(fifo))
     except (OSError, AttributeError):
         pass
-
-
-def domain_id() -> int:
-    """``ROS_DOMAIN_ID`` for a run: the user's, else 10 + PID mod 200 (0..232 are valid)."""
-    env = os.environ.get("ROS_DOMAIN_ID")
-    return int(env) if env else 10 + os.getpid() % 200
-
-
-_runs: dict[str, Any] = {"n": 0, "own": False, "avoid": set()}
-
-DDS_PORT_BASE, DDS_DOMAIN_GAIN = 7400, 250
-"""The RTPS port mapping (Fast DDS's defaults: port base 7400, domain gain 250): a participant
-on domain d binds UDP ports in 7400 + 250 d .. 7649 + 250 d."""
-
-
-def domain_in_use(domain: int, tables: Sequence[Path] = (Path("/proc/net/udp"),
-                                                         Path("/proc/net/udp6"))) -> bool:
-    """True if a UDP socket of this host (network namespace) is bound to a port of
-    ``domain``'s RTPS range: a DDS participant (of any process, a lingering one too) is on it.
-    Unreadable tables count as free."""
-    lo = DDS_PORT_BASE + DDS_DOMAIN_GAIN * domain
-    for table in tables:
-        try:
-            lines = table.read_text().splitlines()[1:]
-        except OSError:
-            continue
-        for line in lines:
-            fields = line.split()
-            if len(fields) > 1 and ":" in fields[1]:
-                port = int(fields[1].rsplit(":", 1)[1], 16)
-                if lo <= port < lo + DDS_DOMAIN_GAIN:
-                    return True
-    return False
-
-
-def own_domains(avoid: int | None = None) -> None:
-    """From now on :func:`next_domain` ignores the user's ``ROS_DOMAIN_ID`` (removed from
-    this process' environment, so children do not inherit it) and never returns ``avoid``
-    (the fault drill: each fault on a graph of its own whatever the user's shell says)."""
-    os.environ.pop("ROS_DOMAIN_ID", None)
-    _runs["own"] = True
-    if avoid is not None:
-        _runs["avoid"].add(avoid)
-
-
-def next_domain() -> int:
-    """A domain id for another run of this process (tests, the drill): the user's
-    ROS_DOMAIN_ID if set (unless :func:`own_domains`), else a different one per call, the
-    first of 10 + (PID + 37 n) mod 200 (n = 1, 2, ...) that no participant of this host
-    uses (:func:`domain_in_use`) and that is not to be avoided."""
-    env = os.environ.get("ROS_DOMAIN_ID")
-    if env and not _runs["own"]:
-        return int(env)
-    for _ in range(200):
-        _runs["n"] += 1
-        domain = 10 + (os.getpid() + 37 * _runs["n"]) % 200
-        if domain not in _runs["avoid"] and not domain_in_use(domain):
-            return domain
-    return domain  # (every candidate busy: the last one; the run says what it meets)
 
 
 def ros_context(domain: int) -> Any:

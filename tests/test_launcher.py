@@ -253,7 +253,7 @@ def test_a_domain_is_in_use_while_a_socket_holds_one_of_its_ports(tmp_path):
 
 
 def test_next_domain_ignores_the_users_domain_once_owned(monkeypatch):
-    from epw_sil import launcher
+    from epw_sil import domains as launcher
 
     monkeypatch.setattr(launcher, "_runs", {"n": 0, "own": False, "avoid": set()})
     monkeypatch.setenv("ROS_DOMAIN_ID", "97")
