@@ -7,7 +7,9 @@ Every fault runs in its own SIL on a graph of its own: a ``ROS_DOMAIN_ID`` the d
 (``next_domain()``: one that no DDS participant of this host uses, a new one for every run of
 a fault), whatever the user's environment says: a ``ROS_DOMAIN_ID`` set in the shell is
 ignored (the drill says so, and never uses that domain), so a fault never meets the nodes of
-the fault before it, of another SIL, or of the user's graph.  Its work goes under
+the fault before it, of another SIL, or of the user's graph.  The drill's own outside nodes
+use the SIL's Fast DDS profile (``launcher.FASTDDS_PROFILE``: a lost sample repaired within
+100 ms, not 3 s).  Its work goes under
 ``DIR/<fault>/`` (bag, node logs, plant timing).  Recording: the SIL's default, each node's
 bag part merged at the end (``SilConfig.recorder = "parts"``); the faults about the recorder
 process itself run with ``recorder = "node"`` (``epw_sil/drill.py``).
@@ -41,7 +43,7 @@ from pathlib import Path
 
 from epw_sil import drill
 from epw_sil.faults import drive_cases, hostile, probe, process_cases
-from epw_sil.launcher import own_domains
+from epw_sil.launcher import FASTDDS_PROFILE, own_domains
 
 RUNNERS = {name[2:]: fn for mod in (drive_cases, process_cases, hostile)
            for name, fn in vars(mod).items() if name.startswith("f_")}
@@ -78,6 +80,9 @@ def main(argv: list[str] | None = None) -> int:
     print(f"fault drill: {len(faults)} fault(s), report in {out}", file=sys.stderr, flush=True)
     user = os.environ.get("ROS_DOMAIN_ID")
     own_domains(int(user) if user and user.isdigit() else None)
+    if "FASTRTPS_DEFAULT_PROFILES_FILE" not in os.environ:  # (the outside nodes: as the SIL's)
+        (out / "fastdds_profile.xml").write_text(FASTDDS_PROFILE)
+        os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(out / "fastdds_profile.xml")
     if user:
         print(f"fault drill: ROS_DOMAIN_ID={user} of your environment is ignored: every "
               "fault runs on a free domain of its own (never yours)", file=sys.stderr,

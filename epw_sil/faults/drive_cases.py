@@ -197,6 +197,12 @@ def _stamp_fault(d: Path, quick: bool, stamp: int) -> dict[str, Any]:
                 out.sent(data)
                 pubs[t].publish(data)
             fig["sent_at_k"] = out.k()
+            # the recorder holds them once it acknowledged them (a lost one is repaired
+            # within a heartbeat): the run's end must not come first
+            from rclpy.duration import Duration
+
+            fig["acked"] = all(pubs[t].wait_for_all_acked(Duration(seconds=10))
+                               for t in payloads)
             while sil.procs["plant"].poll() is None and time.monotonic() < deadline:
                 out.spin(0.01)
             fig["exit"] = _end(sil)
