@@ -40,9 +40,8 @@ PLANT_SAMPLE_TOPICS = ("/epw/drive/state", "/clock", "/epw/wheel_states",
                        "/epw/motor_states", "/epw/right_motor/current",
                        "/epw/left_motor/current", "/epw/odom", "/epw/grade",
                        "/epw/right_motor/voltage", "/epw/left_motor/voltage")
-"""The plant's per-sample topics (protocol ``epw_drive/3``): its one control output
-``/epw/drive/state``, ``/clock``, and the views.  A parts bag has every sample of the views
-whether or not anyone subscribed (each node records them in-process)."""
+"""The plant's per-sample topics (protocol ``epw_drive/3``): its control output, ``/clock``, the
+views.  A parts bag has every sample of each (each node records them in-process)."""
 CONTROLLER_SAMPLE_TOPICS = ("/epw/drive/cmd_voltage", "/epw/sliding_surface")
 """The controller's: the command (in a parts bag through the plant's input log: the plant
 records every command it receives) and ``/epw/sliding_surface``."""
@@ -514,10 +513,11 @@ def _judge_flood(fig: Mapping[str, Any], ck: _Checks) -> tuple[str, str]:
     diag = fig.get("diagnostics_final") or {}
     if fig.get("forged", False):  # every forged state and reference refused as such
         ctl, traj = diag.get("epw_controller") or {}, diag.get("epw_trajectory") or {}
-        got = {"controller states": ctl.get("refused_forged0"), "controller references":
-               ctl.get("refused_forged1"), "time bases": traj.get("refused_time_forged")}
-        ck(all(str(v).isdigit() and int(v) > 0 for v in got.values()),
-           f"forgeries refused as such (tags that do not verify), in /diagnostics: {got}")
+        forgeries = [str(ctl.get("refused_forged0")), str(ctl.get("refused_forged1")),
+                     str(traj.get("refused_time_forged"))]
+        ck(all(v.isdigit() and int(v) > 0 for v in forgeries),
+           "forgeries refused as such (tags that do not verify), in /diagnostics: controller "
+           "states {}, references {}, time bases {}".format(*forgeries))
     if recorder == "parts":
         if "commands" in families:
             got = in_bag.get("commands")
