@@ -2,10 +2,11 @@
 it computes and publishes on each.
 
 A clock is taken when it is on the sample grid, not earlier than the last one taken, within
-the run (t <= n Ts) and at most ``jump_ns`` ahead of the last one (the first clock may be
-anywhere in the run: joining a running SIL).  On clock t_k the samples up to k + ``lead`` not
-yet computed are computed in order; those before the first clock's sample are computed (the
-generators' state stays exact) but not published.  Stamps in ns; no rclpy.
+the run (t <= n Ts) and, unless verified (tagged by the plant), at most ``jump_ns`` ahead of
+the last one (the first clock may be anywhere in the run: joining a running SIL).  On clock
+t_k the samples up to k + ``lead`` not yet computed are computed in order; those before the
+first clock's sample are computed (the generators' state stays exact) but not published.
+Stamps in ns; no rclpy.
 """
 
 from __future__ import annotations
@@ -28,8 +29,11 @@ class ClockFollower:
         self.next = 0
         self.first_k = -1  # sample of the first clock taken
 
-    def take(self, now: int) -> Refusal | None:
-        """Take the clock ``now`` (ns), or say why it is ignored (nothing changes then)."""
+    def take(self, now: int, verified: bool = False) -> Refusal | None:
+        """Take the clock ``now`` (ns), or say why it is ignored (nothing changes then).
+        ``verified``: it carries the plant's tag (``epw_msgs_py.auth``), so it is the plant's
+        time however far it jumped (a reader that fell a history depth behind): no jump
+        limit."""
         topic = self.topic
         if now % self.ts_ns:
             return ("clock_grid", f"{topic}: t={now * 1e-9:.9f} s is not on the "
@@ -38,7 +42,7 @@ class ClockFollower:
             return ("clock_back", f"{topic}: time went back to t={now * 1e-9:.6f} s (was "
                     f"{self.now_ns * 1e-9:.6f} s); ignored (restart this node for a new run)")
         end = self.n * self.ts_ns
-        jump = self.jump_ns if self.now_ns >= 0 else end
+        jump = self.jump_ns if self.now_ns >= 0 and not verified else end
         if now > end or now - self.now_ns > jump:
             # a forged clock must not carry the node past the samples the plant still needs
             return ("clock_future", f"{topic}: t={now * 1e-9:.6f} s ignored: beyond "

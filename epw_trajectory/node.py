@@ -201,7 +201,7 @@ class TrajectoryNode(SilNode):
         except ContractError as err:
             self.warn("time_bad", f"{c.DRIVE_STATE}: refused as a time base ({err})")
             return
-        refusal = self.clock.take(now)
+        refusal = self.clock.take(now, verified=self.auth is not None)
         if refusal is not None:
             self.warn(*refusal)
             return

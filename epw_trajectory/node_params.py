@@ -57,8 +57,9 @@ def own_specs() -> list[Spec]:
         Spec("mode", "scenario", "", "scenario: the scenario's profile and steering (teleop "
              "steering overrides); cmd_vel: free driving from /epw/cmd_vel", choices=MODES),
         idle_spec(),
-        Spec("clock_jump_max", 1.0, "s", "a time base (the plant's drive state) further "
-             "ahead of the last one is ignored (counted) as forged", 0.01, 86400.0),
+        Spec("clock_jump_max", 1.0, "s", "without EPW_COMMAND_KEY: a time base (the plant's "
+             "drive state) further ahead of the last one is ignored (counted) as forged; a "
+             "verified one is taken however far it jumps", 0.01, 86400.0),
         Spec("lead", 25, "1", "samples the reference is published ahead of the plant: the "
              "controller never waits for it; a teleop steering command acts this many "
              "samples later (keep it within the controller's stamp_window)", 1, 1000),

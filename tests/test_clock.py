@@ -72,3 +72,18 @@ def test_first_clock_beyond_the_end_refused() -> None:
     key, _ = f.take(11 * TS)
     assert key == "clock_future" and f.now_ns == -1 and f.first_k == -1
     assert f.take(9 * TS) is None and f.first_k == 9
+
+
+def test_a_verified_clock_jumps_as_far_as_the_plant_is() -> None:
+    """A time base with the plant's tag is the plant's: a reader that fell a history depth
+    behind takes it, and every sample in between is computed and published; never past the
+    run's end, never back."""
+    f = follower()
+    f.take(50 * TS)
+    list(f.due())
+    assert f.take(151 * TS) is not None  # unverified: beyond clock_jump_max
+    assert f.take(900 * TS, verified=True) is None
+    todo = f.due()
+    assert todo == range(56, 906) and all(f.publishes(j) for j in todo)
+    assert f.take(1001 * TS, verified=True)[0] == "clock_future"  # (the run's end)
+    assert f.take(899 * TS, verified=True)[0] == "clock_back"
