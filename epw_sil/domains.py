@@ -41,10 +41,17 @@ def domain_in_use(domain: int, tables: Sequence[Path] = (Path("/proc/net/udp"),
     return False
 
 
+OWN_DOMAINS = range(210, 233)
+"""The drill's domains (:func:`own_domains`): above the tests' 10..209, so a test started
+meanwhile by someone else (which picks its domain without looking) never lands on a fault's
+graph; 232 is the highest the default RTPS port mapping allows."""
+
+
 def own_domains(avoid: int | None = None) -> None:
     """From now on :func:`next_domain` ignores the user's ``ROS_DOMAIN_ID`` (removed from
-    this process' environment, so children do not inherit it) and never returns ``avoid``
-    (the fault drill: each fault on a graph of its own whatever the user's shell says)."""
+    this process' environment, so children do not inherit it), takes its domains from
+    :data:`OWN_DOMAINS` and never returns ``avoid`` (the fault drill: each fault on a graph
+    of its own whatever the user's shell says)."""
     os.environ.pop("ROS_DOMAIN_ID", None)
     _runs["own"] = True
     if avoid is not None:
@@ -54,14 +61,17 @@ def own_domains(avoid: int | None = None) -> None:
 def next_domain() -> int:
     """A domain id for another run of this process (tests, the drill): the user's
     ROS_DOMAIN_ID if set (unless :func:`own_domains`), else a different one per call, the
-    first of 10 + (PID + 37 n) mod 200 (n = 1, 2, ...) that no participant of this host
-    uses (:func:`domain_in_use`) and that is not to be avoided."""
+    first of 10 + (PID + 37 n) mod 200 (n = 1, 2, ...; after :func:`own_domains` the next of
+    :data:`OWN_DOMAINS` in turn) that no participant of this host uses
+    (:func:`domain_in_use`) and that is not to be avoided."""
     env = os.environ.get("ROS_DOMAIN_ID")
     if env and not _runs["own"]:
         return int(env)
+    own = OWN_DOMAINS
     for _ in range(200):
         _runs["n"] += 1
-        domain = 10 + (os.getpid() + 37 * _runs["n"]) % 200
+        n = _runs["n"]
+        domain = own[n % len(own)] if _runs["own"] else 10 + (os.getpid() + 37 * n) % 200
         if domain not in _runs["avoid"] and not domain_in_use(domain):
             return domain
     return domain  # (every candidate busy: the last one; the run says what it meets)

@@ -261,5 +261,5 @@ def test_next_domain_ignores_the_users_domain_once_owned(monkeypatch):
     launcher.own_domains(97)
     assert "ROS_DOMAIN_ID" not in os.environ
     seen = [launcher.next_domain() for _ in range(300)]
-    assert 97 not in seen and all(10 <= d < 210 for d in seen)
+    assert 97 not in seen and all(d in launcher.OWN_DOMAINS for d in seen)
     assert all(a != b for a, b in zip(seen, seen[1:]))  # a new graph every call

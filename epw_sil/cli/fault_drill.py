@@ -4,10 +4,11 @@
                     [--controller-cmd CMD [--commander NAME]]
 
 Every fault runs in its own SIL on a graph of its own: a ``ROS_DOMAIN_ID`` the drill chooses
-(``next_domain()``: one that no DDS participant of this host uses, a new one for every run of
-a fault), whatever the user's environment says: a ``ROS_DOMAIN_ID`` set in the shell is
-ignored (the drill says so, and never uses that domain), so a fault never meets the nodes of
-the fault before it, of another SIL, or of the user's graph.  The drill's own outside nodes
+(``next_domain()``: one of 210..232, above the tests' domains, that no DDS participant of this
+host uses, a new one for every run of a fault), whatever the user's environment says: a
+``ROS_DOMAIN_ID`` set in the shell is ignored (the drill says so, and never uses that
+domain), so a fault never meets the nodes of the fault before it, of another SIL, or of the
+user's graph.  The drill's own outside nodes
 use the SIL's Fast DDS profile (``launcher.FASTDDS_PROFILE``: a lost sample repaired within
 100 ms, not 3 s).  Its work goes under
 ``DIR/<fault>/`` (bag, node logs, plant timing).  Recording: the SIL's default, each node's
