@@ -258,14 +258,15 @@ def _flood(d: Path, quick: bool, forged: bool, clock_jumps: bool = True,
             while plant.poll() is None and time.monotonic() < deadline:
                 out.spin(0.0005)
                 k = out.k()
-                if k < k_lo or k > k_hi or recorder == "node" and k - rec_k[0] > 150:
+                # (past k_hi: what is still short of the goal, a loaded flooder's arrears)
+                if k < k_lo or recorder == "node" and k - rec_k[0] > 150:
                     if pace is not None and k >= 0:
                         pace.publish(codec.clock(k * TS))
                     continue
-                quota = math.ceil(goal * (k - k_lo + 1) / (k_hi - k_lo + 1))
+                quota = math.ceil(goal * min(1.0, (k - k_lo + 1) / (k_hi - k_lo + 1)))
                 for fam, topics in families.items():
                     burst = 0
-                    while sent[fam] < quota and burst < 8:
+                    while sent[fam] < quota and burst < 32:
                         t = topics[sent[fam] % len(topics)]
                         data, excl = gen.make(t, k)
                         try:
