@@ -146,7 +146,7 @@ CATALOGUE: tuple[Fault, ...] = (
           "the controller's and the reference node's /diagnostics"),
     Fault("hostile_flood_recorder",
           "hostile_flood with the recorder process (recorder=node; the bag is what it took "
-          "off the graph; a 10 s scenario, as the recorder, not the flooder, paces the "
+          "off the graph; a 20 s scenario, as the recorder, not the flooder, paces the "
           "plant): no Traceback, every node exit 0 (the recorder too), wheel_states "
           "= offline bit for bit, the plant's refusals counted, recorder anomalies counted "
           "on every family"),

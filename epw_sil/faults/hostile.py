@@ -212,8 +212,9 @@ def _flood(d: Path, quick: bool, forged: bool, clock_jumps: bool = True,
     operator inputs the nodes received (their input logs) and none of the rest;
     ``"node"``: the recorder process takes everything and counts its anomalies."""
     # (recorder "node": the recorder's window paces the plant, not the flooder, and the
-    # plant ran at about 530 steps/s under the flood here: a longer run for the same count)
-    duration = 3.0 if forged else 5.0 if recorder == "parts" else 10.0
+    # plant ran at about 530 steps/s under the flood here: a longer run for the same count,
+    # 20 s: a flooder starved on a loaded machine still sends its count, 2 a sample)
+    duration = 3.0 if forged else 5.0 if recorder == "parts" else 20.0
     scn = _scenario(d, f"duration: {duration}\n")
     n = _n_of(scn)
     goal = 500 if forged else 10_500
