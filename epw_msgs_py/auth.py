@@ -34,8 +34,10 @@ tagged: the operator inputs (``/epw/steering_angle``, ``/epw/cmd_vel``) and
 Cost (``timeit``, keyed BLAKE2b, on a loaded 2-core machine): a command tag 1.3 µs; tagging a
 drive state adds 1.3 µs to its encoding, verifying it 2.9 µs to its decoding; a reference
 1.5 µs and 1.8 µs.  Per sample, over the three nodes, about 10 µs, of which 4.2 µs on the
-plant -> controller path (the reference goes out 25 samples ahead), against about 330 µs per
-lockstep step.
+plant -> controller path (the reference goes out 25 samples ahead).  A lockstep run of the
+paper scenario (``benchmarks/bench_sil.py --repeat 1``, quiet machine) went from about 3,020
+to 2,720 steps/s (330 to 368 µs a step): more than the tags; the rest is most likely the
+drive state's second reader, the reference node, on the plant's synchronous publish.
 """
 
 from __future__ import annotations
