@@ -3,8 +3,10 @@
 (:mod:`epw_sil.cli.sil`, ``scripts/run_sil.sh``), the fault drill, the benchmarks and the
 tests.
 
-Isolation: every run gets ``ROS_DOMAIN_ID`` (unless set: 10 + PID mod 200) and
-``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, so parallel runs and tests never see each other.
+Isolation: every run gets ``ROS_DOMAIN_ID`` (unless set: 10 + PID mod 200; the tests and the
+drill: :func:`next_domain`, a domain no participant of this host uses, the drill whatever the
+user's ``ROS_DOMAIN_ID``) and ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, so parallel runs
+and tests never see each other.
 Speed: ``RMW_FASTRTPS_PUBLICATION_MODE=SYNCHRONOUS`` (the publishing thread sends; about half
 the latency of the asynchronous mode here) and a Fast DDS profile with a 100 ms heartbeat (the
 plant's wait for the acknowledgement of its last messages is bounded by one heartbeat period,
@@ -58,6 +60,12 @@ from typing import Any
 
 from epw_core.errors import EpwError
 from epw_msgs_py.auth import KEY_ENV, new_key
+from epw_sil.domains import (  # noqa: F401 (the launcher API of the tests and the drill)
+    domain_id,
+    domain_in_use,
+    next_domain,
+    own_domains,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 NODES = ("live", "recorder", "controller", "trajectory", "plant")
@@ -205,25 +213,6 @@ def schedule_child(cpus: set[int], fifo: int) -> None:
         pass
 
 
-def domain_id() -> int:
-    """``ROS_DOMAIN_ID`` for a run: the user's, else 10 + PID mod 200 (0..232 are valid)."""
-    env = os.environ.get("ROS_DOMAIN_ID")
-    return int(env) if env else 10 + os.getpid() % 200
-
-
-_runs = {"n": 0}
-
-
-def next_domain() -> int:
-    """A domain id for another run of this process (tests): the user's ROS_DOMAIN_ID if set,
-    else a different one per call (10 + (PID + 37 n) mod 200)."""
-    env = os.environ.get("ROS_DOMAIN_ID")
-    if env:
-        return int(env)
-    _runs["n"] += 1
-    return 10 + (os.getpid() + 37 * _runs["n"]) % 200
-
-
 def ros_context(domain: int) -> Any:
     """An initialised rclpy Context on ``domain``, localhost discovery (test nodes)."""
     import rclpy
@@ -353,9 +342,10 @@ def live_args(cfg: SilConfig) -> list[str]:
 
 
 def key_scoped(env: Mapping[str, str], name: str) -> dict[str, str]:
-    """``env`` for node ``name``: the command key (:mod:`epw_msgs_py.auth`) only for the
-    plant and the controller."""
-    return {k: v for k, v in env.items() if k != KEY_ENV or name in ("plant", "controller")}
+    """``env`` for node ``name``: the run key (:mod:`epw_msgs_py.auth`) only for the nodes
+    that tag or verify per-sample inputs: the plant, the controller, the reference node."""
+    return {k: v for k, v in env.items()
+            if k != KEY_ENV or name in ("plant", "controller", "trajectory")}
 
 
 class SilRun:
