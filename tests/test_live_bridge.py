@@ -13,6 +13,7 @@ import time
 
 import pytest
 from offline_ref import flat, offline_messages
+from test_sil_e2e import TAGGED
 
 from epw_bag.opener import open_bag
 from epw_msgs_py import codec, msgdefs
@@ -106,7 +107,7 @@ def test_foxglove_protocol_serves_the_bag_messages(tmp_path):
     stamps = [s for s, _ in got]
     assert stamps == sorted(set(stamps)), "out of order or repeated"
 
-    # the whole bag is still the offline run's (the commands' tags aside: keyed per run)
+    # the whole bag is still the offline run's (the tags aside: keyed per run)
     expected = offline_messages(load_scenario(scenario))
     per_sample = sorted(set(c.TOPICS) - {c.STEERING_ANGLE, c.CMD_VEL})
     with open_bag(bag) as b:
@@ -117,9 +118,8 @@ def test_foxglove_protocol_serves_the_bag_messages(tmp_path):
         exp = [flat(m) for m in expected[topic]]
         assert len(got_all[topic]) == len(exp) == 2001, topic
         for f, e in zip(got_all[topic], exp):
-            if topic in c.COMMAND_TOPICS:  # (the tags: effort of each motor)
-                for key in ("effort[0]", "effort[1]"):
-                    f.pop(key), e.pop(key)
+            for key in TAGGED.get(topic, ()):  # (the tags: keyed per run)
+                f.pop(key), e.pop(key)
             assert f == e, topic
 
 
