@@ -30,6 +30,7 @@ import threading
 from collections.abc import Sequence
 from urllib.parse import parse_qsl, urlencode, urlsplit
 
+from epw_core.errors import EpwError
 from epw_live.inputs import GATE_TOPIC
 from epw_live.registry import LiveError
 
@@ -39,7 +40,7 @@ MAX_HEAD = 16384
 GATE_CHANNEL_ID = 0x7FFF_FFF0  # (client channel ids: the Foxglove app counts from 1)
 
 
-class RefusedError(Exception):
+class RefusedError(EpwError):
     """A handshake the gate refuses (the reason goes to the client with the 403)."""
 
 

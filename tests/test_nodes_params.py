@@ -139,11 +139,15 @@ def test_use_sim_time_clock_follows_the_samples_without_a_second_clock_subscript
 
     node = TrajectoryNode(context=ctx, cli_args=["--ros-args", "-p", "use_sim_time:=true"])
     try:
-        clock_subs = [s for s in node.subscriptions if s.topic_name == "/clock"]
-        assert len(clock_subs) == 1 and clock_subs[0].raw  # ours; rclpy's TimeSource's is gone
+        # the time base is the plant's (verified) drive state; rclpy's TimeSource's /clock
+        # subscription is gone
+        assert not [s for s in node.subscriptions if s.topic_name == "/clock"]
+        base = [s for s in node.subscriptions if s.topic_name == "/epw/drive/state"]
+        assert len(base) == 1 and base[0].raw
         assert node.get_clock().ros_time_is_active
         node._ready = True  # (no peers in this test)
-        node._on_clock(codec.clock(1_234_000_000))
+        zero = (0.0, 0.0)
+        node._on_clock(codec.drive_state(1_234_000_000, zero, zero, zero, zero))
         assert node.get_clock().now().nanoseconds == 1_234_000_000
         assert node.clock.next == 1234 + node.lead + 1  # references computed lead samples ahead
     finally:

@@ -37,7 +37,7 @@ def _expected(rec) -> dict[str, list[float]]:
         c.LEFT_MOTOR_CURRENT: [o.i_d[1], o.i_q[1]],
         c.RIGHT_MOTOR_VOLTAGE: [a.v_d[0], a.v_q[0], a.magnitude[0]],
         c.DRIVE_STATE: [*o.wheel_angle, *o.i_d, *o.wheel_speed, *o.i_q, *o.wheel_torque,
-                        *o.cem],
+                        0.0, 0.0],  # offline: no tag (the Cem are on /epw/motor_states)
         c.DRIVE_COMMAND: [*cmd.v_d, *cmd.v_q, 0.0, 0.0],  # offline: no tags
         c.SLIDING_SURFACE: [cmd.sigma[0], cmd.sigma[1]],
         c.WHEEL_REFERENCE: [*rec.ref0[0], *rec.ref0[1], *rec.ref0[2], *rec.ref1[2]],
