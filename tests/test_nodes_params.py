@@ -159,3 +159,17 @@ def test_use_sim_time_clock_follows_the_samples_without_a_second_clock_subscript
         assert plain.get_clock().now().nanoseconds > 10**18
     finally:
         plain.destroy_node()
+
+
+def test_the_drills_watcher_subscribes_to_every_topic_the_plant_publishes(ctx):
+    """(a plant with wait_for_subscribers waits on each of its topics: the drill's outside
+    watcher must hold every one, or the fault's run never starts)"""
+    from epw_sil.faults.probe import PLANT_TOPICS
+
+    node = PlantNode(context=ctx)
+    try:
+        published = {p.topic_name for p in node.publishers} - {
+            "/rosout", "/parameter_events", "/diagnostics"}
+        assert published == set(PLANT_TOPICS)
+    finally:
+        node.destroy_node()

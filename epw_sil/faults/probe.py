@@ -31,7 +31,8 @@ def _scenario(d: Path, text: str) -> Path:
     return p
 
 
-PLANT_TOPICS = (*codec.PLANT_PAYLOAD_TOPICS, *codec.VOLTAGE_PAYLOAD_TOPICS, c.PLANT_STATS)
+PLANT_TOPICS = (*codec.PLANT_PAYLOAD_TOPICS, *codec.VOLTAGE_PAYLOAD_TOPICS, c.PLANT_STATS,
+                c.SCENE_CHAIR)
 """Every topic the plant publishes (a plant with wait_for_subscribers waits on each)."""
 PACE_WINDOW = 150  # samples a flooded plant may run ahead of the flooder (recorder_window)
 OUTSIDERS = ("rogue", "bad_stamps", "publisher_only", "hostile")
