@@ -15,6 +15,7 @@ from pathlib import Path
 
 from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
 from epw_bag.opener import open_bag
@@ -58,12 +59,14 @@ class SimClock:
         self.ex = EventsExecutor(context=self.ctx)
         self.ex.add_node(self.node)
         self.t = -1.0
-        spec = c.topic(c.CLOCK)
 
         def on_clock(msg: Clock) -> None:
             self.t = msg.clock.sec + msg.clock.nanosec * 1e-9
 
-        self.node.create_subscription(Clock, spec.name, on_clock, spec.qos)
+        # the newest clock only: a queue of 1,000 clocks a second, taken one per spin, would
+        # show the test a time that lags the plant's more and more
+        latest = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+        self.node.create_subscription(Clock, c.CLOCK, on_clock, latest)
 
     def wait_until(self, t_sim: float, timeout: float = 60.0) -> float:
         """Spin until the run's simulated time is at least ``t_sim`` s; the time seen."""
