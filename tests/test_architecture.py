@@ -125,21 +125,7 @@ def test_the_package_graph_is_acyclic():
     graph: dict[str, set[str]] = {u: set() for u in LAYER}
     for a, b in _edges():
         graph[a].add(b)
-    state: dict[str, int] = {}  # 1 = on the path, 2 = done
-
-    def visit(u: str, path: list[str]) -> list[str] | None:
-        state[u] = 1
-        for v in sorted(graph[u]):
-            if state.get(v) == 1:
-                return [*path, u, v]
-            if v not in state and (cycle := visit(v, [*path, u])):
-                return cycle
-        state[u] = 2
-        return None
-
-    for u in sorted(graph):
-        if u not in state:
-            assert (cycle := visit(u, [])) is None, " -> ".join(cycle)
+    assert (cycle := _cycle(graph)) is None, " -> ".join(cycle)
 
 
 def test_only_the_node_packages_and_the_node_modules_use_rclpy():
