@@ -7,6 +7,7 @@ checks it records the same messages and reports its health."""
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import pytest
 from offline_ref import flat, offline_messages
@@ -57,6 +58,26 @@ def run_sil(tmp: Path, scenario: Path, **cfg_kw) -> tuple[Path, SilRun]:
             pytest.fail(f"exit codes {codes}\n" + "\n".join(
                 f"--- {n}.log (end)\n{sil.log(n)[-2000:]}" for n in codes), pytrace=False)
     return bag, sil
+
+
+def assert_bag_is_offline(bag: Path, scn: Any) -> dict[str, list]:
+    """Every per-sample message of ``bag`` equals the offline run of ``scn`` bit for bit, the
+    tags aside (keyed per run, 0 offline); returns the bag's decoded messages by topic."""
+    expected = offline_messages(scn)
+    n = scn.n_steps + 1
+    with open_bag(bag) as b:
+        got: dict[str, list] = {}
+        for topic, _lt, msg in b.decoded(PER_SAMPLE):
+            got.setdefault(topic, []).append(msg)
+    for topic in PER_SAMPLE:
+        assert len(got.get(topic, ())) == n, topic
+        for k, (m, e) in enumerate(zip(got[topic], expected[topic])):
+            f, x = flat(m, bits=True), flat(e, bits=True)
+            for key in TAGGED.get(topic, ()):
+                f.pop(key)
+                x.pop(key)
+            assert f == x, (topic, k)
+    return got
 
 
 @pytest.fixture(scope="module")

@@ -3,10 +3,8 @@ typical drive's sensors and compensated delay) gives the offline run's messages 
 
 from __future__ import annotations
 
-from offline_ref import flat, offline_messages
-from test_sil_e2e import PER_SAMPLE, TAGGED, run_sil
+from test_sil_e2e import assert_bag_is_offline, run_sil
 
-from epw_bag.opener import open_bag
 from epw_sim.scenario import load_scenario
 
 SCENARIO = """\
@@ -25,17 +23,4 @@ def test_ifsmc_on_the_bag_is_the_offline_run_bit_for_bit(tmp_path):
     bag, _ = run_sil(tmp_path, scenario)
     scn = load_scenario(scenario)
     assert scn.controller.kind == "ifsmc"
-    expected = offline_messages(scn)
-    n = scn.n_steps + 1
-    with open_bag(bag) as b:
-        got: dict[str, list] = {}
-        for topic, _lt, msg in b.decoded(PER_SAMPLE):
-            got.setdefault(topic, []).append(msg)
-    for topic in PER_SAMPLE:
-        assert len(got.get(topic, ())) == n, topic
-        for k, (m, e) in enumerate(zip(got[topic], expected[topic])):
-            f, x = flat(m, bits=True), flat(e, bits=True)
-            for key in TAGGED.get(topic, ()):  # the tags, keyed per run (0 offline)
-                f.pop(key)
-                x.pop(key)
-            assert f == x, (topic, k)
+    assert_bag_is_offline(bag, scn)

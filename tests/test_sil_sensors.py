@@ -3,10 +3,8 @@ the offline run's messages bit for bit (one implementation in the plant, used by
 
 from __future__ import annotations
 
-from offline_ref import flat, offline_messages
-from test_sil_e2e import PER_SAMPLE, TAGGED, run_sil
+from test_sil_e2e import assert_bag_is_offline, run_sil
 
-from epw_bag.opener import open_bag
 from epw_msgs_py import contract as c
 from epw_sim.scenario import load_scenario
 
@@ -25,20 +23,7 @@ def test_sensors_on_the_bag_is_the_offline_run_bit_for_bit(tmp_path):
     scenario.write_text(SCENARIO)
     bag, _ = run_sil(tmp_path, scenario)
     scn = load_scenario(scenario)
-    expected = offline_messages(scn)
-    n = scn.n_steps + 1
-    with open_bag(bag) as b:
-        got: dict[str, list] = {}
-        for topic, _lt, msg in b.decoded(PER_SAMPLE):
-            got.setdefault(topic, []).append(msg)
-    for topic in PER_SAMPLE:
-        assert len(got.get(topic, ())) == n, topic
-        for k, (m, e) in enumerate(zip(got[topic], expected[topic])):
-            f, x = flat(m, bits=True), flat(e, bits=True)
-            for key in TAGGED.get(topic, ()):  # the tags, keyed per run (0 offline)
-                f.pop(key)
-                x.pop(key)
-            assert f == x, (topic, k)
+    got = assert_bag_is_offline(bag, scn)
     # the sensors were on: the measured currents are not the noiseless d-q currents
     i_q = [m.vector.y for m in got[c.RIGHT_MOTOR_CURRENT]]
     assert len(set(i_q[1:20])) == 19
