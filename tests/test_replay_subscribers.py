@@ -78,8 +78,10 @@ def test_a_subscriber_started_first_receives_every_message_in_order(bag, monkeyp
     try:
         env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
         p = subprocess.run(
+            # --wait-for-subscribers 1: start on the event "every publisher matched", not on
+            # the default's 3 s graph watch, which a loaded machine can overrun
             [sys.executable, str(ROOT / "scripts" / "replay.py"), str(bag), "--rate", "5",
-             "--delay", str(DELAY_S)],
+             "--delay", str(DELAY_S), "--wait-for-subscribers", "1"],
             capture_output=True, text=True, timeout=90, env=env)
         assert p.returncode == 0, p.stderr
         total = sum(map(len, want.values()))
@@ -101,7 +103,7 @@ def test_a_subscriber_started_first_receives_every_message_in_order(bag, monkeyp
     # the report: every topic matched what the graph showed, then the delay, then play
     for topic in types:
         m = re.search(rf"^{re.escape(topic)}: matched (\d+) of (\d+) subscription\(s\) seen "
-                      r"in the graph after [0-9.]+ s$", p.stdout, re.M)
+                      r"in the graph \(at least 1 wanted\) after [0-9.]+ s$", p.stdout, re.M)
         assert m and m.group(1) == m.group(2) != "0", (topic, p.stdout)
     assert re.search(r"^publishers ready after [0-9.]+ s$", p.stdout, re.M), p.stdout
     wall = float(re.search(r"published 6400 messages \(\+0 /clock\) in ([0-9.]+) s",
