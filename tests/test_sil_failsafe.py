@@ -49,11 +49,14 @@ def _until(pred, timeout: float, what: str) -> None:
 
 class SimClock:
     """The run's /clock seen from a test node: waits that are triggered by simulated time,
-    not by the wall clock (a loaded machine runs the plant late, not the test early)."""
+    not by the wall clock (a loaded machine runs the plant late, not the test early).  Made
+    before the run's nodes start (``with SimClock(sil) as clock, sil:``), it is discovered
+    before the first step: a lockstep run can be over before a later watcher matched."""
 
     def __init__(self, sil: SilRun) -> None:
         from rosgraph_msgs.msg import Clock
 
+        self.sil = sil
         self.ctx = ros_context(int(sil.env["ROS_DOMAIN_ID"]))
         self.node = Node("sim_clock_watcher", context=self.ctx)
         self.ex = EventsExecutor(context=self.ctx)
@@ -72,7 +75,9 @@ class SimClock:
         """Spin until the run's simulated time is at least ``t_sim`` s; the time seen."""
         deadline = time.monotonic() + timeout
         while self.t < t_sim:
-            assert time.monotonic() < deadline, f"the run did not reach t = {t_sim} s"
+            assert time.monotonic() < deadline, (
+                f"the run did not reach t = {t_sim} s (clock seen: {self.t} s)\n" + "\n".join(
+                    f"--- {n}.log (end)\n{self.sil.log(n)[-1500:]}" for n in self.sil.procs))
             self.ex.spin_once(timeout_sec=0.01)
         return self.t
 
@@ -80,15 +85,19 @@ class SimClock:
         self.node.destroy_node()
         self.ctx.try_shutdown()
 
+    def __enter__(self) -> SimClock:
+        return self
 
-def _kill_after(sil: SilRun, name: str, delay: float) -> float:
-    """SIGKILL node ``name`` ``delay`` s of wall time after the plant's first step; returns
-    the wall time from that step to the kill (s)."""
-    _until(lambda: "first step" in sil.log("plant"), 60, "the plant did not start")
-    t0 = time.monotonic()
-    time.sleep(delay)
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _kill_at(sil: SilRun, clock: SimClock, name: str, t_sim: float) -> float:
+    """SIGKILL node ``name`` once the run's simulated time reaches ``t_sim`` s (mid-run
+    whatever the machine's speed); returns the simulated time seen at the kill (s)."""
+    t = clock.wait_until(t_sim)
     sil.procs[name].send_signal(signal.SIGKILL)
-    return time.monotonic() - t0
+    return t
 
 
 def _end(sil: SilRun, timeout: float = 120.0) -> dict[str, int | None]:
@@ -166,8 +175,9 @@ def test_realtime_controller_killed_stops_the_chair_and_holds_it(tmp_path):
 def test_lockstep_controller_killed_safe_state_to_the_end_nonzero_exit(tmp_path):
     scn_file = _scenario(tmp_path, "duration: 2.0\n")
     params = {"plant": {"peer_timeout": 1.0, "ack_timeout": 2.0}}
-    with _start(tmp_path, scn_file, params=params) as sil:
-        _kill_after(sil, "controller", 0.3)
+    sil = _start(tmp_path, scn_file, params=params)
+    with SimClock(sil) as clock, sil:
+        _kill_at(sil, clock, "controller", 0.8)
         codes = _end(sil)
         d = _drive(sil)
         log = sil.log("plant")
@@ -183,8 +193,9 @@ def test_lockstep_controller_restarted_rejoins_with_the_offline_numbers(tmp_path
     scn_file = _scenario(tmp_path, "duration: 2.0\n")
     # (a generous peer_timeout: a loaded machine may take seconds to start a Python node)
     params = {"plant": {"ack_timeout": 2.0, "peer_timeout": 30.0}}
-    with _start(tmp_path, scn_file, params=params) as sil:
-        _kill_after(sil, "controller", 0.3)
+    sil = _start(tmp_path, scn_file, params=params)
+    with SimClock(sil) as clock, sil:
+        _kill_at(sil, clock, "controller", 0.8)
         sil.procs["controller"].wait()
         sil.restart("controller")  # by hand, with the same key: it joins the running lockstep
         codes = _end(sil)
@@ -205,8 +216,9 @@ def test_lockstep_controller_restarted_rejoins_with_the_offline_numbers(tmp_path
 def test_lockstep_reference_node_killed_is_named(tmp_path):
     scn_file = _scenario(tmp_path, "duration: 1.5\n")
     params = {"plant": {"peer_timeout": 1.0, "ack_timeout": 2.0}}
-    with _start(tmp_path, scn_file, record=False, params=params) as sil:
-        _kill_after(sil, "trajectory", 0.2)
+    sil = _start(tmp_path, scn_file, record=False, params=params)
+    with SimClock(sil) as clock, sil:
+        _kill_at(sil, clock, "trajectory", 0.5)
         codes = _end(sil)
         d = _drive(sil)
     assert codes["plant"] == 4
@@ -216,10 +228,11 @@ def test_lockstep_reference_node_killed_is_named(tmp_path):
 def test_recorder_killed_never_stalls_the_plant(tmp_path):
     scn_file = _scenario(tmp_path, "duration: 3.0\n")
     params = {"plant": {"recorder_timeout": 1.0, "recorder_window": 50, "ack_timeout": 2.0}}
-    with _start(tmp_path, scn_file, recorder="node", params=params) as sil:
+    sil = _start(tmp_path, scn_file, recorder="node", params=params)
+    with SimClock(sil) as clock, sil:
         # (mid-run: a recorder dead before the reference node's start-up handshake matched
         # it holds that handshake until its DDS lease ends, and the plant stops safely)
-        _kill_after(sil, "recorder", 0.5)
+        _kill_at(sil, clock, "recorder", 1.2)
         codes = _end(sil, timeout=60)
         d = _drive(sil)
         log = sil.log("plant")
