@@ -19,10 +19,10 @@ A path keeps at most :data:`MAX_PATH_POINTS` points: past that, every other poin
 spacing doubles (the whole path stays, coarser).
 
 Table 1 gives ``l``, ``L`` and ``R``; the wheel width and the body height are drawing sizes
-only.  :func:`encode_marker_array` writes the CDR bytes (the nodes publish bytes, as their
-other topics); :func:`chair_outline` is the same chair seen from above, for the report's figure.
-A view needs :data:`SCENE_HZ` frames a second of simulated time, not every 1 ms sample
-(:func:`scene_every`).
+only.  :func:`~epw_msgs_py.codec.markers.encode_marker_array` writes the CDR bytes (the
+nodes publish bytes, as their other topics); :func:`chair_outline` is the same chair seen
+from above, for the report's figure.  A view needs :data:`SCENE_HZ` frames a second of
+simulated time, not every 1 ms sample (:func:`scene_every`).
 """
 
 from __future__ import annotations
@@ -32,6 +32,16 @@ import struct
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
+from epw_msgs_py.codec.markers import (
+    CUBE,
+    CYLINDER,
+    LINE_STRIP,
+    Color,
+    Marker,
+    Points,
+    encode_marker_array,
+    pack_points,
+)
 from epw_plant.params import EPWParams
 
 WHEEL_WIDTH = 0.06  # m, drawing size (not in Table 1)
@@ -39,10 +49,6 @@ BODY_HEIGHT = 0.35  # m, drawing size (not in Table 1)
 PATH_SPACING_S = 0.05  # s of simulated time between two points of a path
 MAX_PATH_POINTS = 1000
 SCENE_HZ = 30.0  # scene frames per second of simulated time
-CUBE, CYLINDER, LINE_STRIP = 1, 3, 4  # visualization_msgs/Marker types
-ADD = 0
-
-Color = tuple[float, float, float, float]
 BODY_COLOR: Color = (0.35, 0.45, 0.6, 0.85)
 WHEEL_COLOR: Color = (0.1, 0.1, 0.1, 1.0)
 PATH_COLOR: Color = (0.17, 0.42, 0.69, 1.0)
@@ -53,20 +59,6 @@ PATH_WIDTH = 0.03  # m, line width of the paths
 def scene_every(ts: float) -> int:
     """Samples between two scene frames at sample period ``ts`` (s): about SCENE_HZ."""
     return max(1, round(1.0 / (SCENE_HZ * ts)))
-
-
-@dataclass(frozen=True)
-class Marker:
-    """The fields of a visualization_msgs/Marker the scene sets (the rest stay default)."""
-
-    ns: str
-    id: int
-    type: int
-    position: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    orientation: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 1.0)  # x, y, z, w
-    scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
-    color: Color = (1.0, 1.0, 1.0, 1.0)
-    points: Sequence[tuple[float, float, float]] = ()
 
 
 def _yaw_quat(yaw: float) -> tuple[float, float, float, float]:
@@ -132,7 +124,7 @@ def chair_markers(shape: ChairShape, x: float, y: float, yaw: float) -> list[Mar
     return out
 
 
-def path_marker(ns: str, points: Sequence[tuple[float, float, float]], color: Color) -> Marker:
+def path_marker(ns: str, points: Points, color: Color) -> Marker:
     return Marker(ns, 0, LINE_STRIP, scale=(PATH_WIDTH, 0.0, 0.0), color=color, points=points)
 
 
@@ -153,24 +145,29 @@ def chair_outline(shape: ChairShape, x: float, y: float,
 @dataclass
 class PathTrace:
     """The points of a path, one every ``spacing`` s of simulated time (and always the
-    newest, so the line ends at the chair)."""
+    newest, so the line ends at the chair), kept packed as the marker sends them."""
 
     spacing: float = PATH_SPACING_S
-    points: list[tuple[float, float, float]] = field(default_factory=list)
+    limit: int = MAX_PATH_POINTS
+    _packed: bytearray = field(default_factory=bytearray)
     _last_t: float = -math.inf
 
-    limit: int = MAX_PATH_POINTS
-
-    def add(self, t: float, x: float, y: float) -> list[tuple[float, float, float]]:
-        """Add the pose at time ``t`` (s); the path with the newest point last."""
+    def add(self, t: float, x: float, y: float) -> bytes:
+        """Add the pose at time ``t`` (s); the path with the newest point last, packed
+        (:func:`~epw_msgs_py.codec.markers.pack_points`)."""
+        point = _POINT.pack(x, y, 0.0)
         if t - self._last_t >= self.spacing - 1e-9:
-            if len(self.points) >= self.limit:
-                self.points = self.points[::2]
+            if len(self._packed) >= self.limit * _POINT.size:
+                pts = list(_POINT.iter_unpack(self._packed))[::2]
+                self._packed = bytearray(pack_points(pts))
                 self.spacing *= 2.0
-            self.points.append((x, y, 0.0))
+            self._packed += point
             self._last_t = t
-            return self.points
-        return [*self.points, (x, y, 0.0)]
+            return bytes(self._packed)
+        return bytes(self._packed) + point
+
+
+_POINT = struct.Struct("<3d")
 
 
 @dataclass
@@ -195,79 +192,6 @@ class ReferencePose:
         self.y += chord * math.sin(mid)
         self.yaw += dyaw
         return self.x, self.y, self.yaw
-
-
-# --- CDR (little endian, XCDR1 as rmw writes it) ----------------------------------------
-class _Cdr:
-    def __init__(self) -> None:
-        self.buf = bytearray(b"\x00\x01\x00\x00")
-
-    def _align(self, n: int) -> None:
-        pad = (-(len(self.buf) - 4)) % n
-        self.buf += bytes(pad)
-
-    def u32(self, v: int) -> None:
-        self._align(4)
-        self.buf += struct.pack("<I", v)
-
-    def i32(self, v: int) -> None:
-        self._align(4)
-        self.buf += struct.pack("<i", v)
-
-    def f64s(self, *v: float) -> None:
-        self._align(8)
-        self.buf += struct.pack(f"<{len(v)}d", *v)
-
-    def f32s(self, *v: float) -> None:
-        self._align(4)
-        self.buf += struct.pack(f"<{len(v)}f", *v)
-
-    def string(self, s: str) -> None:
-        data = s.encode() + b"\0"
-        self.u32(len(data))
-        self.buf += data
-
-    def byte(self, v: int) -> None:
-        self.buf.append(v)
-
-
-def encode_marker_array(markers: Sequence[Marker], stamp_ns: int, frame: str) -> bytes:
-    """visualization_msgs/MarkerArray (Jazzy's Marker) in CDR, every marker ADD, stamped
-    ``stamp_ns``, in ``frame``, lifetime 0 (until replaced), not frame-locked."""
-    sec, nsec = divmod(stamp_ns, 1_000_000_000)
-    w = _Cdr()
-    w.u32(len(markers))
-    for m in markers:
-        w.i32(sec)
-        w.u32(nsec)
-        w.string(frame)
-        w.string(m.ns)
-        w.i32(m.id)
-        w.i32(m.type)
-        w.i32(ADD)
-        w.f64s(*m.position, *m.orientation)
-        w.f64s(*m.scale)
-        w.f32s(*m.color)
-        w.i32(0)  # lifetime
-        w.u32(0)
-        w.byte(0)  # frame_locked
-        w.u32(len(m.points))
-        if m.points:
-            w.f64s(*(v for p in m.points for v in p))
-        w.u32(0)  # colors
-        w.string("")  # texture_resource
-        w.i32(0)  # texture: header stamp, frame_id, format, data
-        w.u32(0)
-        w.string("")
-        w.string("")
-        w.u32(0)
-        w.u32(0)  # uv_coordinates
-        w.string("")  # text
-        w.string("")  # mesh_resource
-        w.string("")  # mesh_file: filename, data
-        w.u32(0)
-        w.byte(0)  # mesh_use_embedded_materials
-    return bytes(w.buf)
 
 
 # --- what the nodes hold ------------------------------------------------------------------

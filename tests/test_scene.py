@@ -5,16 +5,22 @@ the report draws them from above."""
 from __future__ import annotations
 
 import math
+import struct
 
 import pytest
 
 from epw_msgs_py import contract as c
-from epw_plant.params import EPWParams
-from epw_plant.scene import (
-    BODY_HEIGHT,
+from epw_msgs_py.codec.markers import (
     CUBE,
     CYLINDER,
     LINE_STRIP,
+    Marker,
+    encode_marker_array,
+    pack_points,
+)
+from epw_plant.params import EPWParams
+from epw_plant.scene import (
+    BODY_HEIGHT,
     WHEEL_WIDTH,
     ChairScene,
     ChairShape,
@@ -23,7 +29,6 @@ from epw_plant.scene import (
     ReferenceScene,
     chair_markers,
     chair_outline,
-    encode_marker_array,
     path_marker,
     scene_every,
 )
@@ -81,14 +86,38 @@ def test_the_cdr_is_what_rclpy_reads():
     assert msg.markers[3].type == LINE_STRIP
 
 
+def test_markers_at_every_alignment_and_packed_points_are_what_rclpy_reads():
+    """Markers whose lengths shift the next one's alignment (ns of 1-8 characters, 0-3
+    points), points as tuples or packed: rclpy reads every field back."""
+    markers = []
+    for i in range(12):
+        pts = [(0.5 * i, -1.0 * j, 0.25) for j in range(i % 4)]
+        markers.append(Marker("n" * (1 + i % 8), i, LINE_STRIP, (i, 2.0, 3.0),
+                              (0.0, 0.0, 0.6, 0.8), (0.1 * i, 0.0, 0.0), (0.5, 0.25, 1.0, 1.0),
+                              pack_points(pts) if i % 2 else pts))
+    msg = deserialize(encode_marker_array(markers, 7_000_000_123, "map"))
+    for m, got in zip(markers, msg.markers, strict=True):
+        assert (got.ns, got.id, got.header.frame_id) == (m.ns, m.id, "map")
+        assert (got.header.stamp.sec, got.header.stamp.nanosec) == (7, 123)
+        assert got.pose.position.x == m.position[0] and got.scale.x == m.scale[0]
+        want = [tuple(p) for p in struct.iter_unpack("<3d", m.points)] if isinstance(
+            m.points, bytes) else list(m.points)
+        assert [(q.x, q.y, q.z) for q in got.points] == want
+        assert got.mesh_resource == "" and not got.mesh_use_embedded_materials
+
+
+def _xs(packed: bytes) -> list[float]:
+    return [p[0] for p in struct.iter_unpack("<3d", packed)]
+
+
 def test_paths_keep_a_point_per_spacing_and_a_bounded_length():
     trace = PathTrace(spacing=0.05, limit=8)
     for k in range(11):  # 10 ms apart: one point per 50 ms, the newest always last
-        pts = trace.add(k * 0.01, float(k), 0.0)
-    assert [p[0] for p in pts] == [0.0, 5.0, 10.0]
+        pts = _xs(trace.add(k * 0.01, float(k), 0.0))
+    assert pts == [0.0, 5.0, 10.0]
     for k in range(11, 101):
-        pts = trace.add(k * 0.01, float(k), 0.0)
-    assert len(pts) <= 8 and pts[0][0] == 0.0 and pts[-1][0] == 100.0
+        pts = _xs(trace.add(k * 0.01, float(k), 0.0))
+    assert len(pts) <= 8 and pts[0] == 0.0 and pts[-1] == 100.0
     assert trace.spacing > 0.05
 
 
