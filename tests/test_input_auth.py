@@ -55,6 +55,21 @@ def test_a_changed_value_or_stamp_does_not_verify():
         codec.decode_wheel_reference(ref_later, TS, AUTH)
 
 
+def test_a_forgery_with_a_nan_counts_as_forged_a_genuine_nan_as_bad():
+    """The tag is checked before the values: a forger's NaN is a forgery (the controller's
+    ``refused_forged``), only the sender's own NaN is a bad message."""
+    nan = float("nan")
+    with pytest.raises(AuthError):
+        codec.decode_drive_state(_state(speed=nan, auth=None), AUTH)
+    with pytest.raises(ContractError, match="finite") as err:
+        codec.decode_drive_state(_state(speed=nan), AUTH)
+    assert not isinstance(err.value, AuthError)
+    bad = (((nan, 2.0), (3.0, 4.0), (5.0, 6.0)), REF[1])
+    with pytest.raises(AuthError):
+        codec.decode_wheel_reference(codec.reference_payloads(*bad, 7 * TS, TS, 0.0, 0.0, 0.0,
+                                                              None)[0], TS, AUTH)
+
+
 def test_a_tagged_reference_verifies_fast_and_slow():
     want = (7 * TS, TS, *REF)
     assert codec.decode_wheel_reference(_reference(), TS, AUTH) == want

@@ -90,11 +90,11 @@ def decode_drive_state(data: bytes, auth: CommandAuth | None = None
     v = _STATE.match(data)
     if v is None:
         v = _protocol_state(_slow(data, c.DRIVE_STATE), c.STATE_JOINTS, "state")
-    _finite(v[2:10], "drive_state")
     stamp = _check_stamp(v[0], v[1])
-    if auth is not None and v[12] != auth.state_tag(stamp, v[2:12]):
+    if auth is not None and v[12] != auth.state_tag(stamp, v[2:12]):  # (forged before bad)
         raise AuthError("effort[2] (tag)", v[12], "must be the plant's tag of this drive "
                         f"state under the run's {KEY_ENV}: forged, or from another run")
+    _finite(v[2:10], "drive_state")
     return stamp, (v[2], v[3]), (v[6], v[7]), (v[4], v[5]), (v[8], v[9])
 
 
@@ -123,12 +123,13 @@ def decode_wheel_reference(data: bytes, dt_ns: int, auth: CommandAuth | None = N
         values: tuple[float, ...] = (*p0, *v0, *a0, *p1, *v1, *a1)
     else:
         values = v[2:8] + v[9:15]
-        _finite(values, "points")
         stamp, dt, tag = _check_stamp(v[0], v[1]), dt_ns, v[8]
     if auth is not None and tag != auth.reference_tag(stamp, dt, values):
         raise AuthError("points[0].effort (tag)", tag, "must be the reference node's tag of "
                         f"this reference under the run's {KEY_ENV}: forged, or from another "
                         "run")
+    if v is not None:  # (the slow path's conversion checked them)
+        _finite(values, "points")
     w = values
     return (stamp, dt, ((w[0], w[1]), (w[2], w[3]), (w[4], w[5])),
             ((w[6], w[7]), (w[8], w[9]), (w[10], w[11])))
