@@ -56,6 +56,12 @@ STATE, REFERENCE = 2, 3
 """Domain bytes of the drive state's and the reference's tags (0 and 1: the commands' sides)."""
 _STATE = struct.Struct("<Bq10d")
 _REFERENCE = struct.Struct("<Bqq12d")
+STEERING, CMD_VEL, PROGRESS = 4, 5, 6
+"""Domain bytes of the operator inputs' tags (steering angle, velocity command) and of the
+recorder's progress."""
+_STEERING = struct.Struct("<Bqd")
+_CMD_VEL = struct.Struct("<Bqdd")
+_PROGRESS = struct.Struct("<Bq")
 
 
 class AuthError(ContractError):
@@ -109,3 +115,67 @@ class CommandAuth:
         """The reference node's tag of a reference: ``values`` = point 0's positions,
         velocities, accelerations, then point 1's (right, left each)."""
         return self._mac(_REFERENCE.pack(REFERENCE, stamp_ns, dt_ns, *values))
+
+    def steering_tag(self, stamp_ns: int, delta: float) -> float:
+        """An operator front-end's tag of a steering angle ``delta`` (rad) stamped
+        ``stamp_ns``."""
+        return self._mac(_STEERING.pack(STEERING, stamp_ns, delta))
+
+    def cmd_vel_tag(self, stamp_ns: int, v: float, yaw_rate: float) -> float:
+        """An operator front-end's tag of a velocity command (linear.x m/s, angular.z
+        rad/s) stamped ``stamp_ns``."""
+        return self._mac(_CMD_VEL.pack(CMD_VEL, stamp_ns, v, yaw_rate))
+
+    def progress_tag(self, stamp_ns: int) -> float:
+        """The recorder's tag of its progress (the latest ``/clock`` it wrote, ns)."""
+        return self._mac(_PROGRESS.pack(PROGRESS, stamp_ns))
+
+
+class Freshness:
+    """The replay window of one input: a stamp is taken only if it is strictly newer than
+    the last one taken (a recorded input sent again later in the run is refused)."""
+
+    def __init__(self) -> None:
+        self.last: int | None = None
+
+    def take(self, stamp_ns: int) -> bool:
+        """True (and ``stamp_ns`` is the last taken) if it is newer than the last taken."""
+        if self.last is not None and stamp_ns <= self.last:
+            return False
+        self.last = stamp_ns
+        return True
+
+
+def load_key(path: str | os.PathLike[str]) -> str:
+    """The key in file ``path`` (written by :func:`write_key`); ContractError if the file
+    cannot be read or is readable by others than its owner."""
+    try:
+        st = os.stat(path)
+        if st.st_mode & 0o077:
+            raise ContractError("key file", str(path), "must be readable by its owner only "
+                                "(mode 0600)")
+        with open(path, encoding="ascii") as f:
+            key = f.read().strip()
+    except (OSError, UnicodeDecodeError) as err:
+        raise ContractError("key file", str(path), f"cannot be read ({err})") from err
+    CommandAuth(key)  # (checks its form)
+    return key
+
+
+def write_key(path: str | os.PathLike[str], key: str) -> None:
+    """Write ``key`` to ``path``, created with mode 0600 (owner only) before the key goes in."""
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    try:
+        os.fchmod(fd, 0o600)
+        os.write(fd, (key + "\n").encode("ascii"))
+    finally:
+        os.close(fd)
+
+
+def auth_from(key_file: str | None, env: Mapping[str, str] | None = None
+              ) -> CommandAuth | None:
+    """An operator front-end's key: the file ``key_file`` if given, else ``EPW_COMMAND_KEY``;
+    None if neither (ContractError if the key is unreadable or malformed)."""
+    if key_file:
+        return CommandAuth(load_key(key_file))
+    return CommandAuth.from_env(env)

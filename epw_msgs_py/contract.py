@@ -25,7 +25,6 @@ from rclpy.qos import (
 )
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
@@ -44,6 +43,8 @@ RIGHT_CURRENT = "right_motor_current"
 LEFT_CURRENT = "left_motor_current"
 STATE_JOINTS: tuple[str, str, str, str] = (RIGHT_WHEEL, LEFT_WHEEL, RIGHT_CURRENT, LEFT_CURRENT)
 """Entries of ``/epw/drive/state``: the two wheels, then the two motors' d-q currents."""
+STEERING_JOINT = "steering"
+"""The one entry of ``/epw/steering_angle``."""
 ODOM_FRAME = "odom"
 BASE_FRAME = "base_link"
 
@@ -197,8 +198,12 @@ TOPICS: dict[str, TopicSpec] = {
             "authenticated)",
         ),
         _spec(
-            STEERING_ANGLE, "std_msgs/msg/Float64", Float64,
-            "steering angle delta (rad), positive turns left (REP-103)",
+            STEERING_ANGLE, "sensor_msgs/msg/JointState", JointState,
+            "operator steering input: name [steering]; position = [steering angle delta "
+            "(rad), positive turns left (REP-103)]; effort = [the front-end's tag] "
+            "(epw_msgs_py.auth; 0 or empty when inputs are not authenticated); header.stamp "
+            "= the sender's clock (UTC), signed, strictly increasing (older bags: "
+            "std_msgs/Float64, the angle alone)",
             durability="volatile",
         ),
         _spec(
@@ -213,7 +218,10 @@ TOPICS: dict[str, TopicSpec] = {
         ),
         _spec(
             CMD_VEL, "geometry_msgs/msg/TwistStamped", TwistStamped,
-            "free-driving command: linear.x (m/s), angular.z (rad/s)",
+            "free-driving command: linear.x (m/s), angular.z (rad/s); angular.x = the "
+            "front-end's tag (epw_msgs_py.auth; 0 when inputs are not authenticated); "
+            "header.stamp: signed, the sender's clock (UTC) and strictly increasing, else "
+            "simulated time or 0 for now",
             durability="volatile",
         ),
         _spec(
@@ -243,9 +251,10 @@ AUXILIARY_TOPICS: dict[str, TopicSpec] = {
             "steps; position = count since the start (real-time mode; zeros in lockstep)",
         ),
         _spec(
-            RECORDER_PROGRESS, "rosgraph_msgs/msg/Clock", Clock,
-            "latest /clock a recorder has written; a lockstep plant stays within its "
-            "recorder_window of it so no queue overflows",
+            RECORDER_PROGRESS, _V3S, Vector3Stamped,
+            "header.stamp = latest /clock a recorder has written; x = the recorder's tag "
+            "(epw_msgs_py.auth; 0 when inputs are not authenticated), y = z = 0; a lockstep "
+            "plant stays within its recorder_window of it so no queue overflows",
         ),
         _spec(
             DIAGNOSTICS, "diagnostic_msgs/msg/DiagnosticArray", DiagnosticArray,

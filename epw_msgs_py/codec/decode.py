@@ -12,7 +12,17 @@ from epw_msgs_py import contract as c
 from epw_msgs_py import convert as cv
 from epw_msgs_py.auth import KEY_ENV, AuthError, CommandAuth
 from epw_msgs_py.codec.cdr import NS, CdrError, Pair, Ref, stamp_parts
-from epw_msgs_py.codec.encode import _CLOCK, _COMMAND, _F64, _STATE, _TWIST, _WHEELS, _trajectory
+from epw_msgs_py.codec.encode import (
+    _CLOCK,
+    _COMMAND,
+    _F64,
+    _STATE,
+    _STEER,
+    _TWIST,
+    _V3,
+    _WHEELS,
+    _trajectory,
+)
 from epw_msgs_py.codec.read import read_vector3_stamped
 from epw_msgs_py.errors import ContractError
 
@@ -138,16 +148,73 @@ def decode_float64(data: bytes, field: str = "data") -> float:
     """std_msgs/Float64 -> its finite value."""
     v = _F64.match(data)
     if v is None:
-        return cv.from_float64(_slow(data, c.STEERING_ANGLE), field)
+        from std_msgs.msg import Float64
+
+        try:
+            msg = deserialize_message(data, Float64)
+        except Exception as err:  # rclpy raises plain exceptions for bad CDR
+            raise ContractError("payload", f"{len(data)} bytes", f"not a valid Float64 "
+                                f"({err})") from err
+        return cv.from_float64(msg, field)
     if v[0] - v[0] != 0.0:
         raise ContractError(field, v[0], "must be finite (no NaN or inf)")
     return v[0]
 
 
-def decode_twist_stamped(data: bytes) -> tuple[int, float, float]:
-    """/epw/cmd_vel -> (stamp_ns, v m/s, yaw rate rad/s)."""
+def _forged(field: str, tag: float, what: str) -> AuthError:
+    return AuthError(field, tag, f"must be {what} under the run's {KEY_ENV}: forged, or from "
+                     "another run")
+
+
+def decode_twist_stamped(data: bytes, auth: CommandAuth | None = None
+                         ) -> tuple[int, float, float]:
+    """/epw/cmd_vel -> (stamp_ns, v m/s, yaw rate rad/s); with ``auth`` the front-end's tag
+    (angular.x) must verify (:class:`~epw_msgs_py.auth.AuthError`)."""
     v = _TWIST.match(data)
     if v is None:
-        return cv.from_twist_stamped(_slow(data, c.CMD_VEL))
-    _finite(v[2:], "twist")
-    return _check_stamp(v[0], v[1]), v[2], v[3]
+        msg = _slow(data, c.CMD_VEL)
+        stamp, lin, yaw = cv.from_twist_stamped(msg)
+        tag = float(msg.twist.angular.x)
+    else:
+        _finite((v[2], v[4]), "twist")
+        stamp, lin, tag, yaw = _check_stamp(v[0], v[1]), v[2], v[3], v[4]
+    if auth is not None and tag != auth.cmd_vel_tag(stamp, lin, yaw):
+        raise _forged("twist.angular.x (tag)", tag, "an operator front-end's tag of this "
+                      "command")
+    return stamp, lin, yaw
+
+
+def decode_steering(data: bytes, auth: CommandAuth | None = None) -> tuple[int, float]:
+    """/epw/steering_angle (JointState ``steering``) -> (stamp_ns, delta rad), finite; with
+    ``auth`` the front-end's tag (effort[0]) must verify
+    (:class:`~epw_msgs_py.auth.AuthError`)."""
+    v = _STEER.match(data)
+    if v is None:
+        msg = _slow(data, c.STEERING_ANGLE)
+        if list(msg.name) != [c.STEERING_JOINT] or len(msg.position) != 1 \
+                or len(msg.effort) > 1:
+            raise ContractError("name/position/effort", list(msg.name), "must be name "
+                                f"[{c.STEERING_JOINT!r}], one position, at most one effort")
+        st = msg.header.stamp
+        v = (st.sec, st.nanosec, float(msg.position[0]),
+             float(msg.effort[0]) if msg.effort else 0.0)
+    if v[2] - v[2] != 0.0:
+        raise ContractError("steering_angle", v[2], "must be finite (no NaN or inf)")
+    stamp = _check_stamp(v[0], v[1])
+    if auth is not None and v[3] != auth.steering_tag(stamp, v[2]):
+        raise _forged("effort[0] (tag)", v[3], "an operator front-end's tag of this angle")
+    return stamp, v[2]
+
+
+def decode_progress(data: bytes, auth: CommandAuth | None = None) -> int:
+    """/epw/recorder/progress -> the latest clock a recorder wrote (ns); with ``auth`` the
+    recorder's tag (x) must verify (:class:`~epw_msgs_py.auth.AuthError`)."""
+    v = _V3.match(data)
+    if v is None:
+        stamp, tag, _y, _z = decode_vector3_stamped(data)
+    else:
+        _finite(v[2:], "vector")
+        stamp, tag = _check_stamp(v[0], v[1]), v[2]
+    if auth is not None and tag != auth.progress_tag(stamp):
+        raise _forged("vector.x (tag)", tag, "the recorder's tag of this progress")
+    return stamp

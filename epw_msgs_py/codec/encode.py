@@ -63,7 +63,10 @@ _V3 = _vector3_stamped("")
 _ODOM = _odometry()
 _STATS = _Builder().header("").strings(c.PLANT_STATS_NAMES).doubles(4).u32(0).u32(0).build()
 _F64 = _Builder().value("d").build()
-_TWIST = _Builder().header(c.BASE_FRAME).value("d").zeros(2).zeros(2).value("d").build()
+# linear.x, (linear.y, linear.z = 0), angular.x = the tag, (angular.y = 0), angular.z
+_TWIST = _Builder().header(c.BASE_FRAME).value("d").zeros(2).value("d").zeros(1).value("d").build()
+# name [steering], position [delta], velocity [], effort [tag]
+_STEER = _Builder().header("").strings((c.STEERING_JOINT,)).doubles(1).u32(0).doubles(1).build()
 
 
 # --- encoders (content as step_msgs) -----------------------------------------------
@@ -191,10 +194,31 @@ def float64(value: float) -> bytes:
     return _F64.pack(value)
 
 
-def twist_stamped(stamp_ns: int, v: float, yaw_rate: float) -> bytes:
-    """geometry_msgs/TwistStamped in base_link (linear.x, angular.z)."""
+def twist_stamped(stamp_ns: int, v: float, yaw_rate: float, tag: float = 0.0) -> bytes:
+    """geometry_msgs/TwistStamped in base_link (linear.x, angular.z; angular.x = ``tag``)."""
     sec, nsec = divmod(stamp_ns, NS)
-    return _TWIST.pack(sec, nsec, v, yaw_rate)
+    return _TWIST.pack(sec, nsec, v, tag, yaw_rate)
+
+
+def cmd_vel(stamp_ns: int, v: float, yaw_rate: float, auth: CommandAuth | None = None) -> bytes:
+    """One ``/epw/cmd_vel``, tagged under ``auth`` (angular.x; 0 without)."""
+    tag = 0.0 if auth is None else auth.cmd_vel_tag(stamp_ns, v, yaw_rate)
+    return twist_stamped(stamp_ns, v, yaw_rate, tag)
+
+
+def steering(stamp_ns: int, delta: float, auth: CommandAuth | None = None) -> bytes:
+    """One ``/epw/steering_angle`` (sensor_msgs/JointState ``steering``: position [delta],
+    effort [the tag under ``auth``; 0 without])."""
+    sec, nsec = divmod(stamp_ns, NS)
+    tag = 0.0 if auth is None else auth.steering_tag(stamp_ns, delta)
+    return _STEER.pack(sec, nsec, delta, tag)
+
+
+def progress(stamp_ns: int, auth: CommandAuth | None = None) -> bytes:
+    """One ``/epw/recorder/progress``: stamped the latest clock written, x = the recorder's
+    tag under ``auth`` (0 without)."""
+    sec, nsec = divmod(stamp_ns, NS)
+    return _V3.pack(sec, nsec, 0.0 if auth is None else auth.progress_tag(stamp_ns), 0.0, 0.0)
 
 
 def _cdr_string(text: str, size: int) -> bytes:
