@@ -2,7 +2,7 @@
 
     python -m epw_live [--host 127.0.0.1] [--port 8765] [--http-port 8080]
         [--no-foxglove] [--no-dashboard] [--read-only] [--allow-network] [--token-file F]
-        [--allow-origin ORIGIN ...] [--wheel-radius M] [--domain-id N]
+        [--allow-origin ORIGIN ...] [--wheel-radius M] [--key-file F] [--domain-id N]
 
 Attaches to whatever runs on ``ROS_DOMAIN_ID`` (a SIL, ``epw-replay``), localhost discovery
 unless ``ROS_AUTOMATIC_DISCOVERY_RANGE`` says otherwise.  Serves every contract topic, the
@@ -14,15 +14,18 @@ log time = the message's header stamp, simulated time) on ``ws://HOST:PORT``; an
 to the plant's ``/epw/plant/safe_stop`` (std_srvs/Trigger).
 
 Operating from Foxglove: the server offers client publishing on ``/epw/steering_angle``
-(std_msgs/Float64) and ``/epw/cmd_vel`` (geometry_msgs/Twist, as Foxglove's Teleop panel
-sends it, or TwistStamped; published as the contract's TwistStamped, stamp 0 = now, for the
-free-drive mode) and the service ``/epw/plant/safe_stop`` (std_srvs/srv/Trigger).  Every
-front-end's input goes through the same check (:mod:`.inputs`) and the same method of
-:class:`LiveBridge` (``steer``, ``drive``, ``safe_stop``).  The server then listens on a
-loopback port of its own behind :mod:`.gate` on ``HOST:PORT``, which refuses other origins
-and, with a token, clients without it; ``--read-only`` serves as before (no inputs, no gate).
-A host other than loopback needs ``--allow-network`` and a token (``EPW_LIVE_TOKEN`` or
-``--token-file``), which the dashboard then asks for too; the bridge prints what it exposes.
+(std_msgs/Float64, or the contract's JointState) and ``/epw/cmd_vel`` (geometry_msgs/Twist,
+as Foxglove's Teleop panel sends it, or TwistStamped; free-drive mode) and the service
+``/epw/plant/safe_stop`` (std_srvs/srv/Trigger).  Every front-end's input goes through the
+same check (:mod:`.inputs`) and the same method of :class:`LiveBridge` (``steer``,
+``drive``, ``safe_stop``), which publishes the contract's messages signed with the run's key
+(``epw_msgs_py.auth``; ``--key-file F`` or ``EPW_COMMAND_KEY``, which ``epw-sil --live``
+gives it) and stamped with the bridge's wall clock; without a key they go out untagged (a
+SIL with a key refuses them).  The server then listens on a loopback port of its own behind
+:mod:`.gate` on ``HOST:PORT``, which refuses other origins and, with a token, clients
+without it; ``--read-only``: no inputs, no gate.  A host other than loopback needs
+``--allow-network`` and a token (``EPW_LIVE_TOKEN`` or ``--token-file``), which the
+dashboard then asks for too; the bridge prints what it exposes.
 
 Off the critical path: the bridge publishes nothing on its own (a run with it records the
 same bag); it subscribes best effort and volatile, so no writer waits for its
@@ -60,6 +63,8 @@ from epw_live.registry import LiveError, LiveTopic, registry
 from epw_live.web import DashboardServer, Hub
 from epw_msgs_py import codec
 from epw_msgs_py import contract as c
+from epw_msgs_py.auth import KEY_ENV, CommandAuth, SenderClock, auth_from
+from epw_msgs_py.errors import ContractError
 
 if TYPE_CHECKING:
     from foxglove.websocket import ServerListener
@@ -191,6 +196,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     ap.add_argument("--wheel-radius", type=float, metavar="M",
                     help="wheel radius for the errors in mm (default: measured from the "
                          "odometry and wheel speeds)")
+    ap.add_argument("--key-file", metavar="F", help="the run's key to sign the operator "
+                    "inputs with (the file epw-sil prints; default: $EPW_COMMAND_KEY)")
     ap.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID (default: the environment's)")
     ap.add_argument("--idle-priority", action="store_true",
                     help="run every thread at SCHED_IDLE (on CPU the SIL leaves)")
@@ -218,6 +225,10 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         ap.error(f"the token has {len(token)} characters: must have at least 16 "
                  "(e.g. python -c 'import secrets; print(secrets.token_urlsafe())')")
     args.token = token
+    try:
+        args.auth = auth_from(args.key_file)
+    except ContractError as err:
+        ap.error(f"--key-file/{KEY_ENV}: {err}")
     if not is_loopback(args.host) and not (args.allow_network and token):
         ap.error(f"--host {args.host}: not a loopback address; opening the bridge to a network "
                  "needs --allow-network and a token (EPW_LIVE_TOKEN or --token-file)")
@@ -242,8 +253,8 @@ class LiveBridge:
     thread; the servers' threads only set :class:`Watchers` and queue commands."""
 
     def __init__(self, node: Any, topics: dict[str, LiveTopic], *, foxglove: bool,
-                 hub: Hub | None, wheel_radius: float | None) -> None:
-        from std_msgs.msg import Float64
+                 hub: Hub | None, wheel_radius: float | None,
+                 auth: CommandAuth | None = None) -> None:
         from std_srvs.srv import Trigger
 
         self.node = node
@@ -270,9 +281,10 @@ class LiveBridge:
         self.stop_status: dict[str, Any] | None = None
         self.steer_sent: float | None = None
         self.now_ns = 0  # newest stamp seen: the log time of unstamped messages
+        self.auth = auth  # the run's key: the operator inputs go out signed
+        self._stamp = SenderClock()
         spec = c.TOPICS[c.STEERING_ANGLE]
-        self._steer = node.create_publisher(Float64, spec.name, spec.qos)
-        self._float64 = Float64
+        self._steer = node.create_publisher(spec.msg_class, spec.name, spec.qos)
         spec = c.TOPICS[c.CMD_VEL]
         self._cmd_vel = node.create_publisher(spec.msg_class, spec.name, spec.qos)
         self._stop = node.create_client(Trigger, c.SAFE_STOP)
@@ -309,7 +321,7 @@ class LiveBridge:
         refs = self.references.append
         states = self.states.append
         diag = self.diagnostics.put
-        stamped = name != c.STEERING_ANGLE
+        stamped = name not in (c.STEERING_ANGLE, c.CMD_VEL)  # (a sender's clock)
         is_ref, is_diag = name == c.WHEEL_REFERENCE, name == c.DIAGNOSTICS
         is_ws = name == c.WHEEL_STATES
 
@@ -375,16 +387,18 @@ class LiveBridge:
 
     # --- the operator inputs: one method each, whatever the front-end ---------------------
     def steer(self, delta: float, source: str = "") -> None:
-        """Publish a checked steering angle (rad) on ``/epw/steering_angle``."""
-        self._steer.publish(self._float64(data=float(delta)))
+        """Publish a checked steering angle (rad) on ``/epw/steering_angle``, signed."""
+        self._steer.publish(codec.steering(self._stamp(), float(delta), self.auth))
         if self.steer_sent is None or abs(delta - self.steer_sent) > 1e-9:
             self.node.get_logger().info(f"steering from {source or 'an operator'}: "
                                         f"{delta:+.3f} rad", throttle_duration_sec=1.0)
         self.steer_sent = delta
 
     def drive(self, v: float, w: float, source: str = "") -> None:
-        """Publish a checked velocity command on ``/epw/cmd_vel`` (stamp 0: "now")."""
-        self._cmd_vel.publish(codec.twist_stamped(0, v, w))
+        """Publish a checked velocity command on ``/epw/cmd_vel``: signed (stamped with the
+        bridge's wall clock), or without a key stamped 0 ("now")."""
+        stamp = 0 if self.auth is None else self._stamp()
+        self._cmd_vel.publish(codec.cmd_vel(stamp, v, w, self.auth))
         self.node.get_logger().info(f"cmd_vel from {source or 'an operator'}: v={v:+.3f} m/s, "
                                     f"w={w:+.3f} rad/s", throttle_duration_sec=1.0)
 
@@ -448,7 +462,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.idle_priority:
             idle_priority(node.get_logger())
         bridge = LiveBridge(node, served(), foxglove=not args.no_foxglove, hub=hub,
-                            wheel_radius=args.wheel_radius)
+                            wheel_radius=args.wheel_radius, auth=args.auth)
+        if args.auth is None and not args.read_only:
+            _say(f"no --key-file, no {KEY_ENV}: operator inputs go out untagged")
         try:
             if not args.no_foxglove and args.read_only:
                 server = _start_foxglove(args.host, args.port, _FoxgloveListener(

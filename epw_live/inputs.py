@@ -2,15 +2,17 @@
 
 Three inputs, one check each, the same for the dashboard and Foxglove:
 
-- steering: δ (rad), finite, |δ| <= :data:`MAX_DELTA` (the trajectory node limits it further,
+- steering: δ (rad) of a ``std_msgs/Float64`` or of the contract's JointState ``steering``,
+  finite, |δ| <= :data:`MAX_DELTA` (the trajectory node limits it further,
   ``steering.delta_max``) -> ``/epw/steering_angle``;
 - drive: v (m/s) and ω (rad/s) of a ``geometry_msgs/Twist`` (Foxglove's Teleop panel) or
   TwistStamped, finite, |v| <= :data:`MAX_SPEED`, |ω| <= :data:`MAX_YAW_RATE` (the free-drive
-  limits ``freedrive.*`` apply after) -> ``/epw/cmd_vel`` stamped 0 ("now");
+  limits ``freedrive.*`` apply after) -> ``/epw/cmd_vel``;
 - stop: the plant's ``/epw/plant/safe_stop``.
 
 Each becomes a :data:`Command` the bridge acts on in its executor thread, through one method
-per input (``LiveBridge.steer``, ``drive``, ``safe_stop``).
+per input (``LiveBridge.steer``, ``drive``, ``safe_stop``), which publishes it signed with
+the run's key (the client's own stamp and tag, if any, are not used).
 
 :class:`ClientInputs` keeps the channels Foxglove clients advertised (client publishing) and
 decides, per message, whether it is an operator input and which: a channel is accepted only
@@ -45,8 +47,9 @@ Command = tuple[str, Any, str]
 GATE_TOPIC = "/_epw_gate/"
 """Prefix of the channel the gate advertises for a client it let in (+ the secret)."""
 TWIST = "geometry_msgs/msg/Twist"
+FLOAT64 = "std_msgs/msg/Float64"
 INPUT_SCHEMAS = {
-    c.STEERING_ANGLE: ("std_msgs/msg/Float64",),
+    c.STEERING_ANGLE: (FLOAT64, c.TOPICS[c.STEERING_ANGLE].type_name),
     c.CMD_VEL: (TWIST, "geometry_msgs/msg/TwistStamped"),
 }
 """Topic a client may publish on -> the schemas the bridge reads there."""
@@ -87,7 +90,9 @@ def decode_input(topic: str, schema: str, data: bytes) -> Command:
     source = "Foxglove"
     try:
         if topic == c.STEERING_ANGLE:
-            return ("steer", check_steer(codec.decode_float64(data, "steering_angle")), source)
+            delta = codec.decode_float64(data, "steering_angle") if schema == FLOAT64 \
+                else codec.decode_steering(data)[1]
+            return ("steer", check_steer(delta), source)
         if schema == TWIST:
             return ("drive", check_drive(*decode_twist(data)), source)
         _stamp, v, w = codec.decode_twist_stamped(data)

@@ -46,7 +46,8 @@ import hashlib
 import os
 import secrets
 import struct
-from collections.abc import Mapping
+import time
+from collections.abc import Callable, Mapping
 
 from epw_msgs_py.errors import ContractError
 
@@ -144,6 +145,21 @@ class Freshness:
             return False
         self.last = stamp_ns
         return True
+
+
+class SenderClock:
+    """A sender's stamps for signed inputs: its wall clock (UTC, ns), strictly increasing
+    (two inputs within one tick of the clock, or a clock stepped back, still go out in
+    order)."""
+
+    def __init__(self, clock: Callable[[], int] = time.time_ns) -> None:
+        self._clock = clock
+        self._last = 0
+
+    def __call__(self) -> int:
+        """The next stamp (ns)."""
+        t = self._last = max(self._clock(), self._last + 1)
+        return t
 
 
 def load_key(path: str | os.PathLike[str]) -> str:

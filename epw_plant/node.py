@@ -56,7 +56,7 @@ from std_srvs.srv import Trigger
 from epw_core.scenario_file import ScenarioFile
 from epw_msgs_py import codec
 from epw_msgs_py import contract as c
-from epw_msgs_py.auth import KEY_ENV, CommandAuth
+from epw_msgs_py.auth import KEY_ENV, AuthError, CommandAuth, Freshness
 from epw_msgs_py.errors import ContractError
 from epw_nodekit.nodebase import ERROR, WARN, SilNode, run_node, stop_requested
 from epw_nodekit.params import (
@@ -119,6 +119,7 @@ class PlantNode(SilNode):
             self.auth = CommandAuth.from_env()
         except ContractError as err:
             raise StartupError(f"environment {err}") from err
+        self._progress_window = Freshness()  # (a recorder's progress, verified with a key)
         self._stats_every = max(1, round(values["stats_period"] / scn.ts))
         self.recorder = RecorderWindow(
             values["recorder_window"] if self.others and self.mode == "lockstep" else 0,
@@ -456,10 +457,18 @@ class PlantNode(SilNode):
 
     def _on_progress(self, data: bytes) -> None:
         try:
-            recorded_k = codec.decode_clock(data) // self.ts_ns
+            stamp = codec.decode_progress(data, self.auth)
+        except AuthError as err:
+            self.warn("progress_forged", f"{c.RECORDER_PROGRESS}: message refused: {err}")
+            return
         except ContractError as err:
             self.warn("progress", f"{c.RECORDER_PROGRESS}: message rejected ({err})")
             return
+        if self.auth is not None and not self._progress_window.take(stamp):
+            self.warn("progress_replayed", f"{c.RECORDER_PROGRESS}: message refused: stamp "
+                      f"{stamp} ns is not newer than the last taken: a replay")
+            return
+        recorded_k = stamp // self.ts_ns
         if self.recorder.progress(recorded_k, self.k):
             self._publish_state()
 
@@ -500,6 +509,8 @@ class PlantNode(SilNode):
                       overrun_steps=self.schedule.overruns,
                       recorder="lost" if self.recorder.lost else "ok",
                       unwatched_samples=self.recorder.unwatched)
+        values.update({f"refused_{k}": v for k, v in sorted(self.problems.items())
+                       if k.startswith("progress")})  # (a recorder's progress refused)
         if self.state_fault:
             return ERROR, self.state_fault, values
         if self.mode == "realtime":

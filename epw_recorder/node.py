@@ -36,15 +36,18 @@ from epw_bag.writer import Rosbag2Writer
 from epw_core.validate import integer
 from epw_msgs_py import codec
 from epw_msgs_py import contract as c
+from epw_msgs_py.auth import KEY_ENV, CommandAuth
+from epw_msgs_py.errors import ContractError
 from epw_nodekit.nodebase import OK, WARN, Report, SilNode, run_node
 from epw_nodekit.params import Spec, StartupError, affinity_spec, declare, idle_spec
 
 HEADERLESS = {"std_msgs/msg/Float64", "visualization_msgs/msg/MarkerArray"}  # (stamps per marker)
 METADATA_NAME = "epw_recorder"
 """Name of the MCAP metadata record with the recorder's counters."""
-FOREIGN_CLOCK = {c.DIAGNOSTICS}
-"""Topics whose stamps may come from another clock (a node's wall clock): not compared with
-the receive time (malformed and negative stamps still count)."""
+FOREIGN_CLOCK = {c.DIAGNOSTICS, c.STEERING_ANGLE, c.CMD_VEL}
+"""Topics whose stamps may come from another clock (a node's wall clock, an operator
+front-end's signed stamp): not compared with the receive time (malformed and negative stamps
+still count)."""
 NS = 1_000_000_000
 PROGRESS_EVERY = 20  # samples between two progress messages (the plant's flow control)
 
@@ -237,7 +240,15 @@ class RecorderNode(SilNode):
             raise StartupError(f"parameter out={out!r}: {err}") from err
         self.path = self.writer.path
         prog = c.topic(c.RECORDER_PROGRESS)
-        self._progress = self.create_publisher(prog.msg_class, prog.name, prog.qos).publish
+        publish = self.create_publisher(prog.msg_class, prog.name, prog.qos).publish
+        try:
+            auth = CommandAuth.from_env()
+        except ContractError as err:
+            raise StartupError(f"environment {err}") from err
+        self._progress = lambda t: publish(codec.progress(t, auth))  # (tagged with a key)
+        if auth is None:
+            self.get_logger().warning(f"{KEY_ENV} is not set: its progress carries no tag "
+                                      "(a plant with a key refuses it)")
         self.counts = dict.fromkeys(names, 0)
         subscribe = list(names)
         if self.sim_time and c.CLOCK not in names:
@@ -305,7 +316,7 @@ class RecorderNode(SilNode):
                     if kind is not None:
                         anomaly(name, kind, data, t)
                     if n % every == 0:
-                        progress(codec.clock(t))  # the latest clock written
+                        progress(t)  # the latest clock written
                         set_sim_time(t)  # (the recorder's own clock needs no finer grain)
                 except Exception as err:
                     error(name, err)
@@ -323,7 +334,7 @@ class RecorderNode(SilNode):
                     if kind is not None:
                         anomaly(name, kind, data, t)
                     if n % every == 0 and kind not in (MALFORMED, NEGATIVE):
-                        progress(data)
+                        progress(read_stamp(data) or 0)
                 except Exception as err:
                     error(name, err)
             return on_clock_data

@@ -341,11 +341,18 @@ def live_args(cfg: SilConfig) -> list[str]:
     return [*out, *cfg.live_args]
 
 
+KEYED = frozenset({"plant", "controller", "trajectory", "recorder", "live"})
+"""The processes that get the run key (:mod:`epw_msgs_py.auth`): those that tag or verify
+inputs (the plant, the controller, the reference node), the recorder (its progress) and the
+live bridge (the operator inputs it publishes)."""
+KEY_FILE = "command.key"
+"""Name of the run key's file (mode 0600) in ``epw-sil``'s log folder, for operator
+front-ends started by hand (``--key-file``)."""
+
+
 def key_scoped(env: Mapping[str, str], name: str) -> dict[str, str]:
-    """``env`` for node ``name``: the run key (:mod:`epw_msgs_py.auth`) only for the nodes
-    that tag or verify per-sample inputs: the plant, the controller, the reference node."""
-    return {k: v for k, v in env.items()
-            if k != KEY_ENV or name in ("plant", "controller", "trajectory")}
+    """``env`` for node ``name``: the run key only for the :data:`KEYED` processes."""
+    return {k: v for k, v in env.items() if k != KEY_ENV or name in KEYED}
 
 
 class SilRun:
@@ -391,8 +398,8 @@ class SilRun:
                                                              self.parts_dir)]
 
     def node_env(self, name: str) -> Mapping[str, str]:
-        """Node ``name``'s environment: the run's, the command key only for the plant and
-        the controller (a subclass may vary it further); an outside controller also finds
+        """Node ``name``'s environment: the run's, the command key only for the
+        :data:`KEYED` processes (a subclass may vary it further); an outside controller also finds
         this venv's ``python`` first on ``PATH``."""
         env = key_scoped(self.env, name)
         if name == "controller" and self.cfg.controller_cmd:

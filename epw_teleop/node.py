@@ -1,4 +1,4 @@
-"""Keyboard steering: publish the steering angle delta (std_msgs/Float64, rad) from a terminal.
+"""Keyboard steering: publish the steering angle delta (rad) from a terminal.
 
 Keys: left arrow / ``a`` steer left (δ += step, REP-103 positive = left), right arrow / ``d``
 steer right, space recentres (δ = 0), ``q`` quits (exit 0; Ctrl-C exits 130). δ is clamped to
@@ -7,10 +7,14 @@ steer right, space recentres (δ = 0), ``q`` quits (exit 0; Ctrl-C exits 130). �
 cbreak mode (no echo, no line buffering, signals kept) and restored on every exit path.
 
     epw-teleop [--step-deg 0.5] [--max-deg 34.4] [--topic /epw/steering_angle]
-               [--rate 10] [--ros-args ...]
+               [--rate 10] [--key-file F] [--ros-args ...]
 
-QoS comes from ``epw_msgs_py.contract`` for the contract topics (reliable, volatile, depth
-1000), else reliable depth 10.
+Each message is the contract's steering input (sensor_msgs/JointState ``steering``, position
+[δ]), stamped with this terminal's wall clock (strictly increasing) and tagged with the run's
+key (``epw_msgs_py.auth``): from ``--key-file F`` (the file ``epw-sil`` prints, mode 0600) or
+``EPW_COMMAND_KEY``; a SIL with a key refuses untagged steering.  Without either it sends
+untagged inputs, with a warning.  QoS comes from ``epw_msgs_py.contract`` for the contract
+topics (reliable, volatile, depth 1000), else reliable depth 10.
 """
 
 from __future__ import annotations
@@ -192,13 +196,23 @@ def _qos(topic_name: str) -> Any:
 
 def _parse(argv: Sequence[str]) -> argparse.Namespace:
     ap = argparse.ArgumentParser(prog="epw-teleop", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--topic", default=DEFAULT_TOPIC, help="std_msgs/Float64 topic (rad)")
+    ap.add_argument("--topic", default=DEFAULT_TOPIC, help="steering topic (the contract's "
+                    "sensor_msgs/JointState steering input)")
+    ap.add_argument("--key-file", default=None, help="the run's key (mode 0600; else "
+                    "EPW_COMMAND_KEY)")
     ap.add_argument("--step-deg", type=float, default=DEFAULT_STEP_DEG, help="deg per key")
     ap.add_argument("--max-deg", type=float, default=DEFAULT_MAX_DEG, help="|delta| limit, deg")
     ap.add_argument("--rate", type=float, default=10.0, help="re-publish rate, Hz (wall clock)")
     args = ap.parse_args(list(argv))
     if not (is_number(args.rate) and args.rate > 0):
         ap.error(f"--rate={args.rate!r}: must be finite and > 0")
+    from epw_msgs_py.auth import auth_from
+    from epw_msgs_py.errors import ContractError
+
+    try:
+        args.auth = auth_from(args.key_file)
+    except ContractError as exc:
+        ap.error(str(exc))
     try:
         args.state = TeleopState(math.radians(args.step_deg), math.radians(args.max_deg))
     except ValueError as exc:
@@ -219,7 +233,10 @@ def _run(argv: list[str]) -> int:
     import rclpy
     from rclpy.signals import SignalHandlerOptions
     from rclpy.utilities import remove_ros_args
-    from std_msgs.msg import Float64
+    from sensor_msgs.msg import JointState
+
+    from epw_msgs_py import codec
+    from epw_msgs_py.auth import KEY_ENV, SenderClock
 
     args = _parse(remove_ros_args(argv)[1:])
     fd = sys.stdin.fileno()
@@ -235,10 +252,15 @@ def _run(argv: list[str]) -> int:
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("epw_teleop")
     try:
-        pub = node.create_publisher(Float64, args.topic, _qos(args.topic))
+        pub = node.create_publisher(JointState, args.topic, _qos(args.topic))
+        stamp = SenderClock()
+        auth = args.auth
+        if auth is None:
+            print(f"teleop: no --key-file and {KEY_ENV} is not set: the steering goes out "
+                  "untagged (a SIL with a key refuses it)", file=sys.stderr)
 
         def publish() -> None:
-            pub.publish(Float64(data=state.delta))
+            pub.publish(codec.steering(stamp(), state.delta, auth))
 
         decoder = KeyDecoder()
         period = 1.0 / args.rate

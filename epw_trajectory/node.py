@@ -19,19 +19,25 @@ Modes (parameter ``mode``, fixed at start-up):
 
 - ``scenario`` (default): the centre profile of the scenario through the electronic
   differential; the steering command is the scenario's profile ``steering(t)`` until the first
-  valid ``/epw/steering_angle`` (std_msgs/Float64, rad, |δ| <= ``steering.delta_max``) arrives;
-  from then on the latest teleop value is the command.  ``/epw/cmd_vel`` is ignored (warned
-  once).
+  valid ``/epw/steering_angle`` (sensor_msgs/JointState ``steering``, position [δ] rad,
+  |δ| <= ``steering.delta_max``) arrives; from then on the latest teleop value is the command.
+  ``/epw/cmd_vel`` is ignored (warned once).
 - ``cmd_vel``: free driving from rest: ``FreeDriveGenerator`` turns the latest
   ``/epw/cmd_vel`` (TwistStamped, linear.x m/s, angular.z rad/s) into the references; with no
-  command for ``freedrive.timeout`` of simulated time it brakes to rest.  A stamp of 0 means
-  "now"; other stamps must be within ``freedrive.timeout`` of the current sample.
+  command for ``freedrive.timeout`` of simulated time it brakes to rest.  Without a key a
+  stamp of 0 means "now" and other stamps must be within ``freedrive.timeout`` of the current
+  sample; a signed command is taken at the current sample.
   ``/epw/steering_state`` then carries zeros.
 
 Which clocks are taken and which samples go out: ``epw_trajectory.clock.ClockFollower``.
 
 NaN/inf or out-of-range steering angles, cmd_vel with stale or future stamps or non-finite
-values are refused with a throttled warning; the last valid command stays in force.
+values are refused with a throttled warning; the last valid command stays in force.  With
+``EPW_COMMAND_KEY`` the operator inputs must carry an operator front-end's tag
+(``epw_msgs_py.auth``) and a signed stamp newer than the last one taken: forged inputs are
+counted as ``refused_steer_forged`` / ``refused_vel_forged``, replayed ones as
+``refused_steer_replayed`` / ``refused_vel_replayed``; every input is logged to the bag as it
+came.
 """
 
 from __future__ import annotations
@@ -41,7 +47,7 @@ from typing import Any
 from epw_core.scenario_file import ScenarioFile
 from epw_msgs_py import codec
 from epw_msgs_py import contract as c
-from epw_msgs_py.auth import KEY_ENV, AuthError, CommandAuth
+from epw_msgs_py.auth import KEY_ENV, AuthError, CommandAuth, Freshness
 from epw_msgs_py.errors import ContractError
 from epw_nodekit.nodebase import SilNode, run_node
 from epw_nodekit.params import (
@@ -105,6 +111,7 @@ class TrajectoryNode(SilNode):
         self.clock = ClockFollower(self.ts_ns, self.n, self.lead,
                                    round(values["clock_jump_max"] * 1e9), c.DRIVE_STATE)
         self.teleop: float | None = None
+        self._windows = {c.STEERING_ANGLE: Freshness(), c.CMD_VEL: Freshness()}
         self._cmd_vel_warned = False
         for topic, cb in ((c.DRIVE_STATE, self._on_clock),
                           (c.STEERING_ANGLE, self._on_steering),
@@ -132,8 +139,9 @@ class TrajectoryNode(SilNode):
                                               c.STEERING_ANGLE, c.CMD_VEL, c.SCENE_REFERENCE])
         self.get_logger().info(f"mode {self.mode}: {self.n + 1} samples")
         if self.auth is None:
-            self.get_logger().warning(f"{KEY_ENV} is not set: its time base is not "
-                                      "authenticated and the references carry no tags")
+            self.get_logger().warning(f"{KEY_ENV} is not set: its time base and the "
+                                      f"operator inputs ({c.STEERING_ANGLE}, {c.CMD_VEL}) are "
+                                      "not authenticated and the references carry no tags")
 
     def _apply(self, changes: dict[str, Any]) -> str | None:
         if "warn_period" in changes:
@@ -144,10 +152,22 @@ class TrajectoryNode(SilNode):
     def record_time_ns(self) -> int:
         return max(self.clock.now_ns, 0)
 
+    def _fresh(self, topic: str, key: str, stamp: int) -> bool:
+        """With a key: the input's signed stamp must be newer than the last one taken."""
+        window = self._windows[topic]
+        if self.auth is None or window.take(stamp):
+            return True
+        self.warn(f"{key}_replayed", f"{topic}: message refused: stamp {stamp} ns is not "
+                  f"newer than the last taken ({window.last} ns): a replay")
+        return False
+
     def _on_steering(self, data: bytes) -> None:
         self.record(c.STEERING_ANGLE, data)  # an operator input: logged as it came
         try:
-            delta = codec.decode_float64(data, "steering_angle")
+            stamp, delta = codec.decode_steering(data, self.auth)
+        except AuthError as err:
+            self.warn("steer_forged", f"{c.STEERING_ANGLE}: message refused: {err}")
+            return
         except ContractError as err:
             self.warn("steer_bad", f"{c.STEERING_ANGLE}: message rejected ({err}); keeping "
                       f"{self._command_text()}")
@@ -156,6 +176,8 @@ class TrajectoryNode(SilNode):
             self.warn("steer_range", f"{c.STEERING_ANGLE}: message rejected: steering_angle="
                       f"{delta!r} rad is out of range [{-self.delta_max:g}, "
                       f"{self.delta_max:g}] rad; keeping {self._command_text()}")
+            return
+        if not self._fresh(c.STEERING_ANGLE, "steer", stamp):
             return
         if self.teleop is None:
             self.get_logger().info(f"teleop steering takes over: {delta:g} rad")
@@ -175,13 +197,20 @@ class TrajectoryNode(SilNode):
                                           "with -p mode:=cmd_vel for free driving)")
             return
         try:
-            stamp, v, w = codec.decode_twist_stamped(data)
+            stamp, v, w = codec.decode_twist_stamped(data, self.auth)
+        except AuthError as err:
+            self.warn("vel_forged", f"{c.CMD_VEL}: message refused: {err}")
+            return
         except ContractError as err:
             self.warn("vel_bad", f"{c.CMD_VEL}: message rejected ({err}); keeping the last "
                       "valid command")
             return
         now = max(self.clock.now_ns, 0)
-        if stamp == 0:
+        if self.auth is not None:  # signed: the sender's clock, for order only
+            if not self._fresh(c.CMD_VEL, "vel", stamp):
+                return
+            stamp = now
+        elif stamp == 0:
             stamp = now
         age = (now - stamp) * 1e-9
         limit = self.fd.p.timeout

@@ -9,6 +9,11 @@ This module composes the process runtime (:mod:`epw_sil.launcher`: start, wait,
 stop, signals, failures) with the analysis (:mod:`epw_analysis`): the runtime knows nothing
 of the analysis, so it stays below the composition layer.
 
+The run's key (``EPW_COMMAND_KEY``, new every run) goes to the live bridge and ``--teleop``
+in their environment, and to ``LOGS/command.key`` (mode 0600, in the run's private log
+folder; its path is printed, the key is not) for an ``epw-teleop`` or ``epw-live`` started in
+another terminal (``--key-file``); the file is removed when the run ends.
+
 End: the bag folder gets ``logs/`` (every node's stderr) and ``report/summary.txt`` (the table
 of ``epw-simulate``, computed from the bag).  A failed run (a node failing, the exit code 1)
 still prints the summary if the bag is complete; a summary with a non-finite metric is an
@@ -36,7 +41,9 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
+from epw_msgs_py.auth import KEY_ENV, write_key
 from epw_sil.launcher import (
+    KEY_FILE,
     ROOT,
     STOP_SIGNALS,
     SilConfig,
@@ -175,11 +182,15 @@ def _run(args: argparse.Namespace, caught: Callable[[], int]) -> int:
     assert bag is not None
     work = Path(tempfile.mkdtemp(prefix="epw_sil_"))
     env = sil_env(work)
+    key_file = work / KEY_FILE  # (the operator front-ends' key: not copied into the bag)
+    write_key(key_file, env[KEY_ENV])
     teleop = None
     error = ""
     _say(f"ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}, "
          f"{'real time x' + format(args.rtf, 'g') if args.realtime else 'lockstep'}; "
          f"logs in {work}")
+    _say(f"operator key: {key_file} (mode 0600): epw-teleop --key-file {key_file}, "
+         f"epw-live --key-file {key_file}")
     with SilRun(cfg, work, env) as run:
         try:
             _say("pids " + " ".join(f"{n}={p.pid}" for n, p in run.procs.items()))
@@ -212,6 +223,7 @@ def _run(args: argparse.Namespace, caught: Callable[[], int]) -> int:
     kept = samples is not None and not (failed and samples == 0)
     if samples is not None and not kept:
         shutil.rmtree(bag, ignore_errors=True)
+    key_file.unlink(missing_ok=True)  # the run is over: its key with it
     if kept:
         shutil.copytree(work, bag / "logs", dirs_exist_ok=True)
     for name, code, line in failures:
