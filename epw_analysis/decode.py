@@ -1,7 +1,8 @@
 """Per topic, the fast decoder of a serialized message into columns of a joined sample.
 
 The stamped topics' handlers return ``(stamp_ns, first column, values)``; the headerless ones
-(a Float64 grade, the steering input) only their raw decoder, whose value is held.  Decoding
+(a Float64 grade) and the steering input (its stamp is a front-end's clock) only their raw
+decoder, whose value is held.  Decoding
 errors are one of :data:`DECODE_ERRORS`.
 """
 
@@ -10,7 +11,20 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from epw_analysis.topics import DCMD, GRADE_C, ID_L, ID_R, OM_R, OX, POS_R, RP_R, V3S, VD_L, VD_R
+from epw_analysis.topics import (
+    DCMD,
+    GRADE_C,
+    ID_L,
+    ID_R,
+    JS,
+    OM_R,
+    OX,
+    POS_R,
+    RP_R,
+    V3S,
+    VD_L,
+    VD_R,
+)
 from epw_msgs_py import codec
 from epw_msgs_py import contract as c
 
@@ -98,8 +112,19 @@ def handlers(types: dict[str, str]) -> dict[str, tuple[Handler | None, Callable[
                 out[topic] = (v3(GRADE_C, 1), codec.read_vector3_stamped)
             else:
                 out[topic] = (None, codec.read_float64)
-        elif topic == c.STEERING_ANGLE:
-            out[topic] = (None, codec.read_float64)
+        elif topic == c.STEERING_ANGLE:  # held by log time (its stamp: a sender's clock)
+            if typ == JS:
+                dec_steer = codec.JointStateDecoder()
+
+                def r_steer(b: bytes, dec: Any = dec_steer) -> float:
+                    _t, names, p, _v, _e = dec(b)
+                    if names != (c.STEERING_JOINT,) or len(p) != 1:
+                        raise codec.CdrError(f"steering: names {list(names)}, {len(p)} "
+                                             f"positions: expected [{c.STEERING_JOINT!r}], 1")
+                    return p[0]
+                out[topic] = (None, r_steer)
+            else:  # (std_msgs/Float64: the angle alone)
+                out[topic] = (None, codec.read_float64)
         elif topic == c.ODOM:
             def h_odom(b: bytes) -> tuple[int, int, Sequence[float]]:
                 t, x, y, yaw, _v, _w = codec.read_odometry(b)

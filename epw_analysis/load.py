@@ -11,7 +11,8 @@ is streamed once, in bounded memory:
 
 Samples are joined by header stamp, never by log time (a recorder logs the receive time,
 which in a lockstep SIL is around the ``/clock`` of the sample or the one before); the
-headerless ``/epw/steering_angle`` (and a Float64 grade) holds its value in log-time order.
+steering input ``/epw/steering_angle`` (stamped by its sender's clock, or a headerless
+Float64) and a Float64 grade hold their values in log-time order.
 Missing or mistyped topics, truncated files and undecodable messages are listed in
 :attr:`RunAnalysis.warnings`; a bag with none of the project's topics gives a
 :class:`RunAnalysis` whose ``has_project_topics`` is False.

@@ -26,7 +26,7 @@ PROJECT_TOPICS: dict[str, tuple[tuple[str, ...], str]] = {
     c.MOTOR_STATES: ((JS,), "Omega and Cem (mechanical output)"),
     c.GRADE: ((V3S, F64), "road grade (slope shading, gravity work)"),
     c.STEERING_STATE: ((V3S,), "shaped steering angle (steering shading)"),
-    c.STEERING_ANGLE: ((F64,), "steering input (shading when there is no steering state)"),
+    c.STEERING_ANGLE: ((JS, F64), "steering input (shading when there is no steering state)"),
     c.ODOM: ((ODO,), "path in the plane"),
 }
 

@@ -190,20 +190,21 @@ class TrajectoryNode(SilNode):
 
     def _on_cmd_vel(self, data: bytes) -> None:
         self.record(c.CMD_VEL, data)
+        try:
+            stamp, v, w = codec.decode_twist_stamped(data, self.auth)
+        except AuthError as err:  # (counted in either mode)
+            self.warn("vel_forged", f"{c.CMD_VEL}: message refused: {err}")
+            return
+        except ContractError as err:
+            if self.mode == "cmd_vel":
+                self.warn("vel_bad", f"{c.CMD_VEL}: message rejected ({err}); keeping the "
+                          "last valid command")
+                return
         if self.mode != "cmd_vel":
             if not self._cmd_vel_warned:
                 self._cmd_vel_warned = True
                 self.get_logger().warning(f"{c.CMD_VEL} ignored: mode is scenario (start "
                                           "with -p mode:=cmd_vel for free driving)")
-            return
-        try:
-            stamp, v, w = codec.decode_twist_stamped(data, self.auth)
-        except AuthError as err:
-            self.warn("vel_forged", f"{c.CMD_VEL}: message refused: {err}")
-            return
-        except ContractError as err:
-            self.warn("vel_bad", f"{c.CMD_VEL}: message rejected ({err}); keeping the last "
-                      "valid command")
             return
         now = max(self.clock.now_ns, 0)
         if self.auth is not None:  # signed: the sender's clock, for order only

@@ -101,7 +101,7 @@ class BagSink:
         write = self.writer.write
         for topic, data in zip(w.PLANT_PAYLOAD_TOPICS, w.plant_payloads(rec.out, t)):
             write(topic, data, t)
-        write(self.steering, w.float64(rec.delta_cmd), t)
+        write(self.steering, w.steering(t, rec.delta_cmd), t)
         refs = w.reference_payloads(
             rec.ref0, rec.ref1, t, ts_ns, rec.delta_cmd, rec.delta, rec.delta_rate
         )

@@ -167,7 +167,8 @@ def _payloads_at(stamp: int) -> dict[str, bytes]:
     ref = (z2, z2, z2)
     p.update(zip(codec.REFERENCE_PAYLOAD_TOPICS,
                  codec.reference_payloads(ref, ref, stamp, TS, 0.0, 0.0, 0.0)))
-    p[c.CMD_VEL] = codec.twist_stamped(stamp, 0.0, 0.0)
+    # (no operator input: their stamps are a front-end's clock, not compared with the
+    # recorder's; the steering and cmd_vel are recorded by the reference node either way)
     return p
 
 
