@@ -39,15 +39,15 @@ from std_msgs.msg import Float64, Header
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from epw_core.validate import is_integer, is_number, is_real
-from epw_msgs_py.contract import BASE_FRAME, MOTOR_JOINTS, ODOM_FRAME, WHEEL_JOINTS
+from epw_msgs_py.contract import BASE_FRAME, MOTOR_JOINTS, ODOM_FRAME, STEERING_JOINT, WHEEL_JOINTS
 from epw_msgs_py.errors import ContractError, DefinitionError
 from epw_msgs_py.msgdefs import split_type_name
 
 __all__ = [
     "clock", "joint_state", "wheel_states", "motor_states", "vector3_stamped",
-    "wheel_reference", "float64", "odometry", "twist_stamped",
+    "wheel_reference", "float64", "steering", "odometry", "twist_stamped",
     "from_clock", "from_joint_state", "from_wheel_states", "from_motor_states",
-    "from_vector3_stamped", "from_wheel_reference", "from_float64", "from_float64_steering",
+    "from_vector3_stamped", "from_wheel_reference", "from_float64", "from_steering",
     "from_odometry", "from_twist_stamped", "stamp_ns_of", "deserialize", "message_class",
 ]
 
@@ -219,6 +219,14 @@ def float64(value: float) -> Float64:
     return Float64(data=_float(value, "data"))
 
 
+def steering(stamp_ns: int, delta: float, tag: float = 0.0) -> JointState:
+    """``/epw/steering_angle``: JointState ``steering``, position [delta (rad)], effort
+    [tag]."""
+    sec, nsec = _stamp(stamp_ns)
+    return JointState(header=_header(sec, nsec, ""), name=[STEERING_JOINT],
+                      position=[_float(delta, "steering_angle")], effort=[_float(tag, "tag")])
+
+
 def odometry(
     stamp_ns: int, x: float, y: float, yaw: float, v: float, yaw_rate: float
 ) -> Odometry:
@@ -360,9 +368,12 @@ def from_float64(msg: Float64, field: str = "data") -> float:
     return _float(msg.data, field)
 
 
-def from_float64_steering(msg: Float64) -> float:
-    """``/epw/steering_angle`` -> delta (rad), positive left."""
-    return from_float64(msg, "steering_angle")
+def from_steering(msg: JointState) -> tuple[int, float]:
+    """``/epw/steering_angle`` -> ``(stamp_ns, delta (rad))``, positive left."""
+    if list(msg.name) != [STEERING_JOINT] or len(msg.position) != 1:
+        raise ContractError("name", list(msg.name), f"must be [{STEERING_JOINT!r}] with one "
+                            "position")
+    return stamp_ns_of(msg), _float(msg.position[0], "steering_angle")
 
 
 def from_twist_stamped(msg: TwistStamped) -> tuple[int, float, float]:

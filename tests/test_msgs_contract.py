@@ -29,7 +29,7 @@ TABLE = {
     "/epw/drive/state": "sensor_msgs/msg/JointState",
     "/epw/drive/cmd_voltage": "sensor_msgs/msg/JointState",
     "/epw/wheel_reference": "trajectory_msgs/msg/JointTrajectory",
-    "/epw/steering_angle": "std_msgs/msg/Float64",
+    "/epw/steering_angle": "sensor_msgs/msg/JointState",
     "/epw/steering_state": "geometry_msgs/msg/Vector3Stamped",
     "/epw/odom": "nav_msgs/msg/Odometry",
     "/epw/cmd_vel": "geometry_msgs/msg/TwistStamped",
@@ -152,7 +152,7 @@ def test_every_converter_round_trips_through_cdr(topic: str) -> None:
         elif topic == contract.CLOCK:
             assert convert.from_clock(back) == values[0] == convert.stamp_ns_of(back)
         elif topic == contract.STEERING_ANGLE:
-            assert convert.from_float64_steering(back) == values[0]
+            assert convert.from_steering(back) == values
         else:
             assert convert.from_float64(back) == values[0]
         if hasattr(back, "header"):
@@ -235,10 +235,12 @@ def test_decoder_validation() -> None:
     r = convert.wheel_reference(5, 10, (1, 2), (3, 4), (5, 6), (7, 8), (9, 10), (11, 12))
     r.points[1].time_from_start.nanosec = 0
     assert "later" in _error(convert.from_wheel_reference, r).rule
-    f = convert.float64(0.0)
-    f.data = math.nan
-    assert _error(convert.from_float64_steering, f).field == "steering_angle"
-    assert _error(convert.stamp_ns_of, f).field == "header"
+    f = convert.steering(0, 0.0)
+    f.position = [math.nan]
+    assert _error(convert.from_steering, f).field == "steering_angle"
+    f.name = ["wheel"]
+    assert _error(convert.from_steering, f).field == "name"
+    assert _error(convert.stamp_ns_of, convert.float64(0.0)).field == "header"
 
 
 def test_numpy_inputs_are_accepted() -> None:

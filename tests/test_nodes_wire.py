@@ -70,7 +70,7 @@ def test_encoders_match_step_msgs(records, k):
 
 def test_small_encoders_match_convert():
     _same(codec.clock(3_000_000_001), c.CLOCK, cv.clock(3_000_000_001))
-    _same(codec.float64(-0.25), c.STEERING_ANGLE, cv.float64(-0.25))
+    _same(codec.steering(7, -0.25, None), c.STEERING_ANGLE, cv.steering(7, -0.25))
     _same(codec.twist_stamped(5, 1.5, -0.5), c.CMD_VEL, cv.twist_stamped(5, 1.5, -0.5))
     stats = JointState(name=list(c.PLANT_STATS_NAMES), position=[1.0, 2.0, 3.0, 4.0])
     stats.header.stamp.nanosec = 9
@@ -164,6 +164,8 @@ def test_decoders_reject_what_breaks_the_contract():
         codec.decode_vector3_stamped(codec.vector3_stamped(0, math.nan, 1.0))
     with pytest.raises(ContractError, match="finite"):
         codec.decode_float64(codec.float64(math.inf), "steering_angle")
+    with pytest.raises(ContractError, match="finite"):
+        codec.decode_steering(codec.steering(1, math.inf))
     nan_out = type("O", (), {"wheel_angle": (math.nan, 0.0), "wheel_speed": (0.0, 0.0),
                              "wheel_torque": (0.0, 0.0), "rotor_angle": (0.0, 0.0),
                              "rotor_speed": (0.0, 0.0), "cem": (0.0, 0.0), "i_d": (0.0, 0.0),

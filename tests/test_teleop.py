@@ -71,6 +71,26 @@ def test_bad_arguments_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
     assert exc.value.code == 2 and "step" in capsys.readouterr().err
 
 
+def test_key_file_must_be_private_and_well_formed(tmp_path: Path,
+                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    from epw_msgs_py.auth import new_key, write_key
+
+    f = tmp_path / "k"
+    write_key(f, new_key())
+    assert oct(f.stat().st_mode & 0o777) == "0o600"
+    assert teleop._parse(["--key-file", str(f)]).auth is not None
+    f.chmod(0o644)  # readable by others: refused
+    with pytest.raises(SystemExit) as exc:
+        teleop._parse(["--key-file", str(f)])
+    assert exc.value.code == 2 and "0600" in capsys.readouterr().err
+    f.write_text("not hex\n")
+    f.chmod(0o600)
+    with pytest.raises(SystemExit):
+        teleop._parse(["--key-file", str(f)])
+    with pytest.raises(SystemExit):
+        teleop._parse(["--key-file", str(tmp_path / "missing")])
+
+
 def test_key_decoder() -> None:
     d = teleop.KeyDecoder()
     assert d.feed(b"aD q") == [L, R, C, Q]
@@ -156,7 +176,10 @@ def ros(monkeypatch: pytest.MonkeyPatch) -> Iterator[tuple]:
     """(subscriber node's values, spin_until, child env) on a private localhost domain."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
-    from std_msgs.msg import Float64
+    from sensor_msgs.msg import JointState
+
+    from epw_msgs_py import codec
+    from epw_msgs_py.auth import KEY_ENV, CommandAuth, new_key
 
     domain = 100 + os.getpid() % 100
     monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
@@ -167,11 +190,19 @@ def ros(monkeypatch: pytest.MonkeyPatch) -> Iterator[tuple]:
     executor = SingleThreadedExecutor(context=ctx)
     executor.add_node(node)
     values: list[float] = []
-    node.create_subscription(
-        Float64, teleop.DEFAULT_TOPIC, lambda m: values.append(m.data),
-        teleop._qos(teleop.DEFAULT_TOPIC),
-    )
+    key = new_key()
+    auth = CommandAuth(key)
+    stamps: list[int] = []
+
+    def on_steering(data: bytes) -> None:  # signed with the run's key, stamps increasing
+        stamp, delta = codec.decode_steering(data, auth)
+        assert not stamps or stamp > stamps[-1]
+        stamps.append(stamp)
+        values.append(delta)
+    node.create_subscription(JointState, teleop.DEFAULT_TOPIC, on_steering,
+                             teleop._qos(teleop.DEFAULT_TOPIC), raw=True)
     env = dict(os.environ, PYTHONUNBUFFERED="1")
+    env[KEY_ENV] = key
 
     def spin_until(cond: Callable[[], bool], term: Pty, timeout: float = 8.0) -> None:
         deadline = time.monotonic() + timeout
@@ -191,9 +222,14 @@ def ros(monkeypatch: pytest.MonkeyPatch) -> Iterator[tuple]:
         rclpy.try_shutdown(context=ctx)
 
 
-def test_teleop_in_a_pty(ros: tuple) -> None:
+def test_teleop_in_a_pty(ros: tuple, tmp_path: Path) -> None:
+    from epw_msgs_py.auth import KEY_ENV, write_key
+
     values, spin_until, env = ros
-    term = Pty(["--step-deg", "1", "--max-deg", "2.5", "--ros-args", "-r", "__node:=tp"], env)
+    key_file = tmp_path / "command.key"  # the key from a file, as epw-sil writes it
+    write_key(key_file, env.pop(KEY_ENV))
+    term = Pty(["--step-deg", "1", "--max-deg", "2.5", "--key-file", str(key_file),
+                "--ros-args", "-r", "__node:=tp"], env)
     try:
         spin_until(lambda: bool(values), term)  # discovery + periodic publish of 0
         assert values[-1] == 0.0
