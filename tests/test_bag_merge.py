@@ -50,7 +50,7 @@ def _step_messages(node: str, k: int) -> list[tuple[str, int, bytes]]:
     if node == "epw_controller":
         return [(C.SLIDING_SURFACE, t, codec.vector3_stamped(t, 0.5, -0.25 * k)),
                 (C.RIGHT_MOTOR_VOLTAGE, t + MS // 2, codec.vector3_stamped(t, 1.0, 20.0 - k))]
-    return [(C.STEERING_ANGLE, t, codec.float64(0.001 * k)),
+    return [(C.STEERING_ANGLE, t, codec.steering(t, 0.001 * k)),
             (C.STEERING_STATE, t + MS // 4, codec.vector3_stamped(t, 0.1, 0.2, 0.3 * k))]
 
 
@@ -179,7 +179,7 @@ def test_metadata_yaml_counts_qos_and_records(parts: tuple[list[Path], dict[str,
         assert final["message_count"] == info["message_count"]
         decoded = [(ch.topic, msg.log_time, m) for _s, ch, msg, m in
                    reader.iter_decoded_messages(topics=[C.CLOCK, C.STEERING_ANGLE])]
-    assert decoded[3][0] == C.STEERING_ANGLE and decoded[3][2].data == pytest.approx(0.001)
+    assert decoded[3][0] == C.STEERING_ANGLE and decoded[3][2].position[0] == pytest.approx(0.001)
     assert (decoded[2][2].clock.sec, decoded[2][2].clock.nanosec) == (0, MS)
     with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as r:
         assert r.message_count == info["message_count"]

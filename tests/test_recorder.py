@@ -21,6 +21,7 @@ from rosbags.typesys import Stores, get_typestore
 from epw_bag.opener import open_bag
 from epw_msgs_py import codec
 from epw_msgs_py import contract as c
+from epw_msgs_py.auth import KEY_ENV, CommandAuth
 from epw_nodekit.nodebase import OK, WARN
 from epw_recorder.node import (
     ABSURD,
@@ -128,8 +129,8 @@ def test_callbacks_record_everything_and_never_raise(tmp_path):
         clock(b"\x00\x01\x00")  # malformed (and of the wrong size for a Clock)
         clock(codec.clock(2 * S))
         cmd(codec.vector3_stamped(2 * S, 1.0, 2.0))
-        steer(b"\x00\x01\x00\x00\x01")  # a Float64 cut short
-        steer(codec.float64(0.1))
+        steer(b"\x00\x01\x00\x00\x01")  # cut short
+        steer(codec.steering(10**18, 0.1))  # (a front-end's clock: no stamp anomaly)
         level, text, values = node.report()
         assert level == WARN and "6 stamp anomalies" in text
         assert values["anomalies"] == 6 and values["callback_errors"] == 0
@@ -185,8 +186,10 @@ def test_recorder_process_survives_bad_stamps_and_leaves_a_readable_bag(tmp_path
             status[s.name] = {"level": s.level[0], **{kv.key: kv.value for kv in s.values}}
 
     prog = c.topic(c.RECORDER_PROGRESS)
+    auth = CommandAuth(env[KEY_ENV])  # (the run's key: its progress is tagged)
     node.create_subscription(prog.msg_class, prog.name,
-                             lambda d: progress.append(codec.stamp_ns(d)), prog.qos, raw=True)
+                             lambda d: progress.append(codec.decode_progress(d, auth)),
+                             prog.qos, raw=True)
     diag = c.AUXILIARY_TOPICS[c.DIAGNOSTICS]
     node.create_subscription(DiagnosticArray, diag.name, on_diag, diag.qos)
 
@@ -213,7 +216,7 @@ def test_recorder_process_survives_bad_stamps_and_leaves_a_readable_bag(tmp_path
         send(c.RIGHT_MOTOR_VOLTAGE, codec.vector3_stamped(HUGE_STAMP, 1.0, 2.0))
         send(c.LEFT_MOTOR_VOLTAGE, b"\x00\x01\x00\x00")
         send(c.LEFT_MOTOR_VOLTAGE, codec.vector3_stamped(19 * MS, 1.0, 2.0))
-        send(c.STEERING_ANGLE, codec.float64(0.1))
+        send(c.STEERING_ANGLE, codec.steering(10**18, 0.1))
         for data in (codec.clock(1000 * S), b"\x00\x01\x00\x00\x01", codec.clock(-S),
                      codec.clock(10 * MS)):
             send(c.CLOCK, data)

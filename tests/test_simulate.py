@@ -63,7 +63,8 @@ def _values(topic: str, msg) -> list[float]:
         return [*msg.points[0].positions, *msg.points[0].velocities,
                 *msg.points[0].accelerations, *msg.points[1].accelerations]
     if topic == c.STEERING_ANGLE:
-        return [msg.data]
+        assert list(msg.name) == [c.STEERING_JOINT] and list(msg.effort) == [0.0]  # untagged
+        return [*msg.position]
     if topic == c.ODOM:
         return [msg.pose.pose.position.x, msg.pose.pose.position.y, msg.twist.twist.linear.x]
     raise AssertionError(topic)
