@@ -111,3 +111,90 @@ def test_the_documented_lines_and_the_example_verify_the_same():
     assert not pi.verified(key, 0, t, forged)
     assert not pi.verified(key, 1, t, deserialize_message(_reference(auth=None),
                                                           JointTrajectory))
+
+
+# --- the operator inputs and the recorder's progress ------------------------------------
+def test_operator_inputs_and_progress_verify_under_their_key_only_fast_and_slow():
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    t = 1_700_000_000_123_456_789  # (a front-end's wall clock)
+    steer, vel, prog = codec.steering(t, 0.25, AUTH), codec.cmd_vel(t, 0.5, -0.1, AUTH), \
+        codec.progress(7 * TS, AUTH)
+    assert codec.decode_steering(steer, AUTH) == (t, 0.25)
+    assert codec.decode_twist_stamped(vel, AUTH) == (t, 0.5, -0.1)
+    assert codec.decode_progress(prog, AUTH) == 7 * TS
+    # the same messages through rclpy (another layout: the slow path)
+    for data, cls, dec in ((steer, c.TOPICS[c.STEERING_ANGLE].msg_class, codec.decode_steering),
+                           (vel, c.TOPICS[c.CMD_VEL].msg_class, codec.decode_twist_stamped)):
+        msg = deserialize_message(data, cls)
+        if hasattr(msg, "velocity"):
+            msg.velocity = [0.0]  # (a layout the encoder does not make)
+        assert dec(serialize_message(msg), AUTH)[0] == t
+    for data, dec, field in ((steer, codec.decode_steering, r"effort\[0\]"),
+                             (vel, codec.decode_twist_stamped, r"angular\.x"),
+                             (prog, codec.decode_progress, r"vector\.x")):
+        assert dec(data) is not None  # (no key: not looked at)
+        with pytest.raises(AuthError, match=field + r" \(tag\).*forged, or from another run"):
+            dec(data, OTHER)
+    for forged, dec in ((codec.steering(t, 0.25), codec.decode_steering),
+                        (codec.steering(t, 0.25, OTHER), codec.decode_steering),
+                        (codec.cmd_vel(t, 0.5, -0.1), codec.decode_twist_stamped),
+                        (codec.progress(7 * TS), codec.decode_progress),
+                        (codec.progress(7 * TS, OTHER), codec.decode_progress)):
+        with pytest.raises(AuthError):
+            dec(forged, AUTH)
+
+
+def test_a_changed_operator_value_or_stamp_does_not_verify():
+    t = 5 * TS
+    steer = codec.steering(t, 0.25, AUTH)
+    tag = AUTH.steering_tag(t, 0.25)
+    for data in (codec.steering(t, 0.3)[:-8] + steer[-8:],  # another angle, the genuine tag
+                 codec.steering(t + 1, 0.25)[:-8] + steer[-8:]):  # another stamp
+        with pytest.raises(AuthError):
+            codec.decode_steering(data, AUTH)
+    assert AUTH.cmd_vel_tag(t, 0.5, 0.1) != AUTH.cmd_vel_tag(t, 0.5, 0.2)
+    assert AUTH.cmd_vel_tag(t, 0.5, 0.1) != AUTH.cmd_vel_tag(t + 1, 0.5, 0.1)
+    assert AUTH.progress_tag(t) != AUTH.progress_tag(t + TS)
+    # one kind's tag never verifies as another's (domain bytes 4, 5, 6)
+    assert len({tag, AUTH.cmd_vel_tag(t, 0.25, 0.0), AUTH.progress_tag(t),
+                AUTH.tag(0, t, 0.25, 0.0)}) == 4
+
+
+def test_the_replay_window_takes_strictly_newer_stamps_only():
+    from epw_msgs_py.auth import Freshness
+
+    w = Freshness()
+    assert w.take(10) and w.last == 10
+    assert not w.take(10) and not w.take(9)  # the same message again, an older one
+    assert w.take(11) and not w.take(10) and w.last == 11
+
+
+def test_a_senders_stamps_increase_strictly_even_when_its_clock_does_not():
+    from epw_msgs_py.auth import SenderClock
+
+    ticks = iter([100, 100, 90, 200])
+    stamp = SenderClock(lambda: next(ticks))
+    assert [stamp(), stamp(), stamp(), stamp()] == [100, 101, 102, 200]
+
+
+def test_key_files_are_private_and_hold_a_well_formed_key(tmp_path, monkeypatch):
+    from epw_msgs_py.auth import KEY_ENV, auth_from, load_key, write_key
+
+    f = tmp_path / "command.key"
+    write_key(f, KEY)
+    assert f.stat().st_mode & 0o777 == 0o600 and load_key(f) == KEY
+    assert auth_from(str(f)).steering_tag(1, 0.1) == AUTH.steering_tag(1, 0.1)
+    f.chmod(0o640)
+    with pytest.raises(ContractError, match="0600"):
+        load_key(f)
+    f.chmod(0o600)
+    f.write_text("abc\n")
+    with pytest.raises(ContractError, match="hex digits"):
+        load_key(f)
+    with pytest.raises(ContractError, match="cannot be read"):
+        load_key(tmp_path / "none")
+    monkeypatch.setenv(KEY_ENV, KEY)  # no file: the environment's
+    assert auth_from(None) is not None
+    monkeypatch.delenv(KEY_ENV)
+    assert auth_from(None) is None
