@@ -1,5 +1,6 @@
 """Input authentication: which commands come from the plant's commander, which drive states
-from the plant, which references from the reference node.
+from the plant, which references from the reference node, which operator inputs from an
+operator front-end of the run and which progress from its recorder.
 
 ROS 2 Jazzy from PyPI cannot tell a subscriber who sent a message: rclpy 7.1's message info
 has no publisher GID (source and receive times, sequence numbers only; checked), the
@@ -9,35 +10,55 @@ protocols instead: the commander tags each command with a keyed MAC of (side, st
 v_q), carried in the command's ``effort`` (one per motor; a 48-bit integer, exact in a
 float64), and the plant accepts only commands whose tags verify under the same key.
 
-The key (32 hex digits) comes from the environment variable ``EPW_COMMAND_KEY`` of the plant,
-the reference node and the controller only (``scripts/run_sil.sh`` makes a fresh one per
-run); environment variables, unlike ROS parameters, cannot be read over the ROS graph.
+The key (32 hex digits) comes from the environment variable ``EPW_COMMAND_KEY``
+(``scripts/run_sil.sh`` makes a fresh one per run) of the processes that tag or verify: the
+plant, the reference node, the controller, the recorder and the live bridge; an operator
+front-end started by hand (``epw-teleop``, ``epw-live``) reads it from ``--key-file F``
+(:func:`load_key`: the file ``epw-sil`` writes with mode 0600 and prints the path of) or from
+the environment.  Environment variables and private files, unlike ROS parameters, cannot be
+read over the ROS graph.
 
-The same key tags every per-sample input a node acts on, each kind of message under its own
-domain byte (a tag of one kind never verifies as another): the plant's drive state
-(``/epw/drive/state``: :data:`STATE`, over the stamp and the 10 values before the tag, in the
-message's order; the tag in the right motor current's effort), which the controller takes
-and the reference node takes its time from, and the reference (``/epw/wheel_reference``:
-:data:`REFERENCE`, over the stamp, the sample period and the 12 values; the tag is point
-0's effort).  Replay protection: the stamp is signed and a node takes each sample once and
-in order (the controller's stamp window, the reference node's clock never going back), and
-the key is new every run.
+The same key tags every input a node acts on, each kind of message under its own domain byte
+(a tag of one kind never verifies as another):
 
-What it protects: a command from any other node (a stray teleop, a test publisher, a replayed
-bag, a flood of forged messages) is refused and counted, and cannot take a sample's slot; a
-recorded command cannot be replayed into a later sample (the stamp is signed).  What it does
-not: traffic is not encrypted (anyone on the network sees the commands), a process that can
-read a SIL node's environment has the key, and a flood still costs the nodes CPU.  Not
-tagged: the operator inputs (``/epw/steering_angle``, ``/epw/cmd_vel``) and
-``/epw/recorder/progress``.
+- the plant's drive state (``/epw/drive/state``: :data:`STATE`, over the stamp and the 10
+  values before the tag, in the message's order; the tag in the right motor current's
+  effort), which the controller takes and the reference node takes its time from;
+- the reference (``/epw/wheel_reference``: :data:`REFERENCE`, over the stamp, the sample
+  period and the 12 values; the tag is point 0's effort);
+- the operator inputs, which the reference node acts on: the steering angle
+  (``/epw/steering_angle``, sensor_msgs/JointState ``steering``: :data:`STEERING`, over the
+  stamp and δ; the tag is the effort) and the free-driving command (``/epw/cmd_vel``,
+  TwistStamped: :data:`CMD_VEL`, over the stamp, linear.x and angular.z; the tag in
+  angular.x, which a chair on the ground has no use for); the front-ends stamp them with
+  their wall clock (:class:`SenderClock`);
+- the recorder's progress (``/epw/recorder/progress``, Vector3Stamped: :data:`PROGRESS`, over
+  the stamp, the latest clock written; the tag in x), which a lockstep plant paces on.
 
-Cost (``timeit``, keyed BLAKE2b, on a loaded 2-core machine): a command tag 1.3 µs; tagging a
-drive state adds 1.3 µs to its encoding, verifying it 2.9 µs to its decoding; a reference
-1.5 µs and 1.8 µs.  Per sample, over the three nodes, about 10 µs, of which 4.2 µs on the
-plant -> controller path (the reference goes out 25 samples ahead).  A lockstep run of the
-paper scenario (``benchmarks/bench_sil.py --repeat 1``, quiet machine) went from about 3,020
-to 2,720 steps/s (330 to 368 µs a step): more than the tags; the rest is most likely the
-drive state's second reader, the reference node, on the plant's synchronous publish.
+Replay protection: the stamp is signed and a node takes each input once and in order (the
+controller's stamp window, the reference node's clock never going back, and for the operator
+inputs and the progress a :class:`Freshness` window: only stamps strictly newer than the
+last one taken), and the key is new every run.
+
+What it protects: a command, drive state, reference, operator input or progress from any
+other node (a stray teleop, a test publisher, a replayed bag, a flood of forged messages) is
+refused and counted, and cannot take a sample's slot or steer the chair; a recorded input
+cannot be replayed later in the run (the stamp is signed).  What it does not: traffic is not
+encrypted (anyone on the network sees the inputs), a process that can read a keyed node's
+environment or the key file has the key, a signed operator input withheld and sent before
+any newer one is still taken, and a flood still costs the nodes CPU.
+
+Cost (``timeit``, keyed BLAKE2b, best of 7 repeats of 20,000): one tag of any kind about
+1.2 µs; tagging a drive state adds 1.3 µs to its encoding, verifying it 2.9 µs to its
+decoding; a reference 1.5 µs and 1.8 µs; a steering angle, a velocity command or a progress
+1.2 to 1.3 µs to its encoding and 1.0 to 1.3 µs to its decoding, the replay window 0.1 µs.
+Per sample, over the three nodes, about 10 µs, of which 4.2 µs on the plant -> controller
+path (the reference goes out 25 samples ahead); the operator inputs (a front-end sends a few
+tens a second) and the progress (one per 20 samples) add under 0.1 µs a sample.  A lockstep
+run of the paper scenario (``benchmarks/bench_sil.py --repeat 1``) makes about 2,720 steps/s
+with the tags and the reference node reading the drive state, against 3,020 without either:
+more than the tags; the rest is most likely the drive state's second reader on the plant's
+synchronous publish.
 """
 
 from __future__ import annotations
