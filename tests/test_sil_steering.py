@@ -1,16 +1,19 @@
-"""Teleop steering on /epw/steering_angle from a separate node: the sign reaches the wheels."""
+"""Teleop steering on /epw/steering_angle from a separate node: the sign reaches the wheels;
+with the run's key only signed steering steers (forged and replayed inputs are refused,
+counted and still in the reference node's input log)."""
 
 from __future__ import annotations
 
+import re
 import time
 
 import rclpy
 from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.node import Node
-from std_msgs.msg import Float64
 
 from epw_msgs_py import codec
 from epw_msgs_py import contract as c
+from epw_msgs_py.auth import KEY_ENV, AuthError, CommandAuth, SenderClock
 from epw_sil.launcher import SilConfig, SilRun, next_domain, ros_context, sil_env
 
 
@@ -37,22 +40,41 @@ def test_teleop_steering_turns_the_chair_the_right_way(tmp_path):
     ):
         spec = c.TOPICS[topic]
         node.create_subscription(spec.msg_class, topic, keep(key, dec), spec.qos, raw=True)
-    steer = node.create_publisher(Float64, c.STEERING_ANGLE, c.TOPICS[c.STEERING_ANGLE].qos)
-    cfg = SilConfig(scenario=scenario, record=False)
+    steer = node.create_publisher(c.TOPICS[c.STEERING_ANGLE].msg_class, c.STEERING_ANGLE,
+                                  c.TOPICS[c.STEERING_ANGLE].qos)
+    cfg = SilConfig(scenario=scenario, bag=tmp_path / "bag")
+    env = sil_env(logs, domain)
+    auth, forger = CommandAuth(env[KEY_ENV]), CommandAuth("ab" * 16)
+    stamp = SenderClock()
+    sent_forged = sent_replayed = 0
+    first = codec.steering(stamp(), 0.3, auth)  # (replayed during the right turn)
     try:
-        with SilRun(cfg, logs, sil_env(logs, domain), start_plant=False) as sil:
-            # the teleop link first (the lockstep run is fast), then the run
+        with SilRun(cfg, logs, env, start_plant=False) as sil:
+            # forgeries first: untagged and under another key, a hard left that must not
+            # take over; then the teleop link (the lockstep run is fast), then the run
             deadline = time.monotonic() + 60
+            while "forged" not in sil.log("trajectory"):
+                assert time.monotonic() < deadline, sil.log("trajectory")
+                for who in (None, forger):
+                    steer.publish(codec.steering(stamp(), 0.5, who))
+                    sent_forged += 1
+                ex.spin_once(timeout_sec=0.02)
+            assert "teleop steering takes over" not in sil.log("trajectory")
+            steer.publish(first)
             while "teleop steering takes over" not in sil.log("trajectory"):
                 assert time.monotonic() < deadline, sil.log("trajectory")
-                steer.publish(Float64(data=0.3))
+                steer.publish(codec.steering(stamp(), 0.3, auth))
                 ex.spin_once(timeout_sec=0.02)
             sil.start_plant()
             plant = sil.procs["plant"]
             while plant.poll() is None and time.monotonic() < deadline:
                 ex.spin_once(timeout_sec=0.002)
                 if max(seen["ws"], default=0) >= 1_200_000_000:
-                    steer.publish(Float64(data=-0.3))  # now turn right
+                    steer.publish(codec.steering(stamp(), -0.3, auth))  # now turn right
+                    steer.publish(first)  # the left turn's input again: a replay
+                    steer.publish(codec.steering(stamp(), 0.5, forger))
+                    sent_replayed += 1
+                    sent_forged += 1
             codes = sil.wait(timeout=30)
             assert codes["plant"] == 0, sil.log("plant")
             t_end = time.monotonic() + 2.0
@@ -63,6 +85,30 @@ def test_teleop_steering_turns_the_chair_the_right_way(tmp_path):
         node.destroy_node()
         ctx.try_shutdown()
     assert "teleop steering takes over: 0.3 rad" in log
+    assert "teleop steering takes over: 0.5" not in log
+    assert re.search(r"steering_angle: message refused: effort\[0\] \(tag\)", log), log
+    assert re.search(r"steering_angle: message refused: stamp \d+ ns is not newer", log), log
+    assert sent_replayed > 0
+    # the final /diagnostics of the reference node count them; the bag holds every input
+    # the reference node received, the refused ones too
+    from epw_bag.opener import open_bag
+    from epw_sil.faults.probe import _final_diagnostics
+
+    traj = _final_diagnostics(tmp_path / "bag")["epw_trajectory"]
+    forged, replayed = int(traj["refused_steer_forged"]), int(traj["refused_steer_replayed"])
+    assert forged >= 2 and replayed >= 1, traj
+    with open_bag(tmp_path / "bag") as b:
+        logged = [data for t, _lt, data in b.messages() if t == c.STEERING_ANGLE]
+
+    def verifies(data: bytes) -> bool:
+        try:
+            codec.decode_steering(data, auth)
+        except AuthError:
+            return False
+        return True
+    assert sum(not verifies(d) for d in logged) >= forged  # (the final status may lag)
+    assert logged.count(first) >= 1 + replayed
+    assert sum(map(verifies, logged)) > sent_replayed  # the genuine ones, all in the bag
     left_turn = right_turn = 0
     for stamp, (_, _, delta, _) in seen["state"].items():
         if stamp not in seen["ref"] or stamp not in seen["ws"] or stamp < 500_000_000:
