@@ -10,12 +10,11 @@ import time
 from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64
 from trajectory_msgs.msg import JointTrajectory
 
 from epw_msgs_py import codec
 from epw_msgs_py import contract as c
-from epw_msgs_py.auth import KEY_ENV, CommandAuth
+from epw_msgs_py.auth import KEY_ENV, CommandAuth, SenderClock
 from epw_sil.launcher import SilConfig, SilRun, next_domain, ros_context, sil_env
 from epw_sim.offline import run
 from epw_sim.scenario import load_scenario
@@ -41,6 +40,7 @@ def test_bad_messages_are_refused_and_the_run_goes_on(tmp_path):
     env = sil_env(logs, domain)
     # the rogue holds the run's key (an insider): it can tag one motor right, and a stamp
     auth = CommandAuth(env[KEY_ENV])
+    stamp = SenderClock()
     ctx = ros_context(domain)
     node = Node("rogue", context=ctx)
     ex = EventsExecutor(context=ctx)
@@ -88,8 +88,8 @@ def test_bad_messages_are_refused_and_the_run_goes_on(tmp_path):
                 next_burst = time.monotonic() + 0.02
                 sent += 1
                 steer = pubs[c.STEERING_ANGLE]
-                for bad in (math.nan, math.inf, -math.inf, 9.0):
-                    steer.publish(Float64(data=bad))
+                for bad in (math.nan, math.inf, -math.inf, 9.0):  # (signed: an insider)
+                    steer.publish(codec.steering(stamp(), bad, auth))
                 cmd = pubs[c.DRIVE_COMMAND]
                 zero = (0.0, 0.0)
                 # untagged or forged: refused (before the stamp is looked at)

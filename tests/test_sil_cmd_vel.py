@@ -1,15 +1,16 @@
-"""Free driving: /epw/cmd_vel (TwistStamped) from a separate node drives the lockstep SIL."""
+"""Free driving: /epw/cmd_vel (TwistStamped) from a separate node drives the lockstep SIL;
+with the run's key only signed commands drive (forged ones are refused and counted)."""
 
 from __future__ import annotations
 
 import time
 
-from geometry_msgs.msg import TwistStamped
 from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.node import Node
 
 from epw_msgs_py import codec
 from epw_msgs_py import contract as c
+from epw_msgs_py.auth import KEY_ENV, CommandAuth, SenderClock
 from epw_plant.params import EPWParams
 from epw_sil.launcher import SilConfig, SilRun, next_domain, ros_context, sil_env
 
@@ -40,29 +41,36 @@ def test_cmd_vel_drives_the_chair_on_a_smooth_limited_reference(tmp_path):
         node.create_subscription(spec.msg_class, topic, cb, spec.qos, raw=True)
     spec = c.topic(c.CMD_VEL)
     pub = node.create_publisher(spec.msg_class, c.CMD_VEL, spec.qos)
-    cmd = TwistStamped()  # stamp 0: "now" for the trajectory node
-    cmd.twist.linear.x = 1.0
-    cmd.twist.angular.z = 0.5
+    env = sil_env(logs, domain)
+    auth, stamp = CommandAuth(env[KEY_ENV]), SenderClock()
+
+    def cmd() -> bytes:  # signed, stamped with this node's wall clock
+        return codec.cmd_vel(stamp(), 1.0, 0.5, auth)
+    forged = (codec.cmd_vel(0, 3.0, -1.0),  # untagged, "now"
+              codec.cmd_vel(stamp() + 10**12, 3.0, -1.0, CommandAuth("cd" * 16)))
     cfg = SilConfig(scenario=scenario, record=False, params={"trajectory": {"mode": "cmd_vel"}})
     try:
-        with SilRun(cfg, logs, sil_env(logs, domain), start_plant=False) as sil:
+        with SilRun(cfg, logs, env, start_plant=False) as sil:
             deadline = time.monotonic() + 60
             while pub.get_subscription_count() < 1 or node.count_publishers(c.WHEEL_REFERENCE) < 1:
                 assert time.monotonic() < deadline, sil.log("trajectory")
                 ex.spin_once(timeout_sec=0.02)
             for _ in range(20):
-                pub.publish(cmd)
+                pub.publish(cmd())
                 ex.spin_once(timeout_sec=0.01)
             sil.start_plant()
             plant = sil.procs["plant"]
             next_cmd = 0.0
             while plant.poll() is None and time.monotonic() < deadline:
                 if time.monotonic() >= next_cmd:  # keeps the 0.5 s (sim time) watchdog fed
-                    pub.publish(cmd)
+                    pub.publish(cmd())
+                    for data in forged:  # refused: the chair keeps to the signed command
+                        pub.publish(data)
                     next_cmd = time.monotonic() + 0.005
                 ex.spin_once(timeout_sec=0.002)
             codes = sil.wait(timeout=30)
             assert codes["plant"] == 0, sil.log("plant")
+            log = sil.log("trajectory")
             t_end = time.monotonic() + 2.0
             while time.monotonic() < t_end and len(states) < 6001:
                 ex.spin_once(timeout_sec=0.01)
@@ -84,3 +92,4 @@ def test_cmd_vel_drives_the_chair_on_a_smooth_limited_reference(tmp_path):
     # smooth and limited: the reference acceleration stays within the free-drive bound
     acc = [max(abs(a) for a in refs[s][2][2]) * p.R for s in sorted(refs)]
     assert max(acc) < 1.6
+    assert "cmd_vel: message refused: twist.angular.x (tag)" in log, log
