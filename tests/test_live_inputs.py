@@ -56,6 +56,65 @@ def test_inputs_decode_twist_twist_stamped_and_float64():
         decode_input(c.STEERING_ANGLE, "std_msgs/msg/Float64", codec.float64(2.0))
     with pytest.raises(LiveError, match=r"/epw/steering_angle: "):
         decode_input(c.STEERING_ANGLE, "std_msgs/msg/Float64", b"\x00\x01")
+    # the contract's steering message (a client's own stamp and tag are not used: the
+    # bridge signs what it publishes)
+    js = c.TOPICS[c.STEERING_ANGLE].type_name
+    assert decode_input(c.STEERING_ANGLE, js, codec.steering(5, -0.2)) == (
+        "steer", -0.2, "Foxglove")
+    with pytest.raises(LiveError, match="delta=2.0"):
+        decode_input(c.STEERING_ANGLE, js, codec.steering(5, 2.0))
+
+
+class _Publisher:
+    def __init__(self) -> None:
+        self.sent: list[bytes] = []
+
+    def publish(self, data: bytes) -> None:
+        self.sent.append(data)
+
+
+class _Node:
+    """What LiveBridge uses of an rclpy node, recording what it publishes."""
+
+    def __init__(self) -> None:
+        self.pubs: dict[str, _Publisher] = {}
+
+    def create_publisher(self, _cls, name: str, _qos) -> _Publisher:
+        return self.pubs.setdefault(name, _Publisher())
+
+    def create_client(self, *_a):
+        return None
+
+    def create_timer(self, *_a):
+        return None
+
+    def get_logger(self):
+        return type("L", (), {"info": lambda *a, **k: None,
+                              "warning": lambda *a, **k: None})()
+
+
+def test_the_bridge_signs_the_operator_inputs_with_the_runs_key():
+    from epw_live.bridge import LiveBridge
+    from epw_msgs_py.auth import AuthError, CommandAuth
+
+    auth = CommandAuth("12" * 16)
+    node = _Node()
+    bridge = LiveBridge(node, {}, foxglove=False, hub=None, wheel_radius=None, auth=auth)
+    bridge.steer(0.25, "test")
+    bridge.steer(0.25, "test")
+    bridge.drive(1.0, -0.5, "test")
+    (s1, s2), (v,) = node.pubs[c.STEERING_ANGLE].sent, node.pubs[c.CMD_VEL].sent
+    t1, d1 = codec.decode_steering(s1, auth)
+    t2, _ = codec.decode_steering(s2, auth)
+    assert d1 == 0.25 and t2 > t1 > 0  # signed, stamps strictly increasing
+    t3, vel, yaw = codec.decode_twist_stamped(v, auth)
+    assert (vel, yaw) == (1.0, -0.5) and t3 > t2
+    with pytest.raises(AuthError):
+        codec.decode_steering(s1, CommandAuth("34" * 16))
+    plain = _Node()  # no key: untagged; cmd_vel stamped 0 ("now")
+    bridge = LiveBridge(plain, {}, foxglove=False, hub=None, wheel_radius=None)
+    bridge.drive(1.0, 0.0)
+    assert codec.decode_twist_stamped(plain.pubs[c.CMD_VEL].sent[0])[0] == 0
 
 
 def test_client_channels_need_the_gate_an_input_topic_and_a_schema():
