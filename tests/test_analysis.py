@@ -210,17 +210,20 @@ def test_truncated_bag_still_reports(fsmc, tmp_path):
 def _copy(src: Path, dst: Path, *, drop: Iterable[str] = (), end_ns: int = 300_000_000,
           retype: dict[str, str] | None = None, corrupt: str | None = None,
           every: dict[str, int] | None = None, grade_float: bool = False,
-          start_ns: int = 0) -> Path:
+          start_ns: int = 0, steering_float: bool = False) -> Path:
     """A copy of ``src`` between ``start_ns`` and ``end_ns`` without ``drop``, with topics of
     ``retype`` declared as another type, every 10th message of ``corrupt`` cut short, only
-    every n-th message of the topics of ``every``, and ``/epw/grade`` as the former
-    std_msgs/Float64 if ``grade_float``."""
-    from epw_msgs_py.codec import read_vector3_stamped, serialize
+    every n-th message of the topics of ``every``, ``/epw/grade`` as the former
+    std_msgs/Float64 if ``grade_float``, ``/epw/steering_angle`` as std_msgs/Float64 if
+    ``steering_float``."""
+    from epw_msgs_py.codec import decode_steering, read_vector3_stamped, serialize
     from epw_msgs_py.convert import float64
 
     retype, every, drop = retype or {}, every or {}, set(drop)
     if grade_float:
         retype = {**retype, c.GRADE: "std_msgs/msg/Float64"}
+    if steering_float:
+        retype = {**retype, c.STEERING_ANGLE: "std_msgs/msg/Float64"}
     with open_bag(src) as b, Rosbag2Writer(dst) as w:
         for name, info in b.topics.items():
             if name not in drop:
@@ -231,6 +234,8 @@ def _copy(src: Path, dst: Path, *, drop: Iterable[str] = (), end_ns: int = 300_0
             k[topic] = k.get(topic, 0) + 1
             if topic == c.GRADE and grade_float:
                 data = serialize(float64(read_vector3_stamped(data)[1]))
+            elif topic == c.STEERING_ANGLE and steering_float:
+                data = serialize(float64(decode_steering(data)[1]))
             elif topic in retype:
                 data = b"\x00\x01\x00\x00\x02\x00\x00\x00a\x00\x00\x00"  # a String "a"
             elif topic == corrupt and k[topic] % 10 == 0:
@@ -271,11 +276,14 @@ def test_wrong_types_and_undecodable_messages(fsmc, tmp_path):
     assert run.wheels["left"]["peak_v_mag_V"] > 0
 
 
-def test_former_contract_and_sparse_optional_topics(fsmc, tmp_path):
+@pytest.mark.parametrize("steering_float", [False, True])
+def test_former_contract_and_sparse_optional_topics(fsmc, tmp_path, steering_float):
     """/epw/grade as Float64 (before it was stamped), no /epw/steering_state (shading from
-    /epw/steering_angle), odometry at a tenth of the rate: every sample still counts."""
+    /epw/steering_angle, JointState or Float64), odometry at a tenth of the rate: every sample
+    still counts."""
     bag = _copy(fsmc.path, tmp_path / "old", drop={c.STEERING_STATE}, grade_float=True,
-                every={c.ODOM: 10}, start_ns=4_000_000_000, end_ns=8_000_000_000)
+                every={c.ODOM: 10}, start_ns=4_000_000_000, end_ns=8_000_000_000,
+                steering_float=steering_float)
     run = analyze_bag(bag)
     assert run.samples == 4001 and not run.incomplete_samples and not run.missing
     (a, b), = run.slope_change_intervals
