@@ -50,8 +50,7 @@ SAMPLE_TOPICS = PLANT_SAMPLE_TOPICS + CONTROLLER_SAMPLE_TOPICS + TRAJECTORY_SAMP
 """Topics with one message per sample k = 0..n, header stamp k Ts."""
 PUBLISHED_BY = {"plant": PLANT_SAMPLE_TOPICS, "controller": CONTROLLER_SAMPLE_TOPICS,
                 "trajectory": TRAJECTORY_SAMPLE_TOPICS}
-PART_OF = {"plant": "epw_plant", "controller": "epw_controller",
-           "trajectory": "epw_trajectory"}
+PART_OF = {"plant": "epw_plant", "controller": "epw_controller", "trajectory": "epw_trajectory"}
 """The bag part each SIL node writes (recorder ``parts``: ``<log dir>/parts/<node name>``)."""
 FLOOD_FAMILIES = ("commands", "operator", "controller_inputs", "clock")
 TAKEN_BY: dict[str, tuple[str, ...]] = {
@@ -154,12 +153,13 @@ CATALOGUE: tuple[Fault, ...] = (
           "hostile_flood without the /clock stamps the trajectory node "
           "takes (on-grid future and 2^31-1 s): as hostile_flood"),
     Fault("hostile_forged_inputs",
-          "plausible forgeries of the inputs the nodes act on: drive states stamped a few "
-          "samples ahead (inside the controller's stamp_window: only their tags tell them), "
-          "references past the reference node's lead, /clock a few samples ahead on the "
-          "grid (no node acts on it): every forged state and reference refused and counted "
-          "(the controller's and the reference node's /diagnostics), every node exit 0, "
-          "wheel_states = offline bit for bit, no legitimate sample lost"),
+          "plausible forgeries of the inputs the nodes act on: drive states a few samples "
+          "ahead (inside the controller's stamp_window: only their tags tell them), "
+          "references past the reference node's lead, hard-turn operator inputs, recorder "
+          "progress far ahead and replayed, /clock a few samples ahead on the grid (no node "
+          "acts on it): every forgery refused and counted in /diagnostics, the operator "
+          "inputs in the bag, every node exit 0, wheel_states = offline bit for bit, no "
+          "legitimate sample lost"),
 )
 BY_NAME = {f.name: f for f in CATALOGUE}
 
@@ -511,13 +511,13 @@ def _judge_flood(fig: Mapping[str, Any], ck: _Checks) -> tuple[str, str]:
     recorder = fig.get("recorder", "parts")
     in_bag = fig.get("hostile_in_bag") or {}
     diag = fig.get("diagnostics_final") or {}
-    if fig.get("forged", False):  # every forged state and reference refused as such
-        ctl, traj = diag.get("epw_controller") or {}, diag.get("epw_trajectory") or {}
-        forgeries = [str(ctl.get("refused_forged0")), str(ctl.get("refused_forged1")),
-                     str(traj.get("refused_time_forged"))]
-        ck(all(v.isdigit() and int(v) > 0 for v in forgeries),
-           "forgeries refused as such (tags that do not verify), in /diagnostics: controller "
-           "states {}, references {}, time bases {}".format(*forgeries))
+    if fig.get("forged", False):  # every kind of forgery (progress: parts) refused as such
+        want = [("controller", "forged0"), ("controller", "forged1"), ("trajectory",
+                "time_forged"), ("trajectory", "steer_forged"), ("trajectory", "vel_forged"),
+                *[("plant", f"progress_{k}") for k in fig.get("progress_sent") or ()]]
+        forged = {f"{n} {k}": (diag.get(f"epw_{n}") or {}).get(f"refused_{k}") for n, k in want}
+        ck(all(str(v).isdigit() and int(v) > 0 for v in forged.values()),
+           f"forgeries refused as such (tags that do not verify), in /diagnostics: {forged}")
     if recorder == "parts":
         if "commands" in families:
             got = in_bag.get("commands")

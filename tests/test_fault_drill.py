@@ -208,17 +208,25 @@ def test_flood_verdicts():
     assert drill.judge("hostile_flood_recorder", {**node, "recorder_anomalies_by_family": by_fam}
                        ).verdict == "FAIL"
     # forged inputs: no commands sent; every forged state and reference refused as forged
-    # by the controller, the states by the reference node (its time base); /clock: no taker
+    # by the controller, the states by the reference node (its time base), the operator
+    # inputs by the reference node (and in its input log), the forged and replayed progress
+    # by the plant; /clock: no taker
     diag = {"epw_controller": {"refused_forged0": "260", "refused_forged1": "260"},
-            "epw_trajectory": {"refused_time_forged": "260"}}
-    forged = _flood_figures(families=["controller_inputs", "clock"], forged=True,
+            "epw_trajectory": {"refused_time_forged": "260", "refused_steer_forged": "250",
+                               "refused_vel_forged": "250"},
+            "epw_plant": {"refused_progress_forged": "500", "refused_progress_replayed": "250"}}
+    forged = _flood_figures(families=["operator", "controller_inputs", "clock"], forged=True,
                             per_family_goal=500,
-                            sent_by_family={"controller_inputs": 520, "clock": 520},
-                            hostile_in_bag={"controller_inputs": 0, "clock": 0},
+                            sent_by_family={"operator": 500, "controller_inputs": 520,
+                                            "clock": 520},
+                            hostile_in_bag={"operator": 500, "controller_inputs": 0,
+                                            "clock": 0},
+                            progress_sent={"forged": 500, "replayed": 250},
                             diagnostics_final=diag)
     assert drill.judge("hostile_forged_inputs", forged).verdict == "PASS", \
         drill.judge("hostile_forged_inputs", forged).checks
-    for key in ("refused_forged1", "refused_time_forged"):
+    for key in ("refused_forged1", "refused_time_forged", "refused_steer_forged",
+                "refused_vel_forged", "refused_progress_forged", "refused_progress_replayed"):
         less = {n: {k: v for k, v in vals.items() if k != key} for n, vals in diag.items()}
         assert drill.judge("hostile_forged_inputs", {**forged, "diagnostics_final": less}
                            ).verdict == "FAIL", key

@@ -13,7 +13,7 @@ from typing import Any
 
 from epw_msgs_py import codec
 from epw_msgs_py import contract as c
-from epw_msgs_py.auth import CommandAuth
+from epw_msgs_py.auth import KEY_ENV, CommandAuth, SenderClock
 from epw_sil import drill
 from epw_sil.faults.outsider import Outsider, _start_with
 from epw_sil.faults.probe import (
@@ -70,6 +70,7 @@ class Hostile:
         self.kinds: dict[str, dict[str, int]] = {}
         self.genuine: dict[str, bytes] = {}  # the latest SIL message seen per topic
         self.own_key = CommandAuth(self.rng.randbytes(16).hex())  # (a forger's: not the run's)
+        self.stamp = SenderClock()
 
     def _pick(self, topic: str, kinds: list[str]) -> str:
         i = self.i[topic] = self.i.get(topic, -1) + 1
@@ -163,9 +164,14 @@ class Hostile:
 
     def _forged(self, topic: str, k: int) -> tuple[bytes, bool]:
         """Plausible values stamped a few samples ahead (inside the controller's window),
-        untagged or tagged under a key of the forger's own, in turn."""
+        untagged or tagged under a key of the forger's own, in turn; operator inputs a hard
+        turn (a 0.5 rad steering, a 1 m/s turning cmd_vel) stamped with this host's clock."""
         kind = self._pick(topic, ["untagged", "own_key"])
         auth = self.own_key if kind == "own_key" else None
+        if topic == c.STEERING_ANGLE:
+            return codec.steering(self.stamp(), 0.5, auth), True
+        if topic == c.CMD_VEL:
+            return codec.cmd_vel(self.stamp(), 1.0, 0.8, auth), True
         ahead = (k + self.rng.randint(2, 6)) * TS
         if topic == c.CLOCK:  # (the very bytes of a later genuine /clock: not excludable)
             return codec.clock((k + self.rng.randint(3, 8)) * TS), False
@@ -218,7 +224,7 @@ def _flood(d: Path, quick: bool, forged: bool, clock_jumps: bool = True,
     scn = _scenario(d, f"duration: {duration}\n")
     n = _n_of(scn)
     goal = 500 if forged else 10_500
-    families = {"controller_inputs": FAMILIES["controller_inputs"], "clock": FAMILIES["clock"]} \
+    families = {f: FAMILIES[f] for f in ("operator", "controller_inputs", "clock")} \
         if forged else FAMILIES
     fig: dict[str, Any] = {"n": n, "per_family_goal": 500 if forged else 10_000,
                            "families": list(families), "recorder": recorder,
@@ -230,6 +236,7 @@ def _flood(d: Path, quick: bool, forged: bool, clock_jumps: bool = True,
     sent = dict.fromkeys(families, 0)
     sent_topic: dict[str, int] = {}
     rec_k = [-1]
+    progress_sent = {"forged": 0, "replayed": 0}
     unsent: dict[str, int] = {}
     unsent_why: dict[str, str] = {}
     k_lo, k_hi = 100, n - 250
@@ -237,7 +244,7 @@ def _flood(d: Path, quick: bool, forged: bool, clock_jumps: bool = True,
         out.follow()
         if recorder == "node":  # (parts: the outside node publishes the progress itself)
             out.subscribe(c.topic(c.RECORDER_PROGRESS), lambda data: rec_k.__setitem__(
-                0, max(rec_k[0], codec.decode_clock(data) // TS)))
+                0, max(rec_k[0], codec.decode_progress(data) // TS)))
         for t in c.COMMAND_TOPICS:
             out.subscribe(c.TOPICS[t], lambda data, t=t: None if data in exclude.get(t, ())
                           else gen.genuine.__setitem__(t, data))
@@ -252,6 +259,26 @@ def _flood(d: Path, quick: bool, forged: bool, clock_jumps: bool = True,
             pace = out.node.create_publisher(spec.msg_class, spec.name, spec.qos)
         sil, pubs = _start_with(d, scn, out, domain, [t for ts in families.values() for t in ts],
                                 recorder=recorder, pace=PACE_WINDOW if pace else 0)
+        # the pacing is the recorder's part: signed with the run's key like its progress;
+        # forged runs also send forged progress (far ahead: it would let the plant outrun the
+        # pacing) and replay the first genuine one
+        run_auth = CommandAuth(sil.env[KEY_ENV])
+        paced = [-1]
+        first_pace: list[bytes] = []
+
+        def pace_to(k: int) -> None:
+            if pace is None or k <= paced[0]:
+                return
+            paced[0] = k
+            data = codec.progress(k * TS, run_auth)
+            pace.publish(data)
+            first_pace[:] = first_pace or [data]
+            if forged and k >= k_lo and progress_sent["forged"] < goal:
+                for auth in (None, gen.own_key):
+                    pace.publish(codec.progress((k + 10_000) * TS, auth))
+                    progress_sent["forged"] += 1
+                pace.publish(first_pace[0])
+                progress_sent["replayed"] += 1
         with sil:
             plant = sil.procs["plant"]
             deadline = time.monotonic() + 300
@@ -261,8 +288,8 @@ def _flood(d: Path, quick: bool, forged: bool, clock_jumps: bool = True,
                 k = out.k()
                 # (past k_hi: what is still short of the goal, a loaded flooder's arrears)
                 if k < k_lo or recorder == "node" and k - rec_k[0] > 150:
-                    if pace is not None and k >= 0:
-                        pace.publish(codec.clock(k * TS))
+                    if k >= 0:
+                        pace_to(k)
                     continue
                 quota = math.ceil(goal * min(1.0, (k - k_lo + 1) / (k_hi - k_lo + 1)))
                 for fam, topics in families.items():
@@ -286,8 +313,8 @@ def _flood(d: Path, quick: bool, forged: bool, clock_jumps: bool = True,
                         burst += 1
                         t_last = time.monotonic()
                         t_first = t_first or t_last
-                if pace is not None and all(sent[f] >= quota for f in families):
-                    pace.publish(codec.clock(k * TS))  # sample k's quota is out
+                if all(sent[f] >= quota for f in families):
+                    pace_to(k)  # sample k's quota is out
             fig["exit"] = _end(sil)
             fig["drive"] = _drive(sil)
             fig["merge"] = _merge_figures(sil)
@@ -297,6 +324,8 @@ def _flood(d: Path, quick: bool, forged: bool, clock_jumps: bool = True,
     finally:
         out.close()
     fig["sent_by_family"] = sent
+    if forged and recorder == "parts":
+        fig["progress_sent"] = progress_sent
     fig["sent_by_topic"] = sent_topic
     fig["refused_by_the_middleware"] = {"count": unsent, "error": unsent_why}
     fig["kinds_by_topic"] = gen.kinds
