@@ -215,7 +215,7 @@ def wheel_reference(
 
 
 def float64(value: float) -> Float64:
-    """std_msgs/Float64 (steering angle delta in rad, grade tan(psi))."""
+    """std_msgs/Float64 (a grade tan(psi) or a steering angle in rad of older bags)."""
     return Float64(data=_float(value, "data"))
 
 
