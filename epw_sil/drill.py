@@ -516,7 +516,7 @@ def _judge_flood(fig: Mapping[str, Any], ck: _Checks) -> tuple[str, str]:
                 "time_forged"), ("trajectory", "steer_forged"), ("trajectory", "vel_forged"),
                 *[("plant", f"progress_{k}") for k in fig.get("progress_sent") or ()]]
         forged = {f"{n} {k}": (diag.get(f"epw_{n}") or {}).get(f"refused_{k}") for n, k in want}
-        ck(all(str(v).isdigit() and int(v) > 0 for v in forged.values()),
+        ck(all(str(v).isdigit() and int(str(v)) > 0 for v in forged.values()),
            f"forgeries refused as such (tags that do not verify), in /diagnostics: {forged}")
     if recorder == "parts":
         if "commands" in families:
