@@ -198,3 +198,12 @@ def test_key_files_are_private_and_hold_a_well_formed_key(tmp_path, monkeypatch)
     assert auth_from(None) is not None
     monkeypatch.delenv(KEY_ENV)
     assert auth_from(None) is None
+
+
+def test_the_launcher_gives_the_key_to_the_keyed_processes_only():
+    from epw_sil.launcher import KEYED, key_scoped
+
+    env = {"EPW_COMMAND_KEY": KEY, "PATH": "/bin"}
+    for name in ("plant", "controller", "trajectory", "recorder", "live"):
+        assert name in KEYED and key_scoped(env, name)["EPW_COMMAND_KEY"] == KEY
+    assert key_scoped(env, "replay") == {"PATH": "/bin"}
