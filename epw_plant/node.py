@@ -31,6 +31,8 @@ Safety (``epw_plant.drive.DriveSupervisor``, the decisions; this node only wires
   at the plant's current sample (its inputs are transient local).
 - A recorder that stops taking messages holds the plant back (``recorder_window``) for at most
   ``recorder_timeout`` s; then the plant goes on and counts the samples published unwatched.
+  With a key the recorder's progress must carry its tag and a newer stamp than the last one
+  taken (``refused_progress_forged``, ``refused_progress_replayed`` in ``/diagnostics``).
 
 The decisions live in pure modules this node only feeds: ``epw_plant.schedule`` (real-time
 pacing), ``epw_plant.commands`` (command acceptance), ``epw_plant.drive`` (watchdog, brake),

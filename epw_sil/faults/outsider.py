@@ -130,7 +130,8 @@ def _start_with(d: Path, scn: Path, out: Outsider, domain: int, topics: Any,
     (and no recorder window): it serves sample 0 once :meth:`Outsider.hold_plant` subscribed,
     which happens after every publisher is matched.  ``pace`` (parts): the plant's
     ``recorder_window``: it stays that many samples ahead of the progress the outside node
-    publishes on ``/epw/recorder/progress`` at most (the flood's pacing; 0: off).  ``/clock``
+    publishes on ``/epw/recorder/progress`` (signed with the run's key) at most (the flood's
+    pacing; 0: off).  ``/clock``
     has no subscriber without the recorder process (no SIL node acts on it): its publisher is
     not waited for then."""
     logs = d / "logs"
