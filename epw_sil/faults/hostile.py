@@ -114,14 +114,13 @@ class Hostile:
             }.get(kind, base), True
         if topic == c.STEERING_ANGLE:
             kind = self._pick(topic, ["nan", "inf", "-inf", "huge", "out_of_range",
-                                      "truncated", "garbage"])
-            return {"nan": codec.float64(math.nan), "inf": codec.float64(math.inf),
-                    "-inf": codec.float64(-math.inf), "huge": codec.float64(1e308),
-                    # (truncated to 6 bytes: DDS pads a payload to a multiple of 4, and 9
-                    # bytes padded to 12 are a valid Float64, 3e-312 rad: a plausible
-                    # operator input, which takes over the steering)
-                    "out_of_range": codec.float64(9.0), "truncated": codec.float64(0.1)[:6],
-                    "garbage": _garbage(rng, fixed=True)}[kind], True
+                                      "truncated", "garbage", "float64"])
+            t = self.stamp()
+            return {"nan": codec.steering(t, math.nan), "inf": codec.steering(t, math.inf),
+                    "-inf": codec.steering(t, -math.inf), "huge": codec.steering(t, 1e308),
+                    "out_of_range": codec.steering(t, 9.0),
+                    "truncated": codec.steering(t, 0.1)[:30], "garbage": _garbage(rng),
+                    "float64": codec.float64(0.1)}[kind], True  # (another type's bytes)
         if topic == c.CMD_VEL:
             kind = self._pick(topic, ["nan", "inf", "huge", *common])
             base = codec.twist_stamped(stamps.get(kind, now), 0.5, 0.1)
