@@ -511,8 +511,9 @@ class PlantNode(SilNode):
                       overrun_steps=self.schedule.overruns,
                       recorder="lost" if self.recorder.lost else "ok",
                       unwatched_samples=self.recorder.unwatched)
-        values.update({f"refused_{k}": v for k, v in sorted(self.problems.items())
-                       if k.startswith("progress")})  # (a recorder's progress refused)
+        progress = {f"refused_{k}": v for k, v in sorted(self.problems.items())
+                    if k.startswith("progress")}  # (a recorder's progress refused)
+        values.update(progress)
         if self.state_fault:
             return ERROR, self.state_fault, values
         if self.mode == "realtime":
@@ -521,9 +522,10 @@ class PlantNode(SilNode):
         if level < WARN and self.rt_health.behind:
             return WARN, (f"running; real time not holding: {100 * self.rt_health.share:.1f} "
                           "% of the last samples late or missed (try a lower rtf)"), values
-        if level < WARN and (self.auth is None or self.recorder.lost):
+        if level < WARN and (self.auth is None or self.recorder.lost or progress):
             return WARN, "running; " + ("recorder lost" if self.recorder.lost
-                                        else "commands not authenticated"), values
+                                        else "commands not authenticated" if self.auth is None
+                                        else "recorder progress refused (see values)"), values
         return level, text, values
 
     # --- end -----------------------------------------------------------------------------
