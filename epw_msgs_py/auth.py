@@ -48,7 +48,7 @@ encrypted (anyone on the network sees the inputs), a process that can read a key
 environment or the key file has the key, a signed operator input withheld and sent before
 any newer one is still taken, and a flood still costs the nodes CPU.
 
-Cost (``timeit``, keyed BLAKE2b, best of 7 repeats of 20,000): one tag of any kind about
+Cost (``timeit``, keyed BLAKE2b, best of 5 to 7 repeats of 20,000): one tag of any kind about
 1.2 µs; tagging a drive state adds 1.3 µs to its encoding, verifying it 2.9 µs to its
 decoding; a reference 1.5 µs and 1.8 µs; a steering angle, a velocity command or a progress
 1.2 to 1.3 µs to its encoding and 1.0 to 1.3 µs to its decoding, the replay window 0.1 µs.
