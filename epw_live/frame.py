@@ -29,9 +29,9 @@ from typing import Any
 from epw_core.errors import EpwError
 from epw_msgs_py import codec
 from epw_msgs_py import contract as c
+from epw_msgs_py.codec import NS
 from epw_msgs_py.convert import deserialize
 
-NS = 1_000_000_000
 PLANT_STATUS = "epw_plant"
 LEVELS = {0: "OK", 1: "WARN", 2: "ERROR", 3: "STALE"}
 MIN_WHEEL_SUM = 1.0  # rad/s: |ω_r + ω_l| below this is too slow to measure R from

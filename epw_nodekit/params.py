@@ -38,6 +38,7 @@ from rclpy.parameter import Parameter
 
 from epw_core.errors import EpwError
 from epw_core.scenario_file import SampleGrid, ScenarioFile, load_file
+from epw_msgs_py import contract as c
 
 T = TypeVar("T")
 
@@ -139,7 +140,7 @@ def runtime_specs(*, warn_period: float = 1.0) -> list[Spec]:
         Spec("startup_timeout", 60.0, "s", "wall time to wait for the peers before the first "
              "message; then the plant goes to its safe state, the others go on without them",
              0.1, 86400.0),
-        Spec("commander", "epw_controller", "", "comma-separated node names the drive obeys "
+        Spec("commander", c.COMMANDER, "", "comma-separated node names the drive obeys "
              "(cmd_voltage); the plant and the reference node wait only for them at start-up"),
         Spec("record_dir", "", "", "folder for this node's bag part: everything it sends, "
              "every sample of its views, and the inputs it logs, written in-process "

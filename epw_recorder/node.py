@@ -37,6 +37,7 @@ from epw_core.validate import integer
 from epw_msgs_py import codec
 from epw_msgs_py import contract as c
 from epw_msgs_py.auth import KEY_ENV, CommandAuth
+from epw_msgs_py.codec import NS
 from epw_msgs_py.errors import ContractError
 from epw_nodekit.nodebase import OK, WARN, Report, SilNode, run_node
 from epw_nodekit.params import Spec, StartupError, affinity_spec, declare, idle_spec
@@ -48,7 +49,6 @@ FOREIGN_CLOCK = {c.DIAGNOSTICS, c.STEERING_ANGLE, c.CMD_VEL}
 """Topics whose stamps may come from another clock (a node's wall clock, an operator
 front-end's signed stamp): not compared with the receive time (malformed and negative stamps
 still count)."""
-NS = 1_000_000_000
 PROGRESS_EVERY = 20  # samples between two progress messages (the plant's flow control)
 
 # anomaly kinds

@@ -29,23 +29,22 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from epw_core.errors import EpwError
+from epw_msgs_py import codec
+from epw_plant.params import EPWParams
 from epw_sil.drill_report import format_failures, format_table, jsonable
 
 __all__ = ["Fault", "Row", "judge", "select", "format_table", "format_failures", "jsonable"]
 
-R_WHEEL = 0.17
-"""Wheel radius (m): centre position = mean of the wheel angles x R."""
+R_WHEEL = EPWParams().R
+"""Wheel radius (m, Table 1): centre position = mean of the wheel angles x R."""
 
-PLANT_SAMPLE_TOPICS = ("/epw/drive/state", "/clock", "/epw/wheel_states",
-                       "/epw/motor_states", "/epw/right_motor/current",
-                       "/epw/left_motor/current", "/epw/odom", "/epw/grade",
-                       "/epw/right_motor/voltage", "/epw/left_motor/voltage")
-"""The plant's per-sample topics (protocol ``epw_drive/3``): its control output, ``/clock``, the
-views.  A parts bag has every sample of each (each node records them in-process)."""
-CONTROLLER_SAMPLE_TOPICS = ("/epw/drive/cmd_voltage", "/epw/sliding_surface")
+PLANT_SAMPLE_TOPICS = codec.PLANT_PAYLOAD_TOPICS + codec.VOLTAGE_PAYLOAD_TOPICS
+"""The plant's per-sample topics: its control output, ``/clock``, the views.  A parts bag has
+every sample of each (each node records them in-process)."""
+CONTROLLER_SAMPLE_TOPICS = codec.COMMAND_PAYLOAD_TOPICS
 """The controller's: the command (in a parts bag through the plant's input log: the plant
-records every command it receives) and ``/epw/sliding_surface``."""
-TRAJECTORY_SAMPLE_TOPICS = ("/epw/wheel_reference", "/epw/steering_state")
+records every command it receives) and the sliding surface."""
+TRAJECTORY_SAMPLE_TOPICS = codec.REFERENCE_PAYLOAD_TOPICS
 SAMPLE_TOPICS = PLANT_SAMPLE_TOPICS + CONTROLLER_SAMPLE_TOPICS + TRAJECTORY_SAMPLE_TOPICS
 """Topics with one message per sample k = 0..n, header stamp k Ts."""
 PUBLISHED_BY = {"plant": PLANT_SAMPLE_TOPICS, "controller": CONTROLLER_SAMPLE_TOPICS,

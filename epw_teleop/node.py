@@ -36,8 +36,9 @@ from typing import Any, TextIO
 from epw_core.errors import EpwError
 from epw_core.scenario_file import paper_default
 from epw_core.validate import is_number
+from epw_msgs_py import contract as c
 
-DEFAULT_TOPIC = "/epw/steering_angle"
+DEFAULT_TOPIC = c.STEERING_ANGLE
 DEFAULT_STEP_DEG = 0.5
 # the paper scenario's steering limit: the trajectory node's shaper clamps there too
 DEFAULT_MAX_DEG = math.degrees(paper_default("steering", "delta_max"))
@@ -71,9 +72,9 @@ class KeyDecoder:
         buf = self._buf
         i = 0
         while i < len(buf):
-            c = buf[i]
-            if c != "\x1b":
-                key = _CHAR_KEYS.get(c.lower())
+            ch = buf[i]
+            if ch != "\x1b":
+                key = _CHAR_KEYS.get(ch.lower())
                 if key:
                     keys.append(key)
                 i += 1
@@ -187,10 +188,8 @@ def _show(out: TextIO, text: str) -> None:
 def _qos(topic_name: str) -> Any:
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-    from epw_msgs_py import contract
-
-    if topic_name in contract.TOPICS:
-        return contract.topic(topic_name).qos
+    if topic_name in c.TOPICS:
+        return c.topic(topic_name).qos
     return QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 
 
