@@ -21,6 +21,7 @@ from std_srvs.srv import Trigger
 from epw_bag.opener import open_bag
 from epw_msgs_py import contract as c
 from epw_plant.drive import DriveParams
+from epw_sil.faults.probe import PLANT_TOPICS
 from epw_sil.launcher import SilConfig, SilRun, next_domain, ros_context, sil_env
 from epw_sim.offline import run
 from epw_sim.scenario import load_scenario
@@ -49,11 +50,13 @@ def _until(pred, timeout: float, what: str) -> None:
 
 class SimClock:
     """The run's /clock seen from a test node: waits that are triggered by simulated time,
-    not by the wall clock (a loaded machine runs the plant late, not the test early).  Made
-    before the run's nodes start (``with SimClock(sil) as clock, sil:``), it is discovered
-    before the first step: a lockstep run can be over before a later watcher matched."""
+    not by the wall clock (a loaded machine runs the plant late, not the test early).
 
-    def __init__(self, sil: SilRun) -> None:
+    A lockstep run can be over before a watcher is discovered: with ``hold`` it also
+    subscribes to every topic of the plant, which, run with ``wait_for_subscribers``
+    (:data:`HELD`), serves sample 0 only once the watcher is matched."""
+
+    def __init__(self, sil: SilRun, hold: bool = False) -> None:
         from rosgraph_msgs.msg import Clock
 
         self.sil = sil
@@ -70,6 +73,11 @@ class SimClock:
         # show the test a time that lags the plant's more and more
         latest = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
         self.node.create_subscription(Clock, c.CLOCK, on_clock, latest)
+        for topic in PLANT_TOPICS if hold else ():
+            if topic != c.CLOCK:
+                spec = c.topic(topic)
+                self.node.create_subscription(spec.msg_class, topic, lambda _d: None, spec.qos,
+                                              raw=True)
 
     def wait_until(self, t_sim: float, timeout: float = 60.0) -> float:
         """Spin until the run's simulated time is at least ``t_sim`` s; the time seen."""
@@ -90,6 +98,10 @@ class SimClock:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+HELD = {"wait_for_subscribers": 1, "recorder_window": 0}
+"""Plant parameters of a lockstep run held for a :class:`SimClock` with ``hold``."""
 
 
 def _kill_at(sil: SilRun, clock: SimClock, name: str, t_sim: float) -> float:
@@ -174,9 +186,9 @@ def test_realtime_controller_killed_stops_the_chair_and_holds_it(tmp_path):
 
 def test_lockstep_controller_killed_safe_state_to_the_end_nonzero_exit(tmp_path):
     scn_file = _scenario(tmp_path, "duration: 2.0\n")
-    params = {"plant": {"peer_timeout": 1.0, "ack_timeout": 2.0}}
+    params = {"plant": {"peer_timeout": 1.0, "ack_timeout": 2.0, **HELD}}
     sil = _start(tmp_path, scn_file, params=params)
-    with SimClock(sil) as clock, sil:
+    with SimClock(sil, hold=True) as clock, sil:
         _kill_at(sil, clock, "controller", 0.8)
         codes = _end(sil)
         d = _drive(sil)
@@ -192,9 +204,9 @@ def test_lockstep_controller_killed_safe_state_to_the_end_nonzero_exit(tmp_path)
 def test_lockstep_controller_restarted_rejoins_with_the_offline_numbers(tmp_path):
     scn_file = _scenario(tmp_path, "duration: 2.0\n")
     # (a generous peer_timeout: a loaded machine may take seconds to start a Python node)
-    params = {"plant": {"ack_timeout": 2.0, "peer_timeout": 30.0}}
+    params = {"plant": {"ack_timeout": 2.0, "peer_timeout": 30.0, **HELD}}
     sil = _start(tmp_path, scn_file, params=params)
-    with SimClock(sil) as clock, sil:
+    with SimClock(sil, hold=True) as clock, sil:
         _kill_at(sil, clock, "controller", 0.8)
         sil.procs["controller"].wait()
         sil.restart("controller")  # by hand, with the same key: it joins the running lockstep
@@ -215,9 +227,9 @@ def test_lockstep_controller_restarted_rejoins_with_the_offline_numbers(tmp_path
 
 def test_lockstep_reference_node_killed_is_named(tmp_path):
     scn_file = _scenario(tmp_path, "duration: 1.5\n")
-    params = {"plant": {"peer_timeout": 1.0, "ack_timeout": 2.0}}
+    params = {"plant": {"peer_timeout": 1.0, "ack_timeout": 2.0, **HELD}}
     sil = _start(tmp_path, scn_file, record=False, params=params)
-    with SimClock(sil) as clock, sil:
+    with SimClock(sil, hold=True) as clock, sil:
         _kill_at(sil, clock, "trajectory", 0.5)
         codes = _end(sil)
         d = _drive(sil)
@@ -227,9 +239,11 @@ def test_lockstep_reference_node_killed_is_named(tmp_path):
 
 def test_recorder_killed_never_stalls_the_plant(tmp_path):
     scn_file = _scenario(tmp_path, "duration: 3.0\n")
-    params = {"plant": {"recorder_timeout": 1.0, "recorder_window": 50, "ack_timeout": 2.0}}
+    # (held for the recorder and the watcher: two subscribers besides the SIL's own)
+    params = {"plant": {"recorder_timeout": 1.0, "recorder_window": 50, "ack_timeout": 2.0,
+                        "wait_for_subscribers": 2}}
     sil = _start(tmp_path, scn_file, recorder="node", params=params)
-    with SimClock(sil) as clock, sil:
+    with SimClock(sil, hold=True) as clock, sil:
         # (mid-run: a recorder dead before the reference node's start-up handshake matched
         # it holds that handshake until its DDS lease ends, and the plant stops safely)
         _kill_at(sil, clock, "recorder", 1.2)
