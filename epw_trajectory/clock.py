@@ -3,7 +3,9 @@ it computes and publishes on each.
 
 A clock is taken when it is on the sample grid, not earlier than the last one taken, within
 the run (t <= n Ts) and, unless verified (tagged by the plant), at most ``jump_ns`` ahead of
-the last one (the first clock may be anywhere in the run: joining a running SIL).  On clock
+the last one (the first clock may be anywhere in the run: joining a running SIL), or within
+``jump_ns`` after a refused jump (the next clock confirms it: a plant that stalled or a
+reader that fell behind; a stray clock far ahead is followed by clocks near the old time).  On clock
 t_k the samples up to k + ``lead`` not yet computed are computed in order; those before the
 first clock's sample are computed (the generators' state stays exact) but not published.
 Stamps in ns; no rclpy.
@@ -28,6 +30,7 @@ class ClockFollower:
         self.now_ns = -1
         self.next = 0
         self.first_k = -1  # sample of the first clock taken
+        self._jumped = -1  # the last clock refused as a jump, which the next may confirm
 
     def take(self, now: int, verified: bool = False) -> Refusal | None:
         """Take the clock ``now`` (ns), or say why it is ignored (nothing changes then).
@@ -42,14 +45,18 @@ class ClockFollower:
             return ("clock_back", f"{topic}: time went back to t={now * 1e-9:.6f} s (was "
                     f"{self.now_ns * 1e-9:.6f} s); ignored (restart this node for a new run)")
         end = self.n * self.ts_ns
-        jump = self.jump_ns if self.now_ns >= 0 and not verified else end
+        confirmed = 0 <= now - self._jumped <= self.jump_ns if self._jumped >= 0 else False
+        jump = self.jump_ns if self.now_ns >= 0 and not verified and not confirmed else end
         if now > end or now - self.now_ns > jump:
+            if now <= end:
+                self._jumped = now
             # a forged clock must not carry the node past the samples the plant still needs
             return ("clock_future", f"{topic}: t={now * 1e-9:.6f} s ignored: beyond "
                     + (f"the run's end t={end * 1e-9:g} s" if now > end else
                        f"clock_jump_max ({self.jump_ns * 1e-9:g} s) ahead of "
                        f"t={self.now_ns * 1e-9:.6f} s"))
         self.now_ns = now
+        self._jumped = -1
         if self.first_k < 0:
             self.first_k = now // self.ts_ns  # (joining a running SIL: nothing older needed)
         return None

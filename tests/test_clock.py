@@ -87,3 +87,19 @@ def test_a_verified_clock_jumps_as_far_as_the_plant_is() -> None:
     assert todo == range(56, 906) and all(f.publishes(j) for j in todo)
     assert f.take(1001 * TS, verified=True)[0] == "clock_future"  # (the run's end)
     assert f.take(899 * TS, verified=True)[0] == "clock_back"
+
+
+def test_an_unverified_jump_confirmed_by_the_next_clock_is_taken() -> None:
+    """Without a key a plant that stalled (or a reader that fell behind) jumps past
+    clock_jump_max once: the next clock near the new time confirms it; a stray clock far
+    ahead, followed by clocks near the old time, never moves the node."""
+    f = follower()
+    f.take(50 * TS)
+    list(f.due())
+    assert f.take(400 * TS)[0] == "clock_future"  # a stray one
+    assert f.take(51 * TS) is None and f.now_ns == 51 * TS  # the genuine ones go on
+    assert f.take(401 * TS)[0] == "clock_future"  # (a genuine clock came since 400)
+    assert f.take(52 * TS) is None
+    assert f.take(500 * TS)[0] == "clock_future"  # a real jump: refused once
+    assert f.take(501 * TS) is None and f.now_ns == 501 * TS  # confirmed
+    assert f.due() == range(56, 507)
