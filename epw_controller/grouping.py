@@ -55,7 +55,7 @@ class StampGrouping:
             if slot[i] != msg:  # not a redelivery: another node publishes this input
                 return (f"conflict{i}", f"{topic}: a different message for "
                         f"t={stamp * 1e-9:.6f} s: another publisher sends this input "
-                        "(inputs are not authenticated); keeping the first"), None
+                        "(its tags verify, or there is no key); keeping the first"), None
             return (f"dup{i}", f"{topic}: second message for t={stamp * 1e-9:.6f} s "
                     "ignored (keeping the first)"), None
         slot[i] = msg

@@ -3,8 +3,8 @@ reference node cannot have meant, is refused before it reaches the control law.
 
 The bounds are the drive's own self-check bounds (``epw_plant.drive.DriveParams``): a forged
 or corrupt message with an absurd value (1e300 A, a wheel 1e6 m away) must not turn into a
-command.  Plausible forgeries pass: the inputs are not authenticated (README: command
-authority)."""
+command.  Without a key (nodes started by hand) plausible forgeries pass: then nothing is
+authenticated (``epw_msgs_py.auth``); with one a forgery is refused before this check."""
 
 from __future__ import annotations
 

@@ -71,9 +71,9 @@ COMMAND_TOPICS = frozenset({DRIVE_COMMAND})
 PROTOCOL = "epw_drive/3"
 """Version of the drive protocol (``/epw/drive/state`` in, ``/epw/drive/cmd_voltage`` out),
 carried in the ``header.frame_id`` of both messages (JointState has no frame of its own); a
-plant refuses commands of another version, a controller states of another version.  Version
-3: the state carries the plant's tag (``epw_msgs_py.auth``) where version 2 had the motors'
-Cem (on ``/epw/motor_states``)."""
+plant refuses commands of another version, a controller states of another version.  In
+version 3 the state carries the plant's tag (``epw_msgs_py.auth``) in its effort, beside the
+wheels' torques; the motors' Cem are on ``/epw/motor_states``."""
 CONTROL_TOPICS = frozenset({CLOCK, DRIVE_STATE, DRIVE_COMMAND, WHEEL_REFERENCE})
 """Per-sample topics published every sample: those the SIL's nodes act on, and ``/clock`` for
 tools under ``use_sim_time`` (no SIL node acts on it: it cannot carry a tag; the reference

@@ -195,8 +195,9 @@ class PlantNode(SilNode):
     # --- start ---------------------------------------------------------------------------
     def start(self, stop: Any) -> None:
         # (topic -> (peer role, strict)): the controller must be subscribed to its input;
-        # the node publishing references need only be up (a bag replayer publishes them
-        # without taking /clock; the latched /clock reaches a late reference node anyway)
+        # the node publishing references need only be up, checked on /clock's entry (a bag
+        # replayer publishes references without reading the drive state; a reference node
+        # late to the drive state's first samples joins, the state being transient local)
         needs: dict[str, tuple[str | None, bool]] = {
             c.CLOCK: (c.WHEEL_REFERENCE, False), c.DRIVE_STATE: (c.DRIVE_COMMAND, True)}
         pubs = [(pub, t, *needs.get(t, (None, False))) for t, pub in self.pubs.items()]
