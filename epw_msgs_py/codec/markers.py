@@ -107,7 +107,7 @@ def encode_marker_array(markers: Sequence[Marker], stamp_ns: int, frame: str) ->
     """visualization_msgs/MarkerArray in CDR, every marker ADD, stamped ``stamp_ns``, in
     ``frame``, lifetime 0 (until replaced), not frame-locked."""
     sec, nsec = divmod(stamp_ns, NS)
-    out = [ENCAPSULATION, struct.pack("<I", len(markers))]
+    out: list[bytes | bytearray] = [ENCAPSULATION, struct.pack("<I", len(markers))]
     o8 = 0  # the offset after the count, mod 8
     for m in markers:
         st, fields, slots, o8 = _head(o8, frame, m.ns, m.id, m.type)
