@@ -150,7 +150,7 @@ NOT_SCENARIO_VALUES = {
         "the identity scale: PlantModel() is Table 1 on flat ground, not the paper scenario",
     ("epw_plant/chassis.py", "inertia_scale"):
         "the identity scale: Chassis.from_params(p) is Table 1's chassis, as PlantModel()",
-    ("epw_plant/scene.py", "points"):
+    ("epw_msgs_py/codec/markers.py", "points"):
         "a visualization_msgs Marker's points (the path drawn), not the grade's",
     ("epw_sil/faults/hostile.py", "seed"):
         "the drill's rogue publisher's random stream, not the sensors' noise",
