@@ -281,8 +281,9 @@ def write_report(table: pa.Table, spec: Spec, out: Path, rerun: str) -> Path:
         rows.append([row["run"], *(row[p] for p in params),
                      *(row[m] * unit(m)[0] for m in shown), row["verdict"]])
     lines += ["## Worst runs", "", f"By `{err}` (unstable first). Re-run one alone: "
-              f"`{rerun} --only N --out DIR` (it also writes the row's scenario file and "
-              "prints the `scripts/simulate.py` command).", ""]
+              f"`{rerun} --only N --out DIR` (FOLDER: this report's folder, whose "
+              "spec.yaml holds the seed and the draws; it also writes the row's scenario "
+              "file and prints the `scripts/simulate.py` command).", ""]
     lines += _md_table(["run", *params, *(label(m) for m in shown), "verdict"], rows)
     path = out / "report.md"
     path.write_text("\n".join(lines) + "\n")

@@ -89,8 +89,9 @@ def main(argv: list[str] | None = None) -> int:
     bar.close()
     wall = time.perf_counter() - t0
     path = table.write(tab, args.out)
-    spec_file = args.out / "spec.yaml"
-    rerun = _command("scripts/campaign.py", spec_file)
+    # (the report names its own folder's spec.yaml, not this path: a results folder may be
+    # moved, as the shipped ones are)
+    rerun = _command("scripts/campaign.py", "FOLDER/spec.yaml")
     verdicts = tab["verdict"].to_pylist()
     print(f"{len(runs)} runs in {wall:.1f} s ({args.backend}): "
           + ", ".join(f"{k} {verdicts.count(k)}" for k in table.VERDICTS))
