@@ -48,6 +48,9 @@ def controller_specs(cfg: ControllerConfig) -> list[Spec]:
              dynamic=True),
         Spec("controller.ifsmc_u_max", float(cp.ifsmc_u_max), "V",
              "ifsmc: fuzzy output universe half-width", 1e-3, 1000.0, dynamic=True),
+        Spec("controller.ifsmc_decoupling", float(cp.ifsmc_decoupling), "1",
+             "ifsmc: share of eq. (31)'s d-axis decoupling feed-forward applied (1 = all)",
+             0.0, 1.0, dynamic=True),
     ]
 
 

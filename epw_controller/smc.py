@@ -47,7 +47,7 @@ from epw_controller.fuzzy import FuzzyMap, FuzzyParams
 from epw_controller.integral import integral_step
 from epw_core.errors import EpwError
 from epw_core.scenario_file import paper_default
-from epw_core.validate import choice, integer, non_negative, positive
+from epw_core.validate import choice, integer, non_negative, number, positive
 from epw_plant.integrator import rk4
 from epw_plant.params import EPWParams
 from epw_plant.pmsm import PMSM, current_rates
@@ -77,6 +77,7 @@ class ControllerParams:
     integral_limit: float = _DEFAULTS["integral_limit"]  # V, bound of ifsmc's |u_I|
     v_inverter: float = _DEFAULTS["v_inverter"]  # V, inverter |v_dq| limit, ifsmc anti-windup
     ifsmc_u_max: float = _DEFAULTS["ifsmc_u_max"]  # V, output universe of ifsmc's fuzzy map
+    ifsmc_decoupling: float = _DEFAULTS["ifsmc_decoupling"]  # 1, share of eq. (31) ifsmc applies
 
     def __post_init__(self) -> None:
         choice("controller kind", self.kind, KINDS, error=ControllerError)
@@ -90,6 +91,8 @@ class ControllerParams:
                      error=ControllerError)
         integer("controller delay_compensation", self.delay_compensation, lo=0,
                 hi=MAX_DELAY_COMPENSATION, error=ControllerError)
+        number("controller ifsmc_decoupling", self.ifsmc_decoupling, lo=0.0, hi=1.0,
+               error=ControllerError)
 
 
 def fuzzy_u_max(params: ControllerParams) -> float:
@@ -172,6 +175,9 @@ class SlidingModeController:
         )
         self.params = params
         self.fuzzy = fuzzy
+        # the share of eq. (31)'s decoupling the law applies (ifsmc_decoupling; 1 for the
+        # paper's kinds)
+        self._decoupling = params.ifsmc_decoupling if params.kind == "ifsmc" else 1.0
 
     def reset(self) -> None:
         """Forget the differentiator history and the integral (start of a run)."""
@@ -279,8 +285,9 @@ class SlidingModeController:
             + pw * ds[1] * (phi_f + L_d * i_dl)
             + self.robust(sig_l)
         )
-        v_dr = -pw * ds[0] * L_q * i_qr
-        v_dl = -pw * ds[1] * L_q * i_ql
+        l_dec = L_q * self._decoupling
+        v_dr = -pw * ds[0] * l_dec * i_qr
+        v_dl = -pw * ds[1] * l_dec * i_ql
         if self.integrates():
             v_qr, v_ql = self.integral((sig_r, sig_l), (v_dr, v_dl), (v_qr, v_ql))
         return Command((v_dr, v_dl), (v_qr, v_ql), (sig_r, sig_l))

@@ -40,4 +40,5 @@ controller:
   integral_limit: 40.0    # V, ifsmc's bound on the integral voltage |u_I|
   v_inverter: 150.0       # V, the inverter's |v_dq| limit ifsmc's anti-windup holds at
   ifsmc_u_max: 24.0       # V, ifsmc's fuzzy output universe (fsmc: fuzzy_u_max)
+  ifsmc_decoupling: 1.0   # ifsmc's share of eq. (31)'s d-axis decoupling v_d = -P Omega L_q i_q (0-1)
   model: {}               # the controller's nominal Table 1: overrides of the paper's (plant.params is the truth)
