@@ -150,6 +150,8 @@ class _Controller(SlidingModeController):
         self._u = column([p.smc_gain for p in cps])
         self._ifsmc = np.array([k == "ifsmc" for k in kinds])
         self._ifsmc_all = bool(self._ifsmc.all())
+        self._decoupling = column([p.ifsmc_decoupling if k == "ifsmc" else 1.0
+                                   for p, k in zip(cps, kinds)])
 
     def robust(self, sigma: Any) -> Any:  # the scalar's branches, lane by lane
         smc = None if self._fuzzy_all else np.where(sigma > 0, -self._u, self._u)
