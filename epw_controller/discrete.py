@@ -7,9 +7,14 @@ fixed point x*. Its state:
 * the plant's 8 states: wheel angle errors δα = α - α_ref (rad), rim speeds S' (m/s),
   i_d, i_q (A) of both motors;
 * the controller's memory: the last speed errors and speeds of its differentiator (m/s),
-  the e'' low-pass (m/s², when ``accel_filter_tau`` > 0), ifsmc's integral voltages (V);
+  the e'' low-pass (m/s², when ``accel_filter_tau`` > 0), ifsmc's integral voltages (V),
+  the wheel observer's state (``observer_bandwidth`` > 0: per wheel the position relative to
+  the reference (m), speed (m/s) and disturbance acceleration (m/s²), then both wheels' last
+  model accelerations);
 * with one sample of delay (``delay`` = 1): the command in flight (v_d, v_q of both motors,
-  V), which is also what ``delay_compensation`` predicts the currents under.
+  V), which is also what ``delay_compensation`` predicts the currents under; with
+  ``delay_correction`` > 0 then the predictor's one-sample predictions of the currents and
+  its mean one-sample error (A: i_d, i_q right, i_d, i_q left, each).
 
 F is the project's own code: ``SlidingModeController.update`` on the measurement, then the
 plant's ``epw_plant.model.dynamics`` integrated over Ts under the held voltages by RK4 with
@@ -48,6 +53,7 @@ SIMULATOR = paper_default("plant", "substeps")  # RK4 sub-steps of the SIL and c
 EXACT = 64  # RK4 sub-steps: converged to the zero-order-hold plant
 Array = NDArray[np.float64]
 _INERTIA_SCALE = paper_default("plant", "inertia_scale")
+OBSERVER_STATES = 8  # the wheel observer's (S, S', d) per wheel and last model accelerations
 
 
 @dataclass(frozen=True)
@@ -108,8 +114,11 @@ class SampledLoop:
             self.ctl.robust = lambda sigma: -k * sigma  # type: ignore[method-assign]
         self.filtered = ctl.accel_filter_tau > 0
         self.integral = ctl.kind == "ifsmc"
-        n = 8 + 4 + (2 if self.filtered else 0) + (2 if self.integral else 0)
-        self.n = n + (4 if delay else 0)
+        self.observed = ctl.observer_bandwidth > 0
+        self.corrected = bool(delay and ctl.delay_compensation and ctl.delay_correction > 0)
+        n = (8 + 4 + (2 if self.filtered else 0) + (2 if self.integral else 0)
+             + (OBSERVER_STATES if self.observed else 0))
+        self.n = n + (4 if delay else 0) + (8 if self.corrected else 0)
         self.w_ref = cruise.speed / self.R_m  # the reference wheel speed (rad/s)
 
     # --- the map ------------------------------------------------------------------------
@@ -126,11 +135,19 @@ class SampledLoop:
         if self.integral:
             ctl._u_int = [x[j], x[j + 1]]
             j += 2
+        if self.observed:
+            assert ctl._observer is not None
+            ctl._observer.state = x[j:j + OBSERVER_STATES]
+            j += OBSERVER_STATES
         pending = None
         if self.delay:
             pending = x[j:j + 4]
             ctl._sent = deque([Command((pending[0], pending[1]), (pending[2], pending[3]),
                                        (0.0, 0.0))])
+            j += 4
+        if self.corrected:
+            ctl._one_step = x[j:j + 4]
+            ctl._pred_err = x[j + 4:j + 8]
         meas = Measurement((d_alpha[0], d_alpha[1]), (v[0] / self.R_p, v[1] / self.R_p),
                            (i_d[0], i_d[1]), (i_q[0], i_q[1]))
         w = self.w_ref
@@ -147,8 +164,16 @@ class SampledLoop:
             out += ctl._e_acc
         if self.integral:
             out += ctl._u_int
+        if self.observed:
+            assert ctl._observer is not None
+            o = list(ctl._observer.state or ())
+            o[0] -= shift * self.R_m  # positions in reference coordinates, like δα
+            o[3] -= shift * self.R_m
+            out += o
         if self.delay:
             out += [cmd.v_d[0], cmd.v_d[1], cmd.v_q[0], cmd.v_q[1]]
+        if self.corrected:
+            out += [*(ctl._one_step or ()), *ctl._pred_err]
         return np.array(out)
 
     def _integrate(self, s: list[float], u: tuple[float, float, float, float]) -> list[float]:
@@ -173,6 +198,12 @@ class SampledLoop:
         x[2:4] = v
         x[10:12] = v
         x[6:8] = 1.0  # A, of the order of the cruise current; the root finder does the rest
+        if self.observed:
+            j = 12 + (2 if self.filtered else 0) + (2 if self.integral else 0)
+            x[j + 1] = x[j + 4] = v  # the observed speeds
+        if self.corrected:
+            j = self.n - 8
+            x[j + 1] = x[j + 3] = 1.0  # the one-sample predictions of i_q (A)
         return x
 
     def fixed_point(self) -> Array:
@@ -193,8 +224,12 @@ class SampledLoop:
         s[0:2] = 1e-3 / self.R_p
         s[2:4] = 1.0
         s[8:12] = 1.0
+        if self.observed:
+            j = 12 + (2 if self.filtered else 0) + (2 if self.integral else 0)
+            s[j] = s[j + 3] = 1e-3  # the observed positions relative to the reference (m)
         if self.delay:
-            s[-4:] = 10.0
+            j = self.n - 4 - (8 if self.corrected else 0)
+            s[j:j + 4] = 10.0
         return s
 
     def jacobian(self, x: Array | None = None, rel: float = 1e-6) -> Array:

@@ -39,6 +39,15 @@ def controller_specs(cfg: ControllerConfig) -> list[Spec]:
              "samples of the drive's computation delay the law predicts the currents over "
              "(set to the plant's sensors.delay_samples), 0 = none", 0,
              MAX_DELAY_COMPENSATION, dynamic=True),
+        Spec("controller.ifsmc_id_gain", float(cp.ifsmc_id_gain), "V/A",
+             "ifsmc: d-axis current feedback gain on top of eq. (31), 0 = none", 0.0, 1000.0,
+             dynamic=True),
+        Spec("controller.delay_correction", float(cp.delay_correction), "1",
+             "share of the current predictor's last one-sample error it adds per sample "
+             "ahead, 0 = none", 0.0, 1.0, dynamic=True),
+        Spec("controller.observer_bandwidth", float(cp.observer_bandwidth), "rad/s",
+             "wheel observer's triple pole (speed and acceleration from encoder position and "
+             "q current), 0 = differentiate the measured speed", 0.0, 1e5, dynamic=True),
         Spec("controller.integral_gain", float(cp.integral_gain), "V/(m/s^2)/s",
              "ifsmc: integral gain K_i on the surface", 0.0, 1e6, dynamic=True),
         Spec("controller.integral_limit", float(cp.integral_limit), "V",

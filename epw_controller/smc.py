@@ -45,6 +45,7 @@ from typing import NamedTuple
 
 from epw_controller.fuzzy import FuzzyMap, FuzzyParams
 from epw_controller.integral import integral_step
+from epw_controller.observer import WheelObserver, observer_gains
 from epw_core.errors import EpwError
 from epw_core.scenario_file import paper_default
 from epw_core.validate import choice, integer, non_negative, number, positive
@@ -78,6 +79,9 @@ class ControllerParams:
     v_inverter: float = _DEFAULTS["v_inverter"]  # V, inverter |v_dq| limit, ifsmc anti-windup
     ifsmc_u_max: float = _DEFAULTS["ifsmc_u_max"]  # V, output universe of ifsmc's fuzzy map
     ifsmc_decoupling: float = _DEFAULTS["ifsmc_decoupling"]  # 1, share of eq. (31) ifsmc applies
+    ifsmc_id_gain: float = _DEFAULTS["ifsmc_id_gain"]  # V/A, ifsmc's d-current feedback
+    observer_bandwidth: float = _DEFAULTS["observer_bandwidth"]  # rad/s, 0: differentiate
+    delay_correction: float = _DEFAULTS["delay_correction"]  # 1, predictor error feedback
 
     def __post_init__(self) -> None:
         choice("controller kind", self.kind, KINDS, error=ControllerError)
@@ -93,6 +97,17 @@ class ControllerParams:
                 hi=MAX_DELAY_COMPENSATION, error=ControllerError)
         number("controller ifsmc_decoupling", self.ifsmc_decoupling, lo=0.0, hi=1.0,
                error=ControllerError)
+        non_negative("controller ifsmc_id_gain", self.ifsmc_id_gain, unit="V/A",
+                     error=ControllerError)
+        number("controller delay_correction", self.delay_correction, lo=0.0, hi=1.0,
+               error=ControllerError)
+        non_negative("controller observer_bandwidth", self.observer_bandwidth, unit="rad/s",
+                     error=ControllerError)
+        if self.observer_bandwidth > 0 and self.accel_filter_tau > 0:
+            raise ControllerError(
+                f"controller accel_filter_tau={self.accel_filter_tau!r}: must be 0 with "
+                f"observer_bandwidth={self.observer_bandwidth!r} (the observer replaces the "
+                "differentiator and its low-pass)")
 
 
 def fuzzy_u_max(params: ControllerParams) -> float:
@@ -164,6 +179,24 @@ class SlidingModeController:
         self._u_int = [0.0, 0.0]  # ifsmc's integral voltage u_I (V), right, left
         self._motor = PMSM.from_params(model)
         self._sent: deque[Command] = deque()  # commands still in the drive's delay
+        # the currents (i_d, i_q right, i_d, i_q left, A) predicted for this sample at the
+        # last one (delay_correction)
+        self._one_step: list[float] | None = None
+        self._pred_err = [0.0, 0.0, 0.0, 0.0]  # its mean error over one sample (A), same order
+        self._observer: WheelObserver | None = None
+        self._tune_observer()
+
+    def _tune_observer(self) -> None:
+        """The wheel observer for ``observer_bandwidth`` (None when 0); a retune keeps its
+        state and changes its gains."""
+        bw, m = self.params.observer_bandwidth, self.model
+        if bw <= 0:
+            self._observer = None
+        elif self._observer is None:
+            self._observer = WheelObserver(self._a, self._b, self._c, m.R * m.P * m.phi_f,
+                                           bw, self.ts)
+        else:
+            self._observer.gains = observer_gains(bw, self.ts)
 
     def retune(self, params: ControllerParams) -> None:
         """New gains / robust term from the next step on; the differentiator history and
@@ -178,6 +211,9 @@ class SlidingModeController:
         # the share of eq. (31)'s decoupling the law applies (ifsmc_decoupling; 1 for the
         # paper's kinds)
         self._decoupling = params.ifsmc_decoupling if params.kind == "ifsmc" else 1.0
+        self._id_gain = params.ifsmc_id_gain if params.kind == "ifsmc" else 0.0
+        if hasattr(self, "_observer"):
+            self._tune_observer()
 
     def reset(self) -> None:
         """Forget the differentiator history and the integral (start of a run)."""
@@ -185,25 +221,48 @@ class SlidingModeController:
         self._e_acc = [0.0, 0.0]
         self._u_int = [0.0, 0.0]
         self._sent.clear()
+        self._one_step = None
+        self._pred_err = [0.0, 0.0, 0.0, 0.0]
+        if self._observer is not None:
+            self._observer.state = None
 
     def predicted(self, meas: Measurement) -> Measurement:
         """``meas`` with the d-q currents the nominal motor reaches by the time the coming
         command acts: ``delay_compensation`` d samples later, under the d commands still in the
         drive's delay (the first d samples: 0 V). The fast electrical states are the ones a
         delay destabilises (ω_e Ts ≈ 1.8 rad of d-q coupling per sample at cruise, which the
-        law's decoupling terms would act on one sample late); speed and position stay."""
+        law's decoupling terms would act on one sample late); speed and position stay.
+
+        ``delay_correction`` κ > 0 adds d times the nominal motor's mean error over one
+        sample: the exponential mean, of weight κ, of the measured currents minus their
+        one-sample prediction from the sample before. A back-EMF, resistance or inductance
+        error of the nominal motor moves the currents by about the same amount every
+        sample; the mean carries that into the prediction and averages the sensors' noise."""
         d = self.params.delay_compensation
         sent = self._sent
         while len(sent) > d:
             sent.popleft()
         pw = self._pw * self.model.R  # P Ω per wheel speed (rad/s)
-        i_d, i_q = [], []
+        kc = self.params.delay_correction
+        last = self._one_step
+        i_d, i_q, one = [], [], []
         for w in range(2):
             cmds = [(0.0, 0.0)] * (d - len(sent)) + [(c.v_d[w], c.v_q[w]) for c in sent]
-            a, b = predict_currents(self._motor, meas.i_d[w], meas.i_q[w],
-                                    pw * meas.omega[w], cmds, self.ts)
+            w_e = pw * meas.omega[w]
+            a, b = predict_currents(self._motor, meas.i_d[w], meas.i_q[w], w_e, cmds[:1],
+                                    self.ts)
+            one += [a, b]
+            a, b = predict_currents(self._motor, a, b, w_e, cmds[1:], self.ts)
+            if kc > 0:
+                err = self._pred_err
+                if last is not None:  # the nominal motor's error over the last sample
+                    err[2 * w] += kc * (meas.i_d[w] - last[2 * w] - err[2 * w])
+                    err[2 * w + 1] += kc * (meas.i_q[w] - last[2 * w + 1] - err[2 * w + 1])
+                a += d * err[2 * w]  # once per sample ahead
+                b += d * err[2 * w + 1]
             i_d.append(a)
             i_q.append(b)
+        self._one_step = one if kc > 0 else None
         return Measurement(meas.alpha, meas.omega, (i_d[0], i_d[1]), (i_q[0], i_q[1]))
 
     def robust(self, sigma: float) -> float:
@@ -265,6 +324,11 @@ class SlidingModeController:
         self._e_acc = [dde[0], dde[1]]
         # S'' estimate consistent with e'': reference acceleration over the same interval
         acc = (acc_raw[0] - dde_raw[0] + dde[0], acc_raw[1] - dde_raw[1] + dde[1])
+        obs = self._observer
+        if obs is not None:  # speeds and accelerations from the wheel observer
+            ds, acc = obs.update(s, ds, meas.i_q, (ar0 * R, al0 * R))
+            de = (ds[0] - vr0 * R, ds[1] - vl0 * R)
+            dde = (acc[0] - ar0 * R, acc[1] - al0 * R)
         kr, kl = cp.k_right, cp.k_left
         sig_r = kr * kr * e[0] + 2.0 * kr * de[0] + dde[0]
         sig_l = kl * kl * e[1] + 2.0 * kl * de[1] + dde[1]
@@ -286,8 +350,8 @@ class SlidingModeController:
             + self.robust(sig_l)
         )
         l_dec = L_q * self._decoupling
-        v_dr = -pw * ds[0] * l_dec * i_qr
-        v_dl = -pw * ds[1] * l_dec * i_ql
+        v_dr = -pw * ds[0] * l_dec * i_qr - self._id_gain * i_dr
+        v_dl = -pw * ds[1] * l_dec * i_ql - self._id_gain * i_dl
         if self.integrates():
             v_qr, v_ql = self.integral((sig_r, sig_l), (v_dr, v_dl), (v_qr, v_ql))
         return Command((v_dr, v_dl), (v_qr, v_ql), (sig_r, sig_l))

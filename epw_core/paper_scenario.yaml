@@ -40,5 +40,8 @@ controller:
   integral_limit: 40.0    # V, ifsmc's bound on the integral voltage |u_I|
   v_inverter: 150.0       # V, the inverter's |v_dq| limit ifsmc's anti-windup holds at
   ifsmc_u_max: 24.0       # V, ifsmc's fuzzy output universe (fsmc: fuzzy_u_max)
+  delay_correction: 0.0   # 0-1: the predictor adds this share of its last one-sample error (per sample ahead)
+  observer_bandwidth: 0.0 # rad/s: wheel speed/acceleration observer (epw_controller/observer.py); 0 = differentiate
+  ifsmc_id_gain: 0.0      # V/A, ifsmc's d-axis current feedback v_d -= K_d i_d (0 = eq. 31 alone)
   ifsmc_decoupling: 1.0   # ifsmc's share of eq. (31)'s d-axis decoupling v_d = -P Omega L_q i_q (0-1)
   model: {}               # the controller's nominal Table 1: overrides of the paper's (plant.params is the truth)

@@ -150,6 +150,9 @@ class _Controller(SlidingModeController):
         self._u = column([p.smc_gain for p in cps])
         self._ifsmc = np.array([k == "ifsmc" for k in kinds])
         self._ifsmc_all = bool(self._ifsmc.all())
+        self._observer = None  # observer_bandwidth > 0 runs in the scalar loop
+        self._id_gain = column([p.ifsmc_id_gain if k == "ifsmc" else 0.0
+                                for p, k in zip(cps, kinds)])
         self._decoupling = column([p.ifsmc_decoupling if k == "ifsmc" else 1.0
                                    for p, k in zip(cps, kinds)])
 

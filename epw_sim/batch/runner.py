@@ -30,7 +30,7 @@ BATCHED_FIELDS = frozenset({
 BATCHED_CONTROLLER = frozenset({
     "kind", "k_right", "k_left", "smc_gain", "fuzzy_sigma_max", "fuzzy_u_max",
     "accel_filter_tau", "integral_gain", "integral_limit", "v_inverter",
-    "ifsmc_u_max", "ifsmc_decoupling",
+    "ifsmc_u_max", "ifsmc_decoupling", "ifsmc_id_gain",
 })
 MAX_CHUNK = 1000  # lanes per batch: beyond this numpy's per-call cost is already amortised
 MAX_REF_BYTES = 128 * 2**20  # the tabulated references of one batch (8 floats a sample each)
