@@ -1,5 +1,5 @@
 """ifsmc in the SIL: a short lockstep run (integral active against a flux error, on the
-typical drive's sensors and compensated delay) gives the offline run's messages bit for bit."""
+typical drive's sensors, wheel observer and compensated delay) gives the offline run's messages bit for bit."""
 
 from __future__ import annotations
 
@@ -13,8 +13,8 @@ SCENARIO = """\
 duration: 0.5
 grade: {points: [[0.1, 0.0], [0.3, 0.1]]}
 sensors: {encoder_lines: 2500, current_noise: 0.05, delay_samples: 1, seed: 7}
-controller: {kind: ifsmc, delay_compensation: 1, accel_filter_tau: 0.002, ifsmc_u_max: 6.0,
-             integral_gain: 100.0}
+controller: {kind: ifsmc, delay_compensation: 1, delay_correction: 0.1, observer_bandwidth: 100.0,
+             ifsmc_u_max: 12.0, integral_gain: 100.0, ifsmc_id_gain: 10.0}
 plant: {params: {phi_f: 0.054}}
 """
 
