@@ -1,5 +1,6 @@
 """ifsmc in the SIL: a short lockstep run (integral active against a flux error, on the
-typical drive's sensors, wheel observer and compensated delay) gives the offline run's messages bit for bit."""
+typical drive's sensors, wheel observer and compensated delay) gives the offline run's
+messages bit for bit."""
 
 from __future__ import annotations
 
