@@ -21,7 +21,7 @@ eigenvalues of the error map (I − L H) F at exp(−λ Ts) (λ = ``observer_ban
 the estimation error decays like a triple pole at −λ, whatever the inputs, since they are
 known. The law then reads S' and S'' from the observer: the quantisation reaches them only
 through L, that is filtered by the triple pole, while the acceleration's fast part comes
-from the currents (their noise through R P φ_f / a, about 0.03 m/s² for 0.05 A).
+from the currents (their noise through R P φ_f / a, about 0.02 m/s² for 0.05 A).
 """
 
 from __future__ import annotations

@@ -18,14 +18,20 @@ The controller sees only what a drive measures: wheel angles and speeds
 acceleration: S'' and e'' are obtained by differentiating the measured speed over one sample,
 e''_k = (e'_k - e'_{k-1}) / Ts (optionally low-passed with ``accel_filter_tau``). That estimate
 contains the slope's effect, so the steady grade is rejected without a model of it; only its
-rate of change and model errors are left to U_c. The reference jerk j_ff is the mean over the
+rate of change and model errors are left to U_c. With ``observer_bandwidth`` > 0 the speeds
+and accelerations come instead from a tracking observer of each wheel driven by the measured
+q currents (``epw_controller.observer``), which keeps encoder quantisation out of them. The
+reference jerk j_ff is the mean over the
 coming hold interval, (a_ref(k+1) - a_ref(k)) / Ts.
 
 A drive with a computation delay of d samples (``sensors.delay_samples`` in the plant) applies
 this command d samples late. ``delay_compensation`` = d makes the law act on the d-q currents
 the nominal motor reaches by then (``predict_currents``: the motor ODE of ``epw_plant.pmsm``
-under the commands still in flight). Without it one sample of delay diverges in the cruise:
-at ω_e Ts ≈ 1.8 rad the decoupling terms act on currents that have turned on since.
+under the commands still in flight; ``delay_correction`` adds the mean of that model's
+one-sample error). Without it one sample of delay diverges in the cruise: at ω_e Ts ≈ 1.8 rad
+the decoupling terms act on currents that have turned on since. ifsmc may apply a share of
+eq. (31) (``ifsmc_decoupling``) and a d-current feedback v_d -= K_d i_d (``ifsmc_id_gain``),
+which keeps i_d near zero when the nominal L_q is wrong (docs/ifsmc.md).
 
 Gains (defaults): k = 20 1/s puts the error dynamics e'' + 2k e' + k² e = σ at a double pole of
 -20 rad/s, ten times slower than the surface loop. The surface loop is σ' ≈ -G·K·σ with
