@@ -8,6 +8,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections import deque
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -152,3 +153,13 @@ def test_typical_drive_gains_are_stable_over_the_lq_range():
                            ifsmc_u_max=6.0, integral_gain=100.0)
     plant = dataclasses.replace(p, L_q=0.8 * p.L_q)
     assert SampledLoop(plant, p, old, TS, Cruise(2.3, 0.1), delay=1).spectral_radius() > 1.0
+
+
+def test_the_typical_drive_scenario_is_the_campaigns_fixed_section():
+    import yaml
+    root = Path(__file__).resolve().parents[1]
+    spec = yaml.safe_load((root / "campaigns" / "typical_drive.yaml").read_text())["fixed"]
+    scn = yaml.safe_load((root / "scenarios" / "typical_drive.yaml").read_text())
+    assert scn == spec
+    assert {k: spec["controller"][k] for k in TYPICAL if k != "kind"} == {
+        k: v for k, v in TYPICAL.items() if k != "kind"}
