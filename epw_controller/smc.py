@@ -21,8 +21,7 @@ contains the slope's effect, so the steady grade is rejected without a model of 
 rate of change and model errors are left to U_c. With ``observer_bandwidth`` > 0 the speeds
 and accelerations come instead from a tracking observer of each wheel driven by the measured
 q currents (``epw_controller.observer``), which keeps encoder quantisation out of them. The
-reference jerk j_ff is the mean over the
-coming hold interval, (a_ref(k+1) - a_ref(k)) / Ts.
+reference jerk j_ff is the mean over the coming hold interval, (a_ref(k+1) - a_ref(k)) / Ts.
 
 A drive with a computation delay of d samples (``sensors.delay_samples`` in the plant) applies
 this command d samples late. ``delay_compensation`` = d makes the law act on the d-q currents
