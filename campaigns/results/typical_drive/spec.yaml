@@ -1,8 +1,8 @@
 name: typical_drive
 description: 'FSMC, SMC and IFSMC on the paper scenario with a typical drive (encoder
-  2,500 lines x4, 0.05 A current noise, one sample of delay compensated, 2 ms e''''
-  filter), each over the draws of the envelope campaign: every physical Table 1 parameter
-  of the plant scaled by an independent U(0.8, 1.2) factor and the grade ramp''s end
+  2,500 lines x4, 0.05 A current noise, one sample of delay compensated, wheel observer),
+  each over the draws of the envelope campaign: every physical Table 1 parameter of
+  the plant scaled by an independent U(0.8, 1.2) factor and the grade ramp''s end
   (5.5 s) drawn from U(0, 0.15).
 
   '
@@ -16,9 +16,11 @@ fixed:
     delay_samples: 1
   controller:
     delay_compensation: 1
-    accel_filter_tau: 0.002
-    ifsmc_u_max: 6.0
+    delay_correction: 0.1
+    observer_bandwidth: 100.0
+    ifsmc_u_max: 12.0
     integral_gain: 100.0
+    ifsmc_id_gain: 10.0
 vary:
   plant.params.M:
     scale:
