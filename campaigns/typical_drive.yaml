@@ -1,8 +1,8 @@
 # (d) The envelope of campaigns/envelope.yaml (same seed, same draws) on a typical drive:
 # 2,500-line encoder (x4), current sensors with 0.05 A of noise per phase, one sample of
-# computation delay, compensated (controller.delay_compensation 1) with the predictor's mean
-# one-sample error fed back (delay_correction 0.1), speeds and accelerations from the wheel
-# observer (observer_bandwidth 100 rad/s) instead of the differentiated speed. ifsmc with the
+# computation delay, compensated (controller.delay_compensation 1), speeds and accelerations
+# from the wheel observer (observer_bandwidth 100 rad/s) instead of the differentiated speed.
+# ifsmc with the
 # gains the discrete analysis finds stable over the envelope with that delay (docs/ifsmc.md):
 # ifsmc_u_max 12 V, integral_gain 100 V/(m/s^2)/s, d-current feedback ifsmc_id_gain 10 V/A.
 # The runs go through the scalar loop (the batch does not model sensors).
@@ -16,7 +16,7 @@ seed: 2026
 runs: 200
 fixed:
   sensors: {encoder_lines: 2500, current_noise: 0.05, delay_samples: 1}
-  controller: {delay_compensation: 1, delay_correction: 0.1, observer_bandwidth: 100.0,
+  controller: {delay_compensation: 1, observer_bandwidth: 100.0,
                ifsmc_u_max: 12.0, integral_gain: 100.0, ifsmc_id_gain: 10.0}
 vary:
   plant.params.M: {scale: {uniform: [0.8, 1.2]}}

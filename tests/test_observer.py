@@ -30,9 +30,8 @@ from epw_sim.batch import run_one
 
 TS = 1e-3
 # campaigns/typical_drive.yaml's controller section
-TYPICAL = dict(kind="ifsmc", delay_compensation=1, delay_correction=0.1,
-               observer_bandwidth=100.0, ifsmc_u_max=12.0, integral_gain=100.0,
-               ifsmc_id_gain=10.0)
+TYPICAL = dict(kind="ifsmc", delay_compensation=1, observer_bandwidth=100.0,
+               ifsmc_u_max=12.0, integral_gain=100.0, ifsmc_id_gain=10.0)
 
 
 @pytest.mark.parametrize("bw", [50.0, 100.0, 400.0])
@@ -138,10 +137,9 @@ def test_batch_takes_the_ifsmc_d_axis_options_bit_for_bit():
 
 
 def test_typical_drive_gains_are_stable_over_the_lq_range():
-    # one sample of delay, the wheel observer, the predictor's error feedback and the
-    # d-current feedback: ρ < 1 from 0.8 to 1.2 of the nominal L_q (and with φ_f 0.85 or
-    # 1.15, where the predictor's back-EMF is wrong); without the d-current feedback and the
-    # error feedback the small-L_q plant is unstable
+    # one sample of delay, the wheel observer and the d-current feedback: ρ < 1 from 0.8 to
+    # 1.2 of the nominal L_q (and with φ_f 0.85 or 1.15, where the predictor's back-EMF is
+    # wrong); with the differentiator's gains the small-L_q plant is unstable
     p = EPWParams()
     ctl = ControllerParams(**TYPICAL)  # type: ignore[arg-type]
     for lq in (0.8, 0.9, 1.0, 1.1, 1.2):

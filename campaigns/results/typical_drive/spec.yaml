@@ -16,7 +16,6 @@ fixed:
     delay_samples: 1
   controller:
     delay_compensation: 1
-    delay_correction: 0.1
     observer_bandwidth: 100.0
     ifsmc_u_max: 12.0
     integral_gain: 100.0
