@@ -48,17 +48,17 @@ encrypted (anyone on the network sees the inputs), a process that can read a key
 environment or the key file has the key, a signed operator input withheld and sent before
 any newer one is still taken, and a flood still costs the nodes CPU.
 
-Cost (``timeit``, keyed BLAKE2b, best of 5 to 7 repeats of 20,000): one tag of any kind about
-1.2 µs; tagging a drive state adds 1.3 µs to its encoding, verifying it 2.9 µs to its
-decoding; a reference 1.5 µs and 1.8 µs; a steering angle, a velocity command or a progress
-1.2 to 1.3 µs to its encoding and 1.0 to 1.3 µs to its decoding, the replay window 0.1 µs.
-Per sample, over the three nodes, about 10 µs, of which 4.2 µs on the plant -> controller
-path (the reference goes out 25 samples ahead); the operator inputs (a front-end sends a few
-tens a second) and the progress (one per 20 samples) add under 0.1 µs a sample.  A lockstep
-run of the paper scenario (``benchmarks/bench_sil.py --repeat 1``) makes about 2,720 steps/s
-with the tags and the reference node reading the drive state, against 3,020 without either:
-more than the tags; the rest is most likely the drive state's second reader on the plant's
-synchronous publish.
+Cost (``timeit``, keyed BLAKE2b, best of 5 repeats of 200,000, 2-core AMD EPYC, Python
+3.11): a command tag 0.86 µs; tagging a drive state adds 1.2 µs to its encoding, verifying
+it 1.4 µs to its decoding; a reference 1.25 µs and 1.3 µs; a steering angle, a velocity
+command or a progress about 1 µs either way, the replay window 0.1 µs.  Per sample, over the
+three nodes, about 10 µs, of which about 6 µs on the plant -> controller -> plant path (the
+state's tag and check, both commands' tags and checks; the reference goes out 25 samples
+ahead); the operator inputs (a front-end sends a few tens a second) and the progress (one
+per 20 samples) add under 0.1 µs a sample.  A lockstep run of the paper scenario
+(``benchmarks/bench_sil.py --repeat 1``, 3 runs) makes 2,756-2,860 steps/s, and 2,795-2,808
+with the reference node taking its time from ``/clock`` instead of the drive state: the
+state's second reader costs nothing measurable.
 """
 
 from __future__ import annotations
