@@ -254,11 +254,14 @@ class SlidingModeController:
         for w in range(2):
             cmds = [(0.0, 0.0)] * (d - len(sent)) + [(c.v_d[w], c.v_q[w]) for c in sent]
             w_e = pw * meas.omega[w]
-            a, b = predict_currents(self._motor, meas.i_d[w], meas.i_q[w], w_e, cmds[:1],
-                                    self.ts)
-            one += [a, b]
-            a, b = predict_currents(self._motor, a, b, w_e, cmds[1:], self.ts)
-            if kc > 0:
+            if kc <= 0:  # (the same RK4 steps as below, without keeping the first's end)
+                a, b = predict_currents(self._motor, meas.i_d[w], meas.i_q[w], w_e, cmds,
+                                        self.ts)
+            else:
+                a, b = predict_currents(self._motor, meas.i_d[w], meas.i_q[w], w_e, cmds[:1],
+                                        self.ts)
+                one += [a, b]
+                a, b = predict_currents(self._motor, a, b, w_e, cmds[1:], self.ts)
                 err = self._pred_err
                 if last is not None:  # the nominal motor's error over the last sample
                     err[2 * w] += kc * (meas.i_d[w] - last[2 * w] - err[2 * w])
