@@ -101,6 +101,20 @@ class _Builder:
         self._put(struct.pack(self.order + "I", n))
         return self
 
+    def const(self, code: str, v: int) -> _Builder:
+        """A constant of ``struct`` code ``code``, aligned to its size."""
+        self._align(struct.calcsize("<" + code))
+        self._put(struct.pack(self.order + code, v))
+        return self
+
+    def at(self, offset: int) -> _Builder:
+        """Lay out from buffer ``offset`` (the encapsulation's 4 bytes included) instead of
+        the start: a piece of a message whose length before it varies (its alignment is
+        that of ``offset``)."""
+        self.parts = [("c", b"")]
+        self.size = offset
+        return self
+
     def string(self, s: str) -> _Builder:
         data = s.encode() + b"\0"
         self.u32(len(data))
