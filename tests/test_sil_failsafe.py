@@ -270,9 +270,12 @@ def _call(node: Node, ex: EventsExecutor, cli, timeout: float = 10.0) -> Trigger
 
 def test_operator_stop_then_release_over_the_services(tmp_path):
     # stop at 3 s, held about 1.5 s later, released: 8 s leaves the release call seconds
-    # before the plant's end, however late a loaded machine answers
+    # before the plant's end, however late a loaded machine answers.  At rtf 0.5 (2 ms of
+    # wall time a sample): the services are what this tests; whether 1 kHz holds here is
+    # benchmarks/bench_realtime.py's claim (a step that falls behind at rtf 1 trips the
+    # command watchdog first, and the stop is then the watchdog's, not the operator's)
     scn_file = _scenario(tmp_path, "duration: 8.0\n")
-    with _start(tmp_path, scn_file, realtime=True, record=False) as sil:
+    with _start(tmp_path, scn_file, realtime=True, rtf=0.5, record=False) as sil:
         clock = SimClock(sil)
         node, ex = clock.node, clock.ex
         stop = node.create_client(Trigger, c.SAFE_STOP)
