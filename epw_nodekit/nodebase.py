@@ -83,6 +83,7 @@ class SilNode(Node):
         self._warned: dict[str, list[float]] = {}  # key -> [last wall time, suppressed]
         self.problems: dict[str, int] = {}  # warn key -> how often (for /diagnostics)
         self._sim_clock: Any = None
+        self._rt_pending = 0  # rt_priority still to enter (apply_scheduling, slack)
         self._adopt_sim_time()
 
     # --- simulated time --------------------------------------------------------------------
@@ -99,16 +100,17 @@ class SilNode(Node):
             self._sim_clock = self.get_clock()
 
     def apply_scheduling(self, values: dict[str, Any]) -> None:
-        """Apply the ``cpu_affinity``, ``rt_priority`` and (where declared) ``idle_priority``
-        parameters to every thread of the process (:func:`pin_cpus`, :func:`fifo_priority`,
-        :func:`idle_priority`)."""
+        """Apply the ``cpu_affinity`` and (where declared) ``idle_priority`` parameters to
+        every thread of the process (:func:`pin_cpus`, :func:`idle_priority`) now, and
+        ``rt_priority`` at the first :meth:`slack`, once the loop is closed end to end: a
+        start-up (discovery, matching, polling for subscribers) at real-time priority, with
+        both real-time nodes on one CPU, can hold off the other node's start-up behind it."""
         cpus = pin_cpus(values["cpu_affinity"])
         if cpus is not None:
             self.get_logger().info(f"cpu_affinity: CPUs {sorted(cpus)}")
         if values.get("idle_priority"):
             idle_priority(self.get_logger())
-        if values.get("rt_priority"):
-            fifo_priority(values["rt_priority"], self.get_logger())
+        self._rt_pending = int(values.get("rt_priority") or 0)
 
     def set_sim_time(self, t_ns: int) -> None:
         """Set the node's clock (``use_sim_time``) to simulated time ``t_ns``."""
@@ -184,7 +186,11 @@ class SilNode(Node):
         self.publish_diagnostics()
 
     def slack(self) -> None:
-        """The node has time now (see :meth:`start_diagnostics`): publish what is due."""
+        """The node has time now (see :meth:`start_diagnostics`): publish what is due; the
+        first time, enter the ``rt_priority`` of :meth:`apply_scheduling`."""
+        if self._rt_pending:
+            rt_priority(self._rt_pending, self.get_logger())
+            self._rt_pending = 0
         if self._diag_due:
             self.publish_diagnostics()
 
@@ -370,19 +376,23 @@ def idle_priority(logger: Any) -> None:
         logger.warning(f"idle_priority: not available here ({err})")
 
 
-def fifo_priority(priority: int, logger: Any) -> bool:
+def rt_priority(priority: int, logger: Any) -> bool:
     """Put every thread of this process (the DDS threads too) and those it starts later at
-    SCHED_FIFO ``priority``: they preempt every normal process on their CPU.  The kernel
-    still leaves normal processes 5 % of each second (``sched_rt_runtime_us``), so a
-    runaway loop cannot lock the machine.  False, with a warning, where it is refused."""
+    SCHED_RR ``priority``: they preempt every normal process on their CPU.  Round robin, not
+    FIFO: threads of one priority on one CPU (plant and controller share it) take turns
+    every ``sched_rr_timeslice_ms`` (100 ms), so one that spins (a middleware lock's busy
+    wait) delays the others instead of holding them off for good; a thread that blocks
+    before its slice is out, as the loop's do, runs exactly as under FIFO.  The kernel still
+    leaves normal processes 5 % of each second (``sched_rt_runtime_us``).  False, with a
+    warning, where it is refused."""
     try:
         for tid in _threads():
-            os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
+            os.sched_setscheduler(tid, os.SCHED_RR, os.sched_param(priority))
     except (AttributeError, OSError) as err:
         logger.warning(f"rt_priority {priority}: not available here ({err}); running on the "
                        "normal scheduler (real time may miss deadlines under load)")
         return False
-    logger.info(f"rt_priority: SCHED_FIFO {priority}")
+    logger.info(f"rt_priority: SCHED_RR {priority}")
     return True
 
 

@@ -149,9 +149,10 @@ def runtime_specs(*, warn_period: float = 1.0) -> list[Spec]:
              "a repeated warning (same problem) is logged at most once per this wall time",
              0.0, 3600.0, dynamic=True),
         affinity_spec(),
-        Spec("rt_priority", 0, "", "SCHED_FIFO priority of every thread of this process "
-             "(1-99; 0 = the normal scheduler): the real-time loop preempts whatever else "
-             "runs on its CPU. Needs root or CAP_SYS_NICE; refused by the system, the node "
+        Spec("rt_priority", 0, "", "SCHED_RR priority of every thread of this process "
+             "(1-99; 0 = the normal scheduler), entered once the loop is closed (the first "
+             "sample's command through): the real-time loop preempts whatever else runs on "
+             "its CPU. Needs root or CAP_SYS_NICE; refused by the system, the node "
              "warns and runs on normally (the SIL sets 10 for plant and controller in real "
              "time)", 0, 99),
     ]

@@ -98,7 +98,7 @@ FASTDDS_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
 
 
 RT_PRIORITY = 10
-"""SCHED_FIFO priority of plant and controller in real time (``rt_priority``; where the
+"""SCHED_RR priority of plant and controller in real time (``rt_priority``; where the
 system refuses it they run on the normal scheduler, with a warning)."""
 PARTS_DIR = "parts"
 """Folder of a run's log folder where the nodes write their bag parts."""
@@ -200,15 +200,15 @@ def die_with_parent() -> None:
         pass
 
 
-def schedule_child(cpus: set[int], fifo: int) -> None:
-    """In a child before exec: pin it to ``cpus`` (empty: leave it) and, with ``fifo`` > 0,
-    run it at that SCHED_FIFO priority; what the system refuses is left as it was (the
-    child then runs on the normal scheduler)."""
+def schedule_child(cpus: set[int], priority: int) -> None:
+    """In a child before exec: pin it to ``cpus`` (empty: leave it) and, with ``priority``
+    > 0, run it at that SCHED_RR priority (``epw_nodekit.nodebase.rt_priority``); what the
+    system refuses is left as it was (the child then runs on the normal scheduler)."""
     try:
         if cpus:
             os.sched_setaffinity(0, cpus)
-        if fifo:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(fifo))
+        if priority:
+            os.sched_setscheduler(0, os.SCHED_RR, os.sched_param(priority))
     except (OSError, AttributeError):
         pass
 
@@ -320,8 +320,8 @@ def node_args(name: str, cfg: SilConfig, timing: Path | None,
     if name in ("plant", "controller") and cfg.realtime and cfg.pin:
         p["rt_priority"] = RT_PRIORITY
     # (in real time the trajectory keeps the normal scheduler: it is `lead` samples ahead but
-    # on the real-time path, and at SCHED_IDLE a browser on its CPU starves it; at SCHED_FIFO
-    # its own DDS threads, at its priority on its CPU, wait behind its start-up polling)
+    # on the real-time path, and at SCHED_IDLE a browser on its CPU starves it; at real-time
+    # priority its own DDS threads, at its priority on its CPU, wait behind its start-up polling)
     if cfg.pin and name in (plan := cpu_plan(realtime=cfg.realtime)):
         p["cpu_affinity"] = plan[name]
     p.update(cfg.params.get(name, {}))
@@ -417,11 +417,11 @@ class SilRun:
             # the built-in controller's CPU and, in real time, its priority at its start
             plan = cpu_plan(realtime=self.cfg.realtime) if self.cfg.pin else {}
             cpus = {int(x) for x in plan.get("controller", "").split(",") if x}
-            fifo = RT_PRIORITY if self.cfg.realtime and self.cfg.pin else 0
+            priority = RT_PRIORITY if self.cfg.realtime and self.cfg.pin else 0
 
             def prepare() -> None:
                 die_with_parent()
-                schedule_child(cpus, fifo)
+                schedule_child(cpus, priority)
         with open(self.log_dir / f"{name}.log", "ab") as log:  # (a restart appends)
             self.procs[name] = subprocess.Popen(
                 cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,

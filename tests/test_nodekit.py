@@ -103,6 +103,43 @@ def test_cpu_affinity_values_are_checked_against_the_cpus_at_hand():
             os.sched_setaffinity(int(tid), mine)
 
 
+_RT_CHILD = """
+import json, os, sys, threading
+from epw_nodekit.nodebase import rt_priority
+warned = []
+log = type("L", (), {"info": lambda s, m: None, "warning": lambda s, m: warned.append(m)})()
+idle = threading.Event()
+t = threading.Thread(target=idle.wait)
+t.start()
+ok = rt_priority(7, log)
+late = threading.Thread(target=lambda: print(json.dumps({"ok": ok, "warned": warned,
+    "started_later": os.sched_getscheduler(0)})))
+tids = [int(x) for x in os.listdir("/proc/self/task")]
+pol = {tid: [os.sched_getscheduler(tid), os.sched_getparam(tid).sched_priority] for tid in tids}
+print(json.dumps(pol))
+late.start(); late.join(); idle.set(); t.join()
+"""
+
+
+def test_rt_priority_puts_every_thread_at_round_robin_or_warns_where_refused():
+    """SCHED_RR, not FIFO (a spinning thread cannot hold off its peers on the CPU for good),
+    on every thread of the process, a thread it did not start included."""
+    import json
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-c", _RT_CHILD], capture_output=True, text=True,
+                         timeout=60, check=True).stdout.splitlines()
+    policies, after = json.loads(out[0]), json.loads(out[1])
+    assert len(policies) >= 2
+    if after["ok"]:
+        assert all(p == [os.SCHED_RR, 7] for p in policies.values()), policies
+        assert after["started_later"] == os.SCHED_RR and not after["warned"]
+    else:  # (no CAP_SYS_NICE): a warning that names the parameter, and nothing changed
+        assert "rt_priority 7: not available here" in after["warned"][0]
+        assert all(p == [os.SCHED_OTHER, 0] for p in policies.values()), policies
+
+
 def test_a_reader_matched_after_the_first_sample_still_gets_it():
     """The contract's latched data topics: the lockstep's sample 0 survives a late match;
     the operator inputs are not replayed to a late node."""
@@ -159,7 +196,7 @@ def test_node_args_follow_the_recorder_kind(tmp_path):
 
 
 
-def test_real_time_gives_plant_and_controller_fifo_priority_only():
+def test_real_time_gives_plant_and_controller_rt_priority_only():
     rt = SilConfig(realtime=True)
     for name in ("plant", "controller"):
         assert "rt_priority:=10" in " ".join(node_args(name, rt, None))

@@ -9,6 +9,7 @@ got (an incomplete part).  The recorder-process test runs with ``recorder="node"
 from __future__ import annotations
 
 import json
+import re
 import signal
 import time
 from pathlib import Path
@@ -21,6 +22,7 @@ from std_srvs.srv import Trigger
 from epw_bag.opener import open_bag
 from epw_msgs_py import contract as c
 from epw_plant.drive import DriveParams
+from epw_plant.node import FIRST_STEP
 from epw_sil.faults.probe import PLANT_TOPICS
 from epw_sil.launcher import SilConfig, SilRun, next_domain, ros_context, sil_env
 from epw_sim.offline import run
@@ -182,6 +184,9 @@ def test_realtime_controller_killed_stops_the_chair_and_holds_it(tmp_path):
     held_from = round(d["held_t"] * 1e9) + 200 * TS
     assert all(abs(v[0]) + abs(v[1]) < 1e-2 for t, (_, v) in w.items() if t > held_from)
     assert "SAFE STOP" in log and "parking brake holding" in log
+    # real-time priority once the loop is closed: the start-up ran on the normal scheduler
+    rt = re.search(r"rt_priority:? (SCHED_RR 10|10: not available)", log)
+    assert rt is not None and log.index(FIRST_STEP) < rt.start(), log[:3000]
 
 
 def test_lockstep_controller_killed_safe_state_to_the_end_nonzero_exit(tmp_path):
