@@ -226,10 +226,14 @@ def format_table(rows: Sequence[Sequence[str]], headers: Sequence[str] = HEADERS
 
 
 def markdown_table(rows: Sequence[Sequence[str]], headers: Sequence[str] = HEADERS) -> str:
-    """The same table in Markdown (numbers right-aligned, the drive column left)."""
+    """The same table in Markdown (numbers right-aligned, the drive column left; a ``|`` in
+    a cell escaped, as in ``max|e|``, so that it does not split the column)."""
     align = ["---" if h == "drive" else "--:" for h in headers]
-    lines = ["| " + " | ".join(headers) + " |", "|" + "|".join(align) + "|"]
-    lines += ["| " + " | ".join(r) + " |" for r in rows]
+
+    def row(cells: Sequence[str]) -> str:
+        return "| " + " | ".join(x.replace("|", "\\|") for x in cells) + " |"
+
+    lines = [row(headers), "|" + "|".join(align) + "|", *(row(r) for r in rows)]
     return "\n".join(lines)
 
 

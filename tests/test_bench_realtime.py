@@ -94,6 +94,8 @@ def test_table_rows_and_formats():
     md = markdown_table(rows).splitlines()
     assert md[0].startswith("| run |") and set(md[1]) <= set("|-:")
     assert md[1].count("|") == len(HEADERS) + 1 and md[3].startswith("| 12 |")
+    # as many columns in every line: the header's max|e| escaped
+    assert {line.replace("\\|", "").count("|") for line in md} == {len(HEADERS) + 1}
 
 
 def test_lateness_figures():
