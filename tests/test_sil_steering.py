@@ -1,6 +1,11 @@
 """Teleop steering on /epw/steering_angle from a separate node: the sign reaches the wheels;
 with the run's key only signed steering steers (forged and replayed inputs are refused,
-counted and still in the reference node's input log)."""
+counted and still in the reference node's input log).
+
+The test node paces the lockstep plant as a recorder does (subscribed to every topic of the
+plant, acknowledging the samples it has seen on the recorder's progress topic), so the plant
+is never more than :data:`PACE` samples ahead of it: the turn to the right lands at the same
+simulated time however slowly the test node runs."""
 
 from __future__ import annotations
 
@@ -14,12 +19,15 @@ from rclpy.node import Node
 from epw_msgs_py import codec
 from epw_msgs_py import contract as c
 from epw_msgs_py.auth import KEY_ENV, AuthError, CommandAuth, SenderClock
+from epw_sil.faults.probe import PLANT_TOPICS
 from epw_sil.launcher import SilConfig, SilRun, next_domain, ros_context, sil_env
+
+PACE = 100  # samples the plant may run ahead of the test node (the plant's recorder_window)
+T_RIGHT = 1_200_000_000  # ns of simulated time: the turn to the right
 
 
 def test_teleop_steering_turns_the_chair_the_right_way(tmp_path):
     scenario = tmp_path / "straight.yaml"
-    # (6 s: the test node sees the run with a lag; the right turn needs time after the switch)
     scenario.write_text("duration: 6.0\nsteering:\n  points_deg: [[0.0, 0.0]]\n")
     domain = next_domain()
     logs = tmp_path / "logs"
@@ -40,9 +48,15 @@ def test_teleop_steering_turns_the_chair_the_right_way(tmp_path):
     ):
         spec = c.TOPICS[topic]
         node.create_subscription(spec.msg_class, topic, keep(key, dec), spec.qos, raw=True)
+    for topic in set(PLANT_TOPICS) - {c.WHEEL_STATES, c.STEERING_STATE}:
+        spec = c.topic(topic)  # (the plant waits for a recorder on each of its topics)
+        node.create_subscription(spec.msg_class, topic, lambda _d: None, spec.qos, raw=True)
     steer = node.create_publisher(c.TOPICS[c.STEERING_ANGLE].msg_class, c.STEERING_ANGLE,
                                   c.TOPICS[c.STEERING_ANGLE].qos)
-    cfg = SilConfig(scenario=scenario, bag=tmp_path / "bag")
+    spec = c.topic(c.RECORDER_PROGRESS)
+    progress = node.create_publisher(spec.msg_class, spec.name, spec.qos)
+    cfg = SilConfig(scenario=scenario, bag=tmp_path / "bag", params={
+        "plant": {"wait_for_subscribers": 1, "recorder_window": PACE}})
     env = sil_env(logs, domain)
     auth, forger = CommandAuth(env[KEY_ENV]), CommandAuth("ab" * 16)
     stamp = SenderClock()
@@ -67,9 +81,14 @@ def test_teleop_steering_turns_the_chair_the_right_way(tmp_path):
                 ex.spin_once(timeout_sec=0.02)
             sil.start_plant()
             plant = sil.procs["plant"]
+            acked = -1
             while plant.poll() is None and time.monotonic() < deadline:
                 ex.spin_once(timeout_sec=0.002)
-                if max(seen["ws"], default=0) >= 1_200_000_000:
+                newest = max(seen["ws"], default=-1)
+                if newest > acked:  # (a signed progress is taken only if newer)
+                    progress.publish(codec.progress(newest, auth))
+                    acked = newest
+                if newest >= T_RIGHT:
                     steer.publish(codec.steering(stamp(), -0.3, auth))  # now turn right
                     steer.publish(first)  # the left turn's input again: a replay
                     steer.publish(codec.steering(stamp(), 0.5, forger))
@@ -121,4 +140,11 @@ def test_teleop_steering_turns_the_chair_the_right_way(tmp_path):
             right_turn += 1
             assert vr < vl and wr < wl, (stamp, delta, vr, vl, wr, wl)
     assert left_turn > 200 and right_turn > 200, (left_turn, right_turn)
+    # paced: the turn to the right began within the window of its simulated time
+    deltas = sorted((t, v[2]) for t, v in seen["state"].items())
+    peak = max(d for _, d in deltas)
+    t_turn = min(t for t, d in deltas if t > T_RIGHT and d < peak - 1e-3)
+    # (the plant at most PACE samples past the last sample acknowledged before the switch,
+    # the reference node 25 ahead of it; the rest is one message's delivery)
+    assert T_RIGHT < t_turn < T_RIGHT + 3 * PACE * 1_000_000, (t_turn, peak)
     assert rclpy.ok(context=ctx) is False
