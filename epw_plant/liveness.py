@@ -24,6 +24,7 @@ from __future__ import annotations
 from collections.abc import Iterable
 
 PROBE_QUIET = 0.2  # s without a reference after which the probe's history is taken as read
+REPORT_EVERY = 5.0  # s between two reports of a wait for the first command
 
 
 class PeerWatch:
@@ -39,9 +40,11 @@ class PeerWatch:
         self.ref_seen = -1  # newest reference stamp the probe saw (ns)
         self.ref_rx = 0.0  # when the probe last received one (s)
         self.matched_at: float | None = None  # when the probe first matched a writer (s)
+        self.t_report = 0.0  # when the next report of a wait for the first command is due (s)
 
     def start(self, now: float) -> None:
         self.t_start = self.t_progress = now
+        self.t_report = now + REPORT_EVERY
 
     def stepped(self, now: float) -> None:
         """The plant made a step (or was released to go on) at ``now``."""
@@ -90,6 +93,14 @@ class PeerWatch:
             return not (self.probing and self.has_stepped) or (
                 self.matched_at is not None and now - self.matched_at >= PROBE_QUIET)
         return now - self.ref_rx >= PROBE_QUIET
+
+    def first_command_report(self, now: float, armed: bool) -> float | None:
+        """Real time: the seconds waited so far for the first valid command when a report of
+        that wait is due (every :data:`REPORT_EVERY` s from the start), else None."""
+        if armed or self.has_stepped or now < self.t_report:
+            return None
+        self.t_report += REPORT_EVERY * (1 + int((now - self.t_report) // REPORT_EVERY))
+        return now - self.t_start
 
     def no_first_command(self, now: float, armed: bool) -> bool:
         """Real time: the drive is not ``armed`` (no valid command yet) ``startup_timeout``

@@ -137,7 +137,8 @@ class PlantNode(SilNode):
 
         # subscriptions first: a node seen publishing has its subscriptions already
         spec = c.TOPICS[c.DRIVE_COMMAND]
-        self.create_subscription(spec.msg_class, spec.name, self._on_cmd, spec.qos, raw=True)
+        self._cmd_sub = self.create_subscription(spec.msg_class, spec.name, self._on_cmd,
+                                                 spec.qos, raw=True)
         if self.recorder.window:
             spec = c.topic(c.RECORDER_PROGRESS)
             self.create_subscription(spec.msg_class, spec.name, self._on_progress, spec.qos,
@@ -442,6 +443,13 @@ class PlantNode(SilNode):
             self._publish_state()
             return
         watch = self.watch
+        if self.mode == "realtime" and self.sup.state is DriveState.RUNNING:
+            waited = watch.first_command_report(time.perf_counter(), self.sup.armed)
+            if waited is not None:  # (what a user, or a drill, needs to see why it waits)
+                self.get_logger().warning(
+                    f"waiting {waited:.0f} s for the commands of sample 0: "
+                    f"{self._cmd_sub.get_publisher_count()} {c.DRIVE_COMMAND} publisher(s) "
+                    f"matched; {self._missing_peer()}")
         if (self.mode == "realtime" and self.sup.state is DriveState.RUNNING
                 and watch.no_first_command(time.perf_counter(), self.sup.armed)):
             self._fault(f"no valid command within startup_timeout {self.startup_timeout:g} s "

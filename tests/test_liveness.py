@@ -124,3 +124,15 @@ def test_sample_zero_waits_the_startup_timeout() -> None:
     assert w.timeout == 5.0
     assert not w.peer_lost(126.0, TS_NS)
     assert w.peer_lost(126.01, TS_NS)
+
+
+def test_a_wait_for_the_first_command_is_reported_every_5_s_until_armed() -> None:
+    w = watch(stepped=False)  # started at 100 s
+    assert w.first_command_report(104.9, armed=False) is None
+    assert w.first_command_report(105.0, armed=False) == 5.0
+    assert w.first_command_report(105.1, armed=False) is None  # once per period
+    assert w.first_command_report(117.0, armed=False) == 17.0  # a late look: one report
+    assert w.first_command_report(119.9, armed=False) is None  # the next at 120 s
+    assert w.first_command_report(120.0, armed=True) is None  # armed: nothing to report
+    w.stepped(121.0)
+    assert w.first_command_report(125.0, armed=False) is None  # running: not a start-up
