@@ -20,6 +20,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
 from epw_bag.opener import open_bag
+from epw_msgs_py import codec
 from epw_msgs_py import contract as c
 from epw_plant.drive import DriveParams
 from epw_plant.node import FIRST_STEP
@@ -144,11 +145,21 @@ def _wheels(bag: Path) -> dict[int, tuple[tuple[float, float], tuple[float, floa
     return out
 
 
+def _last_command_s(bag: Path) -> float:
+    """Stamp (s) of the last drive command the plant logged: when the controller died."""
+    with open_bag(bag) as b:
+        stamps = [codec.decode_drive_command(data)[0] for t, _lt, data in b.messages()
+                  if t == c.DRIVE_COMMAND]
+    return max(stamps) * 1e-9
+
+
 def test_realtime_controller_killed_stops_the_chair_and_holds_it(tmp_path):
-    # cruise at 2.3 m/s on the 10 % grade from 1.6 s; the controller dies at about 2.5 s
-    scn_file = _scenario(tmp_path, "duration: 4.5\ntrajectory: {distance: 7.0, duration: 4.5}\n"
-                         "grade: {points: [[0.5, 0.0], [1.0, 0.1]]}\nsteering: {points_deg: "
-                         "[[0.0, 0.0]]}\n")
+    # cruise at 2.3 m/s on the 10 % grade from 1.6 s to 4.4 s; the controller dies at 2.5 s
+    # of the watcher's clock, which may lag the plant's: the kill's time is the drive's own
+    # record (its last command), and the run leaves time to hold after a late kill
+    scn_file = _scenario(tmp_path, "duration: 6.0\ntrajectory: {distance: 10.1, duration: "
+                         "6.0}\ngrade: {points: [[0.5, 0.0], [1.0, 0.1]]}\nsteering: "
+                         "{points_deg: [[0.0, 0.0]]}\n")
     rtf = 1.0
     with _start(tmp_path, scn_file, realtime=True, rtf=rtf,
                 params={"plant": {"ack_timeout": 2.0}}) as sil:
@@ -156,7 +167,6 @@ def test_realtime_controller_killed_stops_the_chair_and_holds_it(tmp_path):
         try:
             clock.wait_until(2.5)  # (sim time: the kill lands at cruise whatever the load)
             sil.procs["controller"].send_signal(signal.SIGKILL)
-            t_kill = clock.t
         finally:
             clock.close()
         codes = _end(sil)
@@ -164,19 +174,22 @@ def test_realtime_controller_killed_stops_the_chair_and_holds_it(tmp_path):
         log = sil.log("plant")
     assert codes["plant"] == 4, log[-3000:]
     assert d["state"] == "held" and "command timeout" in d["fault"], d
+    t_kill = _last_command_s(tmp_path / "bag")
+    # (at cruise; the watcher saw 2.5 s before the kill, and a controller that stalled
+    # just before it ends in the same command timeout)
+    assert 1.8 < t_kill < 4.0, t_kill
     timeout = DriveParams().command_timeout
-    # detected within the timeout of the kill (sim time; the clock seen may lag the plant by
-    # a few samples in flight, and 0.3 s of wall-clock slack)
-    assert t_kill - 0.05 < d["fault_t"] < t_kill + timeout + 0.3 * rtf, (t_kill, d)
+    # detected within the timeout of the last command (sim time; 0.3 s of wall-clock slack
+    # for the samples the plant ran before the controller's last one reached it)
+    assert t_kill < d["fault_t"] < t_kill + timeout + 0.3 * rtf, (t_kill, d)
     assert d["held_t"] - d["fault_t"] < 3.0, d
     w = _wheels(tmp_path / "bag")
     # the chair was driving at the kill: running, at cruise speed (the drive's own record)
     k_kill = round(t_kill * 1e3)
     assert 0.5 * (w[k_kill * TS][1][0] + w[k_kill * TS][1][1]) * 0.17 > 2.0, w[k_kill * TS]
-    assert d["fault_t"] > t_kill - 0.05, (t_kill, d)  # no safe stop before the kill
     # the bag goes to the end, every sample: the plant records its own in-process (no
     # reader over DDS to lose samples while the killed controller still holds buffers)
-    assert len(w) == 4501 and max(w) == 4500 * TS
+    assert len(w) == 6001 and max(w) == 6000 * TS
     assert _incomplete(sil) == {"epw_controller"}  # killed: its part merged as far as it got
     s = {t: 0.5 * (p[0] + p[1]) * 0.17 for t, (p, _) in w.items()}
     s_max = max(s.values())
