@@ -497,9 +497,9 @@ def run_node(prog: str, factory: Callable[[], SilNode], argv: list[str] | None =
         executor = make_executor()
         executor.add_node(node)
         # the EventsExecutor hands the node's callbacks to the middleware in its loop, not in
-        # add_node: do it now, before start() serves anything, and not while the first
-        # answers come in (a real-time plant once took sample 0's command only 60 s later,
-        # at its next change of timers)
+        # add_node: do it now, before start() serves anything, not while the first answers
+        # come in (a command that came then has been seen only at the executor's next change
+        # of timers, a real-time plant's sample 0 past its start-up timeout)
         executor.spin_once(timeout_sec=0)
         # what start-up built lives for the run: out of the collector's sight, so that a
         # full collection scans only what the loop allocates (a collection of everything
