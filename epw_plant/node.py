@@ -168,6 +168,7 @@ class PlantNode(SilNode):
         self._rt_timer: Any = None
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._free_timer: Any = None  # made at a safe stop in lockstep (none on the hot path)
+        self._probe: Any = None  # the reference probe (lockstep: made once a step is late)
         self.create_timer(0.05, self._watch, clock=self._steady)
         self.start_diagnostics(self._report, deferred=self.mode == "realtime")
         self.open_part(values["record_dir"], [*self.pubs, c.DRIVE_COMMAND])
@@ -418,7 +419,7 @@ class PlantNode(SilNode):
         def on_matched(status: Any) -> None:
             if status.current_count > 0:
                 self.watch.probe_matched(time.perf_counter())
-        self.create_subscription(
+        self._probe = self.create_subscription(
             spec.msg_class, spec.name, on_ref, spec.qos, raw=True,
             event_callbacks=SubscriptionEventCallbacks(matched=on_matched))
 
@@ -459,6 +460,8 @@ class PlantNode(SilNode):
         now = time.perf_counter()
         if watch.wants_probe(now):
             self._probe_reference()
+        elif watch.probing and watch.matched_at is None and self._probe.get_publisher_count():
+            watch.probe_matched(now)  # (its matched event can precede the executor's callback)
         if watch.peer_lost(now, self.k * self.ts_ns):
             who = self._missing_peer()
             which = "peer_timeout" if watch.has_stepped else "startup_timeout"
