@@ -1,8 +1,7 @@
 """Free driving: /epw/cmd_vel (TwistStamped) from a separate node drives the lockstep SIL;
 with the run's key only signed commands drive (forged ones are refused and counted).
 
-The test node paces the lockstep plant as a recorder does (subscribed to every topic of the
-plant, acknowledging the samples it has seen on the recorder's progress topic) and sends a
+The test node paces the lockstep plant as a recorder does (``pacing.PlantPacer``) and sends a
 command every :data:`CMD_EVERY` samples of simulated time: the reference node's 0.5 s
 command watchdog stays fed however slowly the test node runs."""
 
@@ -10,6 +9,7 @@ from __future__ import annotations
 
 import time
 
+from pacing import PLANT_PARAMS, PlantPacer
 from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.node import Node
 
@@ -17,10 +17,8 @@ from epw_msgs_py import codec
 from epw_msgs_py import contract as c
 from epw_msgs_py.auth import KEY_ENV, CommandAuth, SenderClock
 from epw_plant.params import EPWParams
-from epw_sil.faults.probe import PLANT_TOPICS
 from epw_sil.launcher import SilConfig, SilRun, next_domain, ros_context, sil_env
 
-PACE = 100  # samples the plant may run ahead of the test node (the plant's recorder_window)
 CMD_EVERY = 20  # samples of simulated time between two commands
 
 
@@ -48,15 +46,11 @@ def test_cmd_vel_drives_the_chair_on_a_smooth_limited_reference(tmp_path):
     for topic, cb in ((c.WHEEL_REFERENCE, on_ref), (c.WHEEL_STATES, on_ws)):
         spec = c.topic(topic)
         node.create_subscription(spec.msg_class, topic, cb, spec.qos, raw=True)
-    for topic in set(PLANT_TOPICS) - {c.WHEEL_STATES}:
-        spec = c.topic(topic)  # (the plant waits for a recorder on each of its topics)
-        node.create_subscription(spec.msg_class, topic, lambda _d: None, spec.qos, raw=True)
     spec = c.topic(c.CMD_VEL)
     pub = node.create_publisher(spec.msg_class, c.CMD_VEL, spec.qos)
-    spec = c.topic(c.RECORDER_PROGRESS)
-    progress = node.create_publisher(spec.msg_class, spec.name, spec.qos)
     env = sil_env(logs, domain)
     auth, stamp = CommandAuth(env[KEY_ENV]), SenderClock()
+    pacer = PlantPacer(node, {c.WHEEL_STATES}, auth)
 
     def cmd() -> bytes:  # signed, stamped with this node's wall clock
         return codec.cmd_vel(stamp(), 1.0, 0.5, auth)
@@ -64,7 +58,7 @@ def test_cmd_vel_drives_the_chair_on_a_smooth_limited_reference(tmp_path):
               codec.cmd_vel(stamp() + 10**12, 3.0, -1.0, CommandAuth("cd" * 16)))
     cfg = SilConfig(scenario=scenario, record=False, params={
         "trajectory": {"mode": "cmd_vel"},
-        "plant": {"wait_for_subscribers": 1, "recorder_window": PACE}})
+        "plant": PLANT_PARAMS})
     try:
         with SilRun(cfg, logs, env, start_plant=False) as sil:
             deadline = time.monotonic() + 60
@@ -76,7 +70,7 @@ def test_cmd_vel_drives_the_chair_on_a_smooth_limited_reference(tmp_path):
                 ex.spin_once(timeout_sec=0.01)
             sil.start_plant()
             plant = sil.procs["plant"]
-            acked = next_cmd = -1
+            next_cmd = -1
             while plant.poll() is None and time.monotonic() < deadline:
                 ex.spin_once(timeout_sec=0.002)
                 newest = max(states, default=-1)
@@ -85,9 +79,7 @@ def test_cmd_vel_drives_the_chair_on_a_smooth_limited_reference(tmp_path):
                     for data in forged:  # refused: the chair keeps to the signed command
                         pub.publish(data)
                     next_cmd = newest + CMD_EVERY * 1_000_000
-                if newest > acked:  # (a signed progress is taken only if newer)
-                    progress.publish(codec.progress(newest, auth))
-                    acked = newest
+                pacer.ack(newest)
             codes = sil.wait(timeout=30)
             assert codes["plant"] == 0, sil.log("plant")
             log = sil.log("trajectory")

@@ -2,8 +2,7 @@
 with the run's key only signed steering steers (forged and replayed inputs are refused,
 counted and still in the reference node's input log).
 
-The test node paces the lockstep plant as a recorder does (subscribed to every topic of the
-plant, acknowledging the samples it has seen on the recorder's progress topic), so the plant
+The test node paces the lockstep plant as a recorder does (``pacing.PlantPacer``), so the plant
 is never more than :data:`PACE` samples ahead of it: the turn to the right lands at the same
 simulated time however slowly the test node runs."""
 
@@ -13,16 +12,15 @@ import re
 import time
 
 import rclpy
+from pacing import PACE, PLANT_PARAMS, PlantPacer
 from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.node import Node
 
 from epw_msgs_py import codec
 from epw_msgs_py import contract as c
 from epw_msgs_py.auth import KEY_ENV, AuthError, CommandAuth, SenderClock
-from epw_sil.faults.probe import PLANT_TOPICS
 from epw_sil.launcher import SilConfig, SilRun, next_domain, ros_context, sil_env
 
-PACE = 100  # samples the plant may run ahead of the test node (the plant's recorder_window)
 T_RIGHT = 1_200_000_000  # ns of simulated time: the turn to the right
 
 
@@ -48,17 +46,13 @@ def test_teleop_steering_turns_the_chair_the_right_way(tmp_path):
     ):
         spec = c.TOPICS[topic]
         node.create_subscription(spec.msg_class, topic, keep(key, dec), spec.qos, raw=True)
-    for topic in set(PLANT_TOPICS) - {c.WHEEL_STATES, c.STEERING_STATE}:
-        spec = c.topic(topic)  # (the plant waits for a recorder on each of its topics)
-        node.create_subscription(spec.msg_class, topic, lambda _d: None, spec.qos, raw=True)
     steer = node.create_publisher(c.TOPICS[c.STEERING_ANGLE].msg_class, c.STEERING_ANGLE,
                                   c.TOPICS[c.STEERING_ANGLE].qos)
-    spec = c.topic(c.RECORDER_PROGRESS)
-    progress = node.create_publisher(spec.msg_class, spec.name, spec.qos)
     cfg = SilConfig(scenario=scenario, bag=tmp_path / "bag", params={
-        "plant": {"wait_for_subscribers": 1, "recorder_window": PACE}})
+        "plant": PLANT_PARAMS})
     env = sil_env(logs, domain)
     auth, forger = CommandAuth(env[KEY_ENV]), CommandAuth("ab" * 16)
+    pacer = PlantPacer(node, {c.WHEEL_STATES, c.STEERING_STATE}, auth)
     stamp = SenderClock()
     sent_forged = sent_replayed = 0
     first = codec.steering(stamp(), 0.3, auth)  # (replayed during the right turn)
@@ -81,13 +75,10 @@ def test_teleop_steering_turns_the_chair_the_right_way(tmp_path):
                 ex.spin_once(timeout_sec=0.02)
             sil.start_plant()
             plant = sil.procs["plant"]
-            acked = -1
             while plant.poll() is None and time.monotonic() < deadline:
                 ex.spin_once(timeout_sec=0.002)
                 newest = max(seen["ws"], default=-1)
-                if newest > acked:  # (a signed progress is taken only if newer)
-                    progress.publish(codec.progress(newest, auth))
-                    acked = newest
+                pacer.ack(newest)
                 if newest >= T_RIGHT:
                     steer.publish(codec.steering(stamp(), -0.3, auth))  # now turn right
                     steer.publish(first)  # the left turn's input again: a replay
